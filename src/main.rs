@@ -308,9 +308,14 @@ fn run_plot(cmd: PlotCommand) -> Result<()> {
             let case = source.load()?;
             let model = Model::from_case(&case)?;
             let t0 = Instant::now();
-            let run = design(&model, DesignOptions { trace_points: true }, |_| {
-                std::ops::ControlFlow::Continue(())
-            })?;
+            let run = design(
+                &model,
+                DesignOptions {
+                    trace_points: true,
+                    ..Default::default()
+                },
+                |_| std::ops::ControlFlow::Continue(()),
+            )?;
             let t_design = t0.elapsed().as_secs_f64();
             let r = &run.result;
             let sol = [r.solution.launch_azimuth_deg, r.solution.pitch_rate_deg_s];

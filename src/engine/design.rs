@@ -15,6 +15,7 @@ use super::chi_table::{ChiTable, ChiTableRecorder};
 use super::constants::wrap180_deg;
 use super::error::{CaseError, SimError};
 use super::model::Model;
+use super::newton::{self, NewtonSettings, NewtonStatus};
 use super::optim::{
     self, CostFunction, IterationReport, Observer, PowellSettings, PowellStatus, INFEASIBLE,
 };
@@ -155,6 +156,80 @@ pub enum NotConverged {
     MaxIterations,
     /// Brent's line search ran out of iterations (result at its best point).
     BrentMaxIterations,
+    /// Newton: no decrease along a step from a fresh finite-difference
+    /// Jacobian (result at the best point).
+    LineSearchFailed,
+    /// Newton: the finite-difference Jacobian is singular.
+    SingularJacobian,
+}
+
+/// Which minimiser designs: the heritage Powell (MODEL.md §6, the default
+/// for every day-of-launch design) or the Newton–Broyden root finder on
+/// the two targets (issue 6; [`crate::engine::newton`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverKind {
+    /// Powell's method on the §6 cost.
+    #[default]
+    Powell,
+    /// Safeguarded Newton–Broyden on the two separation errors.
+    Newton,
+}
+
+impl SolverKind {
+    /// The name used in requests, results and the CLI.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SolverKind::Powell => "powell",
+            SolverKind::Newton => "newton",
+        }
+    }
+}
+
+impl std::str::FromStr for SolverKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "powell" => Ok(SolverKind::Powell),
+            "newton" => Ok(SolverKind::Newton),
+            other => Err(format!("must be \"powell\" or \"newton\" (got {other:?})")),
+        }
+    }
+}
+
+/// A warm start for the Newton solver: a neighbouring design's solution
+/// and the Jacobian of the scaled errors there (see [`NewtonStart::at`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NewtonStart {
+    /// Starting point.
+    pub point: DesignPoint,
+    /// d e / d x: rows (altitude-rate, heading) relative errors, columns
+    /// (azimuth \[deg\], pitch rate \[deg/s\]).
+    pub jacobian: [[f64; 2]; 2],
+}
+
+/// The solver a design uses, with its start.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Solver {
+    /// Powell from the case's initial guess and steps.
+    #[default]
+    Powell,
+    /// Newton from `start` (a warm start) or, when `None`, from the case's
+    /// initial guess with a forward-difference Jacobian.
+    Newton {
+        /// Warm start.
+        start: Option<NewtonStart>,
+    },
+}
+
+impl Solver {
+    /// Its kind.
+    pub fn kind(&self) -> SolverKind {
+        match self {
+            Solver::Powell => SolverKind::Powell,
+            Solver::Newton { .. } => SolverKind::Newton,
+        }
+    }
 }
 
 /// Why a design produced no result.
@@ -183,7 +258,11 @@ pub enum DesignError {
 pub struct DesignResult {
     /// Final design point.
     pub solution: DesignPoint,
-    /// Powell iterations (the one that met the test included).
+    /// The solver that produced it.
+    #[serde(default)]
+    pub solver: SolverKind,
+    /// Powell iterations (the one that met the test included); for Newton,
+    /// accepted steps.
     pub iterations: u32,
     /// Cost evaluations (every call, no caching).
     pub cost_evaluations: u64,
@@ -230,6 +309,8 @@ impl<F: FnMut(&Progress) -> ControlFlow<()>> Observer for ProgressObserver<F> {
 pub struct DesignOptions {
     /// Record every evaluated point (for the design-space plot).
     pub trace_points: bool,
+    /// The minimiser (Powell unless asked).
+    pub solver: Solver,
 }
 
 /// A design and, when asked, the points Powell evaluated.
@@ -278,6 +359,9 @@ where
         mission.initial_step.launch_azimuth_deg,
         mission.initial_step.pitch_rate_deg_s,
     ];
+    if let Solver::Newton { start } = options.solver {
+        return design_newton(model, &mut cost, start, on_iteration);
+    }
     let mut observer = ProgressObserver { f: on_iteration };
     let outcome = optim::powell(&mut cost, &x0, &step, &settings, &mut observer)
         .map_err(|e| CaseError::invalid("mission.solver", e.to_string()))?;
@@ -310,6 +394,26 @@ where
         launch_azimuth_deg: outcome.x[0],
         pitch_rate_deg_s: outcome.x[1],
     };
+    let trace = cost.trace.take();
+    finish(
+        model,
+        SolverKind::Powell,
+        solution,
+        (outcome.iterations, outcome.evaluations, outcome.cost),
+        reason,
+        trace,
+    )
+}
+
+/// The final run at the solution, with the Chi Table recorder.
+fn finish(
+    model: &Model,
+    solver: SolverKind,
+    solution: DesignPoint,
+    (iterations, cost_evaluations, cost): (u32, u64, f64),
+    reason: Option<NotConverged>,
+    trace: Option<Vec<([f64; 2], f64)>>,
+) -> Result<DesignRun, DesignError> {
     let mut recorder = ChiTableRecorder::default();
     let out = simulate(
         model,
@@ -323,13 +427,13 @@ where
     .map_err(DesignError::FinalRun)?;
     let chi_table = recorder.finish();
     let targets = Targets::of(model);
-    let trace = cost.trace.take();
     Ok(DesignRun {
         result: DesignResult {
             solution,
-            iterations: outcome.iterations,
-            cost_evaluations: outcome.evaluations,
-            cost: outcome.cost,
+            solver,
+            iterations,
+            cost_evaluations,
+            cost,
             converged: reason.is_none(),
             reason,
             separation: out.separation,
@@ -340,4 +444,174 @@ where
         },
         trace,
     })
+}
+
+/// The scaled separation errors the Newton solver drives to zero:
+/// ((hdot - hdot_d)/hdot_d, wrap180(psi - psi_d)/psi_d). They are the §6
+/// cost's terms without the weights: Newton solves for both targets, so a
+/// zero weight (which makes Powell ignore a target) cannot make its
+/// Jacobian singular.
+pub fn scaled_errors(targets: &Targets, sep: &SeparationState) -> [f64; 2] {
+    let e = targets.errors(sep);
+    [
+        e.altitude_rate_m_s / targets.altitude_rate_m_s,
+        e.heading_deg / targets.heading_deg,
+    ]
+}
+
+/// The Newton solver's settings from the case: tolerance the §6
+/// `cost_tolerance` applied to |e|^2, at most `max_iterations` steps,
+/// forward-difference steps 1e-4 of `initial_step`, and no step larger than
+/// 10 `initial_step` (the safeguard against a wild first step from a poor
+/// Jacobian).
+pub fn newton_settings(model: &Model) -> NewtonSettings {
+    let m = &model.case.mission;
+    let step = [
+        m.initial_step.launch_azimuth_deg.abs(),
+        m.initial_step.pitch_rate_deg_s.abs(),
+    ];
+    NewtonSettings {
+        tolerance: m.solver.cost_tolerance,
+        max_iterations: m.solver.max_iterations,
+        fd_step: [1e-4 * step[0], 1e-4 * step[1]],
+        max_step: [10.0 * step[0], 10.0 * step[1]],
+        bounds: [m.bounds.launch_azimuth_deg, m.bounds.pitch_rate_deg_s],
+        max_backtracks: 12,
+    }
+}
+
+impl NewtonStart {
+    /// A warm start at `point` of `model`, with the Jacobian by forward
+    /// differences (three runs). `None` if a run fails.
+    pub fn at(model: &Model, point: DesignPoint) -> Option<NewtonStart> {
+        let targets = Targets::of(model);
+        let settings = newton_settings(model);
+        let run = |x: &[f64; 2]| -> Option<[f64; 2]> {
+            run_separation(model, x).map(|sep| scaled_errors(&targets, &sep))
+        };
+        let x = [point.launch_azimuth_deg, point.pitch_rate_deg_s];
+        let e0 = run(&x)?;
+        let mut jacobian = [[0.0; 2]; 2];
+        for k in 0..2 {
+            let mut xp = x;
+            xp[k] += settings.fd_step[k];
+            let ep = run(&xp)?;
+            for r in 0..2 {
+                jacobian[r][k] = (ep[r] - e0[r]) / settings.fd_step[k];
+            }
+        }
+        Some(NewtonStart { point, jacobian })
+    }
+}
+
+fn run_separation(model: &Model, x: &[f64; 2]) -> Option<SeparationState> {
+    simulate(
+        model,
+        Guidance::Phases {
+            launch_azimuth_deg: x[0],
+            pitch_rate_deg_s: x[1],
+        },
+        &RunOptions::default(),
+        &mut NoRecorder,
+    )
+    .ok()
+    .map(|out| out.separation)
+}
+
+fn design_newton<F>(
+    model: &Model,
+    cost: &mut DesignCost<'_>,
+    start: Option<NewtonStart>,
+    mut on_iteration: F,
+) -> Result<DesignRun, DesignError>
+where
+    F: FnMut(&Progress) -> ControlFlow<()>,
+{
+    let mission = &model.case.mission;
+    let targets = Targets::of(model);
+    let settings = newton_settings(model);
+    let x0 = match start {
+        Some(s) => [s.point.launch_azimuth_deg, s.point.pitch_rate_deg_s],
+        None => [
+            mission.initial_guess.launch_azimuth_deg,
+            mission.initial_guess.pitch_rate_deg_s,
+        ],
+    };
+    let mut cancelled = false;
+    let mut evaluations = 0u64;
+    let outcome = newton::solve(
+        |x| {
+            if cancelled {
+                return None;
+            }
+            evaluations += 1;
+            let sep = run_separation(model, x);
+            if let Some(t) = cost.trace.as_mut() {
+                t.push((*x, sep.map_or(INFEASIBLE, |s| targets.cost(&s))));
+            }
+            let e = sep.map(|s| scaled_errors(&targets, &s));
+            // Newton reports no iterations of its own to observers; each
+            // evaluation is offered as progress so a caller can cancel.
+            if let Some(s) = sep {
+                let flow = on_iteration(&Progress {
+                    iteration: 0,
+                    cost: targets.cost(&s),
+                    evaluations,
+                    point: DesignPoint {
+                        launch_azimuth_deg: x[0],
+                        pitch_rate_deg_s: x[1],
+                    },
+                });
+                if flow.is_break() {
+                    cancelled = true;
+                }
+            }
+            e
+        },
+        x0,
+        start.map(|s| s.jacobian),
+        &settings,
+    );
+    if cancelled {
+        return Err(DesignError::Cancelled {
+            iteration: outcome.iterations,
+        });
+    }
+    let reason = match outcome.status {
+        NewtonStatus::Converged => None,
+        NewtonStatus::MaxIterations => Some(NotConverged::MaxIterations),
+        NewtonStatus::LineSearchFailed => Some(NotConverged::LineSearchFailed),
+        NewtonStatus::SingularJacobian => Some(NotConverged::SingularJacobian),
+        NewtonStatus::InfeasibleStart => {
+            let why = match simulate(
+                model,
+                Guidance::Phases {
+                    launch_azimuth_deg: x0[0],
+                    pitch_rate_deg_s: x0[1],
+                },
+                &RunOptions::default(),
+                &mut NoRecorder,
+            ) {
+                Err(e) => e.to_string(),
+                Ok(_) => "the starting point lies outside the bounds".to_string(),
+            };
+            return Err(DesignError::NoFeasibleRun(why));
+        }
+    };
+    let solution = DesignPoint {
+        launch_azimuth_deg: outcome.x[0],
+        pitch_rate_deg_s: outcome.x[1],
+    };
+    // The §6 cost at the solution (weighted), for comparison with Powell.
+    let j = targets.weight_altitude_rate * outcome.e[0] * outcome.e[0]
+        + targets.weight_heading * outcome.e[1] * outcome.e[1];
+    let trace = cost.trace.take();
+    finish(
+        model,
+        SolverKind::Newton,
+        solution,
+        (outcome.iterations, outcome.evaluations, j),
+        reason,
+        trace,
+    )
 }

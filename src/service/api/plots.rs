@@ -210,9 +210,14 @@ pub async fn design_space_plot(
             let started = std::time::Instant::now();
             let svg = run_cpu(&st.cpu, move || -> Result<String, AppError> {
                 let model = Model::from_case(&case).map_err(|e| AppError::from_case("case", &e))?;
-                let run = design(&model, DesignOptions { trace_points: true }, |_| {
-                    std::ops::ControlFlow::Continue(())
-                })
+                let run = design(
+                    &model,
+                    DesignOptions {
+                        trace_points: true,
+                        ..Default::default()
+                    },
+                    |_| std::ops::ControlFlow::Continue(()),
+                )
                 .map_err(|e| AppError::internal(anyhow::anyhow!("re-running the design: {e}")))?;
                 let r = &run.result;
                 let sol = [r.solution.launch_azimuth_deg, r.solution.pitch_rate_deg_s];
