@@ -5,7 +5,8 @@
 //! concurrent finishes from two replicas, a job writing its version once,
 //! versions never changed, recovery of unfinished jobs, and claiming across
 //! replicas: held jobs skipped, expired leases taken over, the old holder
-//! fenced off.
+//! fenced off. The same for Monte Carlo sets: chunks claimed, resumed,
+//! taken over and fenced, every case stored once, the set finished once.
 
 mod common;
 
@@ -14,8 +15,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use chango::service::store::{
-    self, Created, Finish, JobProgress, JobState, NewJob, NewVersion, Store, StoreOptions,
-    VersionSelector,
+    self, ChunkStep, Created, Finish, JobProgress, JobState, McCase, McChunk, McCreated, McWork,
+    NewJob, NewMcSet, NewVersion, Recorded, Store, StoreOptions, VersionSelector,
 };
 use common::pg::PgDb;
 use sqlx::Connection;
@@ -496,6 +497,426 @@ async fn concurrent_claims_hand_each_job_to_one_replica() {
         assert!(
             counts.contains(&(JobState::Running, n as i64)),
             "{counts:?}"
+        );
+    }
+}
+
+// ---- Monte Carlo sets -------------------------------------------------
+
+fn mc_set(key: Option<&str>, cases: u32, chunk_cases: u32) -> NewMcSet {
+    NewMcSet {
+        id: Uuid::new_v4(),
+        key: key.map(str::to_string),
+        mission: "m".into(),
+        spec: format!("{{\"cases\":{cases}}}"),
+        nominal: "{\"launch_azimuth_deg\":90.0,\"pitch_rate_deg_s\":0.5}".into(),
+        cases,
+        chunk_cases,
+        created_at: now(),
+    }
+}
+
+fn mc_cases(range: std::ops::Range<u32>) -> Vec<McCase> {
+    range
+        .map(|i| McCase {
+            index: i,
+            outcome: format!("{{\"index\":{i}}}"),
+        })
+        .collect()
+}
+
+async fn claim_chunk(s: &Arc<dyn Store>) -> Option<McChunk> {
+    match s.claim_mc_work(&now()).await.unwrap() {
+        Some(McWork::Chunk(c)) => Some(c),
+        Some(McWork::Finalize(id)) => panic!("a finalization of {id}, not a chunk"),
+        None => None,
+    }
+}
+
+async fn record(
+    s: &Arc<dyn Store>,
+    c: &McChunk,
+    range: std::ops::Range<u32>,
+    step: ChunkStep,
+) -> Recorded {
+    let end = range.end;
+    s.record_mc_cases(c.set_id, c.chunk, &mc_cases(range), end, step, &now())
+        .await
+        .unwrap()
+}
+
+/// A set's life: created with its chunks (a key makes a second post find
+/// it), chunks claimed in order (the set goes running), interim writes,
+/// a release resuming where it stopped, a case stored twice kept once, the
+/// last chunk handing its writer the finalization, the summary stored
+/// exactly once, and nothing of a finished set or of an outcome changed.
+#[tokio::test]
+async fn mc_sets_run_chunk_by_chunk_and_finish_once() {
+    const TEST: &str = "mc_sets_run_chunk_by_chunk_and_finish_once";
+    for b in backends(TEST).await {
+        let s = &b.store;
+        let other = b.replica("b", Duration::from_secs(30)).await;
+        let n = &b.name;
+        let McCreated::New(set) = s.create_mc_set(mc_set(Some("K1"), 10, 4)).await.unwrap() else {
+            panic!("{n}: new")
+        };
+        assert_eq!(
+            (set.state, set.chunks_total, set.cases_done, set.cases_total),
+            (JobState::Queued, 3, 0, 10),
+            "{n}"
+        );
+        let McCreated::Existing(again) = s.create_mc_set(mc_set(Some("K1"), 10, 4)).await.unwrap()
+        else {
+            panic!("{n}: existing")
+        };
+        assert_eq!(again.id, set.id);
+        assert_eq!(s.find_mc_set("K1").await.unwrap().unwrap().id, set.id);
+        assert!(s.find_mc_set("K2").await.unwrap().is_none());
+        // Without a key every post is a set of its own.
+        let McCreated::New(_) = s.create_mc_set(mc_set(None, 1, 4)).await.unwrap() else {
+            panic!()
+        };
+        let McCreated::New(_) = s.create_mc_set(mc_set(None, 1, 4)).await.unwrap() else {
+            panic!()
+        };
+
+        let c0 = claim_chunk(s).await.unwrap();
+        assert_eq!(
+            (
+                c0.set_id,
+                c0.chunk,
+                c0.first_case,
+                c0.next_case,
+                c0.end_case,
+                c0.attempt
+            ),
+            (set.id, 0, 0, 0, 4, 1),
+            "{n}: oldest set, first chunk"
+        );
+        let got = s.get_mc_set(set.id).await.unwrap().unwrap();
+        assert_eq!(got.state, JobState::Running);
+        assert!(got.started_at.is_some());
+        let c1 = claim_chunk(&other).await.unwrap();
+        assert_eq!((c1.chunk, c1.first_case, c1.end_case), (1, 4, 8), "{n}");
+        let c2 = claim_chunk(s).await.unwrap();
+        assert_eq!(
+            (c2.chunk, c2.end_case),
+            (2, 10),
+            "{n}: the last chunk is short"
+        );
+
+        // Interim outcomes of chunk 0, then the rest.
+        assert_eq!(
+            record(s, &c0, 0..2, ChunkStep::Continue).await,
+            Recorded::Written {
+                inserted: 2,
+                last: false
+            }
+        );
+        assert_eq!(s.get_mc_set(set.id).await.unwrap().unwrap().cases_done, 2);
+        // Only the holder writes.
+        assert_eq!(
+            record(&other, &c0, 2..4, ChunkStep::Done).await,
+            Recorded::NotHeld,
+            "{n}"
+        );
+        assert_eq!(
+            record(s, &c0, 2..4, ChunkStep::Done).await,
+            Recorded::Written {
+                inserted: 2,
+                last: false
+            }
+        );
+        // Chunk 1 is given back after one case; it resumes at case 5.
+        assert_eq!(
+            record(&other, &c1, 4..5, ChunkStep::Release).await,
+            Recorded::Written {
+                inserted: 1,
+                last: false
+            }
+        );
+        assert!(!other.renew_mc_chunk(set.id, 1).await.unwrap());
+        let c1 = claim_chunk(s).await.unwrap();
+        assert_eq!(
+            (c1.chunk, c1.first_case, c1.next_case, c1.attempt),
+            (1, 4, 5, 2),
+            "{n}: resumes where it stopped"
+        );
+        for _ in 0..2 {
+            let k = claim_chunk(&other).await.unwrap();
+            assert_ne!(k.set_id, set.id, "{n}: the keyless sets' chunks");
+        }
+        // A case written again (a re-run) is kept once.
+        assert_eq!(
+            record(s, &c1, 4..8, ChunkStep::Done).await,
+            Recorded::Written {
+                inserted: 3,
+                last: false
+            },
+            "{n}"
+        );
+        let got = s.get_mc_set(set.id).await.unwrap().unwrap();
+        assert_eq!((got.cases_done, got.chunks_done), (8, 2), "{n}");
+        assert!(s.claim_mc_work(&now()).await.unwrap().is_none(), "{n}");
+
+        // The last chunk: its writer holds the finalization; nobody else gets it.
+        assert!(s.renew_mc_chunk(set.id, 2).await.unwrap());
+        assert_eq!(
+            record(s, &c2, 8..10, ChunkStep::Done).await,
+            Recorded::Written {
+                inserted: 2,
+                last: true
+            },
+            "{n}"
+        );
+        assert!(other.claim_mc_work(&now()).await.unwrap().is_none(), "{n}");
+        assert!(s.renew_mc_finalize(set.id).await.unwrap());
+        assert!(!other.renew_mc_finalize(set.id).await.unwrap());
+        assert_eq!(
+            other
+                .complete_mc_set(set.id, "{\"by\":\"b\"}", &now())
+                .await
+                .unwrap(),
+            Finish::NotRunning(JobState::Running),
+            "{n}: only the finalizer completes"
+        );
+        assert_eq!(
+            s.complete_mc_set(set.id, "{\"by\":\"a\"}", &now())
+                .await
+                .unwrap(),
+            Finish::Done(None)
+        );
+        assert_eq!(
+            s.complete_mc_set(set.id, "{\"again\":1}", &now())
+                .await
+                .unwrap(),
+            Finish::NotRunning(JobState::Succeeded)
+        );
+        let done = s.get_mc_set(set.id).await.unwrap().unwrap();
+        assert_eq!(done.state, JobState::Succeeded);
+        assert_eq!(done.summary.as_deref(), Some("{\"by\":\"a\"}"));
+        assert_eq!((done.cases_done, done.chunks_done), (10, 3));
+        assert!(done.finished_at.is_some());
+        assert_eq!(
+            s.cancel_mc_set(set.id, &now()).await.unwrap(),
+            Some(JobState::Succeeded)
+        );
+        assert_eq!(
+            s.fail_mc_set(set.id, "late", &now()).await.unwrap(),
+            Finish::NotRunning(JobState::Succeeded)
+        );
+
+        // Outcomes in index order, paged.
+        let all = s.list_mc_cases(set.id, 0, 100).await.unwrap();
+        assert_eq!(
+            all.iter().map(|c| c.index).collect::<Vec<_>>(),
+            (0..10).collect::<Vec<_>>(),
+            "{n}"
+        );
+        assert_eq!(all[7].outcome, "{\"index\":7}");
+        let page = s.list_mc_cases(set.id, 3, 4).await.unwrap();
+        assert_eq!(
+            page.iter().map(|c| c.index).collect::<Vec<_>>(),
+            vec![3, 4, 5, 6]
+        );
+
+        // Straight at the database: outcomes and finished sets never change.
+        for sql in [
+            "UPDATE mc_cases SET outcome = 'x'",
+            "DELETE FROM mc_cases",
+            "UPDATE mc_sets SET summary = 'x'",
+            "DELETE FROM mc_sets",
+        ] {
+            assert!(raw_exec(&b.url, sql).await.is_err(), "{n}: {sql}");
+        }
+        if b.name == "postgresql" {
+            assert!(raw_exec(&b.url, "TRUNCATE mc_cases").await.is_err());
+        }
+        // A running set's spec is never changed either.
+        assert!(
+            raw_exec(
+                &b.url,
+                "UPDATE mc_sets SET spec = '{}' WHERE state = 'running'"
+            )
+            .await
+            .is_err(),
+            "{n}"
+        );
+        let counts = s.mc_set_counts().await.unwrap();
+        assert!(
+            counts.contains(&(JobState::Succeeded, 1)),
+            "{n}: {counts:?}"
+        );
+        assert!(counts.contains(&(JobState::Running, 2)), "{n}: {counts:?}");
+    }
+}
+
+/// Leases: a chunk whose holder stopped renewing is taken over (attempt
+/// + 1) and the old holder is fenced off; a dead finalizer's claim is taken
+/// over too; a cancel stops renewals, records and claims; recovery at start
+/// gives back what this replica held.
+#[tokio::test]
+async fn mc_chunks_are_taken_over_fenced_and_cancelled() {
+    const TEST: &str = "mc_chunks_are_taken_over_fenced_and_cancelled";
+    for b in backends(TEST).await {
+        let a = &b.store;
+        let n = &b.name;
+        let short = b.replica("b", Duration::from_millis(400)).await;
+        let McCreated::New(set) = a.create_mc_set(mc_set(None, 4, 2)).await.unwrap() else {
+            panic!()
+        };
+        let c0 = claim_chunk(&short).await.unwrap();
+        let c1 = claim_chunk(&short).await.unwrap();
+        assert!(claim_chunk(a).await.is_none(), "{n}: both held");
+        tokio::time::sleep(Duration::from_millis(600)).await;
+        // b died: a takes chunk 0 over; b can no longer write or renew it.
+        let t0 = claim_chunk(a).await.unwrap();
+        assert_eq!((t0.chunk, t0.attempt), (0, 2), "{n}");
+        assert!(!short.renew_mc_chunk(set.id, 0).await.unwrap(), "{n}");
+        assert_eq!(
+            record(&short, &c0, 0..2, ChunkStep::Done).await,
+            Recorded::NotHeld,
+            "{n}: a lapsed holder cannot write"
+        );
+        assert_eq!(
+            record(a, &t0, 0..2, ChunkStep::Done).await,
+            Recorded::Written {
+                inserted: 2,
+                last: false
+            }
+        );
+        // b's late finish of chunk 1 still counts while nobody took it over.
+        assert_eq!(
+            record(&short, &c1, 2..4, ChunkStep::Done).await,
+            Recorded::Written {
+                inserted: 2,
+                last: true
+            },
+            "{n}"
+        );
+        // b dies while finalizing: a takes the finalization over.
+        assert!(a.claim_mc_work(&now()).await.unwrap().is_none(), "{n}");
+        tokio::time::sleep(Duration::from_millis(600)).await;
+        assert_eq!(
+            a.claim_mc_work(&now()).await.unwrap(),
+            Some(McWork::Finalize(set.id)),
+            "{n}"
+        );
+        assert_eq!(
+            short.complete_mc_set(set.id, "{}", &now()).await.unwrap(),
+            Finish::NotRunning(JobState::Running)
+        );
+        assert_eq!(
+            a.complete_mc_set(set.id, "{}", &now()).await.unwrap(),
+            Finish::Done(None)
+        );
+
+        // Cancel: no renewal, no record, no claim; the outcomes stay.
+        let McCreated::New(cs) = a.create_mc_set(mc_set(None, 6, 2)).await.unwrap() else {
+            panic!()
+        };
+        let k0 = claim_chunk(a).await.unwrap();
+        assert_eq!(
+            record(a, &k0, 0..1, ChunkStep::Continue).await,
+            Recorded::Written {
+                inserted: 1,
+                last: false
+            }
+        );
+        assert_eq!(
+            short.cancel_mc_set(cs.id, &now()).await.unwrap(),
+            Some(JobState::Running)
+        );
+        assert_eq!(
+            a.cancel_mc_set(cs.id, &now()).await.unwrap(),
+            Some(JobState::Cancelled)
+        );
+        assert!(!a.renew_mc_chunk(cs.id, 0).await.unwrap(), "{n}");
+        assert_eq!(
+            record(a, &k0, 1..2, ChunkStep::Done).await,
+            Recorded::NotHeld
+        );
+        assert!(a.claim_mc_work(&now()).await.unwrap().is_none(), "{n}");
+        let got = a.get_mc_set(cs.id).await.unwrap().unwrap();
+        assert_eq!((got.state, got.cases_done), (JobState::Cancelled, 1));
+        assert_eq!(a.list_mc_cases(cs.id, 0, 10).await.unwrap().len(), 1);
+        assert_eq!(a.cancel_mc_set(Uuid::new_v4(), &now()).await.unwrap(), None);
+
+        // A failure ends a set for every replica.
+        let McCreated::New(fs) = a.create_mc_set(mc_set(None, 2, 2)).await.unwrap() else {
+            panic!()
+        };
+        assert_eq!(
+            short
+                .fail_mc_set(fs.id, "cannot prepare", &now())
+                .await
+                .unwrap(),
+            Finish::Done(None)
+        );
+        let failed = a.get_mc_set(fs.id).await.unwrap().unwrap();
+        assert_eq!(
+            (failed.state, failed.error.as_deref()),
+            (JobState::Failed, Some("cannot prepare"))
+        );
+        assert!(a.claim_mc_work(&now()).await.unwrap().is_none(), "{n}");
+
+        // Recovery: what a held at its previous start goes back to queued.
+        let McCreated::New(rs) = a.create_mc_set(mc_set(None, 2, 2)).await.unwrap() else {
+            panic!()
+        };
+        let r0 = claim_chunk(a).await.unwrap();
+        assert_eq!(r0.set_id, rs.id);
+        assert_eq!(a.recover_mc(&now()).await.unwrap(), 1, "{n}");
+        let again = claim_chunk(&short).await.unwrap();
+        assert_eq!((again.set_id, again.attempt), (rs.id, 2), "{n}");
+    }
+}
+
+/// Many claimers on two replicas finish one set's chunks at once: every
+/// chunk is run once, every case stored once, and exactly one finish sees
+/// the set's last chunk.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn mc_concurrent_chunks_finish_the_set_exactly_once() {
+    const TEST: &str = "mc_concurrent_chunks_finish_the_set_exactly_once";
+    for b in backends(TEST).await {
+        let other = b.replica("b", Duration::from_secs(30)).await;
+        let McCreated::New(set) = b.store.create_mc_set(mc_set(None, 60, 3)).await.unwrap() else {
+            panic!()
+        };
+        let tasks: Vec<_> = (0..8)
+            .map(|k| {
+                let s = if k % 2 == 0 {
+                    b.store.clone()
+                } else {
+                    other.clone()
+                };
+                tokio::spawn(async move {
+                    let (mut chunks, mut lasts) = (0, 0);
+                    while let Some(c) = claim_chunk(&s).await {
+                        let r = record(&s, &c, c.next_case..c.end_case, ChunkStep::Done).await;
+                        let Recorded::Written { last, .. } = r else {
+                            panic!("{r:?}")
+                        };
+                        chunks += 1;
+                        lasts += u32::from(last);
+                    }
+                    (chunks, lasts)
+                })
+            })
+            .collect();
+        let (mut chunks, mut lasts) = (0, 0);
+        for t in tasks {
+            let (c, l) = t.await.unwrap();
+            chunks += c;
+            lasts += l;
+        }
+        assert_eq!((chunks, lasts), (20, 1), "{}", b.name);
+        let got = b.store.get_mc_set(set.id).await.unwrap().unwrap();
+        assert_eq!((got.cases_done, got.chunks_done), (60, 20), "{}", b.name);
+        let all = b.store.list_mc_cases(set.id, 0, 1000).await.unwrap();
+        assert_eq!(
+            all.iter().map(|c| c.index).collect::<Vec<_>>(),
+            (0..60).collect::<Vec<_>>()
         );
     }
 }

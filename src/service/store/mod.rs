@@ -295,8 +295,156 @@ pub enum Finish {
     NotRunning(JobState),
 }
 
+/// A Monte Carlo set to store (queued, with its chunks).
+#[derive(Debug, Clone)]
+pub struct NewMcSet {
+    /// Set id.
+    pub id: Uuid,
+    /// The client's idempotency key, if it gave one.
+    pub key: Option<String>,
+    /// Mission id.
+    pub mission: String,
+    /// The engine's `SetSpec` with every default filled in (JSON).
+    pub spec: String,
+    /// The nominal Powell solution (JSON).
+    pub nominal: String,
+    /// Number of cases.
+    pub cases: u32,
+    /// Cases per chunk.
+    pub chunk_cases: u32,
+    /// Now (RFC 3339).
+    pub created_at: String,
+}
+
+/// A stored Monte Carlo set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct McSetRecord {
+    /// Set id.
+    pub id: Uuid,
+    /// The client's idempotency key.
+    pub key: Option<String>,
+    /// Mission id.
+    pub mission: String,
+    /// The spec (JSON).
+    pub spec: String,
+    /// The nominal Powell solution (JSON).
+    pub nominal: String,
+    /// State: queued (no chunk claimed yet), running, succeeded, failed, cancelled.
+    pub state: JobState,
+    /// Number of cases.
+    pub cases_total: u32,
+    /// Cases per chunk.
+    pub chunk_cases: u32,
+    /// Number of chunks.
+    pub chunks_total: u32,
+    /// Chunks whose every outcome is stored.
+    pub chunks_done: u32,
+    /// Outcomes stored.
+    pub cases_done: u32,
+    /// The replica computing (or that computed) the summary.
+    pub finalized_by: Option<String>,
+    /// The summary (JSON), once succeeded.
+    pub summary: Option<String>,
+    /// Why it failed or was cancelled.
+    pub error: Option<String>,
+    /// Accepted at.
+    pub created_at: String,
+    /// First chunk claimed at.
+    pub started_at: Option<String>,
+    /// Finished at.
+    pub finished_at: Option<String>,
+}
+
+/// Outcome of [`Store::create_mc_set`].
+#[derive(Debug, Clone)]
+pub enum McCreated {
+    /// A new set.
+    New(McSetRecord),
+    /// The key already had this set.
+    Existing(McSetRecord),
+}
+
+/// A chunk claimed by this replica: cases `next_case..end_case` are still
+/// to run (`first_case..next_case` are stored already).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct McChunk {
+    /// Set id.
+    pub set_id: Uuid,
+    /// Chunk number.
+    pub chunk: u32,
+    /// First case of the chunk.
+    pub first_case: u32,
+    /// First case not stored yet.
+    pub next_case: u32,
+    /// One past the last case.
+    pub end_case: u32,
+    /// Times a worker claimed it.
+    pub attempt: i64,
+}
+
+/// Monte Carlo work claimed by this replica.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum McWork {
+    /// Run a chunk's remaining cases.
+    Chunk(McChunk),
+    /// Every chunk of this set is done: compute and store its summary.
+    Finalize(Uuid),
+}
+
+/// One stored case outcome.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct McCase {
+    /// Case index.
+    pub index: u32,
+    /// The engine's `CaseOutcome` (JSON).
+    pub outcome: String,
+}
+
+/// What becomes of a chunk with a [`Store::record_mc_cases`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChunkStep {
+    /// Keep running it (interim outcomes; the lease is renewed).
+    Continue,
+    /// Give it back, queued, to resume at `next_case` (a design is waiting,
+    /// or the service is shutting down).
+    Release,
+    /// Every case of it is stored.
+    Done,
+}
+
+/// How a [`Store::record_mc_cases`] went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recorded {
+    /// Written: `inserted` outcomes were new; `last` when this finished the
+    /// set's last chunk, and this replica now holds the set's finalization.
+    Written {
+        /// Outcomes that were not stored before.
+        inserted: u32,
+        /// The set's last chunk was finished by this call.
+        last: bool,
+    },
+    /// The chunk is no longer running here (its lease ran out and another
+    /// replica holds it, or the set is no longer running): nothing written.
+    NotHeld,
+}
+
 /// Store errors are internal: the caller maps them to 500.
 pub type StoreResult<T> = Result<T, anyhow::Error>;
+
+/// Every state with its count from `(state, count)` rows (absent: 0).
+pub(crate) fn counts_by_state(rows: &[(String, i64)]) -> Vec<(JobState, i64)> {
+    JobState::ALL
+        .into_iter()
+        .map(|s| {
+            let n = rows
+                .iter()
+                .find(|(n, _)| n == s.as_str())
+                .map(|r| r.1)
+                .unwrap_or(0);
+            (s, n)
+        })
+        .collect()
+}
 
 /// Jobs and versions. Every method is one atomic step.
 #[async_trait]
@@ -389,4 +537,67 @@ pub trait Store: Send + Sync + 'static {
         launch: &str,
         which: VersionSelector,
     ) -> StoreResult<Option<VersionRecord>>;
+
+    // Monte Carlo sets. A set's chunks are claimed, leased, renewed and
+    // fenced like jobs: only the replica holding a chunk writes its
+    // outcomes, and a chunk whose lease ran out goes to whoever claims next.
+
+    /// Store a queued set and its chunks (`ceil(cases / chunk_cases)`) in
+    /// one transaction, or return the set its key already has.
+    async fn create_mc_set(&self, set: NewMcSet) -> StoreResult<McCreated>;
+
+    /// A set by id.
+    async fn get_mc_set(&self, id: Uuid) -> StoreResult<Option<McSetRecord>>;
+
+    /// A set by its client key.
+    async fn find_mc_set(&self, key: &str) -> StoreResult<Option<McSetRecord>>;
+
+    /// Claim the next Monte Carlo work, oldest set first: a finalization
+    /// due (every chunk done, no live finalizer), else a chunk of a queued
+    /// or running set that is queued or whose lease ran out (the set goes
+    /// to running). Rows other claims hold at this moment are skipped.
+    async fn claim_mc_work(&self, now: &str) -> StoreResult<Option<McWork>>;
+
+    /// Extend this replica's lease on a chunk; `false` when the chunk is no
+    /// longer running here or its set is no longer running (cancelled).
+    async fn renew_mc_chunk(&self, set: Uuid, chunk: u32) -> StoreResult<bool>;
+
+    /// In one transaction, fenced on this replica holding the chunk of a
+    /// running set: store `cases` (a case stored before is left as it is),
+    /// move the chunk's `next_case` and apply `step`. The call that marks
+    /// the set's last chunk done also takes the set's finalization.
+    async fn record_mc_cases(
+        &self,
+        set: Uuid,
+        chunk: u32,
+        cases: &[McCase],
+        next_case: u32,
+        step: ChunkStep,
+        now: &str,
+    ) -> StoreResult<Recorded>;
+
+    /// Extend this replica's claim on a set's finalization.
+    async fn renew_mc_finalize(&self, set: Uuid) -> StoreResult<bool>;
+
+    /// running -> succeeded with the summary, only from the replica holding
+    /// the finalization of a set whose every chunk is done (so exactly once).
+    async fn complete_mc_set(&self, set: Uuid, summary: &str, now: &str) -> StoreResult<Finish>;
+
+    /// queued or running -> failed.
+    async fn fail_mc_set(&self, set: Uuid, error: &str, now: &str) -> StoreResult<Finish>;
+
+    /// queued or running -> cancelled: no further chunk is claimed, renewed
+    /// or recorded. The state before, or `None` for an unknown set.
+    async fn cancel_mc_set(&self, set: Uuid, now: &str) -> StoreResult<Option<JobState>>;
+
+    /// Up to `limit` stored outcomes of a set from case `from`, in index order.
+    async fn list_mc_cases(&self, set: Uuid, from: u32, limit: u32) -> StoreResult<Vec<McCase>>;
+
+    /// Set counts per state.
+    async fn mc_set_counts(&self) -> StoreResult<Vec<(JobState, i64)>>;
+
+    /// At start: chunks and finalizations left running, set back to queued
+    /// (every one on SQLite; on PostgreSQL those this replica id held, the
+    /// others being claimable once their leases run out). How many.
+    async fn recover_mc(&self, now: &str) -> StoreResult<u64>;
 }
