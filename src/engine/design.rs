@@ -19,7 +19,9 @@ use super::newton::{self, NewtonSettings, NewtonStatus};
 use super::optim::{
     self, CostFunction, IterationReport, Observer, PowellSettings, PowellStatus, INFEASIBLE,
 };
-use super::sim::{simulate, EventTime, Guidance, NoRecorder, RunOptions, SeparationState};
+use super::sim::{
+    simulate, EventTime, Guidance, NoRecorder, RunOptions, RunOutput, SeparationState,
+};
 
 /// Cost weights and targets of MODEL.md §6.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -402,10 +404,13 @@ where
         (outcome.iterations, outcome.evaluations, outcome.cost),
         reason,
         trace,
+        None,
     )
 }
 
-/// The final run at the solution, with the Chi Table recorder.
+/// The final run at the solution, with the Chi Table recorder (or that
+/// run already made, `recorded`, when the solver's last evaluation was at
+/// the solution with the recorder on).
 fn finish(
     model: &Model,
     solver: SolverKind,
@@ -413,19 +418,25 @@ fn finish(
     (iterations, cost_evaluations, cost): (u32, u64, f64),
     reason: Option<NotConverged>,
     trace: Option<Vec<([f64; 2], f64)>>,
+    recorded: Option<(RunOutput, ChiTable)>,
 ) -> Result<DesignRun, DesignError> {
-    let mut recorder = ChiTableRecorder::default();
-    let out = simulate(
-        model,
-        Guidance::Phases {
-            launch_azimuth_deg: solution.launch_azimuth_deg,
-            pitch_rate_deg_s: solution.pitch_rate_deg_s,
-        },
-        &RunOptions::default(),
-        &mut recorder,
-    )
-    .map_err(DesignError::FinalRun)?;
-    let chi_table = recorder.finish();
+    let (out, chi_table) = match recorded {
+        Some(r) => r,
+        None => {
+            let mut recorder = ChiTableRecorder::default();
+            let out = simulate(
+                model,
+                Guidance::Phases {
+                    launch_azimuth_deg: solution.launch_azimuth_deg,
+                    pitch_rate_deg_s: solution.pitch_rate_deg_s,
+                },
+                &RunOptions::default(),
+                &mut recorder,
+            )
+            .map_err(DesignError::FinalRun)?;
+            (out, recorder.finish())
+        }
+    };
     let targets = Targets::of(model);
     Ok(DesignRun {
         result: DesignResult {
@@ -539,13 +550,33 @@ where
     };
     let mut cancelled = false;
     let mut evaluations = 0u64;
+    // Every evaluation records the Chi Table candidates (≈130 samples, a
+    // small cost beside the run) so the last one, which is the solution
+    // when the solve converges, need not be flown again.
+    let mut last: Option<([f64; 2], RunOutput, ChiTableRecorder)> = None;
     let outcome = newton::solve(
         |x| {
             if cancelled {
                 return None;
             }
             evaluations += 1;
-            let sep = run_separation(model, x);
+            let mut recorder = ChiTableRecorder::default();
+            let sep = match simulate(
+                model,
+                Guidance::Phases {
+                    launch_azimuth_deg: x[0],
+                    pitch_rate_deg_s: x[1],
+                },
+                &RunOptions::default(),
+                &mut recorder,
+            ) {
+                Ok(out) => {
+                    let sep = out.separation;
+                    last = Some((*x, out, recorder));
+                    Some(sep)
+                }
+                Err(_) => None,
+            };
             if let Some(t) = cost.trace.as_mut() {
                 t.push((*x, sep.map_or(INFEASIBLE, |s| targets.cost(&s))));
             }
@@ -606,6 +637,11 @@ where
     let j = targets.weight_altitude_rate * outcome.e[0] * outcome.e[0]
         + targets.weight_heading * outcome.e[1] * outcome.e[1];
     let trace = cost.trace.take();
+    let recorded = last
+        .filter(|(x, _, _)| {
+            x[0].to_bits() == outcome.x[0].to_bits() && x[1].to_bits() == outcome.x[1].to_bits()
+        })
+        .map(|(_, out, rec)| (out, rec.finish()));
     finish(
         model,
         SolverKind::Newton,
@@ -613,5 +649,6 @@ where
         (outcome.iterations, outcome.evaluations, j),
         reason,
         trace,
+        recorded,
     )
 }

@@ -167,9 +167,9 @@ where
         let accepted = newton_step(&b, &e).and_then(|mut dx| {
             // Limit the step, then keep it in the box.
             let mut s = 1.0f64;
-            for k in 0..2 {
-                if dx[k].abs() > settings.max_step[k] {
-                    s = s.min(settings.max_step[k] / dx[k].abs());
+            for (d, m) in dx.iter().zip(&settings.max_step) {
+                if d.abs() > *m {
+                    s = s.min(m / d.abs());
                 }
             }
             for k in 0..2 {

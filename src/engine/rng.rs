@@ -200,6 +200,9 @@ mod tests {
             let x = r.truncated_normal(88.0, 5.0, 40.0, 90.0);
             assert!((40.0..=90.0).contains(&x));
         }
-        assert_eq!(r.truncated_normal(60.0, 0.0, 40.0, 90.0), 60.0);
+        assert_eq!(
+            r.truncated_normal(60.0, 0.0, 40.0, 90.0).to_bits(),
+            60f64.to_bits()
+        );
     }
 }

@@ -33,9 +33,10 @@ use super::design::{
     SolverKind, Targets,
 };
 use super::error::CaseError;
-use super::fly::{fly_table, Peak};
+use super::fly::{fly_table, peaks_of, Peak};
 use super::model::Model;
 use super::reference::{check_month, MissionData};
+use super::sim::Event;
 
 pub use dispersion::{Dispersions, Draw};
 pub use summary::{Percentiles, Summary};
@@ -115,8 +116,14 @@ pub struct CaseDesign {
 /// The designed table flown against the second (later) wind.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CaseFlight {
-    /// Peak total angle of attack \[deg\] over the flight.
+    /// Peak total angle of attack \[deg\] over the whole flight. It is
+    /// usually set in the first seconds, at low speed, where any wind makes
+    /// a large angle and q is small.
     pub alpha_total_peak: Peak,
+    /// Peak total angle of attack \[deg\] from the gravity-turn start on:
+    /// the phase the table was designed to fly at zero angle of attack, so
+    /// this is the figure of the wind change's effect.
+    pub gravity_turn_alpha_total_peak: Peak,
     /// Peak q alpha_t \[Pa deg\].
     pub q_alpha_total_peak: Peak,
     /// Separation errors of that flight against the targets.
@@ -291,8 +298,21 @@ impl MonteCarlo {
         match fly_table(&flight_model, &run.chi_table, None) {
             Ok(report) => {
                 let targets = Targets::of(&flight_model);
+                // The table flight has no phases: the gravity turn starts
+                // where the design run's did (the same vehicle, so the same
+                // liftoff time).
+                let gt_start = run
+                    .events
+                    .iter()
+                    .find(|e| e.event == Event::GravityTurnStart)
+                    .map_or(f64::INFINITY, |e| e.time_since_liftoff_s);
+                let from = report
+                    .history
+                    .partition_point(|s| s.time_since_liftoff_s < gt_start);
                 outcome.flight = Some(CaseFlight {
                     alpha_total_peak: report.peaks.alpha_total_deg,
+                    gravity_turn_alpha_total_peak: peaks_of(&report.history[from..])
+                        .alpha_total_deg,
                     q_alpha_total_peak: report.peaks.q_alpha_total_pa_deg,
                     separation_errors: targets.errors(&report.separation),
                 });

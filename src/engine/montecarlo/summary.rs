@@ -104,6 +104,9 @@ pub struct Summary {
     pub separation_heading_error_deg: Option<Percentiles>,
     /// Peak alpha_t of the second-wind flight \[deg\].
     pub flight_alpha_total_peak_deg: Option<Percentiles>,
+    /// Peak alpha_t of the second-wind flight from the gravity-turn start
+    /// on \[deg\].
+    pub flight_gravity_turn_alpha_total_peak_deg: Option<Percentiles>,
     /// Peak q alpha_t of the second-wind flight \[Pa deg\].
     pub flight_q_alpha_total_peak_pa_deg: Option<Percentiles>,
     /// |hdot error| of the second-wind flight at separation \[m/s\].
@@ -177,6 +180,11 @@ impl Summary {
             ),
             flight_alpha_total_peak_deg: Percentiles::of(
                 flights.iter().map(|f| f.alpha_total_peak.value),
+            ),
+            flight_gravity_turn_alpha_total_peak_deg: Percentiles::of(
+                flights
+                    .iter()
+                    .map(|f| f.gravity_turn_alpha_total_peak.value),
             ),
             flight_q_alpha_total_peak_pa_deg: Percentiles::of(
                 flights.iter().map(|f| f.q_alpha_total_peak.value),
