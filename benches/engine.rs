@@ -1,10 +1,14 @@
 //! Criterion benchmarks of the numerical core: one reference simulation at
-//! the default 0.02 s step, and one full reference design (Powell).
+//! the default 0.02 s step, one full reference design with each solver
+//! (Powell from the initial guess; Newton from the initial guess with a
+//! finite-difference Jacobian), and one Monte Carlo case (draw, warm-started
+//! Newton design, flight on the second wind).
 use std::hint::black_box;
 use std::ops::ControlFlow;
 
-use chango::engine::design::{design, DesignOptions};
+use chango::engine::design::{design, DesignOptions, Solver, SolverKind};
 use chango::engine::model::Model;
+use chango::engine::montecarlo::{MonteCarlo, SetSpec};
 use chango::engine::reference::MissionData;
 use chango::engine::sim::{simulate, Guidance, NoRecorder, RunOptions};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -47,8 +51,37 @@ fn bench_design(c: &mut Criterion) {
             .expect("design")
         })
     });
+    group.bench_function("design_reference_jan_newton", |b| {
+        let options = DesignOptions {
+            solver: Solver::Newton { start: None },
+            ..DesignOptions::default()
+        };
+        b.iter(|| {
+            design(black_box(&model), options, |_| ControlFlow::Continue(())).expect("design")
+        })
+    });
     group.finish();
 }
 
-criterion_group!(benches, bench_simulation, bench_design);
+fn bench_montecarlo(c: &mut Criterion) {
+    let mut group = c.benchmark_group("montecarlo");
+    group.sample_size(20);
+    let mc = MonteCarlo::prepare(
+        &MissionData::reference(),
+        SetSpec::new(1000, 1, 1, SolverKind::Newton),
+    )
+    .expect("set");
+    let mut i = 0u32;
+    // Cycles through 1000 different cases, so the figure is a mean over
+    // dispersions rather than one lucky case.
+    group.bench_function("case_newton_jan", |b| {
+        b.iter(|| {
+            i = (i + 1) % 1000;
+            black_box(mc.run_case(i))
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_simulation, bench_design, bench_montecarlo);
 criterion_main!(benches);

@@ -224,3 +224,122 @@ fn plot_commands_write_svg_files() {
     assert_eq!(svg_series(&d.join("ds.svg")), 1);
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `chango montecarlo`: a small set writes one JSON line per case and a
+/// summary that agrees with them; `--case i` re-runs line i exactly; the
+/// written case files design (Newton, from the initial guess) to the set's
+/// solution within the solvers' agreement (1e-4 deg, 1e-5 deg/s).
+#[test]
+fn montecarlo_writes_cases_summary_and_reruns_a_case() {
+    let d = tempdir("montecarlo");
+    let s = |p: &str| d.join(p).display().to_string();
+    let out = run_ok(&[
+        "montecarlo",
+        "--cases",
+        "6",
+        "--seed",
+        "42",
+        "--month",
+        "2",
+        "--solver",
+        "newton",
+        "--threads",
+        "2",
+        "-o",
+        &s("set"),
+    ]);
+    assert!(out.contains("converged: "), "{out}");
+    assert!(out.contains("iterations histogram: "), "{out}");
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(d.join("set/cases.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 6);
+    for (i, l) in lines.iter().enumerate() {
+        assert_eq!(l["index"].as_u64(), Some(i as u64));
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("set/summary.json")).unwrap()).unwrap();
+    let converged = lines
+        .iter()
+        .filter(|l| l["design"]["converged"] == true)
+        .count();
+    assert_eq!(summary["converged"].as_u64(), Some(converged as u64));
+    assert_eq!(summary["recorded"].as_u64(), Some(6));
+    assert_eq!(summary["spec"]["seed"].as_u64(), Some(42));
+    let hist: u64 = summary["iteration_histogram"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["count"].as_u64().unwrap())
+        .sum();
+    assert_eq!(hist, 6);
+
+    let one = run_ok(&[
+        "montecarlo",
+        "--cases",
+        "6",
+        "--seed",
+        "42",
+        "--month",
+        "2",
+        "--solver",
+        "newton",
+        "--case",
+        "3",
+        "-o",
+        &s("one"),
+    ]);
+    let json_end = one.rfind("}\nwall time").unwrap() + 1;
+    let rerun: serde_json::Value = serde_json::from_str(&one[..json_end]).unwrap();
+    assert_eq!(
+        rerun, lines[3],
+        "case 3 re-run alone differs from the set's line"
+    );
+
+    run_ok(&[
+        "montecarlo",
+        "--cases",
+        "6",
+        "--seed",
+        "42",
+        "--month",
+        "2",
+        "--case",
+        "3",
+        "--write-case",
+        "-o",
+        &s("one"),
+    ]);
+    run_ok(&[
+        "design",
+        &s("one/design_case.json"),
+        "--solver",
+        "newton",
+        "-o",
+        &s("d3"),
+    ]);
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("d3/result.json")).unwrap()).unwrap();
+    let az = r["solution"]["launch_azimuth_deg"].as_f64().unwrap();
+    let pr = r["solution"]["pitch_rate_deg_s"].as_f64().unwrap();
+    let want_az = lines[3]["design"]["solution"]["launch_azimuth_deg"]
+        .as_f64()
+        .unwrap();
+    let want_pr = lines[3]["design"]["solution"]["pitch_rate_deg_s"]
+        .as_f64()
+        .unwrap();
+    assert!((az - want_az).abs() < 1e-4, "{az} vs {want_az}");
+    assert!((pr - want_pr).abs() < 1e-5, "{pr} vs {want_pr}");
+
+    // A bad flag value names the rule; nothing is written.
+    let bad = chango()
+        .args(["montecarlo", "--cases", "0", "-o", &s("bad")])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("cases"));
+    assert!(!d.join("bad/cases.jsonl").exists());
+    let _ = std::fs::remove_dir_all(&d);
+}
