@@ -833,11 +833,12 @@ fn run_montecarlo(args: MonteCarloArgs) -> Result<()> {
 
 fn print_montecarlo_summary(s: &Summary, wall_s: f64) {
     println!(
-        "converged: {}/{} ({:.2} %), designed {}",
+        "converged: {}/{} ({:.2} %), designed {}, solutions on a bound {}",
         s.converged,
         s.recorded,
         100.0 * s.convergence_rate,
-        s.designed
+        s.designed,
+        s.on_bound
     );
     let hist: Vec<String> = s
         .iteration_histogram

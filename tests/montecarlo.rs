@@ -400,7 +400,9 @@ fn summary_accounts_for_every_case() {
         s.failures.len() as u32,
         8 - outcomes
             .iter()
-            .filter(|o| o.converged() && o.flight.is_some())
+            .filter(|o| o.converged()
+                && o.flight.is_some()
+                && !o.design.as_ref().is_some_and(|d| d.on_bound))
             .count() as u32
     );
     let a = s.flight_alpha_total_peak_deg.unwrap();

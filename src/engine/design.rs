@@ -163,6 +163,9 @@ pub enum NotConverged {
     LineSearchFailed,
     /// Newton: the finite-difference Jacobian is singular.
     SingularJacobian,
+    /// Newton: the solution lies outside the bounds (the iterate is on a
+    /// bound and the step points out).
+    RootOutsideBounds,
 }
 
 /// Which minimiser designs: the heritage Powell (MODEL.md §6, the default
@@ -613,6 +616,7 @@ where
         NewtonStatus::MaxIterations => Some(NotConverged::MaxIterations),
         NewtonStatus::LineSearchFailed => Some(NotConverged::LineSearchFailed),
         NewtonStatus::SingularJacobian => Some(NotConverged::SingularJacobian),
+        NewtonStatus::RootOutsideBounds => Some(NotConverged::RootOutsideBounds),
         NewtonStatus::InfeasibleStart => {
             let why = match simulate(
                 model,

@@ -53,6 +53,9 @@ pub enum NewtonStatus {
     LineSearchFailed,
     /// A fresh finite-difference Jacobian is singular.
     SingularJacobian,
+    /// The iterate is on a bound and the Newton step points out of the
+    /// box: the root lies outside the bounds.
+    RootOutsideBounds,
     /// The starting point is infeasible or outside the box.
     InfeasibleStart,
 }
@@ -164,7 +167,8 @@ where
         if iterations >= settings.max_iterations {
             break NewtonStatus::MaxIterations;
         }
-        let accepted = newton_step(&b, &e).and_then(|mut dx| {
+        let step = newton_step(&b, &e).ok_or(NewtonStatus::SingularJacobian);
+        let accepted = step.and_then(|mut dx| {
             // Limit the step, then keep it in the box.
             let mut s = 1.0f64;
             for (d, m) in dx.iter().zip(&settings.max_step) {
@@ -181,6 +185,9 @@ where
                     s = s.min((lo - x[k]) / dx[k]);
                 }
             }
+            if s <= 0.0 {
+                return Err(NewtonStatus::RootOutsideBounds);
+            }
             dx = [s * dx[0], s * dx[1]];
             let mut t = 1.0;
             for _ in 0..=settings.max_backtracks {
@@ -188,15 +195,15 @@ where
                 if let Some(et) = eval(&xt) {
                     let jt = merit(&et);
                     if jt <= (1.0 - 1e-4 * t) * j {
-                        return Some((xt, et, jt));
+                        return Ok((xt, et, jt));
                     }
                 }
                 t *= 0.5;
             }
-            None
+            Err(NewtonStatus::LineSearchFailed)
         });
         match accepted {
-            Some((xn, en, jn)) => {
+            Ok((xn, en, jn)) => {
                 let dx = [xn[0] - x[0], xn[1] - x[1]];
                 let de = [en[0] - e[0], en[1] - e[1]];
                 let dd = dx[0] * dx[0] + dx[1] * dx[1];
@@ -214,14 +221,8 @@ where
                 fresh = false;
                 iterations += 1;
             }
-            None if fresh => {
-                break if newton_step(&b, &e).is_none() {
-                    NewtonStatus::SingularJacobian
-                } else {
-                    NewtonStatus::LineSearchFailed
-                };
-            }
-            None => {
+            Err(why) if fresh => break why,
+            Err(_) => {
                 jacobians += 1;
                 match forward_differences(&mut eval, &x, &e, &settings.fd_step) {
                     Some(nb) => {

@@ -41,6 +41,9 @@ use super::sim::Event;
 pub use dispersion::{Dispersions, Draw};
 pub use summary::{Percentiles, Summary};
 
+/// A solution within this fraction of the box width of a bound is on it.
+const BOUND_TOL: f64 = 1e-9;
+
 /// Most cases in one set.
 pub const MAX_CASES: u32 = 100_000;
 
@@ -105,6 +108,9 @@ pub struct CaseDesign {
     pub cost: f64,
     /// Solution.
     pub solution: DesignPoint,
+    /// The solution lies on a bound (Powell's tests can pass there with the
+    /// targets missed: the heritage criterion is on the cost's progress).
+    pub on_bound: bool,
     /// Separation errors of the design run against the targets.
     pub separation_errors: SeparationErrors,
     /// Separation time since liftoff \[s\].
@@ -284,6 +290,15 @@ impl MonteCarlo {
             cost_evaluations: run.cost_evaluations,
             cost: run.cost,
             solution: run.solution,
+            on_bound: {
+                let b = &model.case.mission.bounds;
+                let p = run.solution;
+                let on = |v: f64, [lo, hi]: [f64; 2]| {
+                    v <= lo + BOUND_TOL * (hi - lo) || v >= hi - BOUND_TOL * (hi - lo)
+                };
+                on(p.launch_azimuth_deg, b.launch_azimuth_deg)
+                    || on(p.pitch_rate_deg_s, b.pitch_rate_deg_s)
+            },
             separation_errors: run.separation_errors,
             separation_time_s: run.separation.time_since_liftoff_s,
             chi_table_sha256: run.chi_table_sha256.clone(),

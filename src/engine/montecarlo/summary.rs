@@ -93,6 +93,9 @@ pub struct Summary {
     pub converged: u32,
     /// converged / recorded.
     pub convergence_rate: f64,
+    /// Designs whose solution lies on a bound (listed in `failures` when
+    /// converged too: the targets are not met there).
+    pub on_bound: u32,
     /// Iteration-count histogram over designed cases, by iterations.
     pub iteration_histogram: Vec<IterationBin>,
     /// Cost evaluations per design (designed cases).
@@ -144,6 +147,12 @@ impl Summary {
             .filter_map(|o| {
                 o.failure()
                     .or_else(|| {
+                        o.design
+                            .as_ref()
+                            .is_some_and(|d| d.on_bound)
+                            .then(|| "converged on a bound (targets not met)".to_string())
+                    })
+                    .or_else(|| {
                         o.flight
                             .is_none()
                             .then(|| "no flight on the second wind".to_string())
@@ -161,6 +170,7 @@ impl Summary {
             recorded,
             designed: designs.len() as u32,
             converged: converged.len() as u32,
+            on_bound: designs.iter().filter(|d| d.on_bound).count() as u32,
             convergence_rate: if recorded == 0 {
                 0.0
             } else {
