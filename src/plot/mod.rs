@@ -2,7 +2,8 @@
 //! over another version), an assessment (alpha_t and q·alpha_t against
 //! time for two environments), the design space (the MODEL.md §6 cost over
 //! launch azimuth and pitch rate as a filled log contour with the Powell
-//! path) and the wind profiles a design used.
+//! path) and the wind profiles a design used; and, in [`montecarlo`], the
+//! plots of a Monte Carlo set (issue 6).
 //!
 //! This module sits beside the engine, not inside it: it reads engine types
 //! and calls the cost function for the design-space grid, and the engine
@@ -15,6 +16,7 @@
 //! `<g class="legend-entry">`, so tests (and scripts) can check a plot
 //! without looking at pixels.
 
+pub mod montecarlo;
 pub mod svg;
 
 use std::fmt::Write as _;
