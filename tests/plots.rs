@@ -3,9 +3,15 @@
 //! accidental change of layout (regenerate with `CHANGO_UPDATE_GOLDEN=1
 //! cargo test --test plots` after a deliberate one, and look at it).
 
+use chango::engine::case::DesignPoint;
 use chango::engine::chi_table::{ChiRow, ChiTable};
+use chango::engine::design::{NotConverged, SeparationErrors, SolverKind};
 use chango::engine::fly::{FlightReport, FlightSample, Peak, Peaks};
+use chango::engine::montecarlo::{CaseDesign, CaseFlight, CaseOutcome, Draw, SetSpec, Summary};
 use chango::engine::sim::SeparationState;
+use chango::plot::montecarlo::{
+    alpha_peak_distribution_svg, iteration_histogram_svg, separation_error_scatter_svg,
+};
 use chango::plot::{self, DesignSpace, LabelledFlight, LabelledTable, WindProfile};
 use roxmltree::{Document, Node};
 
@@ -173,8 +179,13 @@ struct Checked {
     y_axes: usize,
 }
 
-/// Parse and check the structure every plot shares.
+/// Parse and check the structure every plot shares (every series a line).
 fn check(svg: &str) -> Checked {
+    check_with(svg, &["polyline"])
+}
+
+/// [`check`], each series drawing at least one of the elements `marks`.
+fn check_with(svg: &str, marks: &[&str]) -> Checked {
     let doc = Document::parse(svg).expect("the plot is well-formed XML");
     let root = doc.root_element();
     assert_eq!(root.tag_name().name(), "svg");
@@ -219,8 +230,9 @@ fn check(svg: &str) -> Checked {
         .filter(|n| n.has_tag_name("g") && has_class(n, "series"))
         .map(|n| {
             assert!(
-                n.descendants().any(|d| d.has_tag_name("polyline")),
-                "a series draws a line"
+                n.descendants()
+                    .any(|d| marks.iter().any(|m| d.has_tag_name(*m))),
+                "a series draws one of {marks:?}"
             );
             (
                 n.attribute("data-panel").unwrap_or("").to_string(),
@@ -455,5 +467,456 @@ fn design_space_layout_matches_the_golden_file() {
     golden(
         "design_space.svg",
         &plot::design_space_svg("Design space (synthetic)", &synthetic_design_space()),
+    );
+}
+
+// ---- Monte Carlo sets (issue 6): outcomes built by hand, no simulation.
+
+fn mc_draw() -> Draw {
+    Draw {
+        pmbt_f: 60.0,
+        srb_thrust_factor: 1.0,
+        srb_burn_rate_factor: 1.0,
+        core_thrust_factor: 1.0,
+        core_flow_factor: 1.0,
+        ignition_mass_offset_kg: 0.0,
+        wind_deviation_rms_m_s: 3.0,
+        wind_change_rms_m_s: 1.5,
+    }
+}
+
+/// One case: a design of `iterations` with the given separation errors, and
+/// (when `flight`) its second-wind flight with peaks growing with the index.
+fn mc_case(
+    index: u32,
+    iterations: u32,
+    converged: bool,
+    err: (f64, f64),
+    flight: bool,
+) -> CaseOutcome {
+    let i = f64::from(index);
+    CaseOutcome {
+        index,
+        draw: mc_draw(),
+        design: Some(CaseDesign {
+            solver: SolverKind::Newton,
+            converged,
+            reason: (!converged).then_some(NotConverged::MaxIterations),
+            iterations,
+            cost_evaluations: u64::from(iterations) * 3,
+            cost: 1e-12,
+            solution: DesignPoint {
+                launch_azimuth_deg: 88.0,
+                pitch_rate_deg_s: 0.47,
+            },
+            separation_errors: SeparationErrors {
+                altitude_rate_m_s: err.0,
+                heading_deg: err.1,
+            },
+            separation_time_s: 125.0,
+            chi_table_sha256: format!("{index:064x}"),
+        }),
+        flight: flight.then(|| CaseFlight {
+            alpha_total_peak: Peak {
+                value: 2.0 + 0.1 * i + 0.02 * (i * 1.3).sin(),
+                time_since_liftoff_s: 60.0,
+            },
+            q_alpha_total_peak: Peak {
+                value: 30_000.0 + 1500.0 * i,
+                time_since_liftoff_s: 61.0,
+            },
+            separation_errors: SeparationErrors {
+                altitude_rate_m_s: 2.0 * i.sin(),
+                heading_deg: 0.5 * (0.7 * i).cos(),
+            },
+        }),
+        error: (!flight).then(|| "flight on the second wind failed: test".to_string()),
+    }
+}
+
+/// Twenty cases: 5 designs of 3 iterations, 8 of 4, 4 of 5 (two not
+/// converged), 2 of 9 (neither converged), one case refused before its
+/// design, one converged design whose flight failed. Converged design
+/// errors are of order 1e-5; cases 15 and 17 did not converge but lie
+/// among them, cases 16 and 18 lie far off.
+fn mc_set() -> Vec<CaseOutcome> {
+    let mut v = Vec::new();
+    for index in 0..19u32 {
+        let (iterations, converged) = match index {
+            0..=4 => (3, true),
+            5..=12 => (4, true),
+            13 | 14 => (5, true),
+            15 | 16 => (5, false),
+            _ => (9, false),
+        };
+        let i = f64::from(index);
+        let err = match index {
+            16 => (0.8, -1.5),
+            17 => (5e-6, 5e-6),
+            18 => (-0.3, 0.9),
+            _ => (
+                1e-5 * ((i * 7.0) % 11.0 - 5.0) / 5.0,
+                2e-5 * ((i * 3.0) % 7.0 - 3.0) / 3.0,
+            ),
+        };
+        v.push(mc_case(index, iterations, converged, err, index != 7));
+    }
+    v.push(CaseOutcome {
+        index: 19,
+        draw: mc_draw(),
+        design: None,
+        flight: None,
+        error: Some("dispersed case refused: test".into()),
+    });
+    v
+}
+
+fn mc_summary(outcomes: &[CaseOutcome]) -> Summary {
+    Summary::of(
+        &SetSpec::new(outcomes.len().max(1) as u32, 7, 4, SolverKind::Newton),
+        DesignPoint {
+            launch_azimuth_deg: 88.0,
+            pitch_rate_deg_s: 0.47,
+        },
+        outcomes,
+    )
+}
+
+fn attr_f64(n: &Node<'_, '_>, a: &str) -> f64 {
+    n.attribute(a)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{a} on <{}>", n.tag_name().name()))
+}
+
+fn series_node<'a, 'i>(doc: &'a Document<'i>, panel: &str, name: &str) -> Option<Node<'a, 'i>> {
+    doc.descendants().find(|n| {
+        has_class(n, "series")
+            && n.attribute("data-panel") == Some(panel)
+            && n.attribute("data-series") == Some(name)
+    })
+}
+
+/// The markers of a scatter series: (case index, element).
+fn markers<'a, 'i>(doc: &'a Document<'i>, panel: &str, series: &str) -> Vec<(u32, Node<'a, 'i>)> {
+    series_node(doc, panel, series)
+        .map(|g| {
+            g.children()
+                .filter(|n| n.is_element())
+                .map(|n| (attr_f64(&n, "data-case") as u32, n))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+fn idx(v: &[(u32, Node<'_, '_>)]) -> Vec<u32> {
+    v.iter().map(|p| p.0).collect()
+}
+
+fn no_data_notes(doc: &Document<'_>) -> Vec<String> {
+    doc.descendants()
+        .filter(|n| has_class(n, "no-data"))
+        .map(|n| n.attribute("data-panel").unwrap_or("").to_string())
+        .collect()
+}
+
+const MARKS: [&str; 3] = ["rect", "circle", "path"];
+
+#[test]
+fn iteration_histogram_has_one_stacked_bar_per_iteration_count() {
+    let outcomes = mc_set();
+    let summary = mc_summary(&outcomes);
+    let hist = &summary.iteration_histogram;
+    assert_eq!(hist.len(), 4, "the fixture has four iteration counts");
+    let svg = iteration_histogram_svg("Iterations", &summary);
+    let c = check_with(&svg, &MARKS);
+    assert_eq!(c.title, "Iterations");
+    assert_eq!((c.x_axes, c.y_axes), (1, 1));
+    assert!(c.axis_labels.iter().any(|l| l == "designs [count]"));
+    assert_eq!(
+        c.series,
+        vec![
+            ("iterations".into(), "converged".into()),
+            ("iterations".into(), "not converged".into())
+        ]
+    );
+    assert_eq!(c.legend, vec!["converged", "not converged"]);
+    let doc = Document::parse(&svg).expect("xml");
+    let bars: Vec<Node<'_, '_>> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("rect") && has_class(n, "bar"))
+        .collect();
+    assert_eq!(bars.len(), hist.len());
+    let iters: Vec<u32> = bars
+        .iter()
+        .map(|b| attr_f64(b, "data-iterations") as u32)
+        .collect();
+    assert_eq!(iters, hist.iter().map(|b| b.iterations).collect::<Vec<_>>());
+    // Left to right, heights ordered as the counts, a common baseline.
+    let heights: Vec<f64> = bars.iter().map(|b| attr_f64(b, "height")).collect();
+    for i in 0..hist.len() {
+        assert_eq!(attr_f64(&bars[i], "data-count") as u32, hist[i].count);
+        let bottom = attr_f64(&bars[i], "y") + heights[i];
+        assert!((bottom - (attr_f64(&bars[0], "y") + heights[0])).abs() < 0.02);
+        for j in 0..hist.len() {
+            if hist[i].count < hist[j].count {
+                assert!(heights[i] < heights[j], "bar {i} vs {j}: {heights:?}");
+            }
+            if i > 0 {
+                assert!(attr_f64(&bars[i], "x") > attr_f64(&bars[i - 1], "x"));
+            }
+        }
+    }
+    // Heights proportional to the counts.
+    let per = heights[1] / f64::from(hist[1].count);
+    for (h, b) in heights.iter().zip(hist) {
+        assert!((h - per * f64::from(b.count)).abs() < 0.05);
+    }
+    // Each bar's count is written on it.
+    let labels: Vec<String> = doc
+        .descendants()
+        .filter(|n| has_class(n, "count"))
+        .map(|n| text_of(&n))
+        .collect();
+    assert_eq!(labels, vec!["5", "8", "4", "2"]);
+    // Stacked: the 5-iteration bar is half converged, half not; the
+    // 9-iteration bar has no converged segment.
+    let conv = series_node(&doc, "iterations", "converged").expect("converged");
+    let not = series_node(&doc, "iterations", "not converged").expect("not converged");
+    let seg_h = |g: &Node<'_, '_>| -> Vec<f64> {
+        g.children()
+            .filter(|n| n.has_tag_name("rect"))
+            .map(|n| attr_f64(&n, "height"))
+            .collect()
+    };
+    let (ch, nh) = (seg_h(&conv), seg_h(&not));
+    assert_eq!((ch.len(), nh.len()), (3, 2));
+    assert!((ch[2] + nh[0] - heights[2]).abs() < 0.05);
+    assert!((ch[2] - nh[0]).abs() < 0.02);
+    assert!((nh[1] - heights[3]).abs() < 0.02);
+}
+
+#[test]
+fn scatter_has_one_marker_per_case_in_its_series_and_panel() {
+    let outcomes = mc_set();
+    let svg = separation_error_scatter_svg("Separation errors", &outcomes);
+    let c = check_with(&svg, &MARKS);
+    assert_eq!((c.x_axes, c.y_axes), (2, 2));
+    // Tiny design errors get a prefixed unit; the flights' stay in SI.
+    assert_eq!(
+        c.axis_labels,
+        vec![
+            "altitude-rate error [µm/s]",
+            "heading error [µdeg]",
+            "altitude-rate error [m/s]",
+            "heading error [deg]"
+        ]
+    );
+    assert_eq!(c.legend, vec!["converged", "not converged"]);
+    let doc = Document::parse(&svg).expect("xml");
+    let cases = |panel: &str, series: &str| markers(&doc, panel, series);
+    let converged: Vec<u32> = outcomes
+        .iter()
+        .filter(|o| o.converged())
+        .map(|o| o.index)
+        .collect();
+    assert_eq!(converged.len(), 15);
+    let design_conv = cases("design", "converged");
+    let design_not = cases("design", "not converged");
+    assert_eq!(idx(&design_conv), converged);
+    assert_eq!(idx(&design_not), vec![15, 16, 17, 18]);
+    assert!(design_conv.iter().all(|(_, n)| n.has_tag_name("circle")));
+    assert!(design_not.iter().all(|(_, n)| n.has_tag_name("path")));
+    // The axes fit the converged runs: the far-off cases sit on the frame,
+    // those among them (15, 17) do not, and none of the converged.
+    let pinned: Vec<u32> = design_conv
+        .iter()
+        .chain(&design_not)
+        .filter(|(_, n)| n.attribute("data-pinned") == Some("true"))
+        .map(|p| p.0)
+        .collect();
+    assert_eq!(pinned, vec![16, 18]);
+    // Case 7's flight failed; case 19 has no design.
+    let flight_conv = cases("flight", "converged");
+    let expect: Vec<u32> = converged.iter().copied().filter(|i| *i != 7).collect();
+    assert_eq!(idx(&flight_conv), expect);
+    assert_eq!(idx(&cases("flight", "not converged")), vec![15, 16, 17, 18]);
+    // The markers carry the errors and sit where they say: x grows with
+    // the altitude-rate error, y falls as the heading error grows.
+    for (i, n) in &flight_conv {
+        let f = outcomes[*i as usize].flight.as_ref().expect("flight");
+        // Exactly: the attributes round-trip.
+        assert_eq!(
+            attr_f64(n, "data-x").to_bits(),
+            f.separation_errors.altitude_rate_m_s.to_bits()
+        );
+        assert_eq!(
+            attr_f64(n, "data-y").to_bits(),
+            f.separation_errors.heading_deg.to_bits()
+        );
+    }
+    for w in [&design_conv, &flight_conv] {
+        for (_, a) in w.iter() {
+            for (_, b) in w.iter() {
+                if attr_f64(a, "data-x") < attr_f64(b, "data-x") {
+                    assert!(attr_f64(a, "cx") <= attr_f64(b, "cx"));
+                }
+                if attr_f64(a, "data-y") < attr_f64(b, "data-y") {
+                    assert!(attr_f64(a, "cy") >= attr_f64(b, "cy"));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn peak_distribution_marks_the_percentiles_where_they_are() {
+    let outcomes = mc_set();
+    let summary = mc_summary(&outcomes);
+    let svg = alpha_peak_distribution_svg("Peaks", &outcomes);
+    let c = check_with(&svg, &MARKS);
+    assert_eq!((c.x_axes, c.y_axes), (2, 2));
+    for l in [
+        "peak alpha_t [deg]",
+        "peak q·alpha_t [Pa·deg]",
+        "flights [count]",
+    ] {
+        assert!(c.axis_labels.iter().any(|a| a == l), "missing {l}");
+    }
+    let doc = Document::parse(&svg).expect("xml");
+    let flights = outcomes.iter().filter(|o| o.flight.is_some()).count();
+    assert_eq!(flights, 18);
+    let percentiles = [
+        ("alpha_t", summary.flight_alpha_total_peak_deg.expect("p")),
+        (
+            "q_alpha_t",
+            summary.flight_q_alpha_total_peak_pa_deg.expect("p"),
+        ),
+    ];
+    for (panel, p) in percentiles {
+        let bars: Vec<Node<'_, '_>> = doc
+            .descendants()
+            .filter(|n| has_class(n, "bars") && n.attribute("data-panel") == Some(panel))
+            .flat_map(|g| g.children().filter(|n| has_class(n, "bar")))
+            .collect();
+        assert!(bars.len() >= 5, "{panel}: {} bins", bars.len());
+        let total: f64 = bars.iter().map(|b| attr_f64(b, "data-count")).sum();
+        assert_eq!(total as usize, flights, "{panel}: every flight binned");
+        let marks: Vec<(String, f64, f64)> = doc
+            .descendants()
+            .filter(|n| has_class(n, "percentile") && n.attribute("data-panel") == Some(panel))
+            .map(|g| {
+                let line = g
+                    .children()
+                    .find(|n| n.has_tag_name("line"))
+                    .expect("a line");
+                (
+                    g.attribute("data-percentile").unwrap_or("").to_string(),
+                    attr_f64(&g, "data-value"),
+                    attr_f64(&line, "x1"),
+                )
+            })
+            .collect();
+        let names: Vec<&str> = marks.iter().map(|m| m.0.as_str()).collect();
+        assert_eq!(names, vec!["p50", "p90", "p99"], "{panel}");
+        assert_eq!(
+            (marks[0].1, marks[1].1, marks[2].1),
+            (p.p50, p.p90, p.p99),
+            "{panel}: the summary's nearest-rank values"
+        );
+        assert!(
+            marks[0].2 < marks[1].2 && marks[1].2 < marks[2].2,
+            "{panel}"
+        );
+        // Each marker lies inside the bar of its bin, in proportion.
+        for (_, v, x) in &marks {
+            let bar = bars
+                .iter()
+                .find(|b| {
+                    let tol = 1e-9 * v.abs();
+                    attr_f64(b, "data-lo") - tol <= *v && *v <= attr_f64(b, "data-hi") + tol
+                })
+                .expect("a bin holds the percentile");
+            let (bx, bw) = (attr_f64(bar, "x"), attr_f64(bar, "width"));
+            let f = (v - attr_f64(bar, "data-lo"))
+                / (attr_f64(bar, "data-hi") - attr_f64(bar, "data-lo"));
+            assert!((x - (bx + f * bw)).abs() < 0.05, "{panel}: {v} at {x}");
+        }
+    }
+    assert!(no_data_notes(&doc).is_empty());
+}
+
+#[test]
+fn monte_carlo_plots_are_deterministic_whatever_the_order() {
+    let outcomes = mc_set();
+    let mut reversed = outcomes.clone();
+    reversed.reverse();
+    let summary = mc_summary(&outcomes);
+    assert_eq!(
+        iteration_histogram_svg("t", &summary),
+        iteration_histogram_svg("t", &summary)
+    );
+    assert_eq!(
+        iteration_histogram_svg("t", &summary),
+        iteration_histogram_svg("t", &mc_summary(&reversed))
+    );
+    for f in [separation_error_scatter_svg, alpha_peak_distribution_svg] {
+        assert_eq!(f("t", &outcomes), f("t", &outcomes));
+        assert_eq!(f("t", &outcomes), f("t", &reversed));
+    }
+}
+
+#[test]
+fn monte_carlo_plots_of_empty_sets_say_no_data() {
+    let none: Vec<CaseOutcome> = vec![];
+    let svg = iteration_histogram_svg("Empty & <odd>", &mc_summary(&none));
+    let c = check_with(&svg, &MARKS);
+    assert_eq!(c.title, "Empty & <odd>");
+    assert!(c.series.is_empty() && c.legend.is_empty());
+    let doc = Document::parse(&svg).expect("xml");
+    assert_eq!(no_data_notes(&doc), vec!["iterations"]);
+
+    let svg = separation_error_scatter_svg("Empty", &none);
+    let c = check_with(&svg, &MARKS);
+    assert_eq!((c.x_axes, c.y_axes), (2, 2));
+    assert!(c.series.is_empty());
+    assert_eq!(
+        no_data_notes(&Document::parse(&svg).expect("xml")),
+        vec!["design", "flight"]
+    );
+
+    let svg = alpha_peak_distribution_svg("Empty", &none);
+    let c = check_with(&svg, &MARKS);
+    assert_eq!((c.x_axes, c.y_axes), (2, 2));
+    assert!(c.series.is_empty());
+    let doc = Document::parse(&svg).expect("xml");
+    assert_eq!(no_data_notes(&doc), vec!["alpha_t", "q_alpha_t"]);
+    assert!(!doc.descendants().any(|n| has_class(&n, "percentile")));
+
+    // Designs but no flight at all, none converged.
+    let failed: Vec<CaseOutcome> = (0..3)
+        .map(|i| mc_case(i, 50, false, (0.1 * f64::from(i), -0.2), false))
+        .collect();
+    let summary = mc_summary(&failed);
+    let svg = iteration_histogram_svg("All failed", &summary);
+    let c = check_with(&svg, &MARKS);
+    assert_eq!(
+        c.series,
+        vec![("iterations".into(), "not converged".into())]
+    );
+    assert_eq!(c.legend, vec!["not converged"]);
+    let svg = separation_error_scatter_svg("All failed", &failed);
+    let c = check_with(&svg, &MARKS);
+    assert_eq!(c.series, vec![("design".into(), "not converged".into())]);
+    let doc = Document::parse(&svg).expect("xml");
+    assert_eq!(no_data_notes(&doc), vec!["flight"]);
+    // With nothing converged the axes fit every point: none pinned.
+    assert!(!doc
+        .descendants()
+        .any(|n| n.attribute("data-pinned").is_some()));
+    let svg = alpha_peak_distribution_svg("All failed", &failed);
+    check_with(&svg, &MARKS);
+    assert_eq!(
+        no_data_notes(&Document::parse(&svg).expect("xml")),
+        vec!["alpha_t", "q_alpha_t"]
     );
 }
