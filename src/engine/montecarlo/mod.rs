@@ -33,12 +33,16 @@ use super::design::{
     SolverKind, Targets,
 };
 use super::error::CaseError;
-use super::fly::{fly_table, Peak};
+use super::fly::{fly_table, peaks_of, Peak};
 use super::model::Model;
 use super::reference::{check_month, MissionData};
+use super::sim::Event;
 
 pub use dispersion::{Dispersions, Draw};
 pub use summary::{Percentiles, Summary};
+
+/// A solution within this fraction of the box width of a bound is on it.
+const BOUND_TOL: f64 = 1e-9;
 
 /// Most cases in one set.
 pub const MAX_CASES: u32 = 100_000;
@@ -104,6 +108,9 @@ pub struct CaseDesign {
     pub cost: f64,
     /// Solution.
     pub solution: DesignPoint,
+    /// The solution lies on a bound (Powell's tests can pass there with the
+    /// targets missed: the heritage criterion is on the cost's progress).
+    pub on_bound: bool,
     /// Separation errors of the design run against the targets.
     pub separation_errors: SeparationErrors,
     /// Separation time since liftoff \[s\].
@@ -115,8 +122,14 @@ pub struct CaseDesign {
 /// The designed table flown against the second (later) wind.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CaseFlight {
-    /// Peak total angle of attack \[deg\] over the flight.
+    /// Peak total angle of attack \[deg\] over the whole flight. It is
+    /// usually set in the first seconds, at low speed, where any wind makes
+    /// a large angle and q is small.
     pub alpha_total_peak: Peak,
+    /// Peak total angle of attack \[deg\] from the gravity-turn start on:
+    /// the phase the table was designed to fly at zero angle of attack, so
+    /// this is the figure of the wind change's effect.
+    pub gravity_turn_alpha_total_peak: Peak,
     /// Peak q alpha_t \[Pa deg\].
     pub q_alpha_total_peak: Peak,
     /// Separation errors of that flight against the targets.
@@ -277,6 +290,15 @@ impl MonteCarlo {
             cost_evaluations: run.cost_evaluations,
             cost: run.cost,
             solution: run.solution,
+            on_bound: {
+                let b = &model.case.mission.bounds;
+                let p = run.solution;
+                let on = |v: f64, [lo, hi]: [f64; 2]| {
+                    v <= lo + BOUND_TOL * (hi - lo) || v >= hi - BOUND_TOL * (hi - lo)
+                };
+                on(p.launch_azimuth_deg, b.launch_azimuth_deg)
+                    || on(p.pitch_rate_deg_s, b.pitch_rate_deg_s)
+            },
             separation_errors: run.separation_errors,
             separation_time_s: run.separation.time_since_liftoff_s,
             chi_table_sha256: run.chi_table_sha256.clone(),
@@ -291,8 +313,21 @@ impl MonteCarlo {
         match fly_table(&flight_model, &run.chi_table, None) {
             Ok(report) => {
                 let targets = Targets::of(&flight_model);
+                // The table flight has no phases: the gravity turn starts
+                // where the design run's did (the same vehicle, so the same
+                // liftoff time).
+                let gt_start = run
+                    .events
+                    .iter()
+                    .find(|e| e.event == Event::GravityTurnStart)
+                    .map_or(f64::INFINITY, |e| e.time_since_liftoff_s);
+                let from = report
+                    .history
+                    .partition_point(|s| s.time_since_liftoff_s < gt_start);
                 outcome.flight = Some(CaseFlight {
                     alpha_total_peak: report.peaks.alpha_total_deg,
+                    gravity_turn_alpha_total_peak: peaks_of(&report.history[from..])
+                        .alpha_total_deg,
                     q_alpha_total_peak: report.peaks.q_alpha_total_pa_deg,
                     separation_errors: targets.errors(&report.separation),
                 });

@@ -93,6 +93,9 @@ pub struct Summary {
     pub converged: u32,
     /// converged / recorded.
     pub convergence_rate: f64,
+    /// Designs whose solution lies on a bound (listed in `failures` when
+    /// converged too: the targets are not met there).
+    pub on_bound: u32,
     /// Iteration-count histogram over designed cases, by iterations.
     pub iteration_histogram: Vec<IterationBin>,
     /// Cost evaluations per design (designed cases).
@@ -104,6 +107,9 @@ pub struct Summary {
     pub separation_heading_error_deg: Option<Percentiles>,
     /// Peak alpha_t of the second-wind flight \[deg\].
     pub flight_alpha_total_peak_deg: Option<Percentiles>,
+    /// Peak alpha_t of the second-wind flight from the gravity-turn start
+    /// on \[deg\].
+    pub flight_gravity_turn_alpha_total_peak_deg: Option<Percentiles>,
     /// Peak q alpha_t of the second-wind flight \[Pa deg\].
     pub flight_q_alpha_total_peak_pa_deg: Option<Percentiles>,
     /// |hdot error| of the second-wind flight at separation \[m/s\].
@@ -141,6 +147,12 @@ impl Summary {
             .filter_map(|o| {
                 o.failure()
                     .or_else(|| {
+                        o.design
+                            .as_ref()
+                            .is_some_and(|d| d.on_bound)
+                            .then(|| "converged on a bound (targets not met)".to_string())
+                    })
+                    .or_else(|| {
                         o.flight
                             .is_none()
                             .then(|| "no flight on the second wind".to_string())
@@ -158,6 +170,7 @@ impl Summary {
             recorded,
             designed: designs.len() as u32,
             converged: converged.len() as u32,
+            on_bound: designs.iter().filter(|d| d.on_bound).count() as u32,
             convergence_rate: if recorded == 0 {
                 0.0
             } else {
@@ -177,6 +190,11 @@ impl Summary {
             ),
             flight_alpha_total_peak_deg: Percentiles::of(
                 flights.iter().map(|f| f.alpha_total_peak.value),
+            ),
+            flight_gravity_turn_alpha_total_peak_deg: Percentiles::of(
+                flights
+                    .iter()
+                    .map(|f| f.gravity_turn_alpha_total_peak.value),
             ),
             flight_q_alpha_total_peak_pa_deg: Percentiles::of(
                 flights.iter().map(|f| f.q_alpha_total_peak.value),
