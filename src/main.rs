@@ -826,8 +826,36 @@ fn run_montecarlo(args: MonteCarloArgs) -> Result<()> {
         args.out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
+    let label = format!(
+        "{} cases, seed {}, month {}, {}",
+        spec.cases,
+        spec.seed,
+        spec.month,
+        spec.solver.as_str()
+    );
+    std::fs::write(
+        args.out.join("iterations.svg"),
+        plot::montecarlo::iteration_histogram_svg(&format!("Iterations: {label}"), &summary),
+    )?;
+    std::fs::write(
+        args.out.join("separation_errors.svg"),
+        plot::montecarlo::separation_error_scatter_svg(
+            &format!("Separation errors: {label}"),
+            &outcomes,
+        ),
+    )?;
+    std::fs::write(
+        args.out.join("alpha_peaks.svg"),
+        plot::montecarlo::alpha_peak_distribution_svg(
+            &format!("Second-wind flight peaks: {label}"),
+            &outcomes,
+        ),
+    )?;
     print_montecarlo_summary(&summary, wall_s);
-    println!("wrote {}/cases.jsonl, summary.json", args.out.display());
+    println!(
+        "wrote {}/cases.jsonl, summary.json, iterations.svg, separation_errors.svg, alpha_peaks.svg",
+        args.out.display()
+    );
     Ok(())
 }
 

@@ -275,6 +275,9 @@ fn montecarlo_writes_cases_summary_and_reruns_a_case() {
         .map(|b| b["count"].as_u64().unwrap())
         .sum();
     assert_eq!(hist, 6);
+    for svg in ["iterations.svg", "separation_errors.svg", "alpha_peaks.svg"] {
+        assert!(svg_series(&d.join("set").join(svg)) >= 1, "{svg}");
+    }
 
     let one = run_ok(&[
         "montecarlo",

@@ -513,6 +513,7 @@ fn mc_case(
                 altitude_rate_m_s: err.0,
                 heading_deg: err.1,
             },
+            on_bound: false,
             separation_time_s: 125.0,
             chi_table_sha256: format!("{index:064x}"),
         }),
@@ -520,6 +521,12 @@ fn mc_case(
             alpha_total_peak: Peak {
                 value: 2.0 + 0.1 * i + 0.02 * (i * 1.3).sin(),
                 time_since_liftoff_s: 60.0,
+            },
+            // Distinct from the whole flight's, so a plot of the wrong
+            // field fails the percentile checks.
+            gravity_turn_alpha_total_peak: Peak {
+                value: 0.5 + 0.03 * i + 0.01 * (i * 0.9).cos(),
+                time_since_liftoff_s: 62.0,
             },
             q_alpha_total_peak: Peak {
                 value: 30_000.0 + 1500.0 * i,
@@ -786,7 +793,10 @@ fn peak_distribution_marks_the_percentiles_where_they_are() {
     let flights = outcomes.iter().filter(|o| o.flight.is_some()).count();
     assert_eq!(flights, 18);
     let percentiles = [
-        ("alpha_t", summary.flight_alpha_total_peak_deg.expect("p")),
+        (
+            "alpha_t",
+            summary.flight_gravity_turn_alpha_total_peak_deg.expect("p"),
+        ),
         (
             "q_alpha_t",
             summary.flight_q_alpha_total_peak_pa_deg.expect("p"),

@@ -634,7 +634,10 @@ fn peak_panel(
 }
 
 /// The distribution of the second-wind flights' peaks: a histogram of the
-/// peak alpha_t \[deg\] (panel `alpha_t`) and, below it, of the peak
+/// peak alpha_t \[deg\] from the gravity-turn start on (panel `alpha_t`;
+/// the phase the table flies at zero angle of attack on its own wind, so
+/// the figure of the wind change; the whole flight's peak is set in the
+/// first seconds at low speed and is in the outcomes) and, below it, of the peak
 /// q·alpha_t \[Pa·deg\] (panel `q_alpha_t`), flights of converged and
 /// not-converged designs stacked, the nearest-rank p50, p90 and p99 of all
 /// flights (as in [`Summary`]) marked as dashed lines with their values.
@@ -650,7 +653,7 @@ pub fn alpha_peak_distribution_svg(title: &str, outcomes: &[CaseOutcome]) -> Str
         .filter_map(|o| {
             o.flight.as_ref().map(|f| {
                 (
-                    f.alpha_total_peak.value,
+                    f.gravity_turn_alpha_total_peak.value,
                     f.q_alpha_total_peak.value,
                     o.converged(),
                 )
@@ -678,7 +681,7 @@ pub fn alpha_peak_distribution_svg(title: &str, outcomes: &[CaseOutcome]) -> Str
         &mut svg,
         100.0,
         "alpha_t",
-        "Peak total angle of attack",
+        "Peak total angle of attack from the gravity turn on",
         ("peak alpha_t [deg]", "deg", 2),
         &alpha,
     );
