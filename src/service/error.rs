@@ -202,7 +202,10 @@ pub fn parse_json_body<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError>
         let path = if path == "." { String::new() } else { path };
         let inner = e.into_inner();
         match inner.classify() {
-            serde_json::error::Category::Data => AppError::invalid(path, inner.to_string()),
+            serde_json::error::Category::Data => {
+                let path = named_field(&path, &inner.to_string());
+                AppError::invalid(path, inner.to_string())
+            }
             _ => {
                 let where_ = if path.is_empty() {
                     String::new()
@@ -217,6 +220,21 @@ pub fn parse_json_body<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError>
     de.end()
         .map_err(|e| AppError::bad_json(format!("body is not valid JSON: {e}")))?;
     Ok(value)
+}
+
+/// The field an unknown-field or missing-field error is about: serde puts
+/// the object's path in `path` and the field's name in the message.
+fn named_field(path: &str, message: &str) -> String {
+    let name = ["unknown field `", "missing field `"]
+        .iter()
+        .find_map(|p| message.strip_prefix(p))
+        .and_then(|rest| rest.split('`').next())
+        .filter(|n| !n.is_empty());
+    match name {
+        Some(n) if path.is_empty() => n.to_string(),
+        Some(n) if !path.ends_with(&format!(".{n}")) && path != n => format!("{path}.{n}"),
+        _ => path.to_string(),
+    }
 }
 
 /// A JSON body whose rejections are [`AppError`]s: 415 without a JSON
@@ -313,5 +331,50 @@ where
                 let path = if path == "." { String::new() } else { path };
                 AppError::invalid(path, format!("bad query parameter: {}", e.into_inner()))
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    #[derive(Debug, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Inner {
+        a: u32,
+    }
+
+    #[derive(Debug, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Outer {
+        inner: Inner,
+        b: u32,
+    }
+
+    fn field_of(body: &str) -> (u16, String) {
+        let e = parse_json_body::<Outer>(body.as_bytes()).unwrap_err();
+        (e.status.as_u16(), e.field.unwrap_or_default())
+    }
+
+    /// Unknown and missing fields are named, at their depth.
+    #[test]
+    fn unknown_and_missing_fields_are_named() {
+        assert_eq!(
+            field_of(r#"{"inner":{"a":1},"b":1,"c":2}"#),
+            (422, "c".into())
+        );
+        assert_eq!(
+            field_of(r#"{"inner":{"a":1,"z":1},"b":1}"#),
+            (422, "inner.z".into())
+        );
+        assert_eq!(field_of(r#"{"inner":{"a":1}}"#), (422, "b".into()));
+        assert_eq!(field_of(r#"{"inner":{},"b":1}"#), (422, "inner.a".into()));
+        assert_eq!(
+            field_of(r#"{"inner":{"a":-1},"b":1}"#),
+            (422, "inner.a".into())
+        );
     }
 }
