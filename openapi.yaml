@@ -8,7 +8,8 @@ info:
     release as a design; a worker pool designs the Chi Table (MODEL.md
     §6–7) on the prepared environment (§11) and stores it as the launch's
     next version. Versions are numbered 1, 2, 3, … per launch in the order
-    designs finish and are never changed.
+    designs finish and are never changed. Monte Carlo sets (issue 6) run on
+    the same workers in chunks of cases, always after the designs waiting.
 
     Errors are always `{"error": {"code", "message", "field"?}}`; `field`
     is the dotted path of the request field at fault. Write routes (POST,
@@ -26,6 +27,7 @@ tags:
   - name: designs
   - name: chi-tables
   - name: plots
+  - name: montecarlo
 
 paths:
   /healthz:
@@ -78,7 +80,11 @@ paths:
         `chango_queue_depth`, `chango_workers`, `chango_workers_busy`,
         `chango_jobs_finished_total{outcome}`,
         `chango_design_duration_seconds` and `chango_design_iterations`
-        (histograms), `chango_http_request_duration_seconds{method,route,status}`.
+        (histograms), `chango_http_request_duration_seconds{method,route,status}`;
+        Monte Carlo: `chango_montecarlo_sets{state}` (the shared database),
+        `chango_montecarlo_cases_total` (outcomes this replica stored) and
+        `chango_montecarlo_chunks_total{outcome}` (done, released to a
+        design or at shutdown, lost, cancelled, failed).
       security: []
       responses:
         "200":
@@ -394,6 +400,138 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+  /v1/montecarlo:
+    post:
+      tags: [montecarlo]
+      summary: Start a Monte Carlo set (issue 6) as a job whose cases run on the design workers of every replica.
+      description: |
+        Checks the body (the engine's `SetSpec` rules, the mission), prepares
+        the set (its nominal Powell design: a mission that cannot be designed
+        for the month is refused here) and stores it queued, split into
+        chunks of `CHANGO_MC_CHUNK_CASES` cases (default 16) that workers and
+        replicas claim like design jobs. Case i is a pure function of the
+        spec and i, so the outcome stored for it is the same whichever worker
+        or replica ran it. Designs always come first: a worker takes a chunk
+        only when no design is waiting, and a running chunk gives way to a
+        design between two cases. With `key`, posting the same key again
+        answers 200 with its set (409 if the mission or spec differ).
+        Nothing is stored for a refused post.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/MonteCarloRequest" }
+      responses:
+        "202":
+          description: Accepted; the set is queued.
+          headers:
+            Location: { schema: { type: string }, description: The set URL. }
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/MonteCarloSet" }
+        "200":
+          description: This key was posted before (same mission and spec); its set.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/MonteCarloSet" }
+        "400": { $ref: "#/components/responses/BadJson" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+  /v1/montecarlo/{id}:
+    get:
+      tags: [montecarlo]
+      summary: A set's state and progress; once succeeded, its summary and plot URLs.
+      parameters:
+        - $ref: "#/components/parameters/SetId"
+      responses:
+        "200":
+          description: The set.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/MonteCarloSet" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+    delete:
+      tags: [montecarlo]
+      summary: Cancel a queued or running set.
+      description: |
+        The set becomes `cancelled` at once; no further chunk is claimed,
+        and running chunks stop after their current case and store
+        nothing more. The outcomes stored before stay.
+      parameters:
+        - $ref: "#/components/parameters/SetId"
+      responses:
+        "200":
+          description: Cancelled.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/MonteCarloSet" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+  /v1/montecarlo/{id}/cases:
+    get:
+      tags: [montecarlo]
+      summary: The stored case outcomes, one JSON object a line, in index order.
+      description: |
+        Each line is the engine's `CaseOutcome` (`index`, `draw`, `design`,
+        `flight`, `error`), streamed from the store a page at a time; while
+        the set runs, the outcomes stored so far. Any case can be re-run by
+        its index (`chango montecarlo` with the set's spec).
+      parameters:
+        - $ref: "#/components/parameters/SetId"
+      responses:
+        "200":
+          description: JSON lines.
+          content:
+            application/x-ndjson:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /v1/montecarlo/{id}/plots/iterations.svg:
+    get:
+      tags: [montecarlo, plots]
+      summary: The iteration-count histogram of a succeeded set (from its summary).
+      parameters:
+        - $ref: "#/components/parameters/SetId"
+        - $ref: "#/components/parameters/IfNoneMatch"
+      responses:
+        "200": { $ref: "#/components/responses/SetSvg" }
+        "304": { description: Not modified (the ETag matched). }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/NotDone" }
+  /v1/montecarlo/{id}/plots/separation_errors.svg:
+    get:
+      tags: [montecarlo, plots]
+      summary: The separation errors (altitude rate, heading) of every case of a succeeded set.
+      parameters:
+        - $ref: "#/components/parameters/SetId"
+        - $ref: "#/components/parameters/IfNoneMatch"
+      responses:
+        "200": { $ref: "#/components/responses/SetSvg" }
+        "304": { description: Not modified (the ETag matched). }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/NotDone" }
+  /v1/montecarlo/{id}/plots/alpha_peaks.svg:
+    get:
+      tags: [montecarlo, plots]
+      summary: The distributions of the second-wind flights' peak alpha_t and q·alpha_t of a succeeded set.
+      parameters:
+        - $ref: "#/components/parameters/SetId"
+        - $ref: "#/components/parameters/IfNoneMatch"
+      responses:
+        "200": { $ref: "#/components/responses/SetSvg" }
+        "304": { description: Not modified (the ETag matched). }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/NotDone" }
   /:
     get:
       tags: [plots]
@@ -434,12 +572,34 @@ components:
       in: path
       required: true
       schema: { type: string, format: uuid }
+    SetId:
+      name: id
+      in: path
+      required: true
+      description: The Monte Carlo set id.
+      schema: { type: string, format: uuid }
+    IfNoneMatch:
+      name: If-None-Match
+      in: header
+      required: false
+      description: An ETag from an earlier answer (a finished set's plots never change).
+      schema: { type: string }
   responses:
     Svg:
       description: An SVG image (deterministic bytes; text as plain `<text>` elements).
       content:
         image/svg+xml:
           schema: { type: string }
+    SetSvg:
+      description: An SVG image of a finished set (deterministic bytes), with an ETag.
+      headers:
+        ETag: { schema: { type: string } }
+      content:
+        image/svg+xml:
+          schema: { type: string }
+    NotDone:
+      description: The set has not succeeded (queued, running, failed or cancelled), so it has no plots (code `conflict`).
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     BadJson:
       description: The body is not JSON (code `bad_json`), naming where it broke.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
@@ -459,7 +619,7 @@ components:
       description: Unknown launch, version, job or mission.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     Conflict:
-      description: The job has already finished.
+      description: The job or set has already finished, or a Monte Carlo key belongs to another set (code `conflict`).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     TooLarge:
       description: The body is over the limit (default 4 MiB).
@@ -518,6 +678,76 @@ components:
             ftol: { type: number, exclusiveMinimum: 0 }
             cost_tolerance: { type: number, minimum: 0 }
             max_iterations: { type: integer, minimum: 1, maximum: 1000 }
+    MonteCarloRequest:
+      type: object
+      additionalProperties: false
+      required: [cases, seed, month]
+      description: The engine's `SetSpec` (MODEL.md, issue 6) plus the mission and an optional idempotency key.
+      properties:
+        mission: { type: string, description: "Mission id (GET /v1/missions); default sls-block1-reference." }
+        key: { type: string, description: "Idempotency key, 1-64 of A-Z a-z 0-9 . _ -: the same key returns its set." }
+        cases: { type: integer, minimum: 1, maximum: 100000 }
+        seed: { type: integer, minimum: 0, description: "Set seed (u64): case i draws from (seed, i) alone." }
+        month: { type: integer, minimum: 1, maximum: 12 }
+        solver: { type: string, enum: [powell, newton], default: powell, description: "Solver of every case's design (Newton warm-starts from the nominal Powell design)." }
+        dispersions:
+          type: object
+          additionalProperties: false
+          description: |
+            Each part optional, each with `enabled` and its parameters (see
+            `src/engine/montecarlo/dispersion.rs` for the models and defaults):
+            `wind` {correlation_length_m}, `wind_change` {hours,
+            decorrelation_time_h, correlation_length_m}, `atmosphere`
+            {correlation_length_m}, `pmbt` {sd_f, min_f, max_f}, `srb`
+            {thrust_sd_fraction, burn_rate_sd_fraction}, `core`
+            {thrust_sd_fraction, flow_sd_fraction}, `liftoff_mass` {sd_kg}.
+            A rule broken is refused naming the field, e.g.
+            `dispersions.pmbt.sd_f`.
+          properties:
+            wind: { type: object }
+            wind_change: { type: object }
+            atmosphere: { type: object }
+            pmbt: { type: object }
+            srb: { type: object }
+            core: { type: object }
+            liftoff_mass: { type: object }
+    MonteCarloSet:
+      type: object
+      required: [id, url, state, mission, spec, created_at, progress, cases_url]
+      properties:
+        id: { type: string, format: uuid }
+        url: { type: string }
+        state: { type: string, enum: [queued, running, succeeded, failed, cancelled], description: "queued until a worker claims its first chunk." }
+        mission: { type: string }
+        key: { type: string }
+        spec: { type: object, description: "The SetSpec as stored, every default filled in: with the mission it defines every case." }
+        created_at: { type: string, format: date-time }
+        started_at: { type: string, format: date-time, description: "First chunk claimed." }
+        finished_at: { type: string, format: date-time }
+        error: { type: string, description: "Why it failed, or that it was cancelled." }
+        progress:
+          type: object
+          properties:
+            cases_done: { type: integer, description: "Outcomes stored (never decreases)." }
+            cases_total: { type: integer }
+            fraction: { type: number }
+            chunks_done: { type: integer }
+            chunks_total: { type: integer }
+        cases_url: { type: string, description: "The outcomes as JSON lines." }
+        summary:
+          type: object
+          description: |
+            Once succeeded: the engine's `Summary` of every outcome in index
+            order (convergence, iteration histogram, percentiles of cost
+            evaluations, separation errors and second-wind peaks, failures);
+            `wall_time_s` is first claim to summary.
+        plots:
+          type: object
+          description: Once succeeded, the plot URLs.
+          properties:
+            iterations: { type: string }
+            separation_errors: { type: string }
+            alpha_peaks: { type: string }
     MeasuredProfile:
       type: object
       additionalProperties: false

@@ -87,6 +87,13 @@ fn issue_contract_paths_are_mounted() {
             "/v1/launches/{launch}/chi-tables/{version}/winds.svg",
         ),
         ("GET", "/"),
+        ("POST", "/v1/montecarlo"),
+        ("GET", "/v1/montecarlo/{id}"),
+        ("DELETE", "/v1/montecarlo/{id}"),
+        ("GET", "/v1/montecarlo/{id}/cases"),
+        ("GET", "/v1/montecarlo/{id}/plots/iterations.svg"),
+        ("GET", "/v1/montecarlo/{id}/plots/separation_errors.svg"),
+        ("GET", "/v1/montecarlo/{id}/plots/alpha_peaks.svg"),
     ] {
         assert!(
             mounted.contains(&(m.to_string(), p.to_string())),

@@ -57,6 +57,9 @@ pub struct Settings {
     pub min_profile_levels: usize,
     /// Log format (`CHANGO_LOG_FORMAT`: `text` or `json`); the filter is `RUST_LOG`.
     pub log_format: LogFormat,
+    /// Cases per Monte Carlo chunk, the unit workers and replicas claim
+    /// (`CHANGO_MC_CHUNK_CASES`, default 16; fixed per set when it is posted).
+    pub montecarlo_chunk_cases: u32,
 }
 
 /// The default replica id: the host name and the process id.
@@ -110,6 +113,7 @@ impl Default for Settings {
             shutdown_grace_s: 30,
             min_profile_levels: 5,
             log_format: LogFormat::Text,
+            montecarlo_chunk_cases: crate::service::montecarlo::DEFAULT_CHUNK_CASES,
         }
     }
 }
@@ -168,6 +172,7 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CHANGO_SHUTDOWN_GRACE_S", "shutdown_grace_s"),
     ("CHANGO_MIN_PROFILE_LEVELS", "min_profile_levels"),
     ("CHANGO_LOG_FORMAT", "log_format"),
+    ("CHANGO_MC_CHUNK_CASES", "montecarlo_chunk_cases"),
 ];
 
 fn parse_env<T: std::str::FromStr>(name: &str, value: &str) -> Result<T, ConfigError>
@@ -224,6 +229,7 @@ impl Settings {
                 "CHANGO_REQUEST_TIMEOUT_S" => self.request_timeout_s = parse_env(name, &value)?,
                 "CHANGO_SHUTDOWN_GRACE_S" => self.shutdown_grace_s = parse_env(name, &value)?,
                 "CHANGO_MIN_PROFILE_LEVELS" => self.min_profile_levels = parse_env(name, &value)?,
+                "CHANGO_MC_CHUNK_CASES" => self.montecarlo_chunk_cases = parse_env(name, &value)?,
                 "CHANGO_LOG_FORMAT" => {
                     self.log_format = match value.trim() {
                         "text" => LogFormat::Text,
@@ -297,6 +303,12 @@ impl Settings {
             return Err(invalid(
                 "min_profile_levels",
                 format!("must be at least 2 (got {})", self.min_profile_levels),
+            ));
+        }
+        if !(1..=10_000).contains(&self.montecarlo_chunk_cases) {
+            return Err(invalid(
+                "montecarlo_chunk_cases",
+                format!("must be 1..=10000 (got {})", self.montecarlo_chunk_cases),
             ));
         }
         if Backend::of_url(&self.database_url).is_none() {
@@ -419,6 +431,10 @@ mod tests {
         assert!(e.to_string().contains("lease_s"), "{e}");
         let e = Settings::load(None, env(&[("CHANGO_REPLICA_ID", "a b")])).unwrap_err();
         assert!(e.to_string().contains("replica_id"), "{e}");
+        let e = Settings::load(None, env(&[("CHANGO_MC_CHUNK_CASES", "0")])).unwrap_err();
+        assert!(e.to_string().contains("montecarlo_chunk_cases"), "{e}");
+        let s = Settings::load(None, env(&[("CHANGO_MC_CHUNK_CASES", "4")])).unwrap();
+        assert_eq!(s.montecarlo_chunk_cases, 4);
         let dir = tempfile::tempdir().unwrap();
         let f = dir.path().join("c.json");
         std::fs::write(&f, r#"{"wrokers": 3}"#).unwrap();

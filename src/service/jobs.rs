@@ -11,12 +11,20 @@
 //! if the renewal finds the job no longer held here (cancelled through
 //! another replica, or taken over), the design stops.
 //!
+//! The same workers run Monte Carlo chunks ([`super::montecarlo`]), but
+//! only when no design is waiting for them: each turn of a worker takes
+//! this process's queue first, then (shared store) the store's designs,
+//! and only then asks the store for a chunk; a running chunk gives way
+//! between two cases when a design arrives. Posting a set wakes idle
+//! workers ([`JobQueue::notify_work`]).
+//!
 //! A worker never runs on the async runtime: it blocks on the runtime's
 //! handle for the few store calls it makes, and the design itself reports
 //! every Powell iteration to a callback that records progress and stops
 //! the design (cancel, timeout, shutdown) by returning `Break`.
 
 use std::collections::{HashMap, VecDeque};
+use std::future::Future;
 use std::ops::ControlFlow;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -33,7 +41,9 @@ use uuid::Uuid;
 use super::cache::VersionCache;
 use super::error::AppError;
 use super::metrics::Metrics;
-use super::store::{Finish, JobProgress, JobRecord, JobState, NewVersion, Store};
+use super::missions::Missions;
+use super::montecarlo::{self, McRuntime};
+use super::store::{Finish, JobProgress, JobRecord, JobState, NewVersion, Store, StoreResult};
 use super::time::now_rfc3339;
 use crate::engine::case::Case;
 use crate::engine::design::{design, DesignError, DesignOptions, DesignResult};
@@ -69,6 +79,9 @@ struct QueueInner {
     pending: VecDeque<QueuedJob>,
     reserved: usize,
     closed: bool,
+    /// Raised by [`JobQueue::notify_work`]: wakes idle workers to look in
+    /// the store for Monte Carlo work.
+    epoch: u64,
 }
 
 /// The bounded queue.
@@ -153,9 +166,20 @@ impl JobQueue {
         self.ready.notify_one();
     }
 
-    /// Take the next job, waiting (at most `limit`, when given); `None`
-    /// once closed, `Some(None)` when the wait ran out.
-    fn pop(&self, limit: Option<Duration>) -> Option<Option<QueuedJob>> {
+    /// Wake every idle worker: there is Monte Carlo work in the store.
+    pub fn notify_work(&self) {
+        self.lock().epoch += 1;
+        self.ready.notify_all();
+    }
+
+    fn epoch(&self) -> u64 {
+        self.lock().epoch
+    }
+
+    /// Take the next job, waiting (at most `limit`, when given, and only
+    /// while the epoch is still `seen`); `None` once closed, `Some(None)`
+    /// when the wait ran out or other work was announced.
+    fn pop(&self, limit: Option<Duration>, seen: Option<u64>) -> Option<Option<QueuedJob>> {
         let deadline = limit.map(|l| Instant::now() + l);
         let mut q = self.lock();
         loop {
@@ -164,6 +188,9 @@ impl JobQueue {
             }
             if let Some(j) = q.pending.pop_front() {
                 return Some(Some(j));
+            }
+            if seen.is_some_and(|e| e != q.epoch) {
+                return Some(None);
             }
             q = match deadline {
                 None => self.ready.wait(q).unwrap_or_else(|e| e.into_inner()),
@@ -181,7 +208,7 @@ impl JobQueue {
         }
     }
 
-    fn is_closed(&self) -> bool {
+    pub(super) fn is_closed(&self) -> bool {
         self.lock().closed
     }
 
@@ -270,17 +297,29 @@ impl LiveJobs {
 }
 
 /// What a worker needs.
-struct WorkerContext {
-    store: Arc<dyn Store>,
-    metrics: Arc<Metrics>,
+pub(super) struct WorkerContext {
+    pub(super) store: Arc<dyn Store>,
+    pub(super) metrics: Arc<Metrics>,
     versions: Arc<VersionCache>,
-    queue: Arc<JobQueue>,
+    pub(super) queue: Arc<JobQueue>,
     live: Arc<LiveJobs>,
-    busy: Arc<AtomicUsize>,
-    hard_stop: Arc<AtomicBool>,
-    runtime: Handle,
+    pub(super) busy: Arc<AtomicUsize>,
+    pub(super) hard_stop: Arc<AtomicBool>,
+    pub(super) runtime: Handle,
     job_timeout: Duration,
     lease: Duration,
+    pub(super) missions: Arc<Missions>,
+    pub(super) mc: Arc<McRuntime>,
+}
+
+/// What [`WorkerPool::start`] starts the workers with.
+pub struct PoolOptions {
+    /// Worker threads.
+    pub workers: usize,
+    /// A design running longer than this fails.
+    pub job_timeout: Duration,
+    /// The store's lease (renewed every third of it).
+    pub lease: Duration,
 }
 
 /// The worker threads.
@@ -304,15 +343,21 @@ impl std::fmt::Debug for WorkerPool {
 impl WorkerPool {
     /// Start `workers` threads taking jobs from `queue`. Must be called on
     /// the runtime (the workers keep its handle for store calls).
+    #[allow(clippy::too_many_arguments)]
     pub fn start(
-        workers: usize,
+        options: PoolOptions,
         queue: Arc<JobQueue>,
         store: Arc<dyn Store>,
         metrics: Arc<Metrics>,
         versions: Arc<VersionCache>,
-        job_timeout: Duration,
-        lease: Duration,
+        missions: Arc<Missions>,
+        mc: Arc<McRuntime>,
     ) -> std::io::Result<WorkerPool> {
+        let PoolOptions {
+            workers,
+            job_timeout,
+            lease,
+        } = options;
         let live = Arc::new(LiveJobs::default());
         let busy = Arc::new(AtomicUsize::new(0));
         let hard_stop = Arc::new(AtomicBool::new(false));
@@ -327,6 +372,8 @@ impl WorkerPool {
             runtime: Handle::current(),
             job_timeout,
             lease,
+            missions,
+            mc,
         });
         let mut handles = Vec::with_capacity(workers);
         for i in 0..workers {
@@ -404,23 +451,54 @@ impl WorkerPool {
     }
 }
 
+/// Longest an idle worker of an SQLite store waits before looking in the
+/// store for Monte Carlo work again (it is woken at once when a set is
+/// posted; this only bounds a missed wake-up or a store error).
+const IDLE_POLL: Duration = Duration::from_secs(5);
+
+/// Designs first, then Monte Carlo work: this process's design queue, then
+/// (shared store) the store's designs, and only then a Monte Carlo chunk
+/// or finalization; idle, wait for a design or a wake-up.
 fn worker_loop(ctx: &WorkerContext) {
-    let poll = ctx.store.shared().then_some(STORE_POLL);
-    while let Some(next) = ctx.queue.pop(poll) {
-        match next {
-            Some(job) => {
-                let span = job.span.clone();
-                span.in_scope(|| run_job(ctx, job.id, None));
+    let idle = if ctx.store.shared() {
+        STORE_POLL
+    } else {
+        IDLE_POLL
+    };
+    loop {
+        let epoch = ctx.queue.epoch();
+        match ctx.queue.pop(Some(Duration::ZERO), None) {
+            None => return,
+            Some(Some(job)) => {
+                run_queued(ctx, job);
+                continue;
             }
-            None => claim_from_store(ctx),
+            Some(None) => {}
+        }
+        if ctx.store.shared() && claim_from_store(ctx) {
+            continue;
+        }
+        if montecarlo::run_next(ctx) {
+            continue;
+        }
+        match ctx.queue.pop(Some(idle), Some(epoch)) {
+            None => return,
+            Some(Some(job)) => run_queued(ctx, job),
+            Some(None) => {}
         }
     }
 }
 
-/// An idle worker of a shared store: run the oldest claimable job, if any.
-fn claim_from_store(ctx: &WorkerContext) {
+fn run_queued(ctx: &WorkerContext, job: QueuedJob) {
+    let span = job.span.clone();
+    span.in_scope(|| run_job(ctx, job.id, None));
+}
+
+/// An idle worker of a shared store: run the oldest claimable job, if any;
+/// whether there was one.
+fn claim_from_store(ctx: &WorkerContext) -> bool {
     if ctx.queue.is_closed() {
-        return;
+        return false;
     }
     let cancel = Arc::new(AtomicBool::new(false));
     match ctx.runtime.block_on(ctx.store.claim_next(&now_rfc3339())) {
@@ -431,11 +509,13 @@ fn claim_from_store(ctx: &WorkerContext) {
             // first lease renewal (the store says cancelled).
             ctx.live.insert_flag(rec.id, cancel);
             job.span.in_scope(|| run_job(ctx, rec.id, Some(rec)));
+            true
         }
-        Ok(None) => {}
+        Ok(None) => false,
         Err(e) => {
             tracing::warn!(error = ?e, "could not ask the store for a job");
             std::thread::sleep(STORE_POLL);
+            false
         }
     }
 }
@@ -577,15 +657,15 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
     ctx.busy.fetch_sub(1, Ordering::SeqCst);
 }
 
-/// The renewal of a running job's lease, on the runtime.
-struct LeaseKeeper {
+/// The renewal of a running job's (or chunk's) lease, on the runtime.
+pub(super) struct LeaseKeeper {
     done: Option<tokio::sync::oneshot::Sender<()>>,
     lost: Arc<AtomicBool>,
 }
 
 impl LeaseKeeper {
     /// Stop renewing; whether the lease was lost meanwhile.
-    fn stop(mut self) -> bool {
+    pub(super) fn stop(mut self) -> bool {
         if let Some(tx) = self.done.take() {
             let _ = tx.send(());
         }
@@ -597,6 +677,22 @@ impl LeaseKeeper {
 /// says the job is no longer held here, raise `cancel` so the design stops
 /// at its next iteration.
 fn keep_lease(ctx: &WorkerContext, id: Uuid, cancel: Arc<AtomicBool>) -> LeaseKeeper {
+    keep_lease_with(ctx, cancel, move |store| async move {
+        store.renew_lease(id).await
+    })
+}
+
+/// Call `renew` every third of the lease until stopped; when it answers
+/// `false` (the claim is no longer held here), raise `cancel` and stop.
+pub(super) fn keep_lease_with<F, Fut>(
+    ctx: &WorkerContext,
+    cancel: Arc<AtomicBool>,
+    renew: F,
+) -> LeaseKeeper
+where
+    F: Fn(Arc<dyn Store>) -> Fut + Send + 'static,
+    Fut: Future<Output = StoreResult<bool>> + Send + 'static,
+{
     let (tx, mut rx) = tokio::sync::oneshot::channel::<()>();
     let lost = Arc::new(AtomicBool::new(false));
     let store = ctx.store.clone();
@@ -609,10 +705,12 @@ fn keep_lease(ctx: &WorkerContext, id: Uuid, cancel: Arc<AtomicBool>) -> LeaseKe
                 _ = &mut rx => return,
                 _ = tokio::time::sleep(every) => {}
             }
-            match store.renew_lease(id).await {
+            match renew(store.clone()).await {
                 Ok(true) => {}
                 Ok(false) => {
-                    span.in_scope(|| tracing::warn!("lease lost: the job is no longer held here"));
+                    span.in_scope(|| {
+                        tracing::warn!("lease lost: the claim is no longer held here")
+                    });
                     lost_flag.store(true, Ordering::SeqCst);
                     cancel.store(true, Ordering::SeqCst);
                     return;

@@ -87,6 +87,8 @@ pub struct Metrics {
     /// Powell iterations of finished designs.
     pub design_iterations: Histogram,
     finished: Mutex<BTreeMap<&'static str, u64>>,
+    mc_cases: AtomicU64,
+    mc_chunks: Mutex<BTreeMap<&'static str, u64>>,
 }
 
 impl Default for Metrics {
@@ -104,6 +106,8 @@ impl Metrics {
             design_duration_s: Histogram::new(DESIGN_BOUNDS),
             design_iterations: Histogram::new(ITERATION_BOUNDS),
             finished: Mutex::new(BTreeMap::new()),
+            mc_cases: AtomicU64::new(0),
+            mc_chunks: Mutex::new(BTreeMap::new()),
         }
     }
 }
@@ -121,6 +125,8 @@ pub struct Gauges {
     pub workers: usize,
     /// Store backend (`sqlite` or `postgresql`).
     pub backend: &'static str,
+    /// Monte Carlo sets by state in the store.
+    pub montecarlo_sets_by_state: Vec<(&'static str, i64)>,
 }
 
 impl Metrics {
@@ -144,6 +150,22 @@ impl Metrics {
     pub fn job_finished(&self, outcome: &'static str) {
         *self
             .finished
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .entry(outcome)
+            .or_insert(0) += 1;
+    }
+
+    /// Count Monte Carlo case outcomes this replica stored.
+    pub fn mc_cases_done(&self, n: u64) {
+        self.mc_cases.fetch_add(n, Ordering::Relaxed);
+    }
+
+    /// Count a Monte Carlo chunk run that ended (`done`, `released`,
+    /// `lost`, `cancelled`, `failed`).
+    pub fn mc_chunk_finished(&self, outcome: &'static str) {
+        *self
+            .mc_chunks
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .entry(outcome)
@@ -201,6 +223,34 @@ impl Metrics {
         );
         self.design_iterations
             .render(&mut out, "chango_design_iterations", &r);
+        out.push_str("# HELP chango_montecarlo_sets Monte Carlo sets in the store by state (the shared database: the same on every replica).\n# TYPE chango_montecarlo_sets gauge\n");
+        for (state, n) in &g.montecarlo_sets_by_state {
+            let _ = writeln!(out, "chango_montecarlo_sets{{state=\"{state}\"}} {n}");
+        }
+        out.push_str(
+            "# HELP chango_montecarlo_cases_total Monte Carlo case outcomes stored by this replica.\n\
+             # TYPE chango_montecarlo_cases_total counter\n",
+        );
+        let _ = writeln!(
+            out,
+            "chango_montecarlo_cases_total{{{r}}} {}",
+            self.mc_cases.load(Ordering::Relaxed)
+        );
+        out.push_str(
+            "# HELP chango_montecarlo_chunks_total Monte Carlo chunk runs ended on this replica, by outcome.\n\
+             # TYPE chango_montecarlo_chunks_total counter\n",
+        );
+        for (outcome, n) in self
+            .mc_chunks
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+        {
+            let _ = writeln!(
+                out,
+                "chango_montecarlo_chunks_total{{{r},outcome=\"{outcome}\"}} {n}"
+            );
+        }
         out.push_str(
             "# HELP chango_http_request_duration_seconds HTTP request latency by route.\n\
              # TYPE chango_http_request_duration_seconds histogram\n",

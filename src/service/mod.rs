@@ -15,6 +15,7 @@ pub mod error;
 pub mod jobs;
 pub mod metrics;
 pub mod missions;
+pub mod montecarlo;
 pub mod profile;
 pub mod request;
 pub mod store;
@@ -33,9 +34,10 @@ use tokio::sync::Semaphore;
 use self::api::AppState;
 use self::auth::Tokens;
 use self::config::Settings;
-use self::jobs::{JobQueue, QueuedJob, WorkerPool};
+use self::jobs::{JobQueue, PoolOptions, QueuedJob, WorkerPool};
 use self::metrics::Metrics;
 use self::missions::Missions;
+use self::montecarlo::McRuntime;
 use self::store::{Store, StoreOptions};
 
 /// A built service, bound to its port, workers running.
@@ -68,7 +70,7 @@ impl Application {
             Some(p) => Tokens::from_file(p).map_err(|e| anyhow::anyhow!("tokens_file: {e}"))?,
             None => Tokens::none(),
         };
-        let missions = Missions::load(settings.mission_dir.as_deref())?;
+        let missions = Arc::new(Missions::load(settings.mission_dir.as_deref())?);
         let replica = settings.replica();
         let store = store::connect(
             &settings.database_url,
@@ -81,15 +83,28 @@ impl Application {
         let metrics = Arc::new(Metrics::new(&replica));
         let versions = Arc::new(cache::VersionCache::new(256));
         let queue = JobQueue::new(settings.queue_bound);
+        let mc = Arc::new(McRuntime::new());
+        // Chunks and finalizations a previous process left running.
+        let mc_recovered = store.recover_mc(&time::now_rfc3339()).await?;
+        if mc_recovered > 0 {
+            tracing::info!(
+                claims = mc_recovered,
+                "re-queued Monte Carlo chunks left unfinished by the previous process"
+            );
+        }
         let pool = Arc::new(
             WorkerPool::start(
-                settings.workers,
+                PoolOptions {
+                    workers: settings.workers,
+                    job_timeout: Duration::from_secs_f64(settings.job_timeout_s),
+                    lease: Duration::from_secs_f64(settings.lease_s),
+                },
                 queue.clone(),
                 store.clone(),
                 metrics.clone(),
                 versions.clone(),
-                Duration::from_secs_f64(settings.job_timeout_s),
-                Duration::from_secs_f64(settings.lease_s),
+                missions.clone(),
+                mc.clone(),
             )
             .context("starting the design workers")?,
         );
@@ -124,8 +139,9 @@ impl Application {
         let settings = Arc::new(settings);
         let state = AppState {
             store: store.clone(),
-            missions: Arc::new(missions),
+            missions,
             pool: pool.clone(),
+            montecarlo: mc,
             metrics,
             versions,
             cpu: Arc::new(Semaphore::new(settings.workers.max(2))),

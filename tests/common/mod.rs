@@ -34,6 +34,8 @@ pub struct Options {
     pub slow_mission: bool,
     /// Reuse this directory (and its database) instead of a fresh one.
     pub dir: Option<tempfile::TempDir>,
+    /// Cases per Monte Carlo chunk.
+    pub mc_chunk_cases: u32,
 }
 
 impl Default for Options {
@@ -47,6 +49,7 @@ impl Default for Options {
             shutdown_grace_s: 5,
             slow_mission: false,
             dir: None,
+            mc_chunk_cases: 16,
         }
     }
 }
@@ -83,6 +86,7 @@ impl TestApp {
             body_limit_bytes: o.body_limit_bytes,
             shutdown_grace_s: o.shutdown_grace_s,
             job_timeout_s: o.job_timeout_s,
+            montecarlo_chunk_cases: o.mc_chunk_cases,
             ..Settings::default()
         };
         if o.slow_mission {
@@ -191,6 +195,27 @@ impl TestApp {
                 "job {id} still {state} after {limit:?}: {job}"
             );
             tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+
+    /// Poll a Monte Carlo set until it leaves queued/running; its last
+    /// view and every `progress.cases_done` seen, in order.
+    pub async fn wait_set(&self, id: &str, limit: Duration) -> (Value, Vec<u64>) {
+        let start = Instant::now();
+        let mut seen = Vec::new();
+        loop {
+            let (status, set) = self.get_json(&format!("/v1/montecarlo/{id}")).await;
+            assert_eq!(status, 200, "{set}");
+            seen.push(set["progress"]["cases_done"].as_u64().unwrap());
+            let state = set["state"].as_str().unwrap().to_string();
+            if state != "queued" && state != "running" {
+                return (set, seen);
+            }
+            assert!(
+                start.elapsed() < limit,
+                "set {id} still {state} after {limit:?}: {set}"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
         }
     }
 

@@ -73,7 +73,9 @@ pub async fn readyz(State(st): State<AppState>) -> Response {
 /// `GET /metrics`: Prometheus text.
 pub async fn metrics(State(st): State<AppState>) -> Result<Response, AppError> {
     let counts = st.store.job_counts().await?;
+    let sets = st.store.mc_set_counts().await?;
     let g = Gauges {
+        montecarlo_sets_by_state: sets.into_iter().map(|(s, n)| (s.as_str(), n)).collect(),
         jobs_by_state: counts.into_iter().map(|(s, n)| (s.as_str(), n)).collect(),
         queue_depth: st.pool.queue().depth(),
         workers_busy: st.pool.busy(),

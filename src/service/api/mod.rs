@@ -7,6 +7,7 @@ mod designs;
 mod health;
 mod jobs;
 mod missions;
+mod montecarlo;
 mod ops;
 pub mod plots;
 
@@ -31,6 +32,7 @@ use super::error::AppError;
 use super::jobs::WorkerPool;
 use super::metrics::Metrics;
 use super::missions::Missions;
+use super::montecarlo::McRuntime;
 use super::store::Store;
 
 /// Shared state: a cloneable struct of `Arc`s.
@@ -53,6 +55,8 @@ pub struct AppState {
     pub cpu: Arc<Semaphore>,
     /// Computed plots (design spaces per version, recent assessments).
     pub plots: Arc<plots::PlotCache>,
+    /// Prepared Monte Carlo sets, cancel flags of running chunks, set plots.
+    pub montecarlo: Arc<McRuntime>,
 }
 
 /// A route of the contract: method and path template.
@@ -162,6 +166,22 @@ fn v1_routes() -> Routes {
         .get(
             "/v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg",
             plots::assessment_plot,
+        )
+        .post("/v1/montecarlo", montecarlo::post_set)
+        .get("/v1/montecarlo/{id}", montecarlo::get_set)
+        .delete("/v1/montecarlo/{id}", montecarlo::cancel_set)
+        .get("/v1/montecarlo/{id}/cases", montecarlo::cases)
+        .get(
+            "/v1/montecarlo/{id}/plots/iterations.svg",
+            montecarlo::iterations_plot,
+        )
+        .get(
+            "/v1/montecarlo/{id}/plots/separation_errors.svg",
+            montecarlo::separation_errors_plot,
+        )
+        .get(
+            "/v1/montecarlo/{id}/plots/alpha_peaks.svg",
+            montecarlo::alpha_peaks_plot,
         )
         // The operations page: read-only, so a reader token will do.
         .get("/", ops::page)
