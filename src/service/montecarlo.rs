@@ -311,7 +311,7 @@ pub(super) fn run_next(ctx: &WorkerContext) -> bool {
 enum Stop {
     /// A design is waiting: give the rest back.
     Yield,
-    /// Shutdown past its grace: give the rest back.
+    /// The service is shutting down: give the rest back.
     Shutdown,
     /// Cancelled, or the lease was lost: write nothing more.
     Cancelled,
@@ -437,7 +437,10 @@ fn run_cases(
     let mut next = c.next_case;
     let mut last_write = Instant::now();
     for i in c.next_case..c.end_case {
-        if ctx.hard_stop.load(Ordering::SeqCst) {
+        // A shutdown waits for running designs, not for sets: the chunk is
+        // given back at once, with what it stored, for the next start or
+        // another replica.
+        if ctx.queue.is_closed() || ctx.hard_stop.load(Ordering::SeqCst) {
             return (Some(Stop::Shutdown), pending, next);
         }
         if cancel.load(Ordering::SeqCst) {
