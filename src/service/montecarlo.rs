@@ -206,6 +206,12 @@ impl McRuntime {
             .clone()
     }
 
+    /// The set's preparation, if this process has made it.
+    fn get_prepared(&self, id: Uuid) -> Option<Result<Arc<MonteCarlo>, String>> {
+        let cell = lock(&self.prepared).cells.get(&id).cloned()?;
+        cell.get().cloned()
+    }
+
     /// Whether this process holds the set prepared (tests, logs).
     pub fn is_prepared(&self, id: Uuid) -> bool {
         lock(&self.prepared)
@@ -313,33 +319,53 @@ enum Stop {
     Yield,
     /// The service is shutting down: give the rest back.
     Shutdown,
+    /// The store did not answer: give it back for a retry.
+    Retry,
     /// Cancelled, or the lease was lost: write nothing more.
     Cancelled,
     /// The set failed.
     Failed,
 }
 
+/// Why Monte Carlo work could not go on.
+#[derive(Debug)]
+enum Failure {
+    /// The store did not answer: leave the work for a retry (a released
+    /// chunk, or a finalization whose lease runs out).
+    Transient(String),
+    /// It can never succeed (a mission this replica lacks, a spec the
+    /// engine refuses, outcomes that do not parse): fail the set.
+    Permanent(String),
+}
+
 /// Prepare (or find prepared) the set of a claimed chunk.
-fn prepared_set(ctx: &WorkerContext, id: Uuid) -> Result<Arc<MonteCarlo>, String> {
-    ctx.mc.prepared(id, || {
-        let started = Instant::now();
-        let rec = ctx
-            .runtime
-            .block_on(ctx.store.get_mc_set(id))
-            .map_err(|e| format!("reading the set: {e:#}"))?
-            .ok_or_else(|| "the set is not in the store".to_string())?;
-        let (spec, _) = spec_of(&rec).map_err(|e| e.to_string())?;
-        let mission = ctx.missions.get(&rec.mission).ok_or_else(|| {
-            format!(
-                "mission {:?} is not configured on replica {}",
-                rec.mission,
-                ctx.store.replica()
-            )
-        })?;
-        let mc = MonteCarlo::prepare(&mission.data, spec).map_err(|e| e.to_string())?;
-        tracing::info!(prepare_s = started.elapsed().as_secs_f64(), "set prepared");
-        Ok(mc)
-    })
+fn prepared_set(ctx: &WorkerContext, id: Uuid) -> Result<Arc<MonteCarlo>, Failure> {
+    if let Some(hit) = ctx.mc.get_prepared(id) {
+        return hit.map_err(Failure::Permanent);
+    }
+    let rec = ctx
+        .runtime
+        .block_on(ctx.store.get_mc_set(id))
+        .map_err(|e| Failure::Transient(format!("reading the set: {e:#}")))?
+        .ok_or_else(|| Failure::Permanent("the set is not in the store".to_string()))?;
+    // Only what follows is cached: it depends on the set and this
+    // replica's missions alone.
+    ctx.mc
+        .prepared(id, || {
+            let started = Instant::now();
+            let (spec, _) = spec_of(&rec).map_err(|e| e.to_string())?;
+            let mission = ctx.missions.get(&rec.mission).ok_or_else(|| {
+                format!(
+                    "mission {:?} is not configured on replica {}",
+                    rec.mission,
+                    ctx.store.replica()
+                )
+            })?;
+            let mc = MonteCarlo::prepare(&mission.data, spec).map_err(|e| e.to_string())?;
+            tracing::info!(prepare_s = started.elapsed().as_secs_f64(), "set prepared");
+            Ok(mc)
+        })
+        .map_err(Failure::Permanent)
 }
 
 /// Run a claimed chunk; whether it was the set's last (this replica then
@@ -362,7 +388,11 @@ fn run_chunk(ctx: &WorkerContext, c: McChunk) -> bool {
     let started = Instant::now();
     let (stop, pending, next) = match prepared_set(ctx, set) {
         Ok(mc) => run_cases(ctx, &mc, c, &cancel),
-        Err(reason) => {
+        Err(Failure::Transient(reason)) => {
+            tracing::warn!(%reason, "set not prepared; giving the chunk back");
+            (Some(Stop::Retry), Vec::new(), c.next_case)
+        }
+        Err(Failure::Permanent(reason)) => {
             tracing::warn!(%reason, "set cannot be prepared; failing it");
             fail_set(ctx, set, &format!("cannot prepare the set: {reason}"));
             (Some(Stop::Failed), Vec::new(), c.next_case)
@@ -371,7 +401,7 @@ fn run_chunk(ctx: &WorkerContext, c: McChunk) -> bool {
     let lease_lost = lease.stop();
     let step = match stop {
         None => Some(ChunkStep::Done),
-        Some(Stop::Yield | Stop::Shutdown) => Some(ChunkStep::Release),
+        Some(Stop::Yield | Stop::Shutdown | Stop::Retry) => Some(ChunkStep::Release),
         Some(Stop::Cancelled | Stop::Failed) => None,
     };
     let mut finishes_set = false;
@@ -510,22 +540,45 @@ fn fail_set(ctx: &WorkerContext, id: Uuid, reason: &str) {
     }
 }
 
+/// Why a set's outcomes could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum OutcomesError {
+    /// The store did not answer.
+    #[error("reading the outcomes: {0:#}")]
+    Store(anyhow::Error),
+    /// A stored outcome does not parse.
+    #[error("stored outcome of case {index}: {message}")]
+    Corrupt {
+        /// Case index.
+        index: u32,
+        /// The parse error.
+        message: String,
+    },
+}
+
 /// Read a set's outcomes, in index order.
 pub async fn load_outcomes(
     store: &dyn super::store::Store,
     id: Uuid,
-) -> anyhow::Result<Vec<CaseOutcome>> {
+) -> Result<Vec<CaseOutcome>, OutcomesError> {
     let mut out = Vec::new();
     let mut from = 0;
     loop {
-        let page = store.list_mc_cases(id, from, CASES_PAGE).await?;
+        let page = store
+            .list_mc_cases(id, from, CASES_PAGE)
+            .await
+            .map_err(OutcomesError::Store)?;
         let Some(last) = page.last().map(|c| c.index) else {
             break;
         };
         for c in &page {
             out.push(
-                serde_json::from_str::<CaseOutcome>(&c.outcome)
-                    .map_err(|e| anyhow::anyhow!("stored outcome of case {}: {e}", c.index))?,
+                serde_json::from_str::<CaseOutcome>(&c.outcome).map_err(|e| {
+                    OutcomesError::Corrupt {
+                        index: c.index,
+                        message: e.to_string(),
+                    }
+                })?,
             );
         }
         if page.len() < CASES_PAGE as usize {
@@ -563,7 +616,11 @@ fn finalize(ctx: &WorkerContext, id: Uuid) {
                 Err(e) => tracing::error!(error = ?e, "could not store the summary"),
             }
         }
-        Err(reason) => {
+        Err(Failure::Transient(reason)) => {
+            // The claim's lease runs out and a worker (maybe this one) retries.
+            tracing::warn!(%reason, "set not summarized; left for a retry");
+        }
+        Err(Failure::Permanent(reason)) => {
             tracing::error!(%reason, "cannot summarize the set");
             fail_set(ctx, id, &format!("cannot summarize the set: {reason}"));
         }
@@ -572,38 +629,41 @@ fn finalize(ctx: &WorkerContext, id: Uuid) {
 }
 
 /// The summary JSON of a set from its stored outcomes.
-fn summarize(ctx: &WorkerContext, id: Uuid) -> Result<String, String> {
+fn summarize(ctx: &WorkerContext, id: Uuid) -> Result<String, Failure> {
     let rec = ctx
         .runtime
         .block_on(ctx.store.get_mc_set(id))
-        .map_err(|e| format!("reading the set: {e:#}"))?
-        .ok_or_else(|| "the set is not in the store".to_string())?;
-    let (spec, nominal) = spec_of(&rec).map_err(|e| e.to_string())?;
+        .map_err(|e| Failure::Transient(format!("reading the set: {e:#}")))?
+        .ok_or_else(|| Failure::Permanent("the set is not in the store".to_string()))?;
+    let (spec, nominal) = spec_of(&rec).map_err(|e| Failure::Permanent(e.to_string()))?;
     let outcomes = ctx
         .runtime
         .block_on(load_outcomes(ctx.store.as_ref(), id))
-        .map_err(|e| format!("{e:#}"))?;
+        .map_err(|e| match e {
+            OutcomesError::Store(_) => Failure::Transient(e.to_string()),
+            OutcomesError::Corrupt { .. } => Failure::Permanent(e.to_string()),
+        })?;
     let complete = outcomes.len() == spec.cases as usize
         && outcomes
             .iter()
             .enumerate()
             .all(|(i, o)| o.index as usize == i);
     if !complete {
-        return Err(format!(
+        return Err(Failure::Permanent(format!(
             "{} outcomes stored for {} cases",
             outcomes.len(),
             spec.cases
-        ));
+        )));
     }
     let mut summary = catch_unwind(AssertUnwindSafe(|| Summary::of(&spec, nominal, &outcomes)))
-        .map_err(|_| "internal error: the summary panicked".to_string())?;
+        .map_err(|_| Failure::Permanent("internal error: the summary panicked".to_string()))?;
     // The set's wall time: first claim to now.
     summary.wall_time_s = rec
         .started_at
         .as_deref()
         .and_then(|s| parse_rfc3339(s).ok())
         .map(|t| (time::OffsetDateTime::now_utc() - t).as_seconds_f64());
-    serde_json::to_string(&summary).map_err(|e| e.to_string())
+    serde_json::to_string(&summary).map_err(|e| Failure::Permanent(e.to_string()))
 }
 
 #[cfg(test)]

@@ -369,7 +369,9 @@ async fn plot(
                     .await?
                 }
                 SetPlot::SeparationErrors | SetPlot::AlphaPeaks => {
-                    let outcomes = load_outcomes(st.store.as_ref(), rec.id).await?;
+                    let outcomes = load_outcomes(st.store.as_ref(), rec.id)
+                        .await
+                        .map_err(AppError::internal)?;
                     run_cpu(&st.cpu, move || match which {
                         SetPlot::SeparationErrors => {
                             crate::plot::montecarlo::separation_error_scatter_svg(&title, &outcomes)
