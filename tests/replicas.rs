@@ -273,8 +273,8 @@ async fn two_replicas_share_one_queue_and_survive_a_sigkill() {
     drop(db);
 }
 
-/// A metric of one replica's exposition (0 when absent).
-async fn metric_on(client: &reqwest::Client, server: &Server, key: &str) -> f64 {
+/// A counter of one replica's exposition (0 when absent).
+async fn metric_on(client: &reqwest::Client, server: &Server, key: &str) -> u64 {
     let text = client
         .get(format!("{}/metrics", server.base))
         .send()
@@ -286,7 +286,7 @@ async fn metric_on(client: &reqwest::Client, server: &Server, key: &str) -> f64 
     text.lines()
         .find_map(|l| l.strip_prefix(key))
         .map(|n| n.trim().parse().unwrap())
-        .unwrap_or(0.0)
+        .unwrap_or(0)
 }
 
 async fn post_set(client: &reqwest::Client, base: &str, body: &Value) -> String {
@@ -378,10 +378,10 @@ async fn two_replicas_share_a_monte_carlo_set() {
     let on_a = metric_on(&client, &a, &cases_key("replica-a")).await;
     let on_b = metric_on(&client, &b, &cases_key("replica-b")).await;
     assert!(
-        on_a > 0.0 && on_b > 0.0,
+        on_a > 0 && on_b > 0,
         "both replicas ran chunks: {on_a} {on_b}"
     );
-    assert_eq!(on_a + on_b, 32.0, "every case stored once: {on_a} + {on_b}");
+    assert_eq!(on_a + on_b, 32, "every case stored once: {on_a} + {on_b}");
     let (mc, expected) = expected.await.unwrap();
     let stored = stored_cases(&client, &a.base, &id).await;
     assert_eq!(stored.len(), 32);
