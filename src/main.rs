@@ -449,7 +449,8 @@ fn print_design_summary(r: &DesignResult, wall_s: f64) {
         r.solution.launch_azimuth_deg, r.solution.pitch_rate_deg_s
     );
     println!(
-        "powell: {} iterations, {} cost evaluations, final cost {:.3e}, {}",
+        "{}: {} iterations, {} cost evaluations, final cost {:.3e}, {}",
+        r.solver.as_str(),
         r.iterations,
         r.cost_evaluations,
         r.cost,

@@ -532,6 +532,23 @@ fn run_separation(model: &Model, x: &[f64; 2]) -> Option<SeparationState> {
     .map(|out| out.separation)
 }
 
+/// The coarse predictor's integration step \[s\].
+pub const COARSE_STEP_S: f64 = 0.1;
+
+/// The coarse predictor's tolerance on |e|^2 (|e| <= 1e-6, well below the
+/// coarse and fine models' difference).
+const COARSE_TOLERANCE: f64 = 1e-12;
+
+/// The case at [`COARSE_STEP_S`], when its own step is finer.
+fn coarse_model(model: &Model) -> Option<Model> {
+    if model.case.mission.integration_step_s >= COARSE_STEP_S * (1.0 - 1e-9) {
+        return None;
+    }
+    let mut case = model.case.clone();
+    case.mission.integration_step_s = COARSE_STEP_S;
+    Model::from_case(&case).ok()
+}
+
 fn design_newton<F>(
     model: &Model,
     cost: &mut DesignCost<'_>,
@@ -551,8 +568,35 @@ where
             mission.initial_guess.pitch_rate_deg_s,
         ],
     };
+    // The coarse predictor: the same solve on the case at a 0.1 s step (5x
+    // cheaper at the default 0.02 s), to |e|^2 <= 1e-12; its solution and
+    // Jacobian start the solve on the case itself, which then needs one or
+    // two steps (the two steps' separation states differ by ~2e-5 in e).
+    // If the coarse solve fails, the fine one starts where it would have.
+    let mut jacobian0 = start.map(|s| s.jacobian);
+    let mut x0 = x0;
+    let (mut coarse_evaluations, mut coarse_iterations) = (0u64, 0u32);
+    if let Some(coarse) = coarse_model(model) {
+        let ct = Targets::of(&coarse);
+        let cs = NewtonSettings {
+            tolerance: COARSE_TOLERANCE.max(settings.tolerance),
+            ..newton_settings(&coarse)
+        };
+        let o = newton::solve(
+            |x| run_separation(&coarse, x).map(|s| scaled_errors(&ct, &s)),
+            x0,
+            jacobian0,
+            &cs,
+        );
+        coarse_evaluations = o.evaluations;
+        coarse_iterations = o.iterations;
+        if o.status == NewtonStatus::Converged {
+            x0 = o.x;
+            jacobian0 = Some(o.jacobian);
+        }
+    }
     let mut cancelled = false;
-    let mut evaluations = 0u64;
+    let mut evaluations = coarse_evaluations;
     // Every evaluation records the Chi Table candidates (≈130 samples, a
     // small cost beside the run) so the last one, which is the solution
     // when the solve converges, need not be flown again.
@@ -603,7 +647,7 @@ where
             e
         },
         x0,
-        start.map(|s| s.jacobian),
+        jacobian0,
         &settings,
     );
     if cancelled {
@@ -650,7 +694,11 @@ where
         model,
         SolverKind::Newton,
         solution,
-        (outcome.iterations, outcome.evaluations, j),
+        (
+            coarse_iterations + outcome.iterations,
+            coarse_evaluations + outcome.evaluations,
+            j,
+        ),
         reason,
         trace,
         recorded,
