@@ -438,3 +438,25 @@ fn bad_specs_name_the_field() {
     assert!(err.field().starts_with("dispersions.wind"), "{err}");
     assert!(err.to_string().contains("enabeld"), "{err}");
 }
+
+/// A start outside the bounds is refused by both solvers with the same
+/// reason, naming the bounds (no run is made there).
+#[test]
+fn an_infeasible_start_is_refused_by_both_solvers() {
+    use chango::engine::design::DesignError;
+    let mut case = MissionData::reference().case_for_month(1, None).unwrap();
+    case.mission.initial_guess.launch_azimuth_deg = 130.0;
+    let model = Model::from_case(&case).unwrap();
+    for solver in [Solver::Powell, Solver::Newton { start: None }] {
+        let options = DesignOptions {
+            solver,
+            ..DesignOptions::default()
+        };
+        match design(&model, options, |_| ControlFlow::Continue(())) {
+            Err(DesignError::NoFeasibleRun(why)) => {
+                assert!(why.contains("outside the bounds"), "{solver:?}: {why}")
+            }
+            other => panic!("{solver:?}: expected NoFeasibleRun, got {other:?}"),
+        }
+    }
+}

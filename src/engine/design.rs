@@ -380,19 +380,11 @@ where
             })
         }
         PowellStatus::NoFeasibleStart => {
-            let why = match simulate(
+            return Err(no_feasible_run(
                 model,
-                Guidance::Phases {
-                    launch_azimuth_deg: x0[0],
-                    pitch_rate_deg_s: x0[1],
-                },
-                &RunOptions::default(),
-                &mut NoRecorder,
-            ) {
-                Err(e) => e.to_string(),
-                Ok(_) => "the initial guess lies outside the bounds".to_string(),
-            };
-            return Err(DesignError::NoFeasibleRun(why));
+                x0,
+                "the initial guess lies outside the bounds",
+            ));
         }
     };
     let solution = DesignPoint {
@@ -519,6 +511,19 @@ impl NewtonStart {
 }
 
 fn run_separation(model: &Model, x: &[f64; 2]) -> Option<SeparationState> {
+    run_checked(model, x).ok()
+}
+
+/// Why the start scored 1e30: the run's failure, or `outside` when it ran
+/// (so it was refused for lying outside the bounds).
+fn no_feasible_run(model: &Model, x0: [f64; 2], outside: &str) -> DesignError {
+    DesignError::NoFeasibleRun(match run_checked(model, &x0) {
+        Err(e) => e.to_string(),
+        Ok(_) => outside.to_string(),
+    })
+}
+
+fn run_checked(model: &Model, x: &[f64; 2]) -> Result<SeparationState, SimError> {
     simulate(
         model,
         Guidance::Phases {
@@ -528,7 +533,6 @@ fn run_separation(model: &Model, x: &[f64; 2]) -> Option<SeparationState> {
         &RunOptions::default(),
         &mut NoRecorder,
     )
-    .ok()
     .map(|out| out.separation)
 }
 
@@ -662,19 +666,11 @@ where
         NewtonStatus::SingularJacobian => Some(NotConverged::SingularJacobian),
         NewtonStatus::RootOutsideBounds => Some(NotConverged::RootOutsideBounds),
         NewtonStatus::InfeasibleStart => {
-            let why = match simulate(
+            return Err(no_feasible_run(
                 model,
-                Guidance::Phases {
-                    launch_azimuth_deg: x0[0],
-                    pitch_rate_deg_s: x0[1],
-                },
-                &RunOptions::default(),
-                &mut NoRecorder,
-            ) {
-                Err(e) => e.to_string(),
-                Ok(_) => "the starting point lies outside the bounds".to_string(),
-            };
-            return Err(DesignError::NoFeasibleRun(why));
+                x0,
+                "the starting point lies outside the bounds",
+            ));
         }
     };
     let solution = DesignPoint {
