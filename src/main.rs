@@ -799,7 +799,7 @@ fn run_montecarlo(args: MonteCarloArgs) -> Result<()> {
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let n = MonteCarlo::nominal_solution(&mc);
+    let n = mc.nominal_solution();
     eprintln!(
         "monte carlo: {} cases, seed {}, month {}, solver {}, {threads} threads; nominal azimuth {:.4} deg, pitch rate {:.5} deg/s (prepared in {prep_s:.2} s)",
         spec.cases,

@@ -10,11 +10,13 @@ use std::ops::ControlFlow;
 use std::sync::atomic::AtomicBool;
 
 use chango::engine::case::Case;
+use chango::engine::chi_table::ChiTableRecorder;
 use chango::engine::design::{design, DesignOptions, NewtonStart, Solver, SolverKind};
 use chango::engine::model::Model;
 use chango::engine::montecarlo::{run_cases, Dispersions, MonteCarlo, SetSpec, Summary};
 use chango::engine::reference::MissionData;
 use chango::engine::rra;
+use chango::engine::sim::{simulate, Guidance, RunOptions};
 
 fn prepare(spec: SetSpec) -> MonteCarlo {
     MonteCarlo::prepare(&MissionData::reference(), spec).expect("set prepares")
@@ -218,6 +220,7 @@ fn dispersed_winds_have_the_rra_statistics() {
                 "{ctx}: sd V {sv} vs {}",
                 row.sd_v_m_s
             );
+            // (+1e-3: the first-order standard error vanishes as |r| -> 1.)
             assert!(
                 (r - row.r_uv).abs() < 5.0 * (1.0 - row.r_uv * row.r_uv) / n.sqrt() + 1e-3,
                 "{ctx}: r {r} vs {}",
@@ -303,6 +306,8 @@ fn dispersed_atmosphere_has_the_rra_statistics() {
             row.mean_density_kg_m3
         );
         let rel_sd = row.sd_density_kg_m3 / row.mean_density_kg_m3;
+        // (+1e-4: the sample ratio sd/mean also carries the sample mean's
+        // error, about rel_sd / sqrt(N) relative.)
         assert!(
             (sr / mr - rel_sd).abs() < 5.0 * rel_sd / (2.0 * n).sqrt() + 1e-4,
             "{ctx}: rel sd rho {} vs {rel_sd}",
@@ -330,6 +335,9 @@ fn pmbt_is_truncated_to_the_qualification_range() {
     assert!(draws.iter().any(|p| *p > 88.0) && draws.iter().any(|p| *p < 42.0));
     let mean = draws.iter().sum::<f64>() / 2000.0;
     // July's nominal is 81 F: the upper cut is nearer, so the mean falls.
+    // The truncated normal's mean is mu + sd (phi(a) - phi(b)) / (Phi(b) -
+    // Phi(a)) with a = -41/30, b = 9/30: 81 - 12.7 = 68.3 F, its sample
+    // standard error about 0.3 F; 3 F below nominal is a safe bound.
     assert!(mean < nominal - 3.0, "mean {mean} vs nominal {nominal}");
 }
 
@@ -361,24 +369,33 @@ fn newton_reaches_the_powell_solution() {
             let dpr = newton.solution.pitch_rate_deg_s - powell.solution.pitch_rate_deg_s;
             assert!(daz.abs() < 1e-4, "{ctx}: azimuth differs by {daz}");
             assert!(dpr.abs() < 1e-5, "{ctx}: pitch rate differs by {dpr}");
+            // Converged means |e|^2 <= 1e-14: |heading error| <= 91 * 1e-7
+            // = 9e-6 deg and |hdot error| <= 700 * 1e-7 = 7e-5 m/s; the
+            // bounds below are an order of magnitude looser.
             assert!(newton.separation_errors.heading_deg.abs() < 1e-4, "{ctx}");
             assert!(
                 newton.separation_errors.altitude_rate_m_s.abs() < 1e-3,
                 "{ctx}"
             );
             assert!(newton.cost_evaluations < powell.cost_evaluations, "{ctx}");
-            // The table is the one a fresh run at the solution records.
-            let again = design(
+            // Newton reuses its last evaluation's recording: the table is
+            // the one a fresh run at its solution records.
+            let mut recorder = ChiTableRecorder::default();
+            simulate(
                 &model,
-                DesignOptions {
-                    solver: Solver::Powell,
-                    ..DesignOptions::default()
+                Guidance::Phases {
+                    launch_azimuth_deg: newton.solution.launch_azimuth_deg,
+                    pitch_rate_deg_s: newton.solution.pitch_rate_deg_s,
                 },
-                cont,
+                &RunOptions::default(),
+                &mut recorder,
             )
-            .unwrap()
-            .result;
-            assert_eq!(again.chi_table_sha256, powell.chi_table_sha256);
+            .unwrap();
+            assert_eq!(
+                recorder.finish().csv_sha256(),
+                newton.chi_table_sha256,
+                "{ctx}"
+            );
         }
     }
 }

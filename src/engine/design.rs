@@ -20,7 +20,7 @@ use super::optim::{
     self, CostFunction, IterationReport, Observer, PowellSettings, PowellStatus, INFEASIBLE,
 };
 use super::sim::{
-    simulate, EventTime, Guidance, NoRecorder, RunOptions, RunOutput, SeparationState,
+    simulate, EventTime, Guidance, NoRecorder, Recorder, RunOptions, RunOutput, SeparationState,
 };
 
 /// Cost weights and targets of MODEL.md §6.
@@ -105,15 +105,7 @@ impl<'a> DesignCost<'a> {
         if outside {
             return INFEASIBLE;
         }
-        match simulate(
-            self.model,
-            Guidance::Phases {
-                launch_azimuth_deg: azimuth_deg,
-                pitch_rate_deg_s,
-            },
-            &RunOptions::default(),
-            &mut NoRecorder,
-        ) {
+        match run_at(self.model, &x, &mut NoRecorder) {
             Ok(out) => {
                 let j = self.targets.cost(&out.separation);
                 if j.is_finite() {
@@ -179,6 +171,19 @@ pub enum SolverKind {
     Powell,
     /// Safeguarded Newton–Broyden on the two separation errors.
     Newton,
+}
+
+impl NotConverged {
+    /// The name used in results and summaries (the serde name).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            NotConverged::MaxIterations => "max_iterations",
+            NotConverged::BrentMaxIterations => "brent_max_iterations",
+            NotConverged::LineSearchFailed => "line_search_failed",
+            NotConverged::SingularJacobian => "singular_jacobian",
+            NotConverged::RootOutsideBounds => "root_outside_bounds",
+        }
+    }
 }
 
 impl SolverKind {
@@ -419,16 +424,8 @@ fn finish(
         Some(r) => r,
         None => {
             let mut recorder = ChiTableRecorder::default();
-            let out = simulate(
-                model,
-                Guidance::Phases {
-                    launch_azimuth_deg: solution.launch_azimuth_deg,
-                    pitch_rate_deg_s: solution.pitch_rate_deg_s,
-                },
-                &RunOptions::default(),
-                &mut recorder,
-            )
-            .map_err(DesignError::FinalRun)?;
+            let x = [solution.launch_azimuth_deg, solution.pitch_rate_deg_s];
+            let out = run_at(model, &x, &mut recorder).map_err(DesignError::FinalRun)?;
             (out, recorder.finish())
         }
     };
@@ -497,33 +494,34 @@ impl NewtonStart {
         };
         let x = [point.launch_azimuth_deg, point.pitch_rate_deg_s];
         let e0 = run(&x)?;
-        let mut jacobian = [[0.0; 2]; 2];
-        for k in 0..2 {
-            let mut xp = x;
-            xp[k] += settings.fd_step[k];
-            let ep = run(&xp)?;
-            for r in 0..2 {
-                jacobian[r][k] = (ep[r] - e0[r]) / settings.fd_step[k];
-            }
-        }
+        let jacobian =
+            newton::forward_differences(&mut |x: &[f64; 2]| run(x), &x, &e0, &settings.fd_step)?;
         Some(NewtonStart { point, jacobian })
     }
 }
 
 fn run_separation(model: &Model, x: &[f64; 2]) -> Option<SeparationState> {
-    run_checked(model, x).ok()
+    run_at(model, x, &mut NoRecorder)
+        .ok()
+        .map(|out| out.separation)
 }
 
 /// Why the start scored 1e30: the run's failure, or `outside` when it ran
 /// (so it was refused for lying outside the bounds).
 fn no_feasible_run(model: &Model, x0: [f64; 2], outside: &str) -> DesignError {
-    DesignError::NoFeasibleRun(match run_checked(model, &x0) {
+    DesignError::NoFeasibleRun(match run_at(model, &x0, &mut NoRecorder) {
         Err(e) => e.to_string(),
         Ok(_) => outside.to_string(),
     })
 }
 
-fn run_checked(model: &Model, x: &[f64; 2]) -> Result<SeparationState, SimError> {
+/// One run of the phase guidance at x = (psi_L, thetadot): every solver's
+/// evaluation and the final recording run go through here.
+fn run_at<R: Recorder>(
+    model: &Model,
+    x: &[f64; 2],
+    recorder: &mut R,
+) -> Result<RunOutput, SimError> {
     simulate(
         model,
         Guidance::Phases {
@@ -531,9 +529,8 @@ fn run_checked(model: &Model, x: &[f64; 2]) -> Result<SeparationState, SimError>
             pitch_rate_deg_s: x[1],
         },
         &RunOptions::default(),
-        &mut NoRecorder,
+        recorder,
     )
-    .map(|out| out.separation)
 }
 
 /// The coarse predictor's integration step \[s\].
@@ -612,15 +609,7 @@ where
             }
             evaluations += 1;
             let mut recorder = ChiTableRecorder::default();
-            let sep = match simulate(
-                model,
-                Guidance::Phases {
-                    launch_azimuth_deg: x[0],
-                    pitch_rate_deg_s: x[1],
-                },
-                &RunOptions::default(),
-                &mut recorder,
-            ) {
+            let sep = match run_at(model, x, &mut recorder) {
                 Ok(out) => {
                     let sep = out.separation;
                     last = Some((*x, out, recorder));
@@ -699,4 +688,23 @@ where
         trace,
         recorded,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::NotConverged;
+
+    /// The names summaries print are the serde names results carry.
+    #[test]
+    fn not_converged_names_are_the_serde_names() {
+        for r in [
+            NotConverged::MaxIterations,
+            NotConverged::BrentMaxIterations,
+            NotConverged::LineSearchFailed,
+            NotConverged::SingularJacobian,
+            NotConverged::RootOutsideBounds,
+        ] {
+            assert_eq!(serde_json::to_value(r).unwrap(), r.as_str());
+        }
+    }
 }

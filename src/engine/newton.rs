@@ -246,9 +246,10 @@ where
     }
 }
 
-/// Forward differences at x; a step that leaves the box (or fails) is
-/// taken backwards instead. `None` when neither direction is feasible.
-fn forward_differences<F>(
+/// Forward differences at x (rows: residuals, columns: unknowns); a step
+/// that fails (`eval` gives `None`, e.g. outside the box) is taken
+/// backwards instead. `None` when neither direction is feasible.
+pub fn forward_differences<F>(
     eval: &mut F,
     x: &[f64; 2],
     e: &[f64; 2],

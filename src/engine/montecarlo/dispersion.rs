@@ -537,7 +537,6 @@ impl DispersionModel {
         let d = &spec.dispersions;
         let wind_z: Vec<f64> = wind_h.iter().map(|h| h - n_g).collect();
         let atm_z: Vec<f64> = atm_h.iter().map(|h| h - n_g).collect();
-        let needs_wind = d.wind.enabled || d.wind_change.enabled;
         Ok(DispersionModel {
             wind: wind_z
                 .iter()
@@ -552,7 +551,7 @@ impl DispersionModel {
             } else {
                 None
             },
-            change_factor: if needs_wind && d.wind_change.enabled {
+            change_factor: if d.wind_change.enabled {
                 Some(Cholesky::matern32(
                     wind_h,
                     d.wind_change.correlation_length_m,

@@ -44,6 +44,15 @@ pub use summary::{Percentiles, Summary};
 /// A solution within this fraction of the box width of a bound is on it.
 const BOUND_TOL: f64 = 1e-9;
 
+/// The point lies on (within [`BOUND_TOL`] of) a bound of the model's box.
+fn on_bound(model: &Model, p: DesignPoint) -> bool {
+    let b = &model.case.mission.bounds;
+    let on = |v: f64, [lo, hi]: [f64; 2]| {
+        v <= lo + BOUND_TOL * (hi - lo) || v >= hi - BOUND_TOL * (hi - lo)
+    };
+    on(p.launch_azimuth_deg, b.launch_azimuth_deg) || on(p.pitch_rate_deg_s, b.pitch_rate_deg_s)
+}
+
 /// Most cases in one set.
 pub const MAX_CASES: u32 = 100_000;
 
@@ -165,13 +174,8 @@ impl CaseOutcome {
         match (&self.design, &self.error) {
             (Some(d), _) if !d.converged => Some(
                 d.reason
-                    .map(|r| {
-                        serde_json::to_value(r)
-                            .ok()
-                            .and_then(|v| v.as_str().map(str::to_owned))
-                            .unwrap_or_default()
-                    })
-                    .unwrap_or_else(|| "not converged".into()),
+                    .map_or("not converged", NotConverged::as_str)
+                    .to_owned(),
             ),
             (_, Some(e)) => Some(e.clone()),
             _ => None,
@@ -290,15 +294,7 @@ impl MonteCarlo {
             cost_evaluations: run.cost_evaluations,
             cost: run.cost,
             solution: run.solution,
-            on_bound: {
-                let b = &model.case.mission.bounds;
-                let p = run.solution;
-                let on = |v: f64, [lo, hi]: [f64; 2]| {
-                    v <= lo + BOUND_TOL * (hi - lo) || v >= hi - BOUND_TOL * (hi - lo)
-                };
-                on(p.launch_azimuth_deg, b.launch_azimuth_deg)
-                    || on(p.pitch_rate_deg_s, b.pitch_rate_deg_s)
-            },
+            on_bound: on_bound(&model, run.solution),
             separation_errors: run.separation_errors,
             separation_time_s: run.separation.time_since_liftoff_s,
             chi_table_sha256: run.chi_table_sha256.clone(),
