@@ -24,5 +24,9 @@ pub mod reference;
 pub mod rng;
 pub mod rra;
 pub mod sim;
+/// Generic solvers (the least-squares solver; Powell and Newton join it here).
+pub mod solvers {
+    pub mod lsq;
+}
 pub mod table;
 pub mod ussa76;
