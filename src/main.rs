@@ -9,9 +9,10 @@ use clap::{Args, Parser, Subcommand};
 use chango::engine::adjust;
 use chango::engine::case::Case;
 use chango::engine::chi_table::ChiTable;
+use chango::engine::design::engine_out_fit::{self, FitOptions};
 use chango::engine::design::{design, DesignOptions, DesignResult, Solver, SolverKind};
 use chango::engine::environment;
-use chango::engine::fly::fly_table;
+use chango::engine::fly::{self, fly_table, EngineOut};
 use chango::engine::model::Model;
 use chango::engine::montecarlo::{self, Dispersions, MonteCarlo, SetSpec, Summary};
 use chango::engine::reference::MissionData;
@@ -580,7 +581,8 @@ fn run(cli: Cli) -> Result<()> {
             let model = Model::from_case(&case)?;
             let table = read_table(&table)?;
             let t0 = Instant::now();
-            let rep = fly_table(&model, &table, engine_out_s)?;
+            let eo = engine_out_s.map(|t| EngineOut::modified(t, case.mission.engine_out));
+            let rep = fly_table(&model, &table, eo.as_ref())?;
             let wall = t0.elapsed().as_secs_f64();
             if json {
                 println!("{}", serde_json::to_string_pretty(&rep)?);
@@ -627,8 +629,7 @@ fn run(cli: Cli) -> Result<()> {
                 t = adjust::apply_slip(&t, case.mission.launch_slip_yaw_bias.as_ref(), s)?;
             }
             if let Some(teo) = engine_out_s {
-                let (adj, dh) =
-                    adjust::engine_out_table(&model, &t, teo, &case.mission.engine_out)?;
+                let (adj, dh) = fly::engine_out_table(&model, &t, teo, &case.mission.engine_out)?;
                 eprintln!("engine out at {teo} s since liftoff: dh_eo = {dh:.3} ft");
                 t = adj;
             }
@@ -649,25 +650,31 @@ fn run(cli: Cli) -> Result<()> {
                 "designed: azimuth {:.6} deg, pitch rate {:.6} deg/s; fitting (c1, c2) over {} engine-out cases",
                 run.result.solution.launch_azimuth_deg,
                 run.result.solution.pitch_rate_deg_s,
-                adjust::default_engine_out_times_s(&model).len()
+                engine_out_fit::default_engine_out_times_s(&model).len()
             );
-            let fit = adjust::fit_engine_out_with(&model, &run.result.chi_table, None, |p| {
-                eprintln!(
-                    "  iteration {:3}: summed cost {:.6e}, c1 {:.6e} deg/ft, c2 {:.6e} deg/ft^2 ({} evaluations)",
-                    p.iteration, p.cost, p.coefficients.c1_deg_per_ft, p.coefficients.c2_deg_per_ft2, p.evaluations
-                );
-                std::ops::ControlFlow::Continue(())
-            })?;
+            let fit = engine_out_fit::fit_engine_out(
+                &model,
+                &run.result.chi_table,
+                &FitOptions::default(),
+                |p| {
+                    eprintln!(
+                        "  iteration {:3}: summed cost {:.6e}, c1 {:.6e} deg/ft, c2 {:.6e} deg/ft^2 ({} flights)",
+                        p.iteration, p.summed_cost, p.coefficients.c1_deg_per_ft, p.coefficients.c2_deg_per_ft2, p.flights
+                    );
+                    std::ops::ControlFlow::Continue(())
+                },
+            )?;
             let wall = t0.elapsed().as_secs_f64();
             println!("{}", serde_json::to_string_pretty(&fit)?);
             eprintln!(
-                "fit: c1 {:.6e} deg/ft, c2 {:.6e} deg/ft^2; summed cost {:.4e} (with 0,0: {:.4e}); {} iterations, {} evaluations; wall {:.2} s",
-                fit.coefficients.c1_deg_per_ft,
-                fit.coefficients.c2_deg_per_ft2,
-                fit.cost,
-                fit.zero_cost,
+                "fit: c1 {:.6e} deg/ft, c2 {:.6e} deg/ft^2; summed cost {:.4e} (start: {:.4e}); {} iterations, {} flights; fit {:.2} s, wall {:.2} s",
+                fit.c1_deg_per_ft,
+                fit.c2_deg_per_ft2,
+                fit.summed_cost,
+                fit.summed_cost_start,
                 fit.iterations,
-                fit.cost_evaluations,
+                fit.flights,
+                fit.wall_s,
                 wall
             );
         }

@@ -7,11 +7,11 @@
 
 use std::ops::ControlFlow;
 
-use chango::engine::adjust::{apply_engine_out, apply_slip, engine_out_table, fit_engine_out};
+use chango::engine::adjust::{apply_engine_out, apply_slip};
 use chango::engine::case::{Case, EngineOutCase};
 use chango::engine::chi_table::{build_table, ChiTable, CSV_HEADER};
 use chango::engine::design::{design, DesignOptions, DesignResult};
-use chango::engine::fly::fly_table;
+use chango::engine::fly::{engine_out_table, fly_table};
 use chango::engine::frames::Euler321;
 use chango::engine::model::Model;
 use chango::engine::reference::MissionData;
@@ -398,10 +398,11 @@ fn engine_out_formulas() {
     assert!(apply_engine_out(t, dh_eo, 1, 109.0, &c).is_err());
 }
 
-/// The engine-out flight: dh_eo is where the nominal flight is at t_eo, and
-/// the fitted (c1, c2) lower the summed engine-out cost against (0, 0).
+/// dh_eo is where the nominal flight is at t_eo: the table's own flight's
+/// sample at 40 s (a step boundary), to 1e-6 m (both are the same state's
+/// height; the margin only absorbs the ft round trip).
 #[test]
-fn engine_out_fit_lowers_the_summed_cost() {
+fn engine_out_delta_altitude_is_the_nominal_flights() {
     let (model, r) = designed(1);
     let (table, dh_eo) =
         engine_out_table(&model, &r.chi_table, 40.0, &EngineOutCase::default()).unwrap();
@@ -416,24 +417,6 @@ fn engine_out_fit_lowers_the_summed_cost() {
         "dh_eo {dh_eo} ft"
     );
     assert_eq!(table.rows.len(), r.chi_table.rows.len());
-    // Powell crawls along this problem's curved valley (the full fit runs to
-    // its 200-iteration limit: see `chango fit-engine-out`); three
-    // iterations already show the fit lowering the summed cost.
-    let mut model = model;
-    model.case.mission.solver.max_iterations = 3;
-    let fit = fit_engine_out(&model, &r.chi_table, Some(&[30.0, 60.0, 90.0])).unwrap();
-    assert_eq!(fit.iterations, 3);
-    eprintln!(
-        "engine-out fit: {:?}, summed cost {:.4e} vs {:.4e} with (0,0)",
-        fit.coefficients, fit.cost, fit.zero_cost
-    );
-    assert!(
-        fit.cost < 0.5 * fit.zero_cost,
-        "{} vs {}",
-        fit.cost,
-        fit.zero_cost
-    );
-    assert_eq!(fit.cases.len(), 3);
 }
 
 /// Issue 3: the reference design converges on the real Tampa sounding

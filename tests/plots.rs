@@ -77,6 +77,7 @@ fn synthetic_flight(scale: f64) -> FlightReport {
     };
     let p = peak(|s| s.alpha_total_deg);
     FlightReport {
+        engine_out: None,
         peaks: Peaks {
             alpha_deg: p,
             beta_deg: p,

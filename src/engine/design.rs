@@ -5,6 +5,8 @@
 //! observer passed in by the caller sees every Powell iteration (progress,
 //! cancellation) and, optionally, every evaluated point.
 
+pub mod engine_out_fit;
+
 use std::ops::ControlFlow;
 
 use serde::{Deserialize, Serialize};

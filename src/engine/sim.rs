@@ -83,11 +83,90 @@ pub enum Guidance<'a> {
     Table(&'a dyn TableGuidance),
 }
 
+/// The table flown after an engine out (MODEL.md §9): the flight software
+/// modifies its table when the engine fails, knowing only where the vehicle
+/// is then. The simulation asks for it once, at t_eo.
+pub trait EngineOutGuidance: Sync {
+    /// The guidance flown from the engine out on, given the flight's delta
+    /// altitude at t_eo \[m\].
+    fn after_engine_out(&self, dh_eo_m: f64) -> Result<Box<dyn TableGuidance>, CaseError>;
+}
+
 /// Options of one run.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct RunOptions {
+#[derive(Clone, Copy, Default)]
+pub struct RunOptions<'a> {
     /// One core engine stops at this time since liftoff \[s\] (MODEL.md §9).
     pub engine_out_since_liftoff_s: Option<f64>,
+    /// With table guidance and an engine out: the table flown from t_eo on
+    /// (the step is split at t_eo, so nothing of it is seen before). `None`
+    /// keeps flying the same table (a what-if: the engine lost, the table
+    /// unmodified).
+    pub engine_out_guidance: Option<&'a dyn EngineOutGuidance>,
+    /// Continue a table flight from a [`Checkpoint`] (an earlier run's
+    /// state at its engine out) instead of flying from liftoff. The run
+    /// then flies this run's table guidance from the checkpoint on, with
+    /// the checkpoint's engines; no engine out may be given.
+    pub resume: Option<&'a Checkpoint>,
+}
+
+impl std::fmt::Debug for RunOptions<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunOptions")
+            .field(
+                "engine_out_since_liftoff_s",
+                &self.engine_out_since_liftoff_s,
+            )
+            .field(
+                "engine_out_guidance",
+                &self
+                    .engine_out_guidance
+                    .map(|_| "table after the engine out"),
+            )
+            .field("resume", &self.resume)
+            .finish()
+    }
+}
+
+/// A table flight's state at a step boundary (its engine out), enough to
+/// continue it exactly as the run itself would have gone on: the same grid,
+/// the same events, the same liftoff and separation times. Made only by
+/// [`simulate`] (see [`RunOutput::engine_out_checkpoint`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checkpoint {
+    time_s: f64,
+    state: State,
+    engines: u32,
+    grid_index: u64,
+    liftoff_time_s: f64,
+    separation_time_s: f64,
+    events: Vec<EventTime>,
+}
+
+impl Checkpoint {
+    /// Time since SRB ignition \[s\].
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+    /// Time since liftoff \[s\].
+    pub fn time_since_liftoff_s(&self) -> f64 {
+        self.time_s - self.liftoff_time_s
+    }
+    /// The vehicle state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+    /// Core engines running from here on.
+    pub fn engines(&self) -> u32 {
+        self.engines
+    }
+    /// Events up to and including the checkpoint's.
+    pub fn events(&self) -> &[EventTime] {
+        &self.events
+    }
+    /// Delta altitude at the checkpoint \[m\] (its event's).
+    pub fn delta_altitude_m(&self) -> f64 {
+        self.events.last().map_or(0.0, |e| e.delta_altitude_m)
+    }
 }
 
 /// The vehicle state integrated after liftoff.
@@ -279,6 +358,9 @@ pub struct RunOutput {
     pub separation: SeparationState,
     /// Derivative evaluations made.
     pub derivative_evaluations: u64,
+    /// With table guidance and an engine out: the state at t_eo (engines
+    /// already reduced), from which [`RunOptions::resume`] continues.
+    pub engine_out_checkpoint: Option<Checkpoint>,
 }
 
 impl RunOutput {
@@ -345,6 +427,9 @@ enum Law {
 struct Dynamics<'a> {
     model: &'a Model,
     guidance: Guidance<'a>,
+    /// The table flown from the engine out on, once it has happened (it
+    /// then replaces the table of `guidance`).
+    after_engine_out: Option<Box<dyn TableGuidance>>,
     t_lo: f64,
     h_lo: f64,
     eci_to_launch: Rotation<Eci, Launch>,
@@ -743,8 +828,8 @@ impl Dynamics<'_> {
                 closed_form(v_air_l, alpha1 * w, beta1 * w, tt.roll, tt.roll_sc)?
             }
             Law::GravityTurn => closed_form(v_air_l, 0.0, 0.0, tt.roll, tt.roll_sc)?,
-            Law::Table => match self.guidance {
-                Guidance::Table(g) => {
+            Law::Table => match (self.after_engine_out.as_deref(), self.guidance) {
+                (Some(g), _) | (None, Guidance::Table(g)) => {
                     let c = g.command(dh);
                     let e = c.attitude;
                     let core = &self.model.core;
@@ -760,7 +845,7 @@ impl Dynamics<'_> {
                         core.mass_flow_kg_s(c.throttle_pct),
                     ));
                 }
-                Guidance::Phases { .. } => return Err(FailureCause::NoTable),
+                (None, Guidance::Phases { .. }) => return Err(FailureCause::NoTable),
             },
         };
         Ok((att, sched.0, sched.1, sched.2))
@@ -798,24 +883,55 @@ fn sample_of(
 /// Snap tolerance for events at grid times (MODEL.md §5.4).
 const EVENT_SNAP_S: f64 = 1e-9;
 
-/// Run one simulation from SRB ignition to SRB separation.
+/// Run one simulation from SRB ignition to SRB separation (or, with
+/// [`RunOptions::resume`], from a checkpoint to SRB separation; the
+/// recorder then sees the boundaries after the checkpoint).
 ///
 /// Case errors (the input alone) come back as [`SimError::Case`]; run
 /// failures (this trial point) as [`SimError::Run`] with time and cause.
 pub fn simulate<R: Recorder>(
     model: &Model,
     guidance: Guidance<'_>,
-    options: &RunOptions,
+    options: &RunOptions<'_>,
     recorder: &mut R,
 ) -> Result<RunOutput, SimError> {
     let mission = &model.mission;
+    let table_guidance = matches!(guidance, Guidance::Table(_));
+    if options.resume.is_some() && !table_guidance {
+        return Err(CaseError::invalid(
+            "resume",
+            "only a table flight can be continued from a checkpoint",
+        )
+        .into());
+    }
+    if options.resume.is_some() && options.engine_out_since_liftoff_s.is_some() {
+        return Err(CaseError::invalid(
+            "engine_out_s",
+            "a run continued from a checkpoint has had its engine out already",
+        )
+        .into());
+    }
+    if options.engine_out_guidance.is_some()
+        && !(table_guidance && options.engine_out_since_liftoff_s.is_some())
+    {
+        return Err(CaseError::invalid(
+            "engine_out_s",
+            "a table after the engine out needs table guidance and an engine-out time",
+        )
+        .into());
+    }
     // Liftoff and separation: with table guidance the pre-liftoff throttle
-    // is the table's first row, so they are recomputed.
-    let (liftoff, t_sep) = match guidance {
-        Guidance::Phases {
-            launch_azimuth_deg,
-            pitch_rate_deg_s,
-        } => {
+    // is the table's first row, so they are recomputed (a resumed run has
+    // lifted off already and keeps its checkpoint's).
+    let (t_lo, liftoff_mass_kg, t_sep) = match (options.resume, guidance) {
+        (Some(cp), _) => (cp.liftoff_time_s, cp.state.mass_kg, cp.separation_time_s),
+        (
+            None,
+            Guidance::Phases {
+                launch_azimuth_deg,
+                pitch_rate_deg_s,
+            },
+        ) => {
             if !launch_azimuth_deg.is_finite() || !pitch_rate_deg_s.is_finite() {
                 return Err(CaseError::invalid(
                     "design point",
@@ -823,9 +939,13 @@ pub fn simulate<R: Recorder>(
                 )
                 .into());
             }
-            (model.liftoff, model.separation_time_s)
+            (
+                model.liftoff.time_s,
+                model.liftoff.mass_kg,
+                model.separation_time_s,
+            )
         }
-        Guidance::Table(g) => {
+        (None, Guidance::Table(g)) => {
             let pad = Pad::new(
                 &model.srb,
                 &model.core,
@@ -835,11 +955,10 @@ pub fn simulate<R: Recorder>(
             );
             let lo = pad.liftoff()?;
             let sep = model.srb.separation_time_s(lo.time_s)?;
-            (lo, sep)
+            (lo.time_s, lo.mass_kg, sep)
         }
     };
-    let t_lo = liftoff.time_s;
-    let mut engines = model.core.count;
+    let mut engines = options.resume.map_or(model.core.count, |cp| cp.engines);
     let t_eo = match options.engine_out_since_liftoff_s {
         Some(x) => {
             if model.core.count < 2 {
@@ -877,6 +996,7 @@ pub fn simulate<R: Recorder>(
     let mut dynamics = Dynamics {
         model,
         guidance,
+        after_engine_out: None,
         t_lo,
         h_lo: mission.site.height_m,
         eci_to_launch: model.eci_to_launch,
@@ -902,7 +1022,7 @@ pub fn simulate<R: Recorder>(
 
     // Time events after liftoff, in order.
     let mut time_events: Vec<(f64, Event)> = Vec::with_capacity(4);
-    if matches!(guidance, Guidance::Phases { .. }) {
+    if !table_guidance {
         time_events.push((dynamics.t1_abs, Event::RampStart));
         time_events.push((dynamics.t2_abs, Event::GravityTurnStart));
     }
@@ -917,12 +1037,13 @@ pub fn simulate<R: Recorder>(
     let mut state = State {
         r: r0,
         v: Vector::new(-OMEGA_E_RAD_S * r0.c(1), OMEGA_E_RAD_S * r0.c(0), 0.0),
-        mass_kg: liftoff.mass_kg,
+        mass_kg: liftoff_mass_kg,
     };
     let h = mission.step_s;
     let per_s = mission.steps_per_s as u64;
     let mut k: u64 = 0;
     let mut t = t_lo;
+    let mut engine_out_checkpoint = None;
     let fail = |t: f64, cause: FailureCause| SimError::Run(RunFailure { time_s: t, cause });
 
     let mut law = match guidance {
@@ -931,6 +1052,13 @@ pub fn simulate<R: Recorder>(
     };
     let mut events: Vec<EventTime> = Vec::with_capacity(6);
     let mut n_eval: u64 = 0;
+    if let Some(cp) = options.resume {
+        state = cp.state;
+        t = cp.time_s;
+        k = cp.grid_index;
+        events.clone_from(&cp.events);
+        next_event = time_events.partition_point(|&(te, _)| te <= t + EVENT_SNAP_S);
+    }
     let tower = mission.tower_clear_height_m;
     let start_pitchover = |dynamics: &mut Dynamics, t_po: f64| {
         let psi0 = mission.liftoff_yaw_rad;
@@ -946,15 +1074,17 @@ pub fn simulate<R: Recorder>(
         dynamics.invalidate();
     };
 
-    // Liftoff boundary.
+    // Liftoff boundary (or the checkpoint's, already recorded by its run).
     let mut ev = dynamics
         .eval(t, &state, law, engines)
         .map_err(|c| fail(t, c))?;
     n_eval += 1;
-    // dh at liftoff is 0 by definition (MODEL.md §5.4).
-    ev.dh_m = 0.0;
-    mark_event(&mut events, recorder, &ev, t, t_lo, &state, Event::Liftoff);
-    if matches!(law, Law::VerticalRise) && tower <= 0.0 {
+    if options.resume.is_none() {
+        // dh at liftoff is 0 by definition (MODEL.md §5.4).
+        ev.dh_m = 0.0;
+        mark_event(&mut events, recorder, &ev, t, t_lo, &state, Event::Liftoff);
+    }
+    if options.resume.is_none() && matches!(law, Law::VerticalRise) && tower <= 0.0 {
         start_pitchover(&mut dynamics, t);
         law = Law::Pitchover;
         ev = dynamics
@@ -972,7 +1102,9 @@ pub fn simulate<R: Recorder>(
             Event::PitchoverStart,
         );
     }
-    recorder.record(&sample_of(&ev, t, t_lo, &state, None, true));
+    if options.resume.is_none() {
+        recorder.record(&sample_of(&ev, t, t_lo, &state, None, true));
+    }
 
     let rk4 = |dynamics: &Dynamics,
                t: f64,
@@ -1124,6 +1256,11 @@ pub fn simulate<R: Recorder>(
                 }
                 Event::EngineOut => {
                     engines -= 1;
+                    // The flight software's table from here on, built from
+                    // where the vehicle is now (MODEL.md §9).
+                    if let Some(g) = options.engine_out_guidance {
+                        dynamics.after_engine_out = Some(g.after_engine_out(ev.dh_m)?);
+                    }
                 }
                 Event::SrbSeparation => finished = true,
                 Event::Liftoff | Event::PitchoverStart => {}
@@ -1135,6 +1272,17 @@ pub fn simulate<R: Recorder>(
                 n_eval += 1;
             }
             mark_event(&mut events, recorder, &ev, t, t_lo, &state, event);
+            if event == Event::EngineOut && table_guidance {
+                engine_out_checkpoint = Some(Checkpoint {
+                    time_s: t,
+                    state,
+                    engines,
+                    grid_index: k,
+                    liftoff_time_s: t_lo,
+                    separation_time_s: t_sep,
+                    events: events.clone(),
+                });
+            }
         }
         let whole_second = on_grid && k % per_s == 0;
         if whole_second || recorder.every_step() {
@@ -1150,6 +1298,7 @@ pub fn simulate<R: Recorder>(
         events,
         separation,
         derivative_evaluations: n_eval,
+        engine_out_checkpoint,
     })
 }
 

@@ -14,12 +14,12 @@ use serde_json::{json, Map, Value};
 use uuid::Uuid;
 
 use super::AppState;
-use crate::engine::adjust::{apply_slip, engine_out_table, AdjustError};
+use crate::engine::adjust::apply_slip;
 use crate::engine::case::Case;
 use crate::engine::chi_table::ChiTable;
 use crate::engine::design::Targets;
 use crate::engine::error::SimError;
-use crate::engine::fly::{fly_table, FlyError};
+use crate::engine::fly::{engine_out_table, fly_table, FlyError};
 use crate::engine::model::Model;
 use crate::service::cache::CachedVersion;
 use crate::service::error::{ApiJson, ApiPath, ApiQuery, AppError};
@@ -341,10 +341,10 @@ pub async fn adjusted(
             let model = Model::from_case(&case).map_err(|e| AppError::from_case("case", &e))?;
             let (eo, dh) = engine_out_table(&model, &t, t_eo, &case.mission.engine_out).map_err(
                 |e| match e {
-                    AdjustError::Case(c) => AppError::from_case("", &c),
-                    AdjustError::Fly(f) => AppError::invalid(
+                    FlyError::Sim(SimError::Case(c)) => AppError::from_case("", &c),
+                    other => AppError::invalid(
                         "engine_out_s",
-                        format!("the flight to the engine out failed: {f}"),
+                        format!("the flight to the engine out failed: {other}"),
                     ),
                 },
             )?;
