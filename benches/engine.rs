@@ -7,10 +7,10 @@ use std::hint::black_box;
 use std::ops::ControlFlow;
 
 use chango::engine::design::{design, DesignOptions, Solver, SolverKind};
-use chango::engine::model::Model;
+use chango::engine::flight::sim::{simulate, Guidance, NoRecorder, RunOptions};
+use chango::engine::models::model::Model;
 use chango::engine::montecarlo::{MonteCarlo, SetSpec};
 use chango::engine::reference::MissionData;
-use chango::engine::sim::{simulate, Guidance, NoRecorder, RunOptions};
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn reference_model(month: u8) -> Model {

@@ -16,7 +16,7 @@
 //! - **Body**: x forward along the core, y toward the right-hand booster.
 //!
 //! Vectors and rotations carry their frame in their type
-//! ([`engine::frames::Vector`], [`engine::frames::Rotation`]), so mixing
+//! ([`engine::geometry::frames::Vector`], [`engine::geometry::frames::Rotation`]), so mixing
 //! frames does not compile. Units are SI inside the engine; angles in files
 //! and APIs are degrees; the Chi Table's independent variable is in feet.
 //! Every quantity's unit is in its name.

@@ -6,16 +6,16 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 
-use chango::engine::adjust;
-use chango::engine::case::Case;
-use chango::engine::chi_table::ChiTable;
 use chango::engine::design::{design, DesignOptions, DesignResult, Solver, SolverKind};
 use chango::engine::environment;
-use chango::engine::fly::fly_table;
-use chango::engine::model::Model;
+use chango::engine::flight::adjust;
+use chango::engine::flight::chi_table::ChiTable;
+use chango::engine::flight::fly::fly_table;
+use chango::engine::flight::sim::{simulate, Guidance, NoRecorder, RunOptions};
+use chango::engine::models::case::Case;
+use chango::engine::models::model::Model;
 use chango::engine::montecarlo::{self, Dispersions, MonteCarlo, SetSpec, Summary};
 use chango::engine::reference::MissionData;
-use chango::engine::sim::{simulate, Guidance, NoRecorder, RunOptions};
 use chango::plot;
 
 #[derive(Parser)]
@@ -753,7 +753,7 @@ fn run_montecarlo(args: MonteCarloArgs) -> Result<()> {
         Some(p) => {
             let text =
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            chango::engine::case::parse_json::<Dispersions>(&text)
+            chango::engine::models::case::parse_json::<Dispersions>(&text)
                 .with_context(|| format!("dispersions file {}", p.display()))?
         }
         None => Dispersions::default(),

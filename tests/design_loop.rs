@@ -7,15 +7,17 @@
 
 use std::ops::ControlFlow;
 
-use chango::engine::adjust::{apply_engine_out, apply_slip, engine_out_table, fit_engine_out};
-use chango::engine::case::{Case, EngineOutCase};
-use chango::engine::chi_table::{build_table, ChiTable, CSV_HEADER};
 use chango::engine::design::{design, DesignOptions, DesignResult};
-use chango::engine::fly::fly_table;
-use chango::engine::frames::Euler321;
-use chango::engine::model::Model;
+use chango::engine::flight::adjust::{
+    apply_engine_out, apply_slip, engine_out_table, fit_engine_out,
+};
+use chango::engine::flight::chi_table::{build_table, ChiTable, CSV_HEADER};
+use chango::engine::flight::fly::fly_table;
+use chango::engine::flight::sim::{Event, Sample};
+use chango::engine::geometry::frames::Euler321;
+use chango::engine::models::case::{Case, EngineOutCase};
+use chango::engine::models::model::Model;
 use chango::engine::reference::MissionData;
-use chango::engine::sim::{Event, Sample};
 
 fn case(month: u8) -> Case {
     MissionData::reference()
@@ -141,7 +143,7 @@ fn chi_table_rules_hold_on_a_real_design() {
     assert_eq!(csv.lines().count(), rows.len() + 1);
     assert_eq!(
         r.chi_table_sha256,
-        chango::engine::chi_table::sha256_hex(csv.as_bytes())
+        chango::engine::flight::chi_table::sha256_hex(csv.as_bytes())
     );
     // The CSV reads back to the same flight columns (lossless numbers).
     let back = ChiTable::from_csv(&csv).unwrap();
@@ -234,14 +236,14 @@ fn southward_design_yaw_is_continuous_across_180() {
     c.mission.bounds.launch_azimuth_deg = [150.0, 210.0];
     let model = Model::from_case(&c).unwrap();
     let g = c.mission.initial_guess;
-    let nominal = chango::engine::sim::simulate(
+    let nominal = chango::engine::flight::sim::simulate(
         &model,
-        chango::engine::sim::Guidance::Phases {
+        chango::engine::flight::sim::Guidance::Phases {
             launch_azimuth_deg: g.launch_azimuth_deg,
             pitch_rate_deg_s: g.pitch_rate_deg_s,
         },
         &Default::default(),
-        &mut chango::engine::sim::NoRecorder,
+        &mut chango::engine::flight::sim::NoRecorder,
     )
     .unwrap();
     c.mission.targets.heading_deg = nominal.separation.heading_deg + 0.5;
@@ -292,7 +294,7 @@ fn january_table_in_july_wind_has_larger_alpha_total() {
         .find(|e| e.event == Event::GravityTurnStart)
         .unwrap()
         .time_since_liftoff_s;
-    let gravity_turn_peak = |rep: &chango::engine::fly::FlightReport| {
+    let gravity_turn_peak = |rep: &chango::engine::flight::fly::FlightReport| {
         rep.history
             .iter()
             .filter(|s| s.time_since_liftoff_s >= t2)

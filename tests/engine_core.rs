@@ -2,12 +2,12 @@
 //! (MODEL.md §1–5, §12): phases and events, attitude-law identities, case
 //! errors naming their field, run failures naming their time and cause.
 
-use chango::engine::case::Case;
 use chango::engine::error::{CaseError, FailureCause, SimError};
-use chango::engine::frames::Euler321;
-use chango::engine::model::Model;
+use chango::engine::flight::sim::{simulate, Event, Guidance, NoRecorder, RunOptions, Trajectory};
+use chango::engine::geometry::frames::Euler321;
+use chango::engine::models::case::Case;
+use chango::engine::models::model::Model;
 use chango::engine::reference::MissionData;
-use chango::engine::sim::{simulate, Event, Guidance, NoRecorder, RunOptions, Trajectory};
 
 fn reference_case(month: u8) -> Case {
     MissionData::reference()
@@ -22,7 +22,10 @@ fn nominal(case: &Case) -> Guidance<'static> {
     }
 }
 
-fn run_recorded(case: &Case, every_step: bool) -> (chango::engine::sim::RunOutput, Trajectory) {
+fn run_recorded(
+    case: &Case,
+    every_step: bool,
+) -> (chango::engine::flight::sim::RunOutput, Trajectory) {
     let model = Model::from_case(case).expect("valid case");
     let mut traj = Trajectory {
         every_step,

@@ -9,14 +9,14 @@
 use std::ops::ControlFlow;
 use std::sync::atomic::AtomicBool;
 
-use chango::engine::case::Case;
-use chango::engine::chi_table::ChiTableRecorder;
+use chango::engine::data::rra;
 use chango::engine::design::{design, DesignOptions, NewtonStart, Solver, SolverKind};
-use chango::engine::model::Model;
+use chango::engine::flight::chi_table::ChiTableRecorder;
+use chango::engine::flight::sim::{simulate, Guidance, RunOptions};
+use chango::engine::models::case::Case;
+use chango::engine::models::model::Model;
 use chango::engine::montecarlo::{run_cases, Dispersions, MonteCarlo, SetSpec, Summary};
 use chango::engine::reference::MissionData;
-use chango::engine::rra;
-use chango::engine::sim::{simulate, Guidance, RunOptions};
 
 fn prepare(spec: SetSpec) -> MonteCarlo {
     MonteCarlo::prepare(&MissionData::reference(), spec).expect("set prepares")
@@ -451,7 +451,7 @@ fn bad_specs_name_the_field() {
     s.dispersions.pmbt.min_f = 95.0;
     check(s, "dispersions.pmbt.max_f");
     let bad = r#"{"cases": 5, "seed": 1, "month": 1, "dispersions": {"wind": {"enabeld": false}}}"#;
-    let err = chango::engine::case::parse_json::<SetSpec>(bad).unwrap_err();
+    let err = chango::engine::models::case::parse_json::<SetSpec>(bad).unwrap_err();
     assert!(err.field().starts_with("dispersions.wind"), "{err}");
     assert!(err.to_string().contains("enabeld"), "{err}");
 }

@@ -3,12 +3,12 @@
 //! accidental change of layout (regenerate with `CHANGO_UPDATE_GOLDEN=1
 //! cargo test --test plots` after a deliberate one, and look at it).
 
-use chango::engine::case::DesignPoint;
-use chango::engine::chi_table::{ChiRow, ChiTable};
 use chango::engine::design::{NotConverged, SeparationErrors, SolverKind};
-use chango::engine::fly::{FlightReport, FlightSample, Peak, Peaks};
+use chango::engine::flight::chi_table::{ChiRow, ChiTable};
+use chango::engine::flight::fly::{FlightReport, FlightSample, Peak, Peaks};
+use chango::engine::flight::sim::SeparationState;
+use chango::engine::models::case::DesignPoint;
 use chango::engine::montecarlo::{CaseDesign, CaseFlight, CaseOutcome, Draw, SetSpec, Summary};
-use chango::engine::sim::SeparationState;
 use chango::plot::montecarlo::{
     alpha_peak_distribution_svg, iteration_histogram_svg, separation_error_scatter_svg,
 };

@@ -123,7 +123,7 @@ fn version(tag: &str) -> NewVersion {
         result: format!("{{\"tag\":\"{tag}\"}}"),
         summary: "{}".into(),
         csv: format!("csv {tag}\n"),
-        sha256: chango::engine::chi_table::sha256_hex(format!("csv {tag}\n").as_bytes()),
+        sha256: chango::engine::flight::chi_table::sha256_hex(format!("csv {tag}\n").as_bytes()),
         progress: JobProgress {
             iteration: 3,
             cost: 1e-9,

@@ -6,19 +6,19 @@
 //! value and its source is listed in `data/missions/README.md`. Its monthly
 //! means are the Cape Canaveral RRA tables (winds: 2006 Table I to 70 km;
 //! thermodynamics: 2019 Table II to 30 km, USSA-76 above), built at load time
-//! by [`crate::engine::rra`].
+//! by [`crate::engine::data::rra`].
 
 use serde::{Deserialize, Serialize};
 
-use super::case::{
-    AtmosphereCase, Case, EnvironmentCase, MissionCase, MonthlyMeanCase, VehicleCase, WindCase,
-};
 use super::constants::R_AIR_J_KG_K;
 use super::environment::{
     prepare_environment, MeanSource, MeasuredProfile, PrepareError, PrepareParams,
 };
 use super::error::CaseError;
-use super::rra;
+use crate::engine::data::rra;
+use crate::engine::models::case::{
+    AtmosphereCase, Case, EnvironmentCase, MissionCase, MonthlyMeanCase, VehicleCase, WindCase,
+};
 
 /// The embedded reference mission's id.
 pub const REFERENCE_MISSION_ID: &str = "sls-block1-reference";

@@ -21,13 +21,13 @@ pub mod svg;
 
 use std::fmt::Write as _;
 
-use crate::engine::case::{MonthlyMeanCase, WindCase};
-use crate::engine::chi_table::ChiTable;
 use crate::engine::design::DesignCost;
 use crate::engine::environment::measured::{ellipsoidal_height_m, MeasuredProfile};
-use crate::engine::fly::FlightReport;
-use crate::engine::model::Model;
-use crate::engine::optim::INFEASIBLE;
+use crate::engine::flight::chi_table::ChiTable;
+use crate::engine::flight::fly::FlightReport;
+use crate::engine::models::case::{MonthlyMeanCase, WindCase};
+use crate::engine::models::model::Model;
+use crate::engine::solvers::optim::INFEASIBLE;
 
 use svg::{esc, legend, px, viridis, Axis, LegendEntry, Panel, Svg, COLORS};
 
@@ -86,7 +86,7 @@ pub fn chi_table_svg(
         })
         .collect();
     legend(&mut svg, 90.0, 52.0, &entries);
-    type Column = fn(&crate::engine::chi_table::ChiRow) -> f64;
+    type Column = fn(&crate::engine::flight::chi_table::ChiRow) -> f64;
     let columns: [(&str, &str, Column); 4] = [
         ("Roll", "roll [deg]", |r| r.roll_deg),
         ("Pitch", "pitch [deg]", |r| r.pitch_deg),
@@ -182,7 +182,7 @@ pub fn assessment_svg(title: &str, flights: &[LabelledFlight<'_>]) -> String {
             .flat_map(|f| f.report.history.iter().map(|s| s.time_since_liftoff_s)),
     );
     let xa = Axis::linear("time since liftoff [s]", tlo.min(0.0), thi);
-    type Pick = fn(&crate::engine::fly::FlightSample) -> f64;
+    type Pick = fn(&crate::engine::flight::fly::FlightSample) -> f64;
     type PeakOf = fn(&FlightReport) -> (f64, f64);
     let panels: [(&str, &str, Pick, PeakOf, &str); 2] = [
         (

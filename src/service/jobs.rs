@@ -45,9 +45,9 @@ use super::missions::Missions;
 use super::montecarlo::{self, McRuntime};
 use super::store::{Finish, JobProgress, JobRecord, JobState, NewVersion, Store, StoreResult};
 use super::time::now_rfc3339;
-use crate::engine::case::Case;
 use crate::engine::design::{design, DesignError, DesignOptions, DesignResult};
-use crate::engine::model::Model;
+use crate::engine::models::case::Case;
+use crate::engine::models::model::Model;
 
 /// Least time between two progress writes to the store.
 const PROGRESS_STORE_INTERVAL: Duration = Duration::from_millis(500);
@@ -806,7 +806,7 @@ fn version_of(
     now: &str,
 ) -> anyhow::Result<NewVersion> {
     let csv = r.chi_table.to_csv();
-    let sha256 = crate::engine::chi_table::sha256_hex(csv.as_bytes());
+    let sha256 = crate::engine::flight::chi_table::sha256_hex(csv.as_bytes());
     let summary = json!({
         "balloon_id": rec.balloon_id,
         "pmbt_f": case.environment.pmbt_f,

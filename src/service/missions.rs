@@ -10,8 +10,8 @@ use std::sync::{Arc, Mutex};
 use anyhow::{bail, Context};
 use serde::Serialize;
 
-use crate::engine::case::{parse_json, MissionCase};
 use crate::engine::error::CaseError;
+use crate::engine::models::case::{parse_json, MissionCase};
 use crate::engine::reference::MissionData;
 
 /// Where a mission came from.
@@ -115,7 +115,7 @@ impl Missions {
         let case = data
             .case_for_month(1, None)
             .map_err(|e| anyhow::anyhow!("{source}: {e}"))?;
-        crate::engine::model::Model::from_case(&case)
+        crate::engine::models::model::Model::from_case(&case)
             .map_err(|e| anyhow::anyhow!("{source}: {e}"))?;
         let loaded = Arc::new(LoadedMission::new(data, source));
         self.by_id.insert(loaded.data.id.clone(), loaded);

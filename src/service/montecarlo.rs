@@ -42,8 +42,8 @@ use uuid::Uuid;
 use super::jobs::{keep_lease_with, WorkerContext};
 use super::store::{ChunkStep, Finish, McCase, McChunk, McSetRecord, McWork, Recorded};
 use super::time::{now_rfc3339, parse_rfc3339};
-use crate::engine::case::DesignPoint;
 use crate::engine::design::SolverKind;
+use crate::engine::models::case::DesignPoint;
 use crate::engine::montecarlo::{CaseOutcome, Dispersions, MonteCarlo, SetSpec, Summary};
 
 /// Cases per chunk unless configured. Small enough that a set of a few

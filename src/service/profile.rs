@@ -7,11 +7,11 @@ use serde_json::{json, Value};
 
 use super::error::AppError;
 use super::request::{BalloonRequest, DesignRequest};
-use crate::engine::case::{EnvironmentCase, MissionCase};
 use crate::engine::environment::{
     parse_sounding_text, prepare_environment, MeanSource, MeasuredError, MeasuredProfile,
     PrepareError, PrepareParams,
 };
+use crate::engine::models::case::{EnvironmentCase, MissionCase};
 
 /// Which form the profile came in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

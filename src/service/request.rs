@@ -10,9 +10,9 @@ use serde_json::{json, Value};
 use super::error::AppError;
 use super::missions::{LoadedMission, Missions};
 use super::time::{format_utc, parse_rfc3339};
-use crate::engine::case::Case;
 use crate::engine::environment::MeasuredProfileJson;
-use crate::engine::model::Model;
+use crate::engine::models::case::Case;
+use crate::engine::models::model::Model;
 
 /// Lowest PMBT accepted [deg F].
 pub const MIN_PMBT_F: f64 = 0.0;

@@ -307,5 +307,5 @@ pub fn sounding_body(balloon: &str, file: &str) -> Value {
 }
 
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    chango::engine::chi_table::sha256_hex(bytes)
+    chango::engine::flight::chi_table::sha256_hex(bytes)
 }

@@ -31,9 +31,9 @@ use super::measured::{
     direction_rule, speed_rule, validate_levels, wind_components_m_s, HeightKind, MeasuredError,
     MeasuredLevel, MeasuredProfile, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
 };
-use crate::engine::case::parse_json;
 use crate::engine::constants::M_S_PER_KT;
 use crate::engine::error::CaseError;
+use crate::engine::models::case::parse_json;
 
 /// One level of the JSON body. Every field is optional here so that
 /// [`MeasuredProfileJson::to_profile`] can name what is missing or mixed.

@@ -62,15 +62,15 @@ use thiserror::Error;
 use super::measured::{
     ellipsoidal_height_m, validate_levels, MeasuredError, MeasuredProfile, MIN_COMPLETE_LEVELS,
 };
-use crate::engine::atmosphere::{Atmosphere, Wind};
-use crate::engine::case::{
+use crate::engine::constants::R_AIR_J_KG_K;
+use crate::engine::data::rra::{MeanProfileError, MAX_GEOID_UNDULATION_M};
+use crate::engine::data::ussa76::{ussa76, MAX_ALTITUDE_M, MIN_ALTITUDE_M};
+use crate::engine::error::CaseError;
+use crate::engine::models::atmosphere::{Atmosphere, Wind};
+use crate::engine::models::case::{
     AtmosphereCase, EnvironmentCase, MissionCase, MonthlyMeanCase, WindCase,
 };
-use crate::engine::constants::R_AIR_J_KG_K;
-use crate::engine::error::CaseError;
-use crate::engine::rra::{MeanProfileError, MAX_GEOID_UNDULATION_M};
 use crate::engine::table::{Table, TableError};
-use crate::engine::ussa76::{ussa76, MAX_ALTITUDE_M, MIN_ALTITUDE_M};
 
 /// Top of the grid laid above h_top, m (MODEL.md §11: 100 km).
 pub const GRID_TOP_M: f64 = 100_000.0;
@@ -1064,7 +1064,7 @@ mod tests {
         let tampa = include_str!("../../../data/soundings/iem_raob_KTBW_1999050400Z.txt");
         let p = parse_sounding_text(tampa).unwrap();
         let n_g = -28.0;
-        let mm = crate::engine::rra::cape_canaveral_monthly_mean(5, n_g).unwrap();
+        let mm = crate::engine::data::rra::cape_canaveral_monthly_mean(5, n_g).unwrap();
         let pr = PrepareParams {
             geoid_undulation_m: n_g,
             ..PrepareParams::default()

@@ -4,7 +4,7 @@
 //!
 //! A set is a [`SetSpec`] (cases, seed, month, solver, dispersions). Case i
 //! draws from generators seeded by (set seed, i, stream) alone
-//! ([`crate::engine::rng::Rng::for_case`]), one stream per dispersion, so:
+//! ([`crate::engine::montecarlo::rng::Rng::for_case`]), one stream per dispersion, so:
 //! - the same set gives the same cases whatever runs them, in whatever
 //!   order, on however many threads or replicas;
 //! - any case can be re-run (or written out as a case file) by its index;
@@ -19,6 +19,7 @@
 //! [`dispersion`].
 
 pub mod dispersion;
+pub mod rng;
 pub mod summary;
 
 use std::ops::ControlFlow;
@@ -27,16 +28,16 @@ use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
-use super::case::{Case, DesignPoint};
 use super::design::{
     design, DesignError, DesignOptions, NewtonStart, NotConverged, SeparationErrors, Solver,
     SolverKind, Targets,
 };
 use super::error::CaseError;
-use super::fly::{fly_table, peaks_of, Peak};
-use super::model::Model;
 use super::reference::{check_month, MissionData};
-use super::sim::Event;
+use crate::engine::flight::fly::{fly_table, peaks_of, Peak};
+use crate::engine::flight::sim::Event;
+use crate::engine::models::case::{Case, DesignPoint};
+use crate::engine::models::model::Model;
 
 pub use dispersion::{Dispersions, Draw};
 pub use summary::{Percentiles, Summary};

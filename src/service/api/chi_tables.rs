@@ -14,13 +14,13 @@ use serde_json::{json, Map, Value};
 use uuid::Uuid;
 
 use super::AppState;
-use crate::engine::adjust::{apply_slip, engine_out_table, AdjustError};
-use crate::engine::case::Case;
-use crate::engine::chi_table::ChiTable;
 use crate::engine::design::Targets;
 use crate::engine::error::SimError;
-use crate::engine::fly::{fly_table, FlyError};
-use crate::engine::model::Model;
+use crate::engine::flight::adjust::{apply_slip, engine_out_table, AdjustError};
+use crate::engine::flight::chi_table::ChiTable;
+use crate::engine::flight::fly::{fly_table, FlyError};
+use crate::engine::models::case::Case;
+use crate::engine::models::model::Model;
 use crate::service::cache::CachedVersion;
 use crate::service::error::{ApiJson, ApiPath, ApiQuery, AppError};
 use crate::service::jobs::run_cpu;
@@ -356,7 +356,7 @@ pub async fn adjusted(
     .await??;
     let (table, dh_eo_ft, coefficients) = adjusted;
     let text = table.to_csv();
-    let sha = crate::engine::chi_table::sha256_hex(text.as_bytes());
+    let sha = crate::engine::flight::chi_table::sha256_hex(text.as_bytes());
     if csv {
         let mut resp = (
             StatusCode::OK,

@@ -15,10 +15,10 @@ use uuid::Uuid;
 
 use super::chi_tables::{load_version, table_and_case, version_url};
 use super::AppState;
-use crate::engine::case::EnvironmentCase;
 use crate::engine::design::{design, DesignOptions};
 use crate::engine::environment::PrepareParams;
-use crate::engine::model::Model;
+use crate::engine::models::case::EnvironmentCase;
+use crate::engine::models::model::Model;
 use crate::plot::{self, LabelledTable, WindProfile};
 use crate::service::error::{ApiPath, ApiQuery, AppError};
 use crate::service::jobs::run_cpu;

@@ -2,7 +2,7 @@
 //!
 //! The simulation does a few dozen 3-D operations per derivative; a
 //! hand-rolled `Copy` type keeps them inlined and the core free of heavy
-//! dependencies. Frame safety is layered on top in [`crate::engine::frames`].
+//! dependencies. Frame safety is layered on top in [`crate::engine::geometry::frames`].
 
 use std::ops::{Add, AddAssign, Mul, Neg, Sub};
 

@@ -3,9 +3,9 @@
 
 use std::cell::Cell;
 
-use super::constants::{GAMMA_AIR, R_AIR_J_KG_K};
-use super::error::{CaseError, FailureCause};
-use super::table::Table;
+use crate::engine::constants::{GAMMA_AIR, R_AIR_J_KG_K};
+use crate::engine::error::{CaseError, FailureCause};
+use crate::engine::table::Table;
 
 /// Air properties at one altitude.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -7,15 +7,15 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::case::{EngineOutCase, SlipBiasCase};
 use super::chi_table::ChiTable;
-use super::design::Targets;
-use super::error::CaseError;
 use super::fly::{fly_to_separation, FlyError};
-use super::model::Model;
-use super::optim::{self, CostFunction, PowellSettings, PowellStatus, INFEASIBLE};
 use super::sim::Event;
-use super::table::Table1D;
+use crate::engine::design::Targets;
+use crate::engine::error::CaseError;
+use crate::engine::models::case::{EngineOutCase, SlipBiasCase};
+use crate::engine::models::model::Model;
+use crate::engine::solvers::optim::{self, CostFunction, PowellSettings, PowellStatus, INFEASIBLE};
+use crate::engine::table::Table1D;
 
 /// Why an adjustment was refused.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -135,7 +135,7 @@ pub fn engine_out_delta_altitude_ft(
     events
         .iter()
         .find(|e| e.event == Event::EngineOut)
-        .map(|e| e.delta_altitude_m / super::constants::M_PER_FT)
+        .map(|e| e.delta_altitude_m / crate::engine::constants::M_PER_FT)
         .ok_or_else(|| {
             CaseError::invalid("engine_out_s", "the engine-out event was not reached").into()
         })

@@ -1,7 +1,7 @@
 //! J2 gravity in ECI (MODEL.md §3).
 
-use super::constants::{J2, MU_M3_S2, WGS84_A_M};
 use super::frames::{Eci, Vector};
+use crate::engine::constants::{J2, MU_M3_S2, WGS84_A_M};
 
 /// Gravitational acceleration with the J2 term, reference radius a.
 ///

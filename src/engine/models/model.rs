@@ -7,11 +7,11 @@
 use super::aero::Aero;
 use super::atmosphere::{Atmosphere, Wind};
 use super::case::{Case, DesignPoint};
-use super::error::CaseError;
-use super::frames::{Ecef, Eci, Launch, Rotation, Vector};
-use super::geodesy::{ned_rows, Geodetic};
 use super::propulsion::{Core, Liftoff, Pad, PreLiftoffThrottle, Srb};
-use super::table::Table1D;
+use crate::engine::error::CaseError;
+use crate::engine::geometry::frames::{Ecef, Eci, Launch, Rotation, Vector};
+use crate::engine::geometry::geodesy::{ned_rows, Geodetic};
+use crate::engine::table::Table1D;
 
 /// Mission parameters the simulation uses, in engine units.
 #[derive(Debug, Clone, PartialEq)]

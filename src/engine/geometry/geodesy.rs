@@ -1,8 +1,8 @@
 //! WGS-84 geodesy (MODEL.md §3): geodetic ↔ ECEF and the local NED triad.
 
-use super::constants::{WGS84_A_M, WGS84_E2, WGS84_F};
 use super::frames::{Ecef, Rotation, Vector};
 use super::linalg::Mat3;
+use crate::engine::constants::{WGS84_A_M, WGS84_E2, WGS84_F};
 
 /// A geodetic position.
 #[derive(Debug, Clone, Copy, PartialEq)]

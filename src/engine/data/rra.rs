@@ -70,11 +70,11 @@ pub const CAPE_WINDS_2019_FILE: &str = "data/rra/RRA2019_T1cap19_CapeCanaveral_7
 pub const CAPE_THERMO_2019_FILE: &str = "data/rra/RRA2019_T2cap19_CapeCanaveral_74794_thermo.txt";
 
 const CAPE_WINDS_2006_TEXT: &str =
-    include_str!("../../data/rra/RRA2006_T1cap06_CapeCanaveral_74794_winds.txt");
+    include_str!("../../../data/rra/RRA2006_T1cap06_CapeCanaveral_74794_winds.txt");
 const CAPE_WINDS_2019_TEXT: &str =
-    include_str!("../../data/rra/RRA2019_T1cap19_CapeCanaveral_74794_winds.txt");
+    include_str!("../../../data/rra/RRA2019_T1cap19_CapeCanaveral_74794_winds.txt");
 const CAPE_THERMO_2019_TEXT: &str =
-    include_str!("../../data/rra/RRA2019_T2cap19_CapeCanaveral_74794_thermo.txt");
+    include_str!("../../../data/rra/RRA2019_T2cap19_CapeCanaveral_74794_thermo.txt");
 
 const MONTH_NAMES: [&str; 12] = [
     "January",
@@ -309,7 +309,7 @@ pub enum RraError {
 /// The mission's mean monthly profile: the case file's `monthly_mean`
 /// object (MODEL.md section 12). Altitudes are ellipsoidal heights, strictly
 /// increasing; winds are the direction the air moves toward.
-pub use super::case::MonthlyMeanCase as MeanProfile;
+pub use crate::engine::models::case::MonthlyMeanCase as MeanProfile;
 
 /// Why a [`MeanProfile`] is not a usable table (MODEL.md section 4 rules).
 #[derive(Debug, Clone, PartialEq, Eq, Error)]

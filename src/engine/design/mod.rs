@@ -1,7 +1,7 @@
 //! The design problem (MODEL.md §6) and the design result (§7, §12).
 //!
 //! The cost over (launch azimuth, pitch rate) knows nothing of Powell; the
-//! minimiser in [`crate::engine::optim`] knows nothing of rockets. An
+//! minimiser in [`crate::engine::solvers::optim`] knows nothing of rockets. An
 //! observer passed in by the caller sees every Powell iteration (progress,
 //! cancellation) and, optionally, every evaluated point.
 
@@ -10,17 +10,17 @@ use std::ops::ControlFlow;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::case::{Case, DesignPoint};
-use super::chi_table::{ChiTable, ChiTableRecorder};
 use super::constants::wrap180_deg;
 use super::error::{CaseError, SimError};
-use super::model::Model;
-use super::newton::{self, NewtonSettings, NewtonStatus};
-use super::optim::{
-    self, CostFunction, IterationReport, Observer, PowellSettings, PowellStatus, INFEASIBLE,
-};
-use super::sim::{
+use crate::engine::flight::chi_table::{ChiTable, ChiTableRecorder};
+use crate::engine::flight::sim::{
     simulate, EventTime, Guidance, NoRecorder, Recorder, RunOptions, RunOutput, SeparationState,
+};
+use crate::engine::models::case::{Case, DesignPoint};
+use crate::engine::models::model::Model;
+use crate::engine::solvers::newton::{self, NewtonSettings, NewtonStatus};
+use crate::engine::solvers::optim::{
+    self, CostFunction, IterationReport, Observer, PowellSettings, PowellStatus, INFEASIBLE,
 };
 
 /// Cost weights and targets of MODEL.md §6.
@@ -162,7 +162,7 @@ pub enum NotConverged {
 
 /// Which minimiser designs: the heritage Powell (MODEL.md §6, the default
 /// for every day-of-launch design) or the Newton–Broyden root finder on
-/// the two targets (issue 6; [`crate::engine::newton`]).
+/// the two targets (issue 6; [`crate::engine::solvers::newton`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolverKind {

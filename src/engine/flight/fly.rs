@@ -6,9 +6,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::chi_table::{ChiTable, TableFileError};
-use super::error::{CaseError, SimError};
-use super::model::Model;
 use super::sim::{simulate, EventTime, Guidance, Recorder, RunOptions, Sample, SeparationState};
+use crate::engine::error::{CaseError, SimError};
+use crate::engine::models::model::Model;
 
 /// One history sample (every step boundary).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -153,7 +153,7 @@ impl<A, B> Mul<Vector<A>> for &Rotation<A, B> {
 
 /// ECEF → ECI at `dt_s` seconds after liftoff: R3(-omega_E dt) (MODEL.md §2).
 pub fn ecef_to_eci(dt_s: f64) -> Rotation<Ecef, Eci> {
-    Rotation::from_mat3(Mat3::r3(-super::constants::OMEGA_E_RAD_S * dt_s))
+    Rotation::from_mat3(Mat3::r3(-crate::engine::constants::OMEGA_E_RAD_S * dt_s))
 }
 
 /// C_BL = R1(phi) R2(theta) R3(psi) from the (sin, cos) pairs of yaw,

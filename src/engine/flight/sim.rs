@@ -10,15 +10,15 @@
 
 use std::cell::Cell;
 
-use super::constants::{wrap180_deg, wrap360_deg, M_PER_FT, OMEGA_E_RAD_S};
-use super::error::{CaseError, FailureCause, RunFailure, SimError};
-use super::frames::{
+use crate::engine::constants::{wrap180_deg, wrap360_deg, M_PER_FT, OMEGA_E_RAD_S};
+use crate::engine::error::{CaseError, FailureCause, RunFailure, SimError};
+use crate::engine::geometry::frames::{
     ecef_to_eci, rotation_from_trig, Body, Ecef, Eci, Euler321, Launch, Rotation, Vector,
 };
-use super::geodesy::{Geodetic, GeodeticTrig};
-use super::gravity::j2_gravity;
-use super::model::Model;
-use super::propulsion::{Pad, PreLiftoffThrottle};
+use crate::engine::geometry::geodesy::{Geodetic, GeodeticTrig};
+use crate::engine::geometry::gravity::j2_gravity;
+use crate::engine::models::model::Model;
+use crate::engine::models::propulsion::{Pad, PreLiftoffThrottle};
 
 /// Events of a run, in the names the Chi Table uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -1218,7 +1218,7 @@ fn mark_event<R: Recorder>(
 mod tests {
     use super::*;
     use crate::engine::constants::MU_M3_S2;
-    use crate::engine::gravity::gravity_with_j2;
+    use crate::engine::geometry::gravity::gravity_with_j2;
     use approx::assert_relative_eq;
 
     /// A vacuum, no-thrust ballistic arc with J2 off, integrated by the
