@@ -9,18 +9,18 @@
 
 use std::ops::ControlFlow;
 
-use chango::engine::adjust::apply_engine_out;
-use chango::engine::case::EngineOutCase;
-use chango::engine::chi_table::ChiTable;
 use chango::engine::design::engine_out_fit::{fit_engine_out, FitOptions, FitSolver, FIT_STEPS};
 use chango::engine::design::{design, DesignOptions, Targets};
-use chango::engine::fly::{
+use chango::engine::flight::adjust::apply_engine_out;
+use chango::engine::flight::chi_table::ChiTable;
+use chango::engine::flight::fly::{
     engine_out_checkpoint, fly_from_checkpoint, fly_table, fly_table_recorded, EngineOut,
     EngineOutTable,
 };
-use chango::engine::model::Model;
+use chango::engine::flight::sim::{Event, SeparationState, TableGuidance, Trajectory};
+use chango::engine::models::case::EngineOutCase;
+use chango::engine::models::model::Model;
 use chango::engine::reference::MissionData;
-use chango::engine::sim::{Event, SeparationState, TableGuidance, Trajectory};
 
 fn january() -> (Model, ChiTable) {
     let case = MissionData::reference().case_for_month(1, None).unwrap();

@@ -2,7 +2,7 @@
 //! (MODEL.md §9): the coefficient set that minimises the summed §6 cost at
 //! SRB separation over a set of engine-out times, each case flown as the
 //! engine-out flight (the table up to t_eo, the modified table after; see
-//! [`crate::engine::fly`]).
+//! [`crate::engine::flight::fly`]).
 //!
 //! The objective is a sum of squares, two residuals per case,
 //! r = (sqrt(w_h) (hdot - hdot_d)/hdot_d, sqrt(w_psi) wrap180(psi - psi_d)/psi_d),
@@ -15,7 +15,7 @@
 //!
 //! Each case's flight up to t_eo does not depend on (c1, c2): it is flown
 //! once, and every evaluation continues it from its checkpoint at t_eo
-//! (bit for bit the flight [`crate::engine::fly::fly_table`] makes, which
+//! (bit for bit the flight [`crate::engine::flight::fly::fly_table`] makes, which
 //! the tests check).
 
 use std::ops::ControlFlow;
@@ -25,17 +25,17 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::{SeparationErrors, Targets};
-use crate::engine::adjust::apply_engine_out;
-use crate::engine::case::EngineOutCase;
-use crate::engine::chi_table::ChiTable;
 use crate::engine::error::CaseError;
-use crate::engine::fly::{engine_out_checkpoint, fly_from_checkpoint, FlyError};
-use crate::engine::model::Model;
-use crate::engine::optim::{self, CostFunction, PowellSettings, PowellStatus, INFEASIBLE};
-use crate::engine::sim::{Checkpoint, SeparationState};
+use crate::engine::flight::adjust::apply_engine_out;
+use crate::engine::flight::chi_table::ChiTable;
+use crate::engine::flight::fly::{engine_out_checkpoint, fly_from_checkpoint, FlyError};
+use crate::engine::flight::sim::{Checkpoint, SeparationState};
+use crate::engine::models::case::EngineOutCase;
+use crate::engine::models::model::Model;
 use crate::engine::solvers::lsq::{
     self, Differences, LeastSquaresProblem, LsqReport, LsqSettings, LsqStatus,
 };
+use crate::engine::solvers::optim::{self, CostFunction, PowellSettings, PowellStatus, INFEASIBLE};
 
 /// The heritage initial steps of the fit (MODEL.md §9), also the scale of
 /// the least-squares variables: (1e-5 deg/ft, 1e-10 deg/ft^2).
@@ -538,7 +538,7 @@ pub fn fit_engine_out(
         evaluations,
         flights: problem.flights.load(Ordering::Relaxed),
         wall_s: t0.elapsed().as_secs_f64(),
-        table_flown: crate::engine::fly::EngineOutTable::Modified
+        table_flown: crate::engine::flight::fly::EngineOutTable::Modified
             .as_str()
             .to_string(),
         cases,

@@ -15,15 +15,15 @@
 use serde::{Deserialize, Serialize};
 
 use super::adjust::apply_engine_out;
-use super::case::EngineOutCase;
 use super::chi_table::{ChiTable, TableFileError, TableInterp};
-use super::constants::M_PER_FT;
-use super::error::{CaseError, SimError};
-use super::model::Model;
 use super::sim::{
     simulate, Checkpoint, EngineOutGuidance, Event, EventTime, Guidance, NoRecorder, Recorder,
     RunOptions, Sample, SeparationState, TableGuidance,
 };
+use crate::engine::constants::M_PER_FT;
+use crate::engine::error::{CaseError, SimError};
+use crate::engine::models::case::EngineOutCase;
+use crate::engine::models::model::Model;
 
 /// One history sample (every step boundary).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
