@@ -9,7 +9,6 @@
 pub mod api;
 pub mod auth;
 pub mod cache;
-pub mod cli;
 pub mod config;
 pub mod error;
 pub mod jobs;
@@ -227,53 +226,6 @@ pub async fn shutdown_signal() {
         _ = ctrl_c => tracing::info!("Ctrl-C: shutting down"),
         _ = term => tracing::info!("SIGTERM: shutting down"),
     }
-}
-
-/// `chango serve`: settings from the file, the environment and the flags,
-/// then serve until stopped.
-pub fn cli(args: cli::ServeArgs) -> anyhow::Result<()> {
-    let mut settings = Settings::load(args.config.as_deref(), |k| std::env::var(k).ok())?;
-    if let Some(l) = args.listen {
-        settings.listen = l;
-    }
-    if let Some(u) = args.database_url {
-        settings.database_url = u;
-    }
-    if let Some(w) = args.workers {
-        settings.workers = w;
-    }
-    settings.validate()?;
-    telemetry::init(settings.log_format);
-    if args.check {
-        let missions = Missions::load(settings.mission_dir.as_deref())?;
-        if let Some(p) = &settings.tokens_file {
-            Tokens::from_file(p).map_err(|e| anyhow::anyhow!("tokens_file: {e}"))?;
-        }
-        println!(
-            "{}",
-            toml::to_string(&settings).unwrap_or_else(|_| format!("{settings:?}"))
-        );
-        println!(
-            "# missions: {}",
-            missions
-                .iter()
-                .map(|m| m.data.id.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-        return Ok(());
-    }
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .thread_name("chango-http")
-        .build()
-        .context("starting the async runtime")?;
-    runtime.block_on(async move {
-        Application::build(settings)
-            .await?
-            .run_until_stopped()
-            .await
-    })
 }
 
 #[cfg(test)]

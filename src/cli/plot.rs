@@ -1,0 +1,248 @@
+//! `chango plot`: SVG plots of a Chi Table, an assessment, the design space
+//! and the winds.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::Subcommand;
+
+use chango::engine::design::{design, DesignOptions};
+use chango::engine::environment;
+use chango::engine::flight::fly::fly_table;
+use chango::engine::models::case::Case;
+use chango::engine::models::model::Model;
+use chango::plot;
+
+use super::{read_case, read_table, CaseSource};
+
+#[derive(Subcommand)]
+pub enum PlotCommand {
+    /// Roll, pitch, yaw and throttle against delta altitude, events marked.
+    Table {
+        /// Table: a design result JSON or a flight-table CSV.
+        table: PathBuf,
+        /// Another table drawn dashed over it (e.g. the previous version).
+        #[arg(long)]
+        compare: Option<PathBuf>,
+        /// Output SVG.
+        #[arg(short = 'o', long = "out", default_value = "chi_table.svg")]
+        out: PathBuf,
+    },
+    /// alpha_t and q*alpha_t against time: the table flown on its design
+    /// case and on a newer balloon's case.
+    Assessment {
+        /// The case the table was designed on.
+        case: PathBuf,
+        /// Table: a design result JSON or a flight-table CSV.
+        table: PathBuf,
+        /// The newer balloon's case (e.g. from `chango case --sounding`).
+        #[arg(long)]
+        newer: PathBuf,
+        /// Output SVG.
+        #[arg(short = 'o', long = "out", default_value = "assessment.svg")]
+        out: PathBuf,
+    },
+    /// Design with the evaluated points recorded, then J over a grid
+    /// around the solution: filled log contours with the Powell path.
+    DesignSpace {
+        #[command(flatten)]
+        source: CaseSource,
+        /// Grid points per axis.
+        #[arg(long, default_value_t = 41)]
+        grid: usize,
+        /// Threads for the grid (default: available cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Output SVG.
+        #[arg(short = 'o', long = "out", default_value = "design_space.svg")]
+        out: PathBuf,
+    },
+    /// North and east wind against altitude: measured, monthly mean, prepared.
+    Winds {
+        /// Case file (its prepared wind and the mission's monthly mean).
+        case: PathBuf,
+        /// The balloon sounding the case was prepared from (measured levels).
+        #[arg(long)]
+        sounding: Option<PathBuf>,
+        /// Top of the plot \[km\].
+        #[arg(long = "top-km", default_value_t = 60.0)]
+        top_km: f64,
+        /// Output SVG.
+        #[arg(short = 'o', long = "out", default_value = "winds.svg")]
+        out: PathBuf,
+    },
+}
+
+fn read_sounding(s: &Path) -> Result<environment::MeasuredProfile> {
+    let text = std::fs::read_to_string(s).with_context(|| format!("reading {}", s.display()))?;
+    Ok(if text.trim_start().starts_with('{') {
+        environment::parse_measured_json(&text)?
+    } else {
+        environment::parse_sounding_text(&text)?
+    })
+}
+
+fn write_svg(out: &Path, svg: &str) -> Result<()> {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    std::fs::write(out, svg).with_context(|| format!("writing {}", out.display()))?;
+    println!("wrote {} ({} bytes)", out.display(), svg.len());
+    Ok(())
+}
+
+fn case_label(case: &Case) -> String {
+    let p = case.environment.provenance.as_ref();
+    let get = |k: &str| {
+        p.and_then(|p| p.get(k))
+            .and_then(|v| v.as_str().map(str::to_string))
+    };
+    let month = p
+        .and_then(|p| p.get("month"))
+        .and_then(|v| v.as_u64())
+        .map(|m| format!("month {m}"));
+    get("station")
+        .or_else(|| get("file"))
+        .or(month)
+        .or_else(|| get("source"))
+        .unwrap_or_else(|| "case".to_string())
+}
+
+/// Write the plot the subcommand names.
+pub fn run(cmd: PlotCommand) -> Result<()> {
+    match cmd {
+        PlotCommand::Table {
+            table,
+            compare,
+            out,
+        } => {
+            let t = read_table(&table)?;
+            let c = compare.as_deref().map(read_table).transpose()?;
+            let main = plot::LabelledTable {
+                label: table.display().to_string(),
+                table: &t,
+            };
+            let other = match (&compare, &c) {
+                (Some(p), Some(ct)) => Some(plot::LabelledTable {
+                    label: p.display().to_string(),
+                    table: ct,
+                }),
+                _ => None,
+            };
+            let svg = plot::chi_table_svg("Chi Table", &main, other.as_ref());
+            write_svg(&out, &svg)?;
+        }
+        PlotCommand::Assessment {
+            case,
+            table,
+            newer,
+            out,
+        } => {
+            let design_case = read_case(&case)?;
+            let newer_case = read_case(&newer)?;
+            let t = read_table(&table)?;
+            let t0 = Instant::now();
+            let a = fly_table(&Model::from_case(&design_case)?, &t, None)?;
+            let b = fly_table(&Model::from_case(&newer_case)?, &t, None)?;
+            println!(
+                "flew the table twice in {:.3} s",
+                t0.elapsed().as_secs_f64()
+            );
+            let svg = plot::assessment_svg(
+                "Assessment: the table on its design environment and a newer balloon",
+                &[
+                    plot::LabelledFlight {
+                        label: format!("design environment ({})", case_label(&design_case)),
+                        report: &a,
+                    },
+                    plot::LabelledFlight {
+                        label: format!("newer balloon ({})", case_label(&newer_case)),
+                        report: &b,
+                    },
+                ],
+            );
+            write_svg(&out, &svg)?;
+        }
+        PlotCommand::DesignSpace {
+            source,
+            grid,
+            threads,
+            out,
+        } => {
+            if !(2..=401).contains(&grid) {
+                bail!("--grid must be 2..=401 (got {grid})");
+            }
+            let case = source.load()?;
+            let model = Model::from_case(&case)?;
+            let t0 = Instant::now();
+            let run = design(
+                &model,
+                DesignOptions {
+                    trace_points: true,
+                    ..Default::default()
+                },
+                |_| std::ops::ControlFlow::Continue(()),
+            )?;
+            let t_design = t0.elapsed().as_secs_f64();
+            let r = &run.result;
+            let sol = [r.solution.launch_azimuth_deg, r.solution.pitch_rate_deg_s];
+            let path = run.trace.unwrap_or_default();
+            let b = &case.mission.bounds;
+            let window = plot::design_space_window(
+                sol,
+                &path,
+                [0.5, 0.02],
+                [b.launch_azimuth_deg, b.pitch_rate_deg_s],
+            );
+            let threads = threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let t1 = Instant::now();
+            let ds = plot::evaluate_design_space(&model, window, grid, threads, sol, path);
+            let t_grid = t1.elapsed().as_secs_f64();
+            let title = format!(
+                "Design space: cost J over (launch azimuth, pitch rate), {}",
+                case_label(&case)
+            );
+            let svg = plot::design_space_svg(&title, &ds);
+            println!(
+                "design: {} iterations, {} evaluations, cost {:.3e}, {:.3} s; grid {}x{} over azimuth [{:.3}, {:.3}] deg, pitch rate [{:.4}, {:.4}] deg/s on {} threads: {:.3} s; total {:.3} s",
+                r.iterations, r.cost_evaluations, r.cost, t_design, grid, grid,
+                window[0][0], window[0][1], window[1][0], window[1][1], threads, t_grid,
+                t0.elapsed().as_secs_f64()
+            );
+            write_svg(&out, &svg)?;
+        }
+        PlotCommand::Winds {
+            case,
+            sounding,
+            top_km,
+            out,
+        } => {
+            if !(top_km.is_finite() && top_km > 0.0) {
+                bail!("--top-km must be positive (got {top_km})");
+            }
+            let c = read_case(&case)?;
+            let mut profiles = Vec::new();
+            if let Some(s) = &sounding {
+                let m = read_sounding(s)?;
+                let n_g = environment::PrepareParams::from_mission(&c.mission).geoid_undulation_m;
+                profiles.push(plot::WindProfile::measured("measured (balloon)", &m, n_g));
+            }
+            if let Some(mm) = &c.mission.monthly_mean {
+                profiles.push(plot::WindProfile::mean("monthly mean", mm));
+            }
+            profiles.push(plot::WindProfile::prepared(
+                "prepared (design)",
+                &c.environment.wind,
+            ));
+            let svg = plot::winds_svg(
+                &format!("Winds: {}", case_label(&c)),
+                &profiles,
+                top_km * 1000.0,
+            );
+            write_svg(&out, &svg)?;
+        }
+    }
+    Ok(())
+}
