@@ -1,8 +1,11 @@
 //! Persistence of jobs and Chi Table versions behind one async trait with
 //! two backends: SQLite (one process on one file, the embedded default) and
 //! PostgreSQL (several replicas sharing one database as store and job
-//! queue). Each has its own migrations, run at start; one contract test
-//! suite (`tests/store_contract.rs`) runs against both.
+//! queue). Both are one store, [`sql::SqlStore`], written once over sqlx's
+//! generic database types; a backend is a [`sql::Dialect`] (the few words
+//! of SQL it says its own way, how it connects) and its own migrations, run
+//! at start. One contract test suite (`tests/store_contract.rs`) runs
+//! against both.
 //!
 //! A store is opened for one replica: its claims carry the replica id and a
 //! lease of [`StoreOptions::lease`], which the worker renews while it
@@ -11,6 +14,7 @@
 //! replica took over) cannot write a second version.
 
 pub mod postgres;
+pub mod sql;
 pub mod sqlite;
 
 use std::sync::Arc;
@@ -430,21 +434,6 @@ pub enum Recorded {
 
 /// Store errors are internal: the caller maps them to 500.
 pub type StoreResult<T> = Result<T, anyhow::Error>;
-
-/// Every state with its count from `(state, count)` rows (absent: 0).
-pub(crate) fn counts_by_state(rows: &[(String, i64)]) -> Vec<(JobState, i64)> {
-    JobState::ALL
-        .into_iter()
-        .map(|s| {
-            let n = rows
-                .iter()
-                .find(|(n, _)| n == s.as_str())
-                .map(|r| r.1)
-                .unwrap_or(0);
-            (s, n)
-        })
-        .collect()
-}
 
 /// Jobs and versions. Every method is one atomic step.
 #[async_trait]
