@@ -290,22 +290,75 @@ impl<D: Dialect> SqlStore<D> {
     }
 }
 
-/// The state of job or set `id` (`table`: `jobs` or `mc_sets`).
-async fn stored_state<D: Dialect>(
-    conn: &mut Conn<D>,
-    table: &str,
-    id: &str,
-) -> StoreResult<Option<JobState>>
+/// Steps jobs and sets share (`table`: `jobs` or `mc_sets`).
+impl<D: Dialect> SqlStore<D>
 where
     for<'c> &'c mut Conn<D>: Executor<'c, Database = D::DB>,
     for<'q> <D::DB as Database>::Arguments<'q>: IntoArguments<'q, D::DB>,
     for<'q> &'q str: Encode<'q, D::DB> + Type<D::DB>,
 {
-    let sql = format!("SELECT state FROM {table} WHERE id = $1");
-    let row = sqlx::query(&sql).bind(id).fetch_optional(conn).await?;
-    match row {
-        Some(row) => Ok(Some(state_of(&row.text("state")?, table)?)),
-        None => Ok(None),
+    /// The state of job or set `id`.
+    async fn state(&self, table: &str, id: &str) -> StoreResult<Option<JobState>> {
+        let sql = format!("SELECT state FROM {table} WHERE id = $1");
+        let row = sqlx::query(&sql)
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        match row {
+            Some(row) => Ok(Some(state_of(&row.text("state")?, table)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// How a finish of `id` that changed `changed` rows went: done, or
+    /// refused in the state the row is in (`unknown`: the error for no row).
+    async fn finished(
+        &self,
+        changed: u64,
+        table: &str,
+        id: &str,
+        unknown: &'static str,
+    ) -> StoreResult<Finish> {
+        if changed == 1 {
+            return Ok(Finish::Done(None));
+        }
+        let state = self.state(table, id).await?.context(unknown)?;
+        Ok(Finish::NotRunning(state))
+    }
+
+    /// Queued or running -> cancelled, clearing the claim column `lease`
+    /// (a template word); the state before, `None` for no such row.
+    async fn cancel(
+        &self,
+        table: &str,
+        lease: &str,
+        id: &str,
+        now: &str,
+    ) -> StoreResult<Option<JobState>> {
+        let mut tx = self.begin().await?;
+        let sql = self.sql(&format!(
+            "SELECT state FROM {table} WHERE id = $1{{for_update}}"
+        ));
+        let row = sqlx::query(&sql).bind(id).fetch_optional(&mut *tx).await?;
+        let Some(row) = row else {
+            tx.rollback().await?;
+            return Ok(None);
+        };
+        let state = state_of(&row.text("state")?, table)?;
+        if !state.is_terminal() {
+            let sql = self.sql(&format!(
+                "UPDATE {table} SET state = 'cancelled', error = 'cancelled by a client', \
+                                    finished_at = $2, updated_at = $2, {lease} = NULL \
+                 WHERE id = $1"
+            ));
+            sqlx::query(&sql)
+                .bind(id)
+                .bind(now)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
+        Ok(Some(state))
     }
 }
 
@@ -471,11 +524,10 @@ where
         .fetch_optional(&mut *tx)
         .await?;
         let Some(row) = row else {
-            let state = stored_state::<D>(&mut *tx, "jobs", &id_s).await?;
             tx.rollback().await?;
-            return Ok(Finish::NotRunning(
-                state.context("finishing an unknown job")?,
-            ));
+            return self
+                .finished(0, "jobs", &id_s, "finishing an unknown job")
+                .await;
         };
         let launch = row.text("launch")?;
         // A job that wrote its version keeps it (the key `UNIQUE job_id`
@@ -533,38 +585,12 @@ where
         .execute(&self.pool)
         .await?
         .rows_affected();
-        if n == 1 {
-            return Ok(Finish::Done(None));
-        }
-        let state = stored_state::<D>(&mut *self.pool.acquire().await?, "jobs", &id_s).await?;
-        Ok(Finish::NotRunning(state.context("failing an unknown job")?))
+        self.finished(n, "jobs", &id_s, "failing an unknown job")
+            .await
     }
 
     async fn cancel_job(&self, id: Uuid, now: &str) -> StoreResult<Option<JobState>> {
-        let id_s = id.to_string();
-        let mut tx = self.begin().await?;
-        let row = sqlx::query(&self.sql("SELECT state FROM jobs WHERE id = $1{for_update}"))
-            .bind(id_s.as_str())
-            .fetch_optional(&mut *tx)
-            .await?;
-        let Some(row) = row else {
-            tx.rollback().await?;
-            return Ok(None);
-        };
-        let state = state_of(&row.text("state")?, "job")?;
-        if !state.is_terminal() {
-            sqlx::query(&self.sql(
-                "UPDATE jobs SET state = 'cancelled', error = 'cancelled by a client', finished_at = $2, \
-                                 updated_at = $2, {lease} = NULL \
-                 WHERE id = $1",
-            ))
-            .bind(id_s.as_str())
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
-        }
-        tx.commit().await?;
-        Ok(Some(state))
+        self.cancel("jobs", "{lease}", &id.to_string(), now).await
     }
 
     async fn requeue_job(&self, id: Uuid, now: &str) -> StoreResult<()> {
@@ -918,13 +944,8 @@ where
         .execute(&self.pool)
         .await?
         .rows_affected();
-        if n == 1 {
-            return Ok(Finish::Done(None));
-        }
-        let state = stored_state::<D>(&mut *self.pool.acquire().await?, "mc_sets", &set_s).await?;
-        Ok(Finish::NotRunning(
-            state.context("completing an unknown set")?,
-        ))
+        self.finished(n, "mc_sets", &set_s, "completing an unknown set")
+            .await
     }
 
     async fn fail_mc_set(&self, set: Uuid, error: &str, now: &str) -> StoreResult<Finish> {
@@ -940,38 +961,13 @@ where
         .execute(&self.pool)
         .await?
         .rows_affected();
-        if n == 1 {
-            return Ok(Finish::Done(None));
-        }
-        let state = stored_state::<D>(&mut *self.pool.acquire().await?, "mc_sets", &set_s).await?;
-        Ok(Finish::NotRunning(state.context("failing an unknown set")?))
+        self.finished(n, "mc_sets", &set_s, "failing an unknown set")
+            .await
     }
 
     async fn cancel_mc_set(&self, set: Uuid, now: &str) -> StoreResult<Option<JobState>> {
-        let set_s = set.to_string();
-        let mut tx = self.begin().await?;
-        let row = sqlx::query(&self.sql("SELECT state FROM mc_sets WHERE id = $1{for_update}"))
-            .bind(set_s.as_str())
-            .fetch_optional(&mut *tx)
-            .await?;
-        let Some(row) = row else {
-            tx.rollback().await?;
-            return Ok(None);
-        };
-        let state = state_of(&row.text("state")?, "set")?;
-        if !state.is_terminal() {
-            sqlx::query(&self.sql(
-                "UPDATE mc_sets SET state = 'cancelled', error = 'cancelled by a client', finished_at = $2, \
-                                    updated_at = $2, {finalize_lease} = NULL \
-                 WHERE id = $1",
-            ))
-            .bind(set_s.as_str())
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
-        }
-        tx.commit().await?;
-        Ok(Some(state))
+        self.cancel("mc_sets", "{finalize_lease}", &set.to_string(), now)
+            .await
     }
 
     async fn list_mc_cases(&self, set: Uuid, from: u32, limit: u32) -> StoreResult<Vec<McCase>> {
