@@ -18,17 +18,20 @@
 //! between two cases when a design arrives. Posting a set wakes idle
 //! workers ([`JobQueue::notify_work`]).
 //!
+//! The queue, what every worker holds and the lease keeper are in
+//! [`super::worker`], which the Monte Carlo work uses too: this module
+//! depends on [`super::montecarlo`], never the reverse.
+//!
 //! A worker never runs on the async runtime: it blocks on the runtime's
 //! handle for the few store calls it makes, and the design itself reports
 //! every Powell iteration to a callback that records progress and stops
 //! the design (cancel, timeout, shutdown) by returning `Break`.
 
-use std::collections::{HashMap, VecDeque};
-use std::future::Future;
+use std::collections::HashMap;
 use std::ops::ControlFlow;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -43,8 +46,9 @@ use super::error::AppError;
 use super::metrics::Metrics;
 use super::missions::Missions;
 use super::montecarlo::{self, McRuntime};
-use super::store::{Finish, JobProgress, JobRecord, JobState, NewVersion, Store, StoreResult};
+use super::store::{Finish, JobProgress, JobRecord, JobState, NewVersion, Store};
 use super::time::now_rfc3339;
+use super::worker::{keep_lease_with, JobQueue, LeaseKeeper, QueuedJob, Worker};
 use crate::engine::design::{design, DesignError, DesignOptions, DesignResult};
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
@@ -54,183 +58,6 @@ const PROGRESS_STORE_INTERVAL: Duration = Duration::from_millis(500);
 
 /// How often an idle worker asks a shared store for a job.
 pub const STORE_POLL: Duration = Duration::from_millis(250);
-
-/// A job handed to the workers, with the tracing span it runs in.
-#[derive(Debug)]
-pub struct QueuedJob {
-    /// Job id.
-    pub id: Uuid,
-    /// Span with job id, launch and balloon id.
-    pub span: Span,
-}
-
-impl QueuedJob {
-    /// A job of a stored record, in a fresh `job` span under the current one.
-    pub fn of(rec: &JobRecord) -> QueuedJob {
-        QueuedJob {
-            id: rec.id,
-            span: tracing::info_span!("job", job_id = %rec.id, launch = %rec.launch, balloon_id = %rec.balloon_id),
-        }
-    }
-}
-
-#[derive(Debug, Default)]
-struct QueueInner {
-    pending: VecDeque<QueuedJob>,
-    reserved: usize,
-    closed: bool,
-    /// Raised by [`JobQueue::notify_work`]: wakes idle workers to look in
-    /// the store for Monte Carlo work.
-    epoch: u64,
-}
-
-/// The bounded queue.
-#[derive(Debug)]
-pub struct JobQueue {
-    inner: Mutex<QueueInner>,
-    ready: Condvar,
-    bound: usize,
-}
-
-/// Why the queue takes no new job.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum NoPlace {
-    /// `queue_bound` jobs are waiting.
-    Full,
-    /// The service is shutting down.
-    ShuttingDown,
-}
-
-/// A place in the queue, taken before a job is stored so that a full queue
-/// refuses the post before anything is written.
-#[derive(Debug)]
-pub struct Reservation {
-    queue: Arc<JobQueue>,
-    used: bool,
-}
-
-impl Reservation {
-    /// Put the stored job in the reserved place.
-    pub fn push(mut self, job: QueuedJob) {
-        self.used = true;
-        let mut q = self.queue.lock();
-        q.reserved -= 1;
-        q.pending.push_back(job);
-        drop(q);
-        self.queue.ready.notify_one();
-    }
-}
-
-impl Drop for Reservation {
-    fn drop(&mut self) {
-        if !self.used {
-            self.queue.lock().reserved -= 1;
-        }
-    }
-}
-
-impl JobQueue {
-    /// A queue holding at most `bound` waiting jobs from posts.
-    pub fn new(bound: usize) -> Arc<JobQueue> {
-        Arc::new(JobQueue {
-            inner: Mutex::new(QueueInner::default()),
-            ready: Condvar::new(),
-            bound,
-        })
-    }
-
-    fn lock(&self) -> std::sync::MutexGuard<'_, QueueInner> {
-        self.inner.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    /// A place, or why there is none.
-    pub fn reserve(self: &Arc<Self>) -> Result<Reservation, NoPlace> {
-        let mut q = self.lock();
-        if q.closed {
-            return Err(NoPlace::ShuttingDown);
-        }
-        if q.pending.len() + q.reserved >= self.bound {
-            return Err(NoPlace::Full);
-        }
-        q.reserved += 1;
-        Ok(Reservation {
-            queue: self.clone(),
-            used: false,
-        })
-    }
-
-    /// Queue a job found unfinished at start (the bound does not apply:
-    /// those jobs were accepted already).
-    pub fn push_recovered(&self, job: QueuedJob) {
-        self.lock().pending.push_back(job);
-        self.ready.notify_one();
-    }
-
-    /// Wake every idle worker: there is Monte Carlo work in the store.
-    pub fn notify_work(&self) {
-        self.lock().epoch += 1;
-        self.ready.notify_all();
-    }
-
-    fn epoch(&self) -> u64 {
-        self.lock().epoch
-    }
-
-    /// Take the next job, waiting (at most `limit`, when given, and only
-    /// while the epoch is still `seen`); `None` once closed, `Some(None)`
-    /// when the wait ran out or other work was announced.
-    fn pop(&self, limit: Option<Duration>, seen: Option<u64>) -> Option<Option<QueuedJob>> {
-        let deadline = limit.map(|l| Instant::now() + l);
-        let mut q = self.lock();
-        loop {
-            if q.closed {
-                return None;
-            }
-            if let Some(j) = q.pending.pop_front() {
-                return Some(Some(j));
-            }
-            if seen.is_some_and(|e| e != q.epoch) {
-                return Some(None);
-            }
-            q = match deadline {
-                None => self.ready.wait(q).unwrap_or_else(|e| e.into_inner()),
-                Some(d) => {
-                    let left = d.saturating_duration_since(Instant::now());
-                    if left.is_zero() {
-                        return Some(None);
-                    }
-                    self.ready
-                        .wait_timeout(q, left)
-                        .unwrap_or_else(|e| e.into_inner())
-                        .0
-                }
-            };
-        }
-    }
-
-    pub(super) fn is_closed(&self) -> bool {
-        self.lock().closed
-    }
-
-    /// Drop a waiting job (it was cancelled).
-    pub fn remove(&self, id: Uuid) -> bool {
-        let mut q = self.lock();
-        let before = q.pending.len();
-        q.pending.retain(|j| j.id != id);
-        before != q.pending.len()
-    }
-
-    /// Jobs waiting.
-    pub fn depth(&self) -> usize {
-        self.lock().pending.len()
-    }
-
-    /// Stop handing out jobs (shutdown); what is waiting stays queued in the store.
-    pub fn close(&self) {
-        self.lock().closed = true;
-        self.ready.notify_all();
-    }
-}
 
 #[derive(Debug, Default)]
 struct LiveJob {
@@ -296,20 +123,14 @@ impl LiveJobs {
     }
 }
 
-/// What a worker needs.
+/// What a design worker needs: what every worker holds, and the design
+/// jobs' own parts.
 pub(super) struct WorkerContext {
-    pub(super) store: Arc<dyn Store>,
-    pub(super) metrics: Arc<Metrics>,
+    worker: Worker,
     versions: Arc<VersionCache>,
-    pub(super) queue: Arc<JobQueue>,
     live: Arc<LiveJobs>,
-    pub(super) busy: Arc<AtomicUsize>,
-    pub(super) hard_stop: Arc<AtomicBool>,
-    pub(super) runtime: Handle,
     job_timeout: Duration,
-    lease: Duration,
-    pub(super) missions: Arc<Missions>,
-    pub(super) mc: Arc<McRuntime>,
+    mc: Arc<McRuntime>,
 }
 
 /// What [`WorkerPool::start`] starts the workers with.
@@ -362,17 +183,19 @@ impl WorkerPool {
         let busy = Arc::new(AtomicUsize::new(0));
         let hard_stop = Arc::new(AtomicBool::new(false));
         let ctx = Arc::new(WorkerContext {
-            store,
-            metrics,
+            worker: Worker {
+                store,
+                metrics,
+                queue: queue.clone(),
+                busy: busy.clone(),
+                hard_stop: hard_stop.clone(),
+                runtime: Handle::current(),
+                lease,
+                missions,
+            },
             versions,
-            queue: queue.clone(),
             live: live.clone(),
-            busy: busy.clone(),
-            hard_stop: hard_stop.clone(),
-            runtime: Handle::current(),
             job_timeout,
-            lease,
-            missions,
             mc,
         });
         let mut handles = Vec::with_capacity(workers);
@@ -460,14 +283,14 @@ const IDLE_POLL: Duration = Duration::from_secs(5);
 /// (shared store) the store's designs, and only then a Monte Carlo chunk
 /// or finalization; idle, wait for a design or a wake-up.
 fn worker_loop(ctx: &WorkerContext) {
-    let idle = if ctx.store.shared() {
+    let idle = if ctx.worker.store.shared() {
         STORE_POLL
     } else {
         IDLE_POLL
     };
     loop {
-        let epoch = ctx.queue.epoch();
-        match ctx.queue.pop(Some(Duration::ZERO), None) {
+        let epoch = ctx.worker.queue.epoch();
+        match ctx.worker.queue.pop(Some(Duration::ZERO), None) {
             None => return,
             Some(Some(job)) => {
                 run_queued(ctx, job);
@@ -475,13 +298,13 @@ fn worker_loop(ctx: &WorkerContext) {
             }
             Some(None) => {}
         }
-        if ctx.store.shared() && claim_from_store(ctx) {
+        if ctx.worker.store.shared() && claim_from_store(ctx) {
             continue;
         }
-        if montecarlo::run_next(ctx) {
+        if montecarlo::run_next(&ctx.worker, &ctx.mc) {
             continue;
         }
-        match ctx.queue.pop(Some(idle), Some(epoch)) {
+        match ctx.worker.queue.pop(Some(idle), Some(epoch)) {
             None => return,
             Some(Some(job)) => run_queued(ctx, job),
             Some(None) => {}
@@ -497,11 +320,15 @@ fn run_queued(ctx: &WorkerContext, job: QueuedJob) {
 /// An idle worker of a shared store: run the oldest claimable job, if any;
 /// whether there was one.
 fn claim_from_store(ctx: &WorkerContext) -> bool {
-    if ctx.queue.is_closed() {
+    if ctx.worker.queue.is_closed() {
         return false;
     }
     let cancel = Arc::new(AtomicBool::new(false));
-    match ctx.runtime.block_on(ctx.store.claim_next(&now_rfc3339())) {
+    match ctx
+        .worker
+        .runtime
+        .block_on(ctx.worker.store.claim_next(&now_rfc3339()))
+    {
         Ok(Some(rec)) => {
             let job = QueuedJob::of(&rec);
             // A cancel that arrives here finds the flag from now on; one
@@ -551,8 +378,9 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
             // claim always finds the flag (see `api::jobs::cancel`).
             let cancel = ctx.live.insert(id);
             let claimed = ctx
+                .worker
                 .runtime
-                .block_on(ctx.store.claim_job(id, &now_rfc3339()));
+                .block_on(ctx.worker.store.claim_job(id, &now_rfc3339()));
             (cancel, claimed)
         }
     };
@@ -570,14 +398,15 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
             return;
         }
     };
-    ctx.busy.fetch_add(1, Ordering::SeqCst);
+    ctx.worker.busy.fetch_add(1, Ordering::SeqCst);
     tracing::info!(
         attempt = rec.attempt,
-        replica = ctx.store.replica(),
+        replica = ctx.worker.store.replica(),
         "design started"
     );
     let started = Instant::now();
     let lease = ctx
+        .worker
         .store
         .shared()
         .then(|| keep_lease(ctx, id, cancel.clone()));
@@ -589,21 +418,24 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
     };
     let elapsed = started.elapsed().as_secs_f64();
     let now = now_rfc3339();
-    let store = &ctx.store;
+    let store = &ctx.worker.store;
     let result = match outcome {
         Outcome::Success(done) => {
             let (result, case) = *done;
             let iterations = result.iterations;
             let version = version_of(&rec, &result, &case, &now);
             match version {
-                Ok(v) => match ctx.runtime.block_on(store.succeed_job(id, v)) {
+                Ok(v) => match ctx.worker.runtime.block_on(store.succeed_job(id, v)) {
                     Ok(Finish::Done(version)) => {
                         if let Some(v) = version {
                             ctx.versions.note_version(&rec.launch, v);
                         }
-                        ctx.metrics.design_duration_s.observe(elapsed);
-                        ctx.metrics.design_iterations.observe(f64::from(iterations));
-                        ctx.metrics.job_finished("succeeded");
+                        ctx.worker.metrics.design_duration_s.observe(elapsed);
+                        ctx.worker
+                            .metrics
+                            .design_iterations
+                            .observe(f64::from(iterations));
+                        ctx.worker.metrics.job_finished("succeeded");
                         tracing::info!(version, iterations, elapsed_s = elapsed, "design stored");
                         Ok(())
                     }
@@ -621,18 +453,19 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
         }
         Outcome::Failed(reason) => {
             tracing::warn!(%reason, "design failed");
-            ctx.metrics.job_finished("failed");
-            ctx.runtime
+            ctx.worker.metrics.job_finished("failed");
+            ctx.worker
+                .runtime
                 .block_on(store.fail_job(id, &reason, &now))
                 .map(|_| ())
         }
         Outcome::Cancelled if lease_lost => {
             // Cancelled through another replica, or taken over after this
             // replica's lease ran out: the store says which.
-            match ctx.runtime.block_on(store.get_job(id)) {
+            match ctx.worker.runtime.block_on(store.get_job(id)) {
                 Ok(Some(j)) if j.state == JobState::Cancelled => {
                     tracing::info!("design cancelled (through another replica)");
-                    ctx.metrics.job_finished("cancelled");
+                    ctx.worker.metrics.job_finished("cancelled");
                 }
                 _ => tracing::warn!(
                     "design stopped: this replica's lease ran out and another replica holds the job"
@@ -642,88 +475,28 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
         }
         Outcome::Cancelled => {
             tracing::info!("design cancelled");
-            ctx.metrics.job_finished("cancelled");
+            ctx.worker.metrics.job_finished("cancelled");
             Ok(())
         }
         Outcome::Interrupted => {
             tracing::info!("design interrupted by shutdown; left queued");
-            ctx.runtime.block_on(store.requeue_job(id, &now))
+            ctx.worker.runtime.block_on(store.requeue_job(id, &now))
         }
     };
     if let Err(e) = result {
         tracing::error!(error = ?e, "could not store the job's outcome; the next start runs it again");
     }
     ctx.live.remove(id);
-    ctx.busy.fetch_sub(1, Ordering::SeqCst);
-}
-
-/// The renewal of a running job's (or chunk's) lease, on the runtime.
-pub(super) struct LeaseKeeper {
-    done: Option<tokio::sync::oneshot::Sender<()>>,
-    lost: Arc<AtomicBool>,
-}
-
-impl LeaseKeeper {
-    /// Stop renewing; whether the lease was lost meanwhile.
-    pub(super) fn stop(mut self) -> bool {
-        if let Some(tx) = self.done.take() {
-            let _ = tx.send(());
-        }
-        self.lost.load(Ordering::SeqCst)
-    }
+    ctx.worker.busy.fetch_sub(1, Ordering::SeqCst);
 }
 
 /// Renew the lease every third of its length until stopped; when the store
 /// says the job is no longer held here, raise `cancel` so the design stops
 /// at its next iteration.
 fn keep_lease(ctx: &WorkerContext, id: Uuid, cancel: Arc<AtomicBool>) -> LeaseKeeper {
-    keep_lease_with(ctx, cancel, move |store| async move {
+    keep_lease_with(&ctx.worker, cancel, move |store| async move {
         store.renew_lease(id).await
     })
-}
-
-/// Call `renew` every third of the lease until stopped; when it answers
-/// `false` (the claim is no longer held here), raise `cancel` and stop.
-pub(super) fn keep_lease_with<F, Fut>(
-    ctx: &WorkerContext,
-    cancel: Arc<AtomicBool>,
-    renew: F,
-) -> LeaseKeeper
-where
-    F: Fn(Arc<dyn Store>) -> Fut + Send + 'static,
-    Fut: Future<Output = StoreResult<bool>> + Send + 'static,
-{
-    let (tx, mut rx) = tokio::sync::oneshot::channel::<()>();
-    let lost = Arc::new(AtomicBool::new(false));
-    let store = ctx.store.clone();
-    let every = ctx.lease / 3;
-    let lost_flag = lost.clone();
-    let span = Span::current();
-    ctx.runtime.spawn(async move {
-        loop {
-            tokio::select! {
-                _ = &mut rx => return,
-                _ = tokio::time::sleep(every) => {}
-            }
-            match renew(store.clone()).await {
-                Ok(true) => {}
-                Ok(false) => {
-                    span.in_scope(|| {
-                        tracing::warn!("lease lost: the claim is no longer held here")
-                    });
-                    lost_flag.store(true, Ordering::SeqCst);
-                    cancel.store(true, Ordering::SeqCst);
-                    return;
-                }
-                // A missed renewal is retried; the lease outlasts two of them.
-                Err(e) => span.in_scope(|| tracing::warn!(error = ?e, "could not renew the lease")),
-            }
-        }
-    });
-    LeaseKeeper {
-        done: Some(tx),
-        lost,
-    }
 }
 
 fn execute(ctx: &WorkerContext, rec: &JobRecord, cancel: &AtomicBool, started: Instant) -> Outcome {
@@ -753,16 +526,16 @@ fn execute(ctx: &WorkerContext, rec: &JobRecord, cancel: &AtomicBool, started: I
         };
         if due {
             last_stored = Some(Instant::now());
-            let store = ctx.store.clone();
+            let store = ctx.worker.store.clone();
             let id = rec.id;
-            ctx.runtime.spawn(async move {
+            ctx.worker.runtime.spawn(async move {
                 if let Err(e) = store.set_progress(id, progress, &now_rfc3339()).await {
                     tracing::warn!(error = ?e, "could not store progress");
                 }
             });
         }
         tracing::debug!(iteration = p.iteration, cost = p.cost, "powell iteration");
-        stop = if ctx.hard_stop.load(Ordering::SeqCst) {
+        stop = if ctx.worker.hard_stop.load(Ordering::SeqCst) {
             Some(Stop::Shutdown)
         } else if cancel.load(Ordering::SeqCst) {
             Some(Stop::Cancel)

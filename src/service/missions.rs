@@ -99,7 +99,7 @@ impl Missions {
     }
 
     fn insert(&mut self, data: MissionData, source: String) -> anyhow::Result<()> {
-        if data.id.is_empty() || !super::request::is_valid_id(&data.id) {
+        if data.id.is_empty() || !super::ids::is_valid_id(&data.id) {
             bail!(
                 "{source}: mission id {:?} must be 1-64 characters of A-Z a-z 0-9 . _ -",
                 data.id

@@ -11,6 +11,7 @@ pub mod auth;
 pub mod cache;
 pub mod config;
 pub mod error;
+pub mod ids;
 pub mod jobs;
 pub mod metrics;
 pub mod missions;
@@ -20,6 +21,7 @@ pub mod request;
 pub mod store;
 pub mod telemetry;
 pub mod time;
+pub mod worker;
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -33,11 +35,12 @@ use tokio::sync::Semaphore;
 use self::api::AppState;
 use self::auth::Tokens;
 use self::config::Settings;
-use self::jobs::{JobQueue, PoolOptions, QueuedJob, WorkerPool};
+use self::jobs::{PoolOptions, WorkerPool};
 use self::metrics::Metrics;
 use self::missions::Missions;
 use self::montecarlo::McRuntime;
 use self::store::{Store, StoreOptions};
+use self::worker::{JobQueue, QueuedJob};
 
 /// A built service, bound to its port, workers running.
 pub struct Application {

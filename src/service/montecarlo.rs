@@ -39,9 +39,9 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
 
-use super::jobs::{keep_lease_with, WorkerContext};
 use super::store::{ChunkStep, Finish, McCase, McChunk, McSetRecord, McWork, Recorded};
 use super::time::{now_rfc3339, parse_rfc3339};
+use super::worker::{keep_lease_with, Worker};
 use crate::engine::design::SolverKind;
 use crate::engine::models::case::DesignPoint;
 use crate::engine::montecarlo::{CaseOutcome, Dispersions, MonteCarlo, SetSpec, Summary};
@@ -280,7 +280,7 @@ pub fn spec_of(rec: &McSetRecord) -> anyhow::Result<(SetSpec, DesignPoint)> {
 
 /// Claim and run the next Monte Carlo work, if the store has any; whether
 /// there was some.
-pub(super) fn run_next(ctx: &WorkerContext) -> bool {
+pub(super) fn run_next(ctx: &Worker, mc_runtime: &McRuntime) -> bool {
     if ctx.queue.is_closed() {
         return false;
     }
@@ -292,7 +292,7 @@ pub(super) fn run_next(ctx: &WorkerContext) -> bool {
             let span = tracing::info_span!(
                 "mc_chunk", set_id = %c.set_id, chunk = c.chunk, attempt = c.attempt
             );
-            if span.in_scope(|| run_chunk(ctx, c)) {
+            if span.in_scope(|| run_chunk(ctx, mc_runtime, c)) {
                 // This chunk was the set's last: this replica finalizes it.
                 let span = tracing::info_span!("mc_set", set_id = %c.set_id);
                 span.in_scope(|| finalize(ctx, c.set_id));
@@ -339,8 +339,12 @@ enum Failure {
 }
 
 /// Prepare (or find prepared) the set of a claimed chunk.
-fn prepared_set(ctx: &WorkerContext, id: Uuid) -> Result<Arc<MonteCarlo>, Failure> {
-    if let Some(hit) = ctx.mc.get_prepared(id) {
+fn prepared_set(
+    ctx: &Worker,
+    mc_runtime: &McRuntime,
+    id: Uuid,
+) -> Result<Arc<MonteCarlo>, Failure> {
+    if let Some(hit) = mc_runtime.get_prepared(id) {
         return hit.map_err(Failure::Permanent);
     }
     let rec = ctx
@@ -350,7 +354,7 @@ fn prepared_set(ctx: &WorkerContext, id: Uuid) -> Result<Arc<MonteCarlo>, Failur
         .ok_or_else(|| Failure::Permanent("the set is not in the store".to_string()))?;
     // Only what follows is cached: it depends on the set and this
     // replica's missions alone.
-    ctx.mc
+    mc_runtime
         .prepared(id, || {
             let started = Instant::now();
             let (spec, _) = spec_of(&rec).map_err(|e| e.to_string())?;
@@ -370,9 +374,9 @@ fn prepared_set(ctx: &WorkerContext, id: Uuid) -> Result<Arc<MonteCarlo>, Failur
 
 /// Run a claimed chunk; whether it was the set's last (this replica then
 /// holds the set's finalization).
-fn run_chunk(ctx: &WorkerContext, c: McChunk) -> bool {
+fn run_chunk(ctx: &Worker, mc_runtime: &McRuntime, c: McChunk) -> bool {
     ctx.busy.fetch_add(1, Ordering::SeqCst);
-    let cancel = ctx.mc.register(c.set_id);
+    let cancel = mc_runtime.register(c.set_id);
     let (set, chunk) = (c.set_id, c.chunk);
     // Renewed on both backends: on SQLite too a running chunk is claimable
     // once its lease runs out.
@@ -386,7 +390,7 @@ fn run_chunk(ctx: &WorkerContext, c: McChunk) -> bool {
         "chunk started"
     );
     let started = Instant::now();
-    let (stop, pending, next) = match prepared_set(ctx, set) {
+    let (stop, pending, next) = match prepared_set(ctx, mc_runtime, set) {
         Ok(mc) => run_cases(ctx, &mc, c, &cancel),
         Err(Failure::Transient(reason)) => {
             tracing::warn!(%reason, "set not prepared; giving the chunk back");
@@ -449,7 +453,7 @@ fn run_chunk(ctx: &WorkerContext, c: McChunk) -> bool {
     } else {
         ctx.metrics.mc_chunk_finished("failed");
     }
-    ctx.mc.unregister(set, &cancel);
+    mc_runtime.unregister(set, &cancel);
     ctx.busy.fetch_sub(1, Ordering::SeqCst);
     finishes_set
 }
@@ -458,7 +462,7 @@ fn run_chunk(ctx: &WorkerContext, c: McChunk) -> bool {
 /// [`RECORD_INTERVAL`]; why it stopped early (if it did), the outcomes not
 /// yet written and the first case not run.
 fn run_cases(
-    ctx: &WorkerContext,
+    ctx: &Worker,
     mc: &MonteCarlo,
     c: McChunk,
     cancel: &AtomicBool,
@@ -527,7 +531,7 @@ fn run_cases(
     (None, pending, next)
 }
 
-fn fail_set(ctx: &WorkerContext, id: Uuid, reason: &str) {
+fn fail_set(ctx: &Worker, id: Uuid, reason: &str) {
     match ctx
         .runtime
         .block_on(ctx.store.fail_mc_set(id, reason, &now_rfc3339()))
@@ -591,7 +595,7 @@ pub async fn load_outcomes(
 
 /// Compute and store the summary of a set whose every chunk is done (this
 /// replica holds its finalization).
-fn finalize(ctx: &WorkerContext, id: Uuid) {
+fn finalize(ctx: &Worker, id: Uuid) {
     ctx.busy.fetch_add(1, Ordering::SeqCst);
     let lost = Arc::new(AtomicBool::new(false));
     let lease = keep_lease_with(ctx, lost.clone(), move |store| async move {
@@ -629,7 +633,7 @@ fn finalize(ctx: &WorkerContext, id: Uuid) {
 }
 
 /// The summary JSON of a set from its stored outcomes.
-fn summarize(ctx: &WorkerContext, id: Uuid) -> Result<String, Failure> {
+fn summarize(ctx: &Worker, id: Uuid) -> Result<String, Failure> {
     let rec = ctx
         .runtime
         .block_on(ctx.store.get_mc_set(id))

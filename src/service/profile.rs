@@ -1,15 +1,15 @@
 //! The measured profile of a post — JSON levels (`profile`) or sounding
 //! text (`sounding`) — and the prepared environment it becomes, by the
 //! engine's environment module (MODEL.md §11). This module only maps the
-//! engine's errors to request fields.
+//! engine's errors to request fields. It takes the post's two fields, not
+//! the post: [`super::request`] depends on it, never the reverse.
 
 use serde_json::{json, Value};
 
 use super::error::AppError;
-use super::request::{BalloonRequest, DesignRequest};
 use crate::engine::environment::{
     parse_sounding_text, prepare_environment, MeanSource, MeasuredError, MeasuredProfile,
-    PrepareError, PrepareParams,
+    MeasuredProfileJson, PrepareError, PrepareParams,
 };
 use crate::engine::models::case::{EnvironmentCase, MissionCase};
 
@@ -66,11 +66,15 @@ fn measured_error(kind: ProfileKind, e: &MeasuredError) -> AppError {
 }
 
 impl ProfileInput {
-    /// Exactly one of `profile` and `sounding`, parsed and checked, with at
-    /// least `min_levels` complete levels.
-    pub fn of(req: &DesignRequest, min_levels: usize) -> Result<ProfileInput, AppError> {
+    /// Exactly one of a post's `profile` and `sounding`, parsed and
+    /// checked, with at least `min_levels` complete levels.
+    pub fn of(
+        profile: Option<&MeasuredProfileJson>,
+        sounding: Option<&str>,
+        min_levels: usize,
+    ) -> Result<ProfileInput, AppError> {
         let (kind, parsed) =
-            match (&req.profile, &req.sounding) {
+            match (profile, sounding) {
                 (Some(p), None) => (ProfileKind::Levels, p.to_profile()),
                 (None, Some(s)) => (ProfileKind::Sounding, parse_sounding_text(s)),
                 (Some(_), Some(_)) => {
@@ -102,13 +106,13 @@ impl ProfileInput {
     }
 
     /// The prepared environment on `mission` (its month's mean, blend
-    /// fraction, band and geoid undulation), with the balloon in its
-    /// provenance.
+    /// fraction, band and geoid undulation), with the balloon's id and
+    /// release time in its provenance.
     pub fn prepare(
         &self,
         mission: &MissionCase,
         pmbt_f: f64,
-        balloon: &BalloonRequest,
+        balloon_id: &str,
         release_time_utc: &str,
     ) -> Result<EnvironmentCase, AppError> {
         let mean = MeanSource::from_mission(mission);
@@ -124,7 +128,7 @@ impl ProfileInput {
             }
             None => serde_json::Map::new(),
         };
-        prov.insert("balloon_id".into(), json!(balloon.id));
+        prov.insert("balloon_id".into(), json!(balloon_id));
         prov.insert("release_time".into(), json!(release_time_utc));
         prov.insert("profile_field".into(), json!(self.kind.field()));
         env.provenance = Some(Value::Object(prov));

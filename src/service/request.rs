@@ -8,7 +8,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use super::error::AppError;
+use super::ids::check_id;
 use super::missions::{LoadedMission, Missions};
+use super::profile::ProfileInput;
 use super::time::{format_utc, parse_rfc3339};
 use crate::engine::environment::MeasuredProfileJson;
 use crate::engine::models::case::Case;
@@ -18,30 +20,6 @@ use crate::engine::models::model::Model;
 pub const MIN_PMBT_F: f64 = 0.0;
 /// Highest PMBT accepted [deg F].
 pub const MAX_PMBT_F: f64 = 120.0;
-/// Longest id (launch, balloon, mission).
-pub const MAX_ID_LEN: usize = 64;
-
-/// Ids in URLs and keys: 1-64 of `A-Z a-z 0-9 . _ -`, not starting with `.`.
-pub fn is_valid_id(s: &str) -> bool {
-    !s.is_empty()
-        && s.len() <= MAX_ID_LEN
-        && !s.starts_with('.')
-        && s.bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'.' || b == b'_' || b == b'-')
-}
-
-/// Check an id, naming the field.
-pub fn check_id(field: &str, s: &str) -> Result<(), AppError> {
-    if is_valid_id(s) {
-        Ok(())
-    } else {
-        Err(AppError::invalid(
-            field,
-            format!("must be 1-{MAX_ID_LEN} characters of A-Z a-z 0-9 . _ - not starting with '.' (got {s:?})"),
-        ))
-    }
-}
-
 /// The balloon release.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -191,9 +169,10 @@ impl DesignRequest {
                 mission_case.solver.max_iterations = v;
             }
         }
-        let profile = super::profile::ProfileInput::of(self, min_levels)?;
+        let profile =
+            ProfileInput::of(self.profile.as_ref(), self.sounding.as_deref(), min_levels)?;
         let release_utc = format_utc(release);
-        let environment = profile.prepare(&mission_case, pmbt_f, &self.balloon, &release_utc)?;
+        let environment = profile.prepare(&mission_case, pmbt_f, &self.balloon.id, &release_utc)?;
         let case = Case {
             vehicle: mission.data.vehicle.clone(),
             mission: mission_case,

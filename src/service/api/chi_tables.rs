@@ -23,8 +23,9 @@ use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
 use crate::service::cache::CachedVersion;
 use crate::service::error::{ApiJson, ApiPath, ApiQuery, AppError};
+use crate::service::ids::check_id;
 use crate::service::jobs::run_cpu;
-use crate::service::request::{check_id, DesignRequest};
+use crate::service::request::DesignRequest;
 use crate::service::store::{VersionRecord, VersionSelector};
 
 /// The URL of a version.

@@ -9,10 +9,12 @@ use uuid::Uuid;
 use super::jobs::job_response;
 use super::AppState;
 use crate::service::error::{ApiJson, ApiPath, AppError};
-use crate::service::jobs::{run_cpu, NoPlace, QueuedJob};
-use crate::service::request::{check_id, DesignRequest};
+use crate::service::ids::check_id;
+use crate::service::jobs::run_cpu;
+use crate::service::request::DesignRequest;
 use crate::service::store::{Created, NewJob};
 use crate::service::time::now_rfc3339;
+use crate::service::worker::{NoPlace, QueuedJob};
 
 /// Accept a design: 202 with the new job, 200 with the existing job when
 /// the (launch, balloon id) was posted before, 503 + Retry-After when the

@@ -10,7 +10,7 @@ use uuid::Uuid;
 
 use super::AppState;
 use crate::service::error::{ApiPath, AppError};
-use crate::service::request::check_id;
+use crate::service::ids::check_id;
 use crate::service::store::{JobProgress, JobRecord, JobState};
 use crate::service::time::now_rfc3339;
 

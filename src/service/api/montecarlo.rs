@@ -21,9 +21,9 @@ use super::AppState;
 use crate::engine::montecarlo::{MonteCarlo, PrepareSetError, SetSpec, Summary};
 use crate::engine::reference::REFERENCE_MISSION_ID;
 use crate::service::error::{ApiJson, ApiPath, AppError};
+use crate::service::ids::check_id;
 use crate::service::jobs::run_cpu;
 use crate::service::montecarlo::{load_outcomes, spec_of, MonteCarloRequest, SetPlot, CASES_PAGE};
-use crate::service::request::check_id;
 use crate::service::store::{JobState, McCreated, McSetRecord, NewMcSet};
 use crate::service::time::now_rfc3339;
 

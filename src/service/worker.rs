@@ -1,0 +1,272 @@
+//! What the design jobs ([`super::jobs`]) and the Monte Carlo chunks
+//! ([`super::montecarlo`]) share on the worker threads: the bounded queue
+//! the workers wait on, what every worker holds ([`Worker`]), and the
+//! renewal of a running claim's lease. Both depend on this module; it
+//! depends on neither.
+
+use std::collections::VecDeque;
+use std::future::Future;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::runtime::Handle;
+use tracing::Span;
+use uuid::Uuid;
+
+use super::metrics::Metrics;
+use super::missions::Missions;
+use super::store::{JobRecord, Store, StoreResult};
+
+/// A job handed to the workers, with the tracing span it runs in.
+#[derive(Debug)]
+pub struct QueuedJob {
+    /// Job id.
+    pub id: Uuid,
+    /// Span with job id, launch and balloon id.
+    pub span: Span,
+}
+
+impl QueuedJob {
+    /// A job of a stored record, in a fresh `job` span under the current one.
+    pub fn of(rec: &JobRecord) -> QueuedJob {
+        QueuedJob {
+            id: rec.id,
+            span: tracing::info_span!("job", job_id = %rec.id, launch = %rec.launch, balloon_id = %rec.balloon_id),
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+struct QueueInner {
+    pending: VecDeque<QueuedJob>,
+    reserved: usize,
+    closed: bool,
+    /// Raised by [`JobQueue::notify_work`]: wakes idle workers to look in
+    /// the store for Monte Carlo work.
+    epoch: u64,
+}
+
+/// The bounded queue.
+#[derive(Debug)]
+pub struct JobQueue {
+    inner: Mutex<QueueInner>,
+    ready: Condvar,
+    bound: usize,
+}
+
+/// Why the queue takes no new job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoPlace {
+    /// `queue_bound` jobs are waiting.
+    Full,
+    /// The service is shutting down.
+    ShuttingDown,
+}
+
+/// A place in the queue, taken before a job is stored so that a full queue
+/// refuses the post before anything is written.
+#[derive(Debug)]
+pub struct Reservation {
+    queue: Arc<JobQueue>,
+    used: bool,
+}
+
+impl Reservation {
+    /// Put the stored job in the reserved place.
+    pub fn push(mut self, job: QueuedJob) {
+        self.used = true;
+        let mut q = self.queue.lock();
+        q.reserved -= 1;
+        q.pending.push_back(job);
+        drop(q);
+        self.queue.ready.notify_one();
+    }
+}
+
+impl Drop for Reservation {
+    fn drop(&mut self) {
+        if !self.used {
+            self.queue.lock().reserved -= 1;
+        }
+    }
+}
+
+impl JobQueue {
+    /// A queue holding at most `bound` waiting jobs from posts.
+    pub fn new(bound: usize) -> Arc<JobQueue> {
+        Arc::new(JobQueue {
+            inner: Mutex::new(QueueInner::default()),
+            ready: Condvar::new(),
+            bound,
+        })
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, QueueInner> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// A place, or why there is none.
+    pub fn reserve(self: &Arc<Self>) -> Result<Reservation, NoPlace> {
+        let mut q = self.lock();
+        if q.closed {
+            return Err(NoPlace::ShuttingDown);
+        }
+        if q.pending.len() + q.reserved >= self.bound {
+            return Err(NoPlace::Full);
+        }
+        q.reserved += 1;
+        Ok(Reservation {
+            queue: self.clone(),
+            used: false,
+        })
+    }
+
+    /// Queue a job found unfinished at start (the bound does not apply:
+    /// those jobs were accepted already).
+    pub fn push_recovered(&self, job: QueuedJob) {
+        self.lock().pending.push_back(job);
+        self.ready.notify_one();
+    }
+
+    /// Wake every idle worker: there is Monte Carlo work in the store.
+    pub fn notify_work(&self) {
+        self.lock().epoch += 1;
+        self.ready.notify_all();
+    }
+
+    pub(super) fn epoch(&self) -> u64 {
+        self.lock().epoch
+    }
+
+    /// Take the next job, waiting (at most `limit`, when given, and only
+    /// while the epoch is still `seen`); `None` once closed, `Some(None)`
+    /// when the wait ran out or other work was announced.
+    pub(super) fn pop(
+        &self,
+        limit: Option<Duration>,
+        seen: Option<u64>,
+    ) -> Option<Option<QueuedJob>> {
+        let deadline = limit.map(|l| Instant::now() + l);
+        let mut q = self.lock();
+        loop {
+            if q.closed {
+                return None;
+            }
+            if let Some(j) = q.pending.pop_front() {
+                return Some(Some(j));
+            }
+            if seen.is_some_and(|e| e != q.epoch) {
+                return Some(None);
+            }
+            q = match deadline {
+                None => self.ready.wait(q).unwrap_or_else(|e| e.into_inner()),
+                Some(d) => {
+                    let left = d.saturating_duration_since(Instant::now());
+                    if left.is_zero() {
+                        return Some(None);
+                    }
+                    self.ready
+                        .wait_timeout(q, left)
+                        .unwrap_or_else(|e| e.into_inner())
+                        .0
+                }
+            };
+        }
+    }
+
+    pub(super) fn is_closed(&self) -> bool {
+        self.lock().closed
+    }
+
+    /// Drop a waiting job (it was cancelled).
+    pub fn remove(&self, id: Uuid) -> bool {
+        let mut q = self.lock();
+        let before = q.pending.len();
+        q.pending.retain(|j| j.id != id);
+        before != q.pending.len()
+    }
+
+    /// Jobs waiting.
+    pub fn depth(&self) -> usize {
+        self.lock().pending.len()
+    }
+
+    /// Stop handing out jobs (shutdown); what is waiting stays queued in the store.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.ready.notify_all();
+    }
+}
+
+/// What every worker holds, whichever work it runs.
+pub(super) struct Worker {
+    pub(super) store: Arc<dyn Store>,
+    pub(super) metrics: Arc<Metrics>,
+    pub(super) queue: Arc<JobQueue>,
+    pub(super) busy: Arc<AtomicUsize>,
+    pub(super) hard_stop: Arc<AtomicBool>,
+    pub(super) runtime: Handle,
+    pub(super) lease: Duration,
+    pub(super) missions: Arc<Missions>,
+}
+
+/// The renewal of a running job's (or chunk's) lease, on the runtime.
+pub(super) struct LeaseKeeper {
+    done: Option<tokio::sync::oneshot::Sender<()>>,
+    lost: Arc<AtomicBool>,
+}
+
+impl LeaseKeeper {
+    /// Stop renewing; whether the lease was lost meanwhile.
+    pub(super) fn stop(mut self) -> bool {
+        if let Some(tx) = self.done.take() {
+            let _ = tx.send(());
+        }
+        self.lost.load(Ordering::SeqCst)
+    }
+}
+
+/// Call `renew` every third of the lease until stopped; when it answers
+/// `false` (the claim is no longer held here), raise `cancel` and stop.
+pub(super) fn keep_lease_with<F, Fut>(
+    ctx: &Worker,
+    cancel: Arc<AtomicBool>,
+    renew: F,
+) -> LeaseKeeper
+where
+    F: Fn(Arc<dyn Store>) -> Fut + Send + 'static,
+    Fut: Future<Output = StoreResult<bool>> + Send + 'static,
+{
+    let (tx, mut rx) = tokio::sync::oneshot::channel::<()>();
+    let lost = Arc::new(AtomicBool::new(false));
+    let store = ctx.store.clone();
+    let every = ctx.lease / 3;
+    let lost_flag = lost.clone();
+    let span = Span::current();
+    ctx.runtime.spawn(async move {
+        loop {
+            tokio::select! {
+                _ = &mut rx => return,
+                _ = tokio::time::sleep(every) => {}
+            }
+            match renew(store.clone()).await {
+                Ok(true) => {}
+                Ok(false) => {
+                    span.in_scope(|| {
+                        tracing::warn!("lease lost: the claim is no longer held here")
+                    });
+                    lost_flag.store(true, Ordering::SeqCst);
+                    cancel.store(true, Ordering::SeqCst);
+                    return;
+                }
+                // A missed renewal is retried; the lease outlasts two of them.
+                Err(e) => span.in_scope(|| tracing::warn!(error = ?e, "could not renew the lease")),
+            }
+        }
+    });
+    LeaseKeeper {
+        done: Some(tx),
+        lost,
+    }
+}
