@@ -60,6 +60,20 @@ pub struct Settings {
     /// Cases per Monte Carlo chunk, the unit workers and replicas claim
     /// (`CHANGO_MC_CHUNK_CASES`, default 16; fixed per set when it is posted).
     pub montecarlo_chunk_cases: u32,
+    /// A request's head must be complete this many seconds after the
+    /// connection opened or after the head's first byte
+    /// (`CHANGO_HEADER_READ_TIMEOUT_S`, default 10); else the connection is closed.
+    pub header_read_timeout_s: f64,
+    /// A keep-alive connection with no request in progress and no bytes
+    /// moving for this long is closed (`CHANGO_IDLE_TIMEOUT_S`, default 75).
+    pub idle_timeout_s: f64,
+    /// Connections served at once (`CHANGO_MAX_CONNECTIONS`, default 512).
+    pub max_connections: usize,
+    /// Connections accepted past `max_connections` that answer only
+    /// `/healthz`, `/readyz` and `/metrics` (everything else: 503), one
+    /// request each (`CHANGO_CONNECTION_RESERVE`, default 16). Past both,
+    /// a connection is closed as soon as it is accepted.
+    pub connection_reserve: usize,
 }
 
 /// The default replica id: the host name and the process id.
@@ -114,6 +128,10 @@ impl Default for Settings {
             min_profile_levels: 5,
             log_format: LogFormat::Text,
             montecarlo_chunk_cases: crate::service::montecarlo::DEFAULT_CHUNK_CASES,
+            header_read_timeout_s: 10.0,
+            idle_timeout_s: 75.0,
+            max_connections: 512,
+            connection_reserve: 16,
         }
     }
 }
@@ -173,6 +191,10 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CHANGO_MIN_PROFILE_LEVELS", "min_profile_levels"),
     ("CHANGO_LOG_FORMAT", "log_format"),
     ("CHANGO_MC_CHUNK_CASES", "montecarlo_chunk_cases"),
+    ("CHANGO_HEADER_READ_TIMEOUT_S", "header_read_timeout_s"),
+    ("CHANGO_IDLE_TIMEOUT_S", "idle_timeout_s"),
+    ("CHANGO_MAX_CONNECTIONS", "max_connections"),
+    ("CHANGO_CONNECTION_RESERVE", "connection_reserve"),
 ];
 
 fn parse_env<T: std::str::FromStr>(name: &str, value: &str) -> Result<T, ConfigError>
@@ -230,6 +252,12 @@ impl Settings {
                 "CHANGO_SHUTDOWN_GRACE_S" => self.shutdown_grace_s = parse_env(name, &value)?,
                 "CHANGO_MIN_PROFILE_LEVELS" => self.min_profile_levels = parse_env(name, &value)?,
                 "CHANGO_MC_CHUNK_CASES" => self.montecarlo_chunk_cases = parse_env(name, &value)?,
+                "CHANGO_HEADER_READ_TIMEOUT_S" => {
+                    self.header_read_timeout_s = parse_env(name, &value)?
+                }
+                "CHANGO_IDLE_TIMEOUT_S" => self.idle_timeout_s = parse_env(name, &value)?,
+                "CHANGO_MAX_CONNECTIONS" => self.max_connections = parse_env(name, &value)?,
+                "CHANGO_CONNECTION_RESERVE" => self.connection_reserve = parse_env(name, &value)?,
                 "CHANGO_LOG_FORMAT" => {
                     self.log_format = match value.trim() {
                         "text" => LogFormat::Text,
@@ -309,6 +337,35 @@ impl Settings {
             return Err(invalid(
                 "montecarlo_chunk_cases",
                 format!("must be 1..=10000 (got {})", self.montecarlo_chunk_cases),
+            ));
+        }
+        if !(self.header_read_timeout_s.is_finite()
+            && (0.05..=600.0).contains(&self.header_read_timeout_s))
+        {
+            return Err(invalid(
+                "header_read_timeout_s",
+                format!("must be 0.05 to 600 s (got {})", self.header_read_timeout_s),
+            ));
+        }
+        if !(self.idle_timeout_s.is_finite() && (0.05..=3600.0).contains(&self.idle_timeout_s)) {
+            return Err(invalid(
+                "idle_timeout_s",
+                format!("must be 0.05 to 3600 s (got {})", self.idle_timeout_s),
+            ));
+        }
+        if !(1..=1_000_000).contains(&self.max_connections) {
+            return Err(invalid(
+                "max_connections",
+                format!("must be 1..=1000000 (got {})", self.max_connections),
+            ));
+        }
+        if !(1..=1024).contains(&self.connection_reserve) {
+            return Err(invalid(
+                "connection_reserve",
+                format!(
+                    "must be 1..=1024, so /healthz answers at the connection cap (got {})",
+                    self.connection_reserve
+                ),
             ));
         }
         if Backend::of_url(&self.database_url).is_none() {
@@ -435,6 +492,35 @@ mod tests {
         assert!(e.to_string().contains("montecarlo_chunk_cases"), "{e}");
         let s = Settings::load(None, env(&[("CHANGO_MC_CHUNK_CASES", "4")])).unwrap();
         assert_eq!(s.montecarlo_chunk_cases, 4);
+        for (name, value, key) in [
+            ("CHANGO_HEADER_READ_TIMEOUT_S", "0", "header_read_timeout_s"),
+            (
+                "CHANGO_HEADER_READ_TIMEOUT_S",
+                "NaN",
+                "header_read_timeout_s",
+            ),
+            ("CHANGO_IDLE_TIMEOUT_S", "-1", "idle_timeout_s"),
+            ("CHANGO_MAX_CONNECTIONS", "0", "max_connections"),
+            ("CHANGO_CONNECTION_RESERVE", "0", "connection_reserve"),
+        ] {
+            let e = Settings::load(None, env(&[(name, value)])).unwrap_err();
+            assert!(e.to_string().contains(key), "{name}={value}: {e}");
+        }
+        let e = Settings::load(None, env(&[("CHANGO_MAX_CONNECTIONS", "lots")])).unwrap_err();
+        assert!(e.to_string().contains("CHANGO_MAX_CONNECTIONS"), "{e}");
+        let s = Settings::load(
+            None,
+            env(&[
+                ("CHANGO_HEADER_READ_TIMEOUT_S", "2.5"),
+                ("CHANGO_IDLE_TIMEOUT_S", "30"),
+                ("CHANGO_MAX_CONNECTIONS", "64"),
+                ("CHANGO_CONNECTION_RESERVE", "4"),
+            ]),
+        )
+        .unwrap();
+        assert_eq!((s.max_connections, s.connection_reserve), (64, 4), "{s:?}");
+        assert!((s.header_read_timeout_s - 2.5).abs() < 1e-12);
+        assert!((s.idle_timeout_s - 30.0).abs() < 1e-12);
         let dir = tempfile::tempdir().unwrap();
         let f = dir.path().join("c.json");
         std::fs::write(&f, r#"{"wrokers": 3}"#).unwrap();

@@ -89,6 +89,67 @@ pub struct Metrics {
     finished: Mutex<BTreeMap<&'static str, u64>>,
     mc_cases: AtomicU64,
     mc_chunks: Mutex<BTreeMap<&'static str, u64>>,
+    /// Connections: open now, and what happened to them.
+    pub connections: ConnectionCounters,
+}
+
+/// What the server did with connections (`server.rs`).
+#[derive(Debug, Default)]
+pub struct ConnectionCounters {
+    /// Open now, served normally (at most `max_connections`).
+    pub open: AtomicU64,
+    /// Open now on the reserve past the cap.
+    pub open_reserve: AtomicU64,
+    /// Accepted and served normally.
+    pub accepted: AtomicU64,
+    /// Accepted onto the reserve.
+    pub reserve: AtomicU64,
+    /// Closed at once: the cap and the reserve were full.
+    pub refused: AtomicU64,
+    /// Closed because a request head was not complete in time.
+    pub header_timeouts: AtomicU64,
+    /// Closed because the connection sat idle too long.
+    pub idle_timeouts: AtomicU64,
+    /// Requests answered 503 on the reserve (a route other than the probes).
+    pub busy_answers: AtomicU64,
+}
+
+impl ConnectionCounters {
+    fn render(&self, out: &mut String, r: &str) {
+        let get = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        out.push_str(
+            "# HELP chango_http_connections_open Open HTTP connections: `main` under max_connections, `reserve` past it.\n\
+             # TYPE chango_http_connections_open gauge\n",
+        );
+        let _ = writeln!(
+            out,
+            "chango_http_connections_open{{{r},pool=\"main\"}} {}",
+            get(&self.open)
+        );
+        let _ = writeln!(
+            out,
+            "chango_http_connections_open{{{r},pool=\"reserve\"}} {}",
+            get(&self.open_reserve)
+        );
+        out.push_str(
+            "# HELP chango_http_connection_events_total Connections accepted (`accepted`, `reserve`), refused at the cap and the reserve (`refused`), closed by a timeout (`header_timeout`, `idle_timeout`), and requests answered 503 on the reserve (`busy`).\n\
+             # TYPE chango_http_connection_events_total counter\n",
+        );
+        for (event, a) in [
+            ("accepted", &self.accepted),
+            ("reserve", &self.reserve),
+            ("refused", &self.refused),
+            ("header_timeout", &self.header_timeouts),
+            ("idle_timeout", &self.idle_timeouts),
+            ("busy", &self.busy_answers),
+        ] {
+            let _ = writeln!(
+                out,
+                "chango_http_connection_events_total{{{r},event=\"{event}\"}} {}",
+                get(a)
+            );
+        }
+    }
 }
 
 impl Default for Metrics {
@@ -108,6 +169,7 @@ impl Metrics {
             finished: Mutex::new(BTreeMap::new()),
             mc_cases: AtomicU64::new(0),
             mc_chunks: Mutex::new(BTreeMap::new()),
+            connections: ConnectionCounters::default(),
         }
     }
 }
@@ -251,6 +313,7 @@ impl Metrics {
                 "chango_montecarlo_chunks_total{{{r},outcome=\"{outcome}\"}} {n}"
             );
         }
+        self.connections.render(&mut out, &r);
         out.push_str(
             "# HELP chango_http_request_duration_seconds HTTP request latency by route.\n\
              # TYPE chango_http_request_duration_seconds histogram\n",
@@ -289,6 +352,14 @@ mod tests {
             "{t}"
         );
         assert!(t.contains("chango_queue_depth{replica=\"dol-a\"} 0"), "{t}");
+        m.connections.refused.fetch_add(2, Ordering::Relaxed);
+        let t = m.render(&Gauges::default());
+        assert!(
+            t.contains(
+                "chango_http_connection_events_total{replica=\"dol-a\",event=\"refused\"} 2"
+            ),
+            "{t}"
+        );
         assert!(
             t.contains("route=\"/healthz\",status=\"200\",le=\"0.0005\"} 1"),
             "{t}"

@@ -17,7 +17,9 @@ pub mod metrics;
 pub mod missions;
 pub mod montecarlo;
 pub mod profile;
+pub mod representation;
 pub mod request;
+pub mod server;
 pub mod store;
 pub mod telemetry;
 pub mod time;
@@ -47,6 +49,8 @@ pub struct Application {
     router: axum::Router,
     pool: Arc<WorkerPool>,
     store: Arc<dyn Store>,
+    metrics: Arc<Metrics>,
+    limits: server::ConnLimits,
     grace: Duration,
 }
 
@@ -66,6 +70,7 @@ impl Application {
     /// workers, re-queue unfinished jobs and bind the listener.
     pub async fn build(settings: Settings) -> anyhow::Result<Application> {
         settings.validate()?;
+        server::check_open_file_limit(&settings)?;
         let tokens = match &settings.tokens_file {
             Some(p) => Tokens::from_file(p).map_err(|e| anyhow::anyhow!("tokens_file: {e}"))?,
             None => Tokens::none(),
@@ -81,7 +86,10 @@ impl Application {
         )
         .await?;
         let metrics = Arc::new(Metrics::new(&replica));
-        let versions = Arc::new(cache::VersionCache::new(256));
+        let versions = Arc::new(cache::VersionCache::new(
+            cache::VERSIONS_KEPT,
+            cache::VERSION_BYTES_KEPT,
+        ));
         let queue = JobQueue::new(settings.queue_bound);
         let mc = Arc::new(McRuntime::new());
         // Chunks and finalizations a previous process left running.
@@ -142,7 +150,7 @@ impl Application {
             missions,
             pool: pool.clone(),
             montecarlo: mc,
-            metrics,
+            metrics: metrics.clone(),
             versions,
             cpu: Arc::new(Semaphore::new(settings.workers.max(2))),
             plots: Arc::default(),
@@ -154,6 +162,7 @@ impl Application {
         tracing::info!(
             %addr, workers = settings.workers, queue_bound = settings.queue_bound,
             missions = missions_n, backend = state_backend, replica = %replica,
+            max_connections = settings.max_connections,
             "chango listening"
         );
         Ok(Application {
@@ -162,6 +171,8 @@ impl Application {
             router,
             pool,
             store,
+            metrics,
+            limits: server::ConnLimits::of(&settings),
             grace: Duration::from_secs(settings.shutdown_grace_s),
         })
     }
@@ -181,20 +192,35 @@ impl Application {
         self.run_until(shutdown_signal()).await
     }
 
-    /// Serve until `stop` completes, then shut down gracefully.
+    /// Serve until `stop` completes, then shut down gracefully: stop
+    /// accepting, and within one grace period let the connections finish
+    /// their requests and the running designs finish (both at once).
     pub async fn run_until(
         self,
         stop: impl Future<Output = ()> + Send + 'static,
     ) -> anyhow::Result<()> {
-        axum::serve(self.listener, self.router)
-            .with_graceful_shutdown(stop)
+        let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel::<()>();
+        let http = server::Server::new(self.listener, self.router, self.limits, self.metrics);
+        let grace = self.grace;
+        let serving = tokio::spawn(async move {
+            http.run(
+                async move {
+                    stop.await;
+                    let _ = stopped_tx.send(());
+                },
+                grace,
+            )
             .await
-            .context("serving HTTP")?;
+        });
+        // The accept loop ends only after the stop signal; an error here
+        // is the serving task's panic.
+        let _ = stopped_rx.await;
         tracing::info!(
             grace_s = self.grace.as_secs(),
-            "stopped accepting; letting running designs finish"
+            "stopped accepting; letting open requests and running designs finish"
         );
-        self.pool.shutdown(self.grace).await;
+        let (served, ()) = tokio::join!(serving, self.pool.shutdown(self.grace));
+        served.context("serving HTTP")?;
         self.store.close().await;
         tracing::info!("chango stopped");
         Ok(())
@@ -253,6 +279,13 @@ pub fn cli(args: cli::ServeArgs) -> anyhow::Result<()> {
             "{}",
             toml::to_string(&settings).unwrap_or_else(|_| format!("{settings:?}"))
         );
+        server::check_open_file_limit(&settings)?;
+        if let Some(limit) = server::open_file_limit() {
+            println!(
+                "# open-file limit: {limit} (max_connections + connection_reserve + {} must fit)",
+                server::FDS_KEPT
+            );
+        }
         println!(
             "# missions: {}",
             missions
