@@ -17,6 +17,24 @@ info:
     `reader` or `designer` token. With no tokens configured there is no
     auth and the service listens on loopback only. `/healthz`, `/readyz`
     and `/metrics` are open.
+
+    Connections: at most `max_connections` (512) are served at once. Past
+    the cap a small reserve (`connection_reserve`, 16) answers `/healthz`,
+    `/readyz` and `/metrics` as usual and every other route with 503
+    `too_many_connections` + `Retry-After: 1`, one request per connection;
+    past the reserve a connection is closed as soon as it is accepted. A
+    request head must be complete within `header_read_timeout_s` (10 s) of
+    the connection opening or of its first byte, and a kept-alive
+    connection with no request and no traffic for `idle_timeout_s` (75 s)
+    is closed.
+
+    Compression: every response is sent gzip- or br-encoded when
+    `Accept-Encoding` allows (br on a tie), with `Vary: accept-encoding`.
+    Responses with an ETag (versions, their views, plots) have one strong
+    ETag per coding: the identity body's (its SHA-256 for versions and
+    version plots) with `-gzip` or `-br` inside the quotes. `If-None-Match`
+    (weak comparison, `*` allowed) with the ETag of the coding the request
+    negotiates answers 304.
 servers:
   - url: http://127.0.0.1:8080
 security:
@@ -80,7 +98,10 @@ paths:
         `chango_queue_depth`, `chango_workers`, `chango_workers_busy`,
         `chango_jobs_finished_total{outcome}`,
         `chango_design_duration_seconds` and `chango_design_iterations`
-        (histograms), `chango_http_request_duration_seconds{method,route,status}`;
+        (histograms), `chango_http_request_duration_seconds{method,route,status}`,
+        `chango_http_connections_open{pool}` (`main`, `reserve`),
+        `chango_http_connection_events_total{event}` (`accepted`,
+        `reserve`, `refused`, `header_timeout`, `idle_timeout`, `busy`);
         Monte Carlo: `chango_montecarlo_sets{state}` (the shared database),
         `chango_montecarlo_cases_total` (outcomes this replica stored) and
         `chango_montecarlo_chunks_total{outcome}` (done, released to a
@@ -246,17 +267,23 @@ paths:
   /v1/launches/{launch}/chi-tables/{version}:
     get:
       tags: [chi-tables]
-      summary: One version in full, or its flight table CSV.
+      summary: One version in full or light, or its flight table CSV.
       description: |
-        JSON: the design result (MODEL.md §12), the prepared environment it
-        was designed on, the request and the provenance. With
+        JSON, `?view=full` (the default): the design result (MODEL.md §12),
+        the prepared environment it was designed on, the request (with the
+        measured profile as posted) and the provenance. `?view=light` (for
+        6-DOF and other downstream consumers): the same without `request`
+        and `environment`, which `…/environment` holds; a few kB whatever
+        the profile's size (README gives typical sizes). With
         `Accept: text/csv` or `?format=csv`: the flight table CSV, whose
         SHA-256 is the listed `chi_table_sha256` (also in the
-        `X-Chi-Table-Sha256` header and the ETag).
+        `X-Chi-Table-Sha256` header and its identity ETag).
       parameters:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
         - { name: format, in: query, required: false, schema: { type: string, enum: [json, csv] } }
+        - { name: view, in: query, required: false, schema: { type: string, enum: [full, light], default: full }, description: "The JSON view (the CSV is the table whatever the view)." }
+        - $ref: "#/components/parameters/AcceptEncoding"
         - { name: If-None-Match, in: header, required: false, schema: { type: string }, description: "The ETag of a copy held; 304 when it is current." }
       responses:
         "304":
@@ -264,13 +291,44 @@ paths:
         "200":
           description: The version.
           headers:
-            ETag: { schema: { type: string }, description: "Per representation: the CSV's SHA-256, with `.json` for the JSON view." }
+            ETag: { schema: { type: string }, description: "Per representation and coding: the SHA-256 of the identity body (for the CSV, the table's SHA-256), with `-gzip` or `-br` for those codings." }
+            X-Chi-Table-Sha256: { schema: { type: string } }
+            Content-Encoding: { schema: { type: string, enum: [gzip, br] } }
+          content:
+            application/json:
+              schema:
+                oneOf:
+                  - { $ref: "#/components/schemas/Version" }
+                  - { $ref: "#/components/schemas/VersionLight" }
+            text/csv:
+              schema: { type: string, description: "delta_altitude_ft,roll_deg,pitch_deg,yaw_deg,throttle_pct" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /v1/launches/{launch}/chi-tables/{version}/environment:
+    get:
+      tags: [chi-tables]
+      summary: What a version was designed on, the request as posted (its measured profile) and the prepared environment.
+      description: |
+        The part of the full view the light view leaves out; megabytes for
+        a version designed from a large profile. Immutable, with an ETag
+        per coding like the version.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+        - $ref: "#/components/parameters/Version"
+        - $ref: "#/components/parameters/AcceptEncoding"
+        - { name: If-None-Match, in: header, required: false, schema: { type: string }, description: "The ETag of a copy held; 304 when it is current." }
+      responses:
+        "304":
+          description: The copy held (its ETag in If-None-Match) is current.
+        "200":
+          description: The request and environment of the version.
+          headers:
+            ETag: { schema: { type: string } }
             X-Chi-Table-Sha256: { schema: { type: string } }
           content:
             application/json:
-              schema: { $ref: "#/components/schemas/Version" }
-            text/csv:
-              schema: { type: string, description: "delta_altitude_ft,roll_deg,pitch_deg,yaw_deg,throttle_pct" }
+              schema: { $ref: "#/components/schemas/VersionEnvironment" }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
@@ -349,8 +407,10 @@ paths:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
         - { name: compare, in: query, required: false, schema: { type: string }, description: "Another version of the same launch (a number or `latest`) drawn dashed over it." }
+        - $ref: "#/components/parameters/IfNoneMatch"
       responses:
         "200": { $ref: "#/components/responses/Svg" }
+        "304": { description: Not modified (the ETag matched). }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
@@ -367,8 +427,10 @@ paths:
       parameters:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
+        - $ref: "#/components/parameters/IfNoneMatch"
       responses:
         "200": { $ref: "#/components/responses/Svg" }
+        "304": { description: Not modified (the ETag matched). }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
@@ -379,8 +441,10 @@ paths:
       parameters:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
+        - $ref: "#/components/parameters/IfNoneMatch"
       responses:
         "200": { $ref: "#/components/responses/Svg" }
+        "304": { description: Not modified (the ETag matched). }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
@@ -395,8 +459,10 @@ paths:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
         - { name: id, in: path, required: true, schema: { type: string, format: uuid } }
+        - $ref: "#/components/parameters/IfNoneMatch"
       responses:
         "200": { $ref: "#/components/responses/Svg" }
+        "304": { description: Not modified (the ETag matched). }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
@@ -582,11 +648,19 @@ components:
       name: If-None-Match
       in: header
       required: false
-      description: An ETag from an earlier answer (a finished set's plots never change).
+      description: An ETag from an earlier answer (weak comparison; `*` matches); 304 when it is the current ETag for the coding this request negotiates.
+      schema: { type: string }
+    AcceptEncoding:
+      name: Accept-Encoding
+      in: header
+      required: false
+      description: "`gzip` and/or `br` (weights honoured, br on a tie); the body comes in that coding with its own ETag."
       schema: { type: string }
   responses:
     Svg:
-      description: An SVG image (deterministic bytes; text as plain `<text>` elements).
+      description: An SVG image (deterministic bytes; text as plain `<text>` elements), with an ETag (the SHA-256 of the SVG, `-gzip`/`-br` for those codings).
+      headers:
+        ETag: { schema: { type: string } }
       content:
         image/svg+xml:
           schema: { type: string }
@@ -629,6 +703,11 @@ components:
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     QueueFull:
       description: The design queue is full (code `queue_full`); retry after `Retry-After` seconds.
+      headers:
+        Retry-After: { schema: { type: integer } }
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    TooManyConnections:
+      description: "The connection cap is reached (code `too_many_connections`, `Retry-After: 1`): any route but /healthz, /readyz and /metrics, on a reserve connection."
       headers:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
@@ -839,9 +918,40 @@ components:
         created_at: { type: string, format: date-time }
         chi_table_sha256: { type: string }
         provenance: { type: object, description: "mission, month, PMBT and its source, balloon, profile form, service version" }
+        environment_url: { type: string, description: "`…/environment`: the request and environment alone." }
         request: { $ref: "#/components/schemas/DesignRequest" }
         environment: { type: object, description: "The prepared environment (MODEL.md §12 `environment`)." }
         result: { $ref: "#/components/schemas/DesignResult" }
+    VersionLight:
+      type: object
+      description: "`?view=light`: the version without `request` and `environment`."
+      properties:
+        launch: { type: string }
+        version: { type: integer }
+        url: { type: string }
+        csv_url: { type: string }
+        environment_url: { type: string }
+        job_id: { type: string, format: uuid }
+        balloon_id: { type: string }
+        created_at: { type: string, format: date-time }
+        chi_table_sha256: { type: string }
+        provenance: { type: object }
+        result: { $ref: "#/components/schemas/DesignResult" }
+    VersionEnvironment:
+      type: object
+      description: "`…/environment`: what the version was designed on."
+      properties:
+        launch: { type: string }
+        version: { type: integer }
+        url: { type: string }
+        csv_url: { type: string }
+        environment_url: { type: string }
+        job_id: { type: string, format: uuid }
+        balloon_id: { type: string }
+        created_at: { type: string, format: date-time }
+        chi_table_sha256: { type: string }
+        request: { $ref: "#/components/schemas/DesignRequest" }
+        environment: { type: object, description: "The prepared environment (MODEL.md §12 `environment`)." }
     DesignResult:
       type: object
       description: MODEL.md §12's design result.

@@ -8,13 +8,17 @@
 #      the worker's own design time (chango_design_duration_seconds) and a
 #      bare `chango design` of the month's mean case;
 #   2. GET .../chi-tables/latest at 200 concurrent connections with wrk,
-#      while designs keep running: p50, p99, requests/s.
+#      while designs keep running: p50, p99, requests/s;
+#   3. heavy bodies (benches/heavy.sh): the sizes of each version resource,
+#      plain, gzip and br, and GET of a large-profile version's light and
+#      full views (plain, gzip, br) at the same connections.
 # Goals (issue 4): p99 < 10 ms for reads while designs run; POST-to-version
 # within 1.5x the bare design time.
 #
 # Usage: benches/load.sh [path/to/chango]   (default: builds target/release/chango)
 # Needs: wrk, curl, python3 (apt-get install -y wrk curl).
-# Env: DURATION_S (wrk run, default 15), CONNECTIONS (default 200), DESIGNS (default 3),
+# Env: DURATION_S (each wrk run, default 15), CONNECTIONS (default 200), DESIGNS (default 3),
+#      HEAVY_LEVELS (levels of the large profile, default 16000),
 #      BENCH_DATABASE_URL (default: a scratch SQLite file; give an empty PostgreSQL
 #      database, e.g. postgres://postgres@127.0.0.1:5432/chango_bench, for the PG figures).
 set -euo pipefail
@@ -128,3 +132,6 @@ kill "$feeder" 2> /dev/null || true
 feeder=""
 busy="$(curl -fs "$base/metrics" | awk '/^chango_jobs_finished_total/ {s+=$2} END {print s+0}')"
 echo "designs finished during the run (incl. POST-to-version ones): $busy"
+
+. benches/heavy.sh
+heavy_bodies

@@ -9,6 +9,7 @@ use chango::service::Application;
 use serde_json::{json, Value};
 
 pub mod child;
+pub mod invariants;
 pub mod pg;
 
 pub const DESIGNER: &str = "designer-token-0123456789";
@@ -36,6 +37,8 @@ pub struct Options {
     pub dir: Option<tempfile::TempDir>,
     /// Cases per Monte Carlo chunk.
     pub mc_chunk_cases: u32,
+    /// Any other setting, changed after the ones above.
+    pub tweak: Option<fn(&mut Settings)>,
 }
 
 impl Default for Options {
@@ -50,6 +53,7 @@ impl Default for Options {
             slow_mission: false,
             dir: None,
             mc_chunk_cases: 16,
+            tweak: None,
         }
     }
 }
@@ -94,6 +98,9 @@ impl TestApp {
             write_slow_mission(&md);
             s.mission_dir = Some(md);
         }
+        if let Some(tweak) = o.tweak {
+            tweak(&mut s);
+        }
         if o.tokens {
             let f = dir.path().join("tokens");
             std::fs::write(
@@ -117,6 +124,14 @@ impl TestApp {
             stop: Some(tx),
             task: Some(task),
         }
+    }
+
+    /// The bound loopback address.
+    pub fn addr(&self) -> std::net::SocketAddr {
+        self.base
+            .trim_start_matches("http://")
+            .parse()
+            .expect("the base is http://ip:port")
     }
 
     pub fn url(&self, path: &str) -> String {

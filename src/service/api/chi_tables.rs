@@ -1,10 +1,11 @@
-//! A launch's Chi Table versions: the listing, one version in full (JSON
-//! or the flight table CSV whose SHA-256 the listing gives).
+//! A launch's Chi Table versions: the listing, one version (the full or
+//! the light JSON view, or the flight table CSV whose SHA-256 the listing
+//! gives) and what it was designed on (`…/environment`).
 
 use std::sync::Arc;
 
 use axum::extract::State;
-use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::http::{header, HeaderMap, HeaderName, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use bytes::Bytes;
@@ -24,6 +25,7 @@ use crate::engine::model::Model;
 use crate::service::cache::CachedVersion;
 use crate::service::error::{ApiJson, ApiPath, ApiQuery, AppError};
 use crate::service::jobs::run_cpu;
+use crate::service::representation::{Effort, Extra, Representation};
 use crate::service::request::{check_id, DesignRequest};
 use crate::service::store::{VersionRecord, VersionSelector};
 
@@ -100,29 +102,58 @@ pub async fn load_version(
     }
 }
 
-/// Output format query.
+/// Output format and view query.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FormatQuery {
     /// `json` or `csv`.
     #[serde(default)]
     pub format: Option<String>,
+    /// `full` (the default) or `light` (JSON only: no request, no environment).
+    #[serde(default)]
+    pub view: Option<String>,
 }
 
+/// Which JSON view of a version.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum View {
+    Full,
+    Light,
+}
+
+fn parse_view(q: &FormatQuery) -> Result<View, AppError> {
+    match q.view.as_deref() {
+        None | Some("full") => Ok(View::Full),
+        Some("light") => Ok(View::Light),
+        Some(other) => Err(AppError::invalid(
+            "view",
+            format!("must be `full` or `light` (got {other:?})"),
+        )),
+    }
+}
+
+/// The JSON views of a version. `full` has every field; `light` leaves out
+/// `request` (the measured profile as posted) and `environment` (the
+/// prepared environment), which the `environment` view holds.
 #[derive(Serialize)]
 struct VersionView<'a> {
     launch: &'a str,
     version: i64,
-    url: String,
+    url: &'a str,
     csv_url: String,
+    environment_url: String,
     job_id: Uuid,
     balloon_id: &'a str,
     created_at: &'a str,
     chi_table_sha256: &'a str,
-    provenance: &'a RawValue,
-    request: &'a RawValue,
-    environment: &'a RawValue,
-    result: &'a RawValue,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    provenance: Option<&'a RawValue>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    request: Option<&'a RawValue>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    environment: Option<&'a RawValue>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    result: Option<&'a RawValue>,
 }
 
 fn raw(s: &str) -> Result<&RawValue, AppError> {
@@ -166,9 +197,33 @@ async fn latest_number(st: &AppState, launch: &str) -> Result<Option<i64>, AppEr
     }
 }
 
-/// `GET /v1/launches/{launch}/chi-tables/{version|latest}`. Bodies come
-/// from the version cache once built; `If-None-Match` with the ETag of the
-/// representation answers 304.
+/// A version's finished bodies: from the cache, or built from the store
+/// and kept.
+async fn cached_version(
+    st: &AppState,
+    launch: &str,
+    version: &str,
+) -> Result<Arc<CachedVersion>, AppError> {
+    check_id("launch", launch)?;
+    let number = match parse_version(version)? {
+        VersionSelector::Number(n) => Some(n),
+        VersionSelector::Latest => latest_number(st, launch).await?,
+    };
+    if let Some(c) = number.and_then(|n| st.versions.get(launch, n)) {
+        return Ok(c);
+    }
+    let which = number.map(|n| n.to_string());
+    let v = load_version(st, launch, which.as_deref().unwrap_or(version)).await?;
+    let cv = Arc::new(build_bodies(&v)?);
+    st.versions.note_version(launch, v.head.version);
+    st.versions.put(launch, v.head.version, cv.clone());
+    Ok(cv)
+}
+
+/// `GET /v1/launches/{launch}/chi-tables/{version|latest}`: the full JSON
+/// view, `?view=light`, or the CSV (`Accept: text/csv`, `?format=csv`).
+/// Bodies come from the version cache once built, in the coding the client
+/// accepts; `If-None-Match` with the ETag of the representation answers 304.
 pub async fn get_one(
     State(st): State<AppState>,
     ApiPath((launch, version)): ApiPath<(String, String)>,
@@ -176,84 +231,77 @@ pub async fn get_one(
     headers: HeaderMap,
 ) -> Result<Response, AppError> {
     let csv = wants_csv(&headers, &q)?;
-    check_id("launch", &launch)?;
-    let number = match parse_version(&version)? {
-        VersionSelector::Number(n) => Some(n),
-        VersionSelector::Latest => latest_number(&st, &launch).await?,
+    let view = parse_view(&q)?;
+    let cv = cached_version(&st, &launch, &version).await?;
+    let rep = match (csv, view) {
+        (true, _) => &cv.csv,
+        (false, View::Full) => &cv.full,
+        (false, View::Light) => &cv.light,
     };
-    let cached = number.and_then(|n| st.versions.get(&launch, n));
-    let cv = match cached {
-        Some(c) => c,
-        None => {
-            let which = number.map(|n| n.to_string()).unwrap_or(version);
-            let v = load_version(&st, &launch, &which).await?;
-            let cv = Arc::new(build_bodies(&v)?);
-            st.versions.note_version(&launch, v.head.version);
-            st.versions.put(&launch, v.head.version, cv.clone());
-            cv
-        }
-    };
-    let etag = if csv {
-        format!("\"{}\"", cv.sha256)
-    } else {
-        format!("\"{}.json\"", cv.sha256)
-    };
-    let etag = HeaderValue::from_str(&etag).map_err(AppError::internal)?;
-    let not_modified = headers
-        .get(header::IF_NONE_MATCH)
-        .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| {
-            v.split(',')
-                .any(|t| t.trim() == etag.to_str().unwrap_or(""))
-        });
-    let mut resp = if not_modified {
-        StatusCode::NOT_MODIFIED.into_response()
-    } else if csv {
-        (
-            StatusCode::OK,
-            [(header::CONTENT_TYPE, "text/csv; charset=utf-8")],
-            cv.csv.clone(),
-        )
-            .into_response()
-    } else {
-        (
-            StatusCode::OK,
-            [(header::CONTENT_TYPE, "application/json")],
-            cv.json.clone(),
-        )
-            .into_response()
-    };
-    let h = resp.headers_mut();
-    h.insert(header::ETAG, etag);
-    h.insert(header::VARY, HeaderValue::from_static("accept"));
-    h.insert(
-        "x-chi-table-sha256",
-        HeaderValue::from_str(&cv.sha256).map_err(AppError::internal)?,
-    );
-    Ok(resp)
+    rep.respond(&st.cpu, &headers, version_headers(&cv)).await
 }
 
-/// The JSON view and CSV of a stored version.
+/// `GET /v1/launches/{launch}/chi-tables/{version|latest}/environment`:
+/// what the table was designed on, the request as posted (its measured
+/// profile) and the prepared environment.
+pub async fn environment(
+    State(st): State<AppState>,
+    ApiPath((launch, version)): ApiPath<(String, String)>,
+    headers: HeaderMap,
+) -> Result<Response, AppError> {
+    let cv = cached_version(&st, &launch, &version).await?;
+    let extra = Extra {
+        vary_accept: false,
+        ..version_headers(&cv)
+    };
+    cv.environment.respond(&st.cpu, &headers, extra).await
+}
+
+fn version_headers(cv: &CachedVersion) -> Extra<'_> {
+    Extra {
+        vary_accept: true,
+        cache_control: None,
+        header: Some((HeaderName::from_static("x-chi-table-sha256"), &cv.sha256)),
+    }
+}
+
+/// The JSON views and CSV of a stored version. Every ETag is the SHA-256
+/// of its identity body (the CSV's is the table's SHA-256), so two
+/// versions with the same table still differ, and `latest` changes tag
+/// whenever it names another version.
 fn build_bodies(v: &VersionRecord) -> Result<CachedVersion, AppError> {
     let url = version_url(&v.launch, v.head.version);
-    let view = VersionView {
-        launch: &v.launch,
-        version: v.head.version,
-        csv_url: format!("{url}?format=csv"),
-        url,
-        job_id: v.head.job_id,
-        balloon_id: &v.head.balloon_id,
-        created_at: &v.head.created_at,
-        chi_table_sha256: &v.head.sha256,
-        provenance: raw(&v.provenance)?,
-        request: raw(&v.request)?,
-        environment: raw(&v.environment)?,
-        result: raw(&v.result)?,
+    let view = |light: bool, env_only: bool| -> Result<Bytes, AppError> {
+        let view = VersionView {
+            launch: &v.launch,
+            version: v.head.version,
+            url: &url,
+            csv_url: format!("{url}?format=csv"),
+            environment_url: format!("{url}/environment"),
+            job_id: v.head.job_id,
+            balloon_id: &v.head.balloon_id,
+            created_at: &v.head.created_at,
+            chi_table_sha256: &v.head.sha256,
+            provenance: (!env_only).then(|| raw(&v.provenance)).transpose()?,
+            request: (!light).then(|| raw(&v.request)).transpose()?,
+            environment: (!light).then(|| raw(&v.environment)).transpose()?,
+            result: (!env_only).then(|| raw(&v.result)).transpose()?,
+        };
+        Ok(Bytes::from(
+            serde_json::to_vec(&view).map_err(AppError::internal)?,
+        ))
     };
-    let json = serde_json::to_vec(&view).map_err(AppError::internal)?;
+    let json = |b: Bytes| Representation::hashed("application/json", b, Effort::Kept);
     Ok(CachedVersion {
-        json: Bytes::from(json),
-        csv: Bytes::from(v.csv.clone()),
+        full: json(view(false, false)?),
+        light: json(view(true, false)?),
+        environment: json(view(false, true)?),
+        csv: Representation::tagged(
+            "text/csv; charset=utf-8",
+            v.head.sha256.clone(),
+            Bytes::from(v.csv.clone()),
+            Effort::Kept,
+        ),
         sha256: v.head.sha256.clone(),
     })
 }
@@ -318,6 +366,7 @@ pub async fn adjusted(
         &headers,
         &FormatQuery {
             format: q.format.clone(),
+            view: None,
         },
     )?;
     let slip = finite_param("launch_slip_min", q.launch_slip_min)?;

@@ -1,6 +1,6 @@
 //! The HTTP contract: routes, shared state, and the layers every request
-//! passes (trace span keyed by the matched route, latency metrics, timeout,
-//! body limit, JSON errors, bearer auth on `/v1`).
+//! passes (trace span keyed by the matched route, response compression,
+//! latency metrics, timeout, body limit, JSON errors, bearer auth on `/v1`).
 
 mod chi_tables;
 mod designs;
@@ -22,6 +22,8 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{delete, get, post};
 use axum::Router;
 use tokio::sync::Semaphore;
+use tower_http::compression::predicate::{DefaultPredicate, Predicate};
+use tower_http::compression::CompressionLayer;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
@@ -144,6 +146,10 @@ fn v1_routes() -> Routes {
             chi_tables::get_one,
         )
         .get(
+            "/v1/launches/{launch}/chi-tables/{version}/environment",
+            chi_tables::environment,
+        )
+        .get(
             "/v1/launches/{launch}/chi-tables/{version}/adjusted",
             chi_tables::adjusted,
         )
@@ -215,6 +221,17 @@ pub fn router(state: AppState, tokens: Arc<Tokens>) -> Router {
             state.clone(),
             record_latency,
         ))
+        // gzip or br as the client accepts, on the fly. Responses with an
+        // ETag negotiate their coding themselves (`representation`): each
+        // coding has its own ETag and immutable bodies are compressed once.
+        .layer(
+            CompressionLayer::new().compress_when(DefaultPredicate::new().and(
+                |_: StatusCode,
+                 _: axum::http::Version,
+                 h: &axum::http::HeaderMap,
+                 _: &axum::http::Extensions| { !h.contains_key(header::ETAG) },
+            )),
+        )
         .layer(TraceLayer::new_for_http().make_span_with(|req: &Request| {
             let route = req
                 .extensions()
@@ -259,7 +276,12 @@ async fn json_error_bodies(resp: Response) -> Response {
         _ => ("error", status.canonical_reason().unwrap_or("error")),
     };
     let allow = resp.headers().get(header::ALLOW).cloned();
-    let mut out = AppError::new(status, code, message).into_response();
+    let mut e = AppError::new(status, code, message);
+    if status == StatusCode::SERVICE_UNAVAILABLE {
+        // Like every 503: when to try again.
+        e.retry_after_s = Some(5);
+    }
+    let mut out = e.into_response();
     if let Some(a) = allow {
         out.headers_mut().insert(header::ALLOW, a);
     }

@@ -23,6 +23,7 @@ use crate::engine::reference::REFERENCE_MISSION_ID;
 use crate::service::error::{ApiJson, ApiPath, AppError};
 use crate::service::jobs::run_cpu;
 use crate::service::montecarlo::{load_outcomes, spec_of, MonteCarloRequest, SetPlot, CASES_PAGE};
+use crate::service::representation::{self, Effort, Extra, Representation};
 use crate::service::request::check_id;
 use crate::service::store::{JobState, McCreated, McSetRecord, NewMcSet};
 use crate::service::time::now_rfc3339;
@@ -306,9 +307,16 @@ pub async fn cases(
     Ok(resp)
 }
 
+/// The tag of a set's plot (inside the quotes; the coding's suffix follows).
 fn etag(id: Uuid, which: SetPlot) -> String {
-    format!("\"mc-{id}-{}-{}\"", which.name(), env!("CARGO_PKG_VERSION"))
+    format!("mc-{id}-{}-{}", which.name(), env!("CARGO_PKG_VERSION"))
 }
+
+const PLOT_HEADERS: Extra<'static> = Extra {
+    vary_accept: false,
+    cache_control: Some("private, max-age=3600"),
+    header: None,
+};
 
 fn title(rec: &McSetRecord, spec: &SetSpec) -> String {
     let short: String = rec.id.to_string().chars().take(8).collect();
@@ -340,17 +348,9 @@ async fn plot(
         )));
     }
     let tag = etag(rec.id, which);
-    let matches = headers
-        .get(header::IF_NONE_MATCH)
-        .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.split(',').any(|t| t.trim() == tag || t.trim() == "*"));
-    if matches {
-        let mut r = StatusCode::NOT_MODIFIED.into_response();
-        r.headers_mut().insert(
-            header::ETAG,
-            HeaderValue::from_str(&tag).map_err(AppError::internal)?,
-        );
-        return Ok(r);
+    let coded = representation::etag(&tag, representation::negotiate(headers));
+    if representation::not_modified(headers, &coded) {
+        return representation::not_modified_response(&coded, PLOT_HEADERS);
     }
     let svg = match st.montecarlo.plot(rec.id, which) {
         Some(svg) => svg,
@@ -394,21 +394,14 @@ async fn plot(
             svg
         }
     };
-    let mut r = (StatusCode::OK, svg.as_str().to_owned()).into_response();
-    let h = r.headers_mut();
-    h.insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static("image/svg+xml"),
-    );
-    h.insert(
-        header::CACHE_CONTROL,
-        HeaderValue::from_static("private, max-age=3600"),
-    );
-    h.insert(
-        header::ETAG,
-        HeaderValue::from_str(&tag).map_err(AppError::internal)?,
-    );
-    Ok(r)
+    Representation::tagged(
+        "image/svg+xml",
+        tag,
+        Bytes::from(svg.as_bytes().to_vec()),
+        Effort::OnTheFly,
+    )
+    .respond(&st.cpu, headers, PLOT_HEADERS)
+    .await
 }
 
 /// `GET /v1/montecarlo/{id}/plots/iterations.svg`.

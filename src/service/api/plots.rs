@@ -1,14 +1,17 @@
 //! Plots of stored versions as SVG: the Chi Table (optionally over another
 //! version), the winds it was designed on, the design space (computed off
 //! the runtime once per version and cached), and assessment plots (kept in
-//! memory for a while after the assessment that made them).
+//! memory for a while after the assessment that made them). Each answer
+//! has an ETag (the SHA-256 of the SVG) and is compressed as the client
+//! accepts (`representation`).
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
 
 use axum::extract::State;
-use axum::http::{header, HeaderValue, StatusCode};
-use axum::response::{IntoResponse, Response};
+use axum::http::HeaderMap;
+use axum::response::Response;
+use bytes::Bytes;
 use serde::Deserialize;
 use tokio::sync::OnceCell;
 use uuid::Uuid;
@@ -23,6 +26,7 @@ use crate::plot::{self, LabelledTable, WindProfile};
 use crate::service::error::{ApiPath, ApiQuery, AppError};
 use crate::service::jobs::run_cpu;
 use crate::service::profile::ProfileInput;
+use crate::service::representation::{Effort, Extra, Representation};
 use crate::service::request::DesignRequest;
 use crate::service::store::VersionRecord;
 
@@ -41,10 +45,13 @@ pub struct PlotCache {
 }
 
 /// A plot computed at most once.
-type SvgCell = OnceCell<Arc<String>>;
+type SvgCell = OnceCell<Arc<Representation>>;
 
 /// Assessment plots in arrival order, and by id with their (launch, version).
-type Assessments = (VecDeque<Uuid>, BTreeMap<Uuid, (String, i64, Arc<String>)>);
+type Assessments = (
+    VecDeque<Uuid>,
+    BTreeMap<Uuid, (String, i64, Arc<Representation>)>,
+);
 
 impl std::fmt::Debug for PlotCache {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -65,9 +72,10 @@ impl PlotCache {
     /// Keep an assessment's plot; returns its id.
     pub fn put_assessment(&self, launch: &str, version: i64, svg: String) -> Uuid {
         let id = Uuid::new_v4();
+        let rep = Arc::new(svg_representation(svg, Effort::Kept));
         let mut g = self.assessments.lock().unwrap_or_else(|e| e.into_inner());
         g.0.push_back(id);
-        g.1.insert(id, (launch.to_string(), version, Arc::new(svg)));
+        g.1.insert(id, (launch.to_string(), version, rep));
         while g.0.len() > ASSESSMENT_PLOTS_KEPT {
             if let Some(old) = g.0.pop_front() {
                 g.1.remove(&old);
@@ -76,7 +84,7 @@ impl PlotCache {
         id
     }
 
-    fn assessment(&self, launch: &str, version: i64, id: Uuid) -> Option<Arc<String>> {
+    fn assessment(&self, launch: &str, version: i64, id: Uuid) -> Option<Arc<Representation>> {
         let g = self.assessments.lock().unwrap_or_else(|e| e.into_inner());
         g.1.get(&id)
             .filter(|(l, v, _)| l == launch && *v == version)
@@ -84,17 +92,22 @@ impl PlotCache {
     }
 }
 
-fn svg_response(body: impl Into<String>) -> Response {
-    let mut r = (StatusCode::OK, body.into()).into_response();
-    r.headers_mut().insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static("image/svg+xml"),
-    );
-    r.headers_mut().insert(
-        header::CACHE_CONTROL,
-        HeaderValue::from_static("private, max-age=60"),
-    );
-    r
+fn svg_representation(svg: String, effort: Effort) -> Representation {
+    Representation::hashed("image/svg+xml", Bytes::from(svg), effort)
+}
+
+const PLOT_HEADERS: Extra<'static> = Extra {
+    vary_accept: false,
+    cache_control: Some("private, max-age=60"),
+    header: None,
+};
+
+async fn svg_response(
+    st: &AppState,
+    headers: &HeaderMap,
+    rep: &Representation,
+) -> Result<Response, AppError> {
+    rep.respond(&st.cpu, headers, PLOT_HEADERS).await
 }
 
 fn version_label(v: &VersionRecord) -> String {
@@ -153,10 +166,10 @@ pub async fn table_plot(
     State(st): State<AppState>,
     ApiPath((launch, version)): ApiPath<(String, String)>,
     ApiQuery(q): ApiQuery<CompareQuery>,
+    headers: HeaderMap,
 ) -> Result<Response, AppError> {
-    Ok(svg_response(
-        table_svg(&st, &launch, &version, q.compare.as_deref()).await?,
-    ))
+    let svg = table_svg(&st, &launch, &version, q.compare.as_deref()).await?;
+    svg_response(&st, &headers, &svg_representation(svg, Effort::OnTheFly)).await
 }
 
 /// `GET /v1/launches/{launch}/chi-tables/{version}/winds.svg`: the measured
@@ -164,6 +177,7 @@ pub async fn table_plot(
 pub async fn winds_plot(
     State(st): State<AppState>,
     ApiPath((launch, version)): ApiPath<(String, String)>,
+    headers: HeaderMap,
 ) -> Result<Response, AppError> {
     let v = load_version(&st, &launch, &version).await?;
     let (_, case) = table_and_case(&st, &v).await?;
@@ -190,7 +204,7 @@ pub async fn winds_plot(
         plot::winds_svg(&title, &profiles, 60_000.0)
     })
     .await?;
-    Ok(svg_response(svg))
+    svg_response(&st, &headers, &svg_representation(svg, Effort::OnTheFly)).await
 }
 
 /// `GET /v1/launches/{launch}/chi-tables/{version}/design-space.svg`: the
@@ -200,6 +214,7 @@ pub async fn winds_plot(
 pub async fn design_space_plot(
     State(st): State<AppState>,
     ApiPath((launch, version)): ApiPath<(String, String)>,
+    headers: HeaderMap,
 ) -> Result<Response, AppError> {
     let v = load_version(&st, &launch, &version).await?;
     let cell = st.plots.design_space_cell(&launch, v.head.version);
@@ -240,22 +255,23 @@ pub async fn design_space_plot(
                 seconds = started.elapsed().as_secs_f64(),
                 "design space computed"
             );
-            Ok::<_, AppError>(Arc::new(svg))
+            Ok::<_, AppError>(Arc::new(svg_representation(svg, Effort::Kept)))
         })
         .await?;
-    Ok(svg_response(svg.as_str()))
+    svg_response(&st, &headers, svg).await
 }
 
 /// `GET /v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg`.
 pub async fn assessment_plot(
     State(st): State<AppState>,
     ApiPath((launch, version, id)): ApiPath<(String, String, String)>,
+    headers: HeaderMap,
 ) -> Result<Response, AppError> {
     let v = load_version(&st, &launch, &version).await?;
     let id = Uuid::parse_str(&id)
         .map_err(|_| AppError::bad_request("id must be a UUID").with_field("id"))?;
     match st.plots.assessment(&launch, v.head.version, id) {
-        Some(svg) => Ok(svg_response(svg.as_str())),
+        Some(svg) => svg_response(&st, &headers, &svg).await,
         None => Err(AppError::not_found(format!(
             "no assessment plot {id} for {} (plots are kept in memory for the {ASSESSMENT_PLOTS_KEPT} latest assessments)",
             version_url(&launch, v.head.version)

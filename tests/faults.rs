@@ -1,0 +1,685 @@
+//! The service under faults outside a request's content, on loopback:
+//! slow and idle clients against the header-read and idle timeouts and the
+//! connection cap (the probes still answer at the cap), SIGTERM with idle
+//! connections open, and heavy bodies (negotiated gzip and br, 304s on
+//! versions and plots, the light version view).
+//!
+//! Every test records its answers in a `Ledger` and ends with the checks of
+//! `common::invariants` (no 5xx but the documented 503s, no version lost or
+//! doubled, nothing stored by a refused request). Each is bounded in time
+//! (the bounds are stated where they are asserted); the one child process
+//! is killed by its pid when its guard drops.
+
+mod common;
+
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+use common::invariants::{assert_nothing_stored, assert_versions_exact, within, Answer, Ledger};
+use common::*;
+use serde_json::Value;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+
+// ---------------------------------------------------------------- helpers
+
+/// A client that opens a new connection for every request (so each probe
+/// is one connection, as a health checker's is).
+fn fresh_client() -> reqwest::Client {
+    reqwest::Client::builder()
+        .pool_max_idle_per_host(0)
+        .timeout(Duration::from_secs(10))
+        .build()
+        .unwrap()
+}
+
+/// Read until the server closes the connection; when it did, or `None`
+/// if it is still open at `deadline`. Bytes the server sends (a response)
+/// are read and dropped.
+async fn closed_by(stream: &mut (impl AsyncReadExt + Unpin), deadline: Instant) -> Option<Instant> {
+    let mut buf = [0u8; 4096];
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match tokio::time::timeout(left, stream.read(&mut buf)).await {
+            Ok(Ok(0)) | Ok(Err(_)) => return Some(Instant::now()),
+            Ok(Ok(_)) => continue,
+            Err(_) => return None,
+        }
+    }
+}
+
+/// Read one response with a `Content-Length` from a kept-alive connection:
+/// its status and body.
+async fn read_response(stream: &mut TcpStream) -> (u16, Vec<u8>) {
+    let mut data = Vec::new();
+    let mut buf = [0u8; 8192];
+    let head_end = loop {
+        if let Some(i) = data.windows(4).position(|w| w == b"\r\n\r\n") {
+            break i + 4;
+        }
+        let n = tokio::time::timeout(Duration::from_secs(10), stream.read(&mut buf))
+            .await
+            .expect("a response within 10 s")
+            .unwrap();
+        assert!(
+            n > 0,
+            "closed before a response: {:?}",
+            String::from_utf8_lossy(&data)
+        );
+        data.extend_from_slice(&buf[..n]);
+    };
+    let head = String::from_utf8_lossy(&data[..head_end]).to_string();
+    let status: u16 = head.split_whitespace().nth(1).unwrap().parse().unwrap();
+    let length: usize = head
+        .lines()
+        .find_map(|l| {
+            let (k, v) = l.split_once(':')?;
+            k.eq_ignore_ascii_case("content-length")
+                .then(|| v.trim().parse().unwrap())
+        })
+        .expect("a Content-Length");
+    while data.len() < head_end + length {
+        let n = stream.read(&mut buf).await.unwrap();
+        assert!(n > 0);
+        data.extend_from_slice(&buf[..n]);
+    }
+    (status, data[head_end..head_end + length].to_vec())
+}
+
+/// `chango_http_connections_open` (main, reserve), asked on a new connection.
+async fn open_connections(client: &reqwest::Client, base: &str, ledger: &Ledger) -> (u64, u64) {
+    let r = client.get(format!("{base}/metrics")).send().await.unwrap();
+    let (status, _, body) = ledger.record("GET /metrics", r).await;
+    assert_eq!(status, 200);
+    let text = String::from_utf8_lossy(&body).to_string();
+    let gauge = |pool: &str| {
+        text.lines()
+            .find(|l| {
+                l.starts_with("chango_http_connections_open{")
+                    && l.contains(&format!("pool=\"{pool}\""))
+            })
+            .and_then(|l| l.split_whitespace().last())
+            .and_then(|v| v.parse::<u64>().ok())
+            .unwrap_or_else(|| panic!("no open-connections gauge for {pool} in\n{text}"))
+    };
+    (gauge("main"), gauge("reserve"))
+}
+
+fn metric(text: &str, event: &str) -> u64 {
+    text.lines()
+        .find(|l| {
+            l.starts_with("chango_http_connection_events_total{")
+                && l.contains(&format!("event=\"{event}\""))
+        })
+        .and_then(|l| l.split_whitespace().last())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+async fn metrics_text(client: &reqwest::Client, base: &str) -> String {
+    client
+        .get(format!("{base}/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap()
+}
+
+// ------------------------------------------------- slow and idle clients
+
+const CAP: usize = 8;
+const RESERVE: usize = 2;
+const HEADER_S: f64 = 3.0;
+
+fn capped(s: &mut chango::service::config::Settings) {
+    s.header_read_timeout_s = HEADER_S;
+    s.idle_timeout_s = 5.0;
+    s.max_connections = CAP;
+    s.connection_reserve = RESERVE;
+}
+
+/// The cap filled with silent and slow-header connections: the probes
+/// answer on the reserve, everything else gets a documented 503 and
+/// stores nothing, a connection past the reserve is closed at once, every
+/// slow connection is closed by the header timeout (3 s, not before, at
+/// most 2 s late), and the service serves again right after.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn slow_clients_are_cut_at_the_header_timeout_and_probes_answer_at_the_cap() {
+    let app = TestApp::spawn_with(Options {
+        tweak: Some(capped),
+        ..Default::default()
+    })
+    .await;
+    let addr = app.addr();
+    let base = app.base.clone();
+    let ledger = Ledger::default();
+    let probe = fresh_client();
+
+    // Half silent, half sending a head one byte every 100 ms.
+    let mut held: Vec<(Instant, tokio::net::tcp::OwnedReadHalf)> = Vec::new();
+    let mut tricklers = Vec::new();
+    for i in 0..CAP {
+        let opened = Instant::now();
+        let (read, mut write) = TcpStream::connect(addr).await.unwrap().into_split();
+        if i % 2 == 1 {
+            tricklers.push(tokio::spawn(async move {
+                let started = Instant::now();
+                let mut sent = 0usize;
+                if write
+                    .write_all(b"GET /v1/missions HTTP/1.1\r\nHost: t\r\nX-Slow: ")
+                    .await
+                    .is_err()
+                {
+                    return (sent, started.elapsed());
+                }
+                // Bounded: at most 10 s of bytes.
+                while started.elapsed() < Duration::from_secs(10) {
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                    if write.write_all(b"a").await.is_err() {
+                        break;
+                    }
+                    sent += 1;
+                }
+                (sent, started.elapsed())
+            }));
+        }
+        held.push((opened, read));
+    }
+    // Every held connection is accepted (the probe itself is on the reserve).
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    within(Duration::from_millis(1500), "the cap filled", || async {
+        let (main, reserve) = open_connections(&probe, &base, &ledger).await;
+        main == CAP as u64 && reserve >= 1
+    })
+    .await;
+
+    // At the cap: liveness and readiness answer, promptly.
+    for path in ["/healthz", "/readyz"] {
+        let t = Instant::now();
+        let r = probe.get(format!("{base}{path}")).send().await.unwrap();
+        let (status, _, body) = ledger.record(format!("GET {path} at the cap"), r).await;
+        assert_eq!(status, 200, "{path}: {}", String::from_utf8_lossy(&body));
+        assert!(
+            t.elapsed() < Duration::from_secs(1),
+            "{path} took {:?}",
+            t.elapsed()
+        );
+    }
+    // Everything else: 503 too_many_connections with Retry-After.
+    let r = probe
+        .get(format!("{base}/v1/missions"))
+        .send()
+        .await
+        .unwrap();
+    let (status, headers, body) = ledger.record("GET /v1/missions at the cap", r).await;
+    assert_eq!(status, 503, "{}", String::from_utf8_lossy(&body));
+    assert_eq!(headers["retry-after"], "1");
+    let e: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(e["error"]["code"], "too_many_connections", "{e}");
+    let r = probe
+        .post(format!("{base}/v1/launches/capped/designs"))
+        .json(&design_body("B-refused"))
+        .send()
+        .await
+        .unwrap();
+    let (status, _, _) = ledger.record("POST a design at the cap", r).await;
+    assert_eq!(status, 503);
+
+    // The reserve filled too: the next connection is closed at once.
+    let mut reserve_held = Vec::new();
+    for _ in 0..RESERVE {
+        reserve_held.push((Instant::now(), TcpStream::connect(addr).await.unwrap()));
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let mut past = TcpStream::connect(addr).await.unwrap();
+    let t = Instant::now();
+    let closed = closed_by(&mut past, t + Duration::from_secs(1)).await;
+    assert!(
+        closed.is_some(),
+        "a connection past the cap and the reserve stayed open"
+    );
+
+    // Every slow connection is closed by the header timeout, bytes or not.
+    let timeout = Duration::from_secs_f64(HEADER_S);
+    let slack = Duration::from_secs(2);
+    let mut last_closed = Instant::now();
+    for (i, (opened, mut read)) in held.into_iter().enumerate() {
+        let at = closed_by(&mut read, opened + timeout + slack)
+            .await
+            .unwrap_or_else(|| {
+                panic!(
+                    "held connection {i} still open {:?} after it opened",
+                    timeout + slack
+                )
+            });
+        let after = at - opened;
+        assert!(
+            after + Duration::from_millis(150) >= timeout,
+            "connection {i} closed after {after:?}, before the {timeout:?} header timeout"
+        );
+        last_closed = last_closed.max(at);
+    }
+    for (i, (opened, mut s)) in reserve_held.into_iter().enumerate() {
+        let at = closed_by(&mut s, opened + timeout + slack).await;
+        assert!(at.is_some(), "reserve connection {i} still open");
+    }
+    for t in tricklers {
+        let (sent, lasted) = t.await.unwrap();
+        assert!(
+            sent >= 20 && lasted + Duration::from_millis(300) >= timeout,
+            "a trickler sent {sent} bytes over {lasted:?}: it was cut before the header timeout"
+        );
+    }
+
+    // Recovered: the next request is served.
+    let recovered = within(
+        Duration::from_secs(5),
+        "served again after the cap",
+        || async {
+            let r = probe
+                .get(format!("{base}/v1/missions"))
+                .send()
+                .await
+                .unwrap();
+            ledger.record("GET /v1/missions after the cap", r).await.0 == 200
+        },
+    )
+    .await;
+    eprintln!(
+        "cap: served again {:?} after the last slow connection closed ({recovered:?} of polling)",
+        last_closed.elapsed()
+    );
+
+    let text = metrics_text(&probe, &base).await;
+    assert!(
+        metric(&text, "header_timeout") >= (CAP + RESERVE) as u64,
+        "{text}"
+    );
+    assert!(metric(&text, "refused") >= 1, "{text}");
+    assert!(metric(&text, "busy") >= 2, "{text}");
+    ledger.assert_no_undocumented_5xx();
+    assert_nothing_stored(&app.client, &base, "capped", "B-refused").await;
+    assert_versions_exact(&app.client, &base, "capped", &[]).await;
+    app.stop().await;
+}
+
+/// A kept-alive connection is closed by the idle timeout (4 s) after its
+/// response, not by the shorter header timeout (1 s); a request whose body
+/// arrives slowly over 2 s is answered (the header timeout ends with the
+/// head; the request timeout bounds the rest) and its design stored once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idle_keepalive_is_closed_after_the_idle_timeout_and_slow_bodies_are_not_cut() {
+    let app = TestApp::spawn_with(Options {
+        tweak: Some(|s| {
+            s.header_read_timeout_s = 1.0;
+            s.idle_timeout_s = 4.0;
+        }),
+        ..Default::default()
+    })
+    .await;
+    let addr = app.addr();
+    let ledger = Ledger::default();
+
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: t\r\n\r\n")
+        .await
+        .unwrap();
+    let (status, _) = read_response(&mut s).await;
+    assert_eq!(status, 200);
+    let answered = Instant::now();
+    let closed = closed_by(&mut s, answered + Duration::from_secs(7))
+        .await
+        .expect("idle keep-alive connection closed within 7 s");
+    let idle = closed - answered;
+    assert!(
+        idle >= Duration::from_millis(3800) && idle <= Duration::from_millis(5500),
+        "an idle keep-alive connection closed after {idle:?} (idle timeout 4 s, header timeout 1 s)"
+    );
+
+    // The body in four parts, 0.6 s apart: 1.8 s past the end of the head.
+    let body = serde_json::to_vec(&design_body("B-slow")).unwrap();
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    let head = format!(
+        "POST /v1/launches/slowbody/designs HTTP/1.1\r\nHost: t\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
+        body.len()
+    );
+    s.write_all(head.as_bytes()).await.unwrap();
+    for part in body.chunks(body.len().div_ceil(4)) {
+        tokio::time::sleep(Duration::from_millis(600)).await;
+        s.write_all(part).await.unwrap();
+    }
+    let (status, answer) = read_response(&mut s).await;
+    let job: Value = serde_json::from_slice(&answer).unwrap();
+    ledger.push(Answer {
+        what: "POST with a slow body".into(),
+        status,
+        code: job["error"]["code"].as_str().map(str::to_string),
+        retry_after: None,
+    });
+    assert_eq!(status, 202, "{job}");
+    let done = app
+        .wait_job(job["id"].as_str().unwrap(), Duration::from_secs(120))
+        .await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+
+    ledger.assert_no_undocumented_5xx();
+    assert_versions_exact(&app.client, &app.base, "slowbody", &["B-slow"]).await;
+    app.stop().await;
+}
+
+/// SIGTERM with idle keep-alive and silent connections open (idle and
+/// header timeouts far longer than the test): `chango serve` closes them
+/// and exits 0 within 5 s.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_does_not_wait_for_idle_connections() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = child::Server::spawn(&[
+        (
+            "CHANGO_DATABASE_URL",
+            format!("sqlite://{}", dir.path().join("chango.db").display()),
+        ),
+        ("CHANGO_WORKERS", "1".to_string()),
+        ("CHANGO_IDLE_TIMEOUT_S", "600".to_string()),
+        ("CHANGO_HEADER_READ_TIMEOUT_S", "600".to_string()),
+    ]);
+    let addr: SocketAddr = server.base.trim_start_matches("http://").parse().unwrap();
+    let mut open = Vec::new();
+    for _ in 0..3 {
+        let mut s = TcpStream::connect(addr).await.unwrap();
+        s.write_all(b"GET /v1/missions HTTP/1.1\r\nHost: t\r\n\r\n")
+            .await
+            .unwrap();
+        assert_eq!(read_response(&mut s).await.0, 200);
+        open.push(s);
+    }
+    for _ in 0..2 {
+        open.push(TcpStream::connect(addr).await.unwrap());
+    }
+    let mut partial = TcpStream::connect(addr).await.unwrap();
+    partial
+        .write_all(b"GET /v1/missions HTTP/1.1\r\nHo")
+        .await
+        .unwrap();
+    open.push(partial);
+    tokio::time::sleep(Duration::from_millis(200)).await;
+
+    let t = Instant::now();
+    let status = tokio::task::spawn_blocking(move || server.terminate())
+        .await
+        .unwrap();
+    let took = t.elapsed();
+    assert!(status.success(), "{status:?}");
+    assert!(
+        took < Duration::from_secs(5),
+        "SIGTERM to exit took {took:?}"
+    );
+    for (i, s) in open.iter_mut().enumerate() {
+        assert!(
+            closed_by(s, Instant::now() + Duration::from_secs(1))
+                .await
+                .is_some(),
+            "connection {i} still open after the exit"
+        );
+    }
+}
+
+// ------------------------------------------------------------ heavy bodies
+
+/// A service with one Tampa design stored as version 1 of `launch`.
+async fn designed(launch: &str, balloon: &str) -> TestApp {
+    let app = TestApp::spawn().await;
+    let (s, job) = app
+        .post_json(
+            &format!("/v1/launches/{launch}/designs"),
+            &design_body(balloon),
+        )
+        .await;
+    assert_eq!(s, 202, "{job}");
+    let done = app
+        .wait_job(job["id"].as_str().unwrap(), Duration::from_secs(120))
+        .await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    app
+}
+
+async fn fetch(
+    app: &TestApp,
+    ledger: &Ledger,
+    path: &str,
+    accept_encoding: Option<&str>,
+    if_none_match: Option<&str>,
+) -> (u16, reqwest::header::HeaderMap, bytes::Bytes) {
+    let mut rb = app.client.get(app.url(path));
+    if let Some(a) = accept_encoding {
+        rb = rb.header("accept-encoding", a);
+    }
+    if let Some(t) = if_none_match {
+        rb = rb.header("if-none-match", t);
+    }
+    let r = rb.send().await.unwrap();
+    ledger
+        .record(
+            format!("GET {path} ae={accept_encoding:?} inm={if_none_match:?}"),
+            r,
+        )
+        .await
+}
+
+fn decode(coding: &str, body: &[u8]) -> Vec<u8> {
+    use std::io::Read;
+    let mut out = Vec::new();
+    match coding {
+        "gzip" => flate2::read::GzDecoder::new(body)
+            .read_to_end(&mut out)
+            .unwrap(),
+        "br" => brotli::Decompressor::new(body, 4096)
+            .read_to_end(&mut out)
+            .unwrap(),
+        other => panic!("unexpected coding {other}"),
+    };
+    out
+}
+
+fn header<'a>(h: &'a reqwest::header::HeaderMap, name: &str) -> Option<&'a str> {
+    h.get(name).and_then(|v| v.to_str().ok())
+}
+
+/// gzip and br are negotiated on every kind of response (versions, their
+/// light and environment views, the CSV, plots, listings), each decodes to
+/// exactly the plain body, and the light and environment views split the
+/// full one without losing a field.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn responses_are_compressed_as_negotiated_and_decode_to_the_plain_body() {
+    let launch = "gz";
+    let app = designed(launch, "B-gz").await;
+    let ledger = Ledger::default();
+    let v = format!("/v1/launches/{launch}/chi-tables/1");
+    let paths = [
+        v.clone(),
+        format!("{v}?view=light"),
+        format!("{v}/environment"),
+        format!("{v}?format=csv"),
+        format!("{v}/plot.svg"),
+        format!("{v}/winds.svg"),
+        format!("/v1/launches/{launch}/chi-tables"),
+        format!("/v1/launches/{launch}/jobs"),
+        "/v1/missions".to_string(),
+    ];
+    for path in &paths {
+        let (s, h, plain) = fetch(&app, &ledger, path, None, None).await;
+        assert_eq!(s, 200, "{path}");
+        assert!(
+            header(&h, "content-encoding").is_none(),
+            "{path}: compressed unasked"
+        );
+        for (accept, want) in [
+            ("gzip", "gzip"),
+            ("br", "br"),
+            ("gzip, deflate, br", "br"),
+            ("br;q=0.2, gzip;q=0.9", "gzip"),
+        ] {
+            let (s, h, body) = fetch(&app, &ledger, path, Some(accept), None).await;
+            assert_eq!(s, 200, "{path}");
+            assert_eq!(
+                header(&h, "content-encoding"),
+                Some(want),
+                "{path} with {accept}"
+            );
+            assert!(
+                header(&h, "vary")
+                    .is_some_and(|v| v.to_ascii_lowercase().contains("accept-encoding")),
+                "{path}: Vary {:?}",
+                header(&h, "vary")
+            );
+            assert!(body.len() < plain.len(), "{path}: {want} is not smaller");
+            assert_eq!(decode(want, &body), plain.to_vec(), "{path} with {accept}");
+        }
+        let (_, h, body) = fetch(
+            &app,
+            &ledger,
+            path,
+            Some("identity, br;q=0, gzip;q=0"),
+            None,
+        )
+        .await;
+        assert!(header(&h, "content-encoding").is_none(), "{path}");
+        assert_eq!(body, plain, "{path}");
+    }
+
+    // The light view and the environment split the full one.
+    let (_, full) = app.get_json(&v).await;
+    let (_, light) = app.get_json(&format!("{v}?view=light")).await;
+    let (_, env) = app.get_json(&format!("{v}/environment")).await;
+    assert!(
+        light.get("request").is_none() && light.get("environment").is_none(),
+        "{light}"
+    );
+    for key in [
+        "launch",
+        "version",
+        "job_id",
+        "balloon_id",
+        "created_at",
+        "chi_table_sha256",
+        "provenance",
+        "result",
+    ] {
+        assert_eq!(light[key], full[key], "light view {key}");
+    }
+    for key in ["request", "environment"] {
+        assert_eq!(env[key], full[key], "environment view {key}");
+    }
+    assert_eq!(light["environment_url"], format!("{v}/environment"));
+    assert!(
+        env.get("result").is_none(),
+        "the environment view has no result"
+    );
+    let (s, e) = app.get_json(&format!("{v}?view=tiny")).await;
+    assert_eq!(s, 422, "{e}");
+    assert_eq!(e["error"]["field"], "view");
+    ledger.assert_no_undocumented_5xx();
+    assert_versions_exact(&app.client, &app.base, launch, &["B-gz"]).await;
+    app.stop().await;
+}
+
+/// `If-None-Match` answers 304 on every version representation and every
+/// plot, per coding (each coding has its own strong ETag; `W/` and `*`
+/// match, another coding's tag does not); `latest` changes ETag when it
+/// names a new version, even one with the same table, while that table's
+/// CSV (the same bytes) stays 304.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn versions_and_plots_answer_304_to_a_current_etag() {
+    let launch = "etag";
+    let app = designed(launch, "B-e1").await;
+    let ledger = Ledger::default();
+    let v = format!("/v1/launches/{launch}/chi-tables/1");
+    let (s, assessment) = app
+        .post_json(&format!("{v}/assessments"), &design_body("B-e1-newer"))
+        .await;
+    assert_eq!(s, 200, "{assessment}");
+    let assessment_plot = assessment["plot_url"].as_str().unwrap().to_string();
+    let paths = [
+        v.clone(),
+        format!("{v}?view=light"),
+        format!("{v}/environment"),
+        format!("{v}?format=csv"),
+        format!("{v}/plot.svg"),
+        format!("{v}/winds.svg"),
+        format!("{v}/design-space.svg"),
+        assessment_plot,
+    ];
+    for path in &paths {
+        let mut tags = Vec::new();
+        for coding in [None, Some("gzip"), Some("br")] {
+            let (s, h, plain) = fetch(&app, &ledger, path, coding, None).await;
+            assert_eq!(s, 200, "{path}");
+            let tag = header(&h, "etag")
+                .unwrap_or_else(|| panic!("{path}: no ETag"))
+                .to_string();
+            assert!(
+                tag.starts_with('"') && tag.ends_with('"'),
+                "{path}: {tag} is not strong"
+            );
+            if coding.is_none() {
+                // The identity ETag is the SHA-256 of the body.
+                assert_eq!(tag, format!("\"{}\"", sha256_hex(&plain)), "{path}");
+            }
+            for inm in [
+                tag.clone(),
+                format!("W/{tag}"),
+                format!("\"other\", {tag}"),
+                "*".to_string(),
+            ] {
+                let (s, h304, body) = fetch(&app, &ledger, path, coding, Some(&inm)).await;
+                assert_eq!(s, 304, "{path} {coding:?} If-None-Match {inm}");
+                assert!(body.is_empty());
+                assert_eq!(header(&h304, "etag"), Some(tag.as_str()), "{path}");
+            }
+            tags.push(tag);
+        }
+        tags.sort();
+        tags.dedup();
+        assert_eq!(tags.len(), 3, "{path}: one ETag per coding: {tags:?}");
+        // Another coding's tag is another representation: 200.
+        let (_, h, _) = fetch(&app, &ledger, path, None, None).await;
+        let identity = header(&h, "etag").unwrap().to_string();
+        let (s, _, _) = fetch(&app, &ledger, path, Some("gzip"), Some(&identity)).await;
+        assert_eq!(s, 200, "{path}: the identity tag matched a gzip answer");
+    }
+
+    // `latest` before and after a second version with the same table.
+    let latest = format!("/v1/launches/{launch}/chi-tables/latest");
+    let (_, h, _) = fetch(&app, &ledger, &latest, None, None).await;
+    let tag_v1 = header(&h, "etag").unwrap().to_string();
+    let (_, h, _) = fetch(&app, &ledger, &format!("{latest}?format=csv"), None, None).await;
+    let csv_tag = header(&h, "etag").unwrap().to_string();
+    let (s, job) = app
+        .post_json(
+            &format!("/v1/launches/{launch}/designs"),
+            &design_body("B-e2"),
+        )
+        .await;
+    assert_eq!(s, 202, "{job}");
+    app.wait_job(job["id"].as_str().unwrap(), Duration::from_secs(120))
+        .await;
+    let (s, h, body) = fetch(&app, &ledger, &latest, None, Some(&tag_v1)).await;
+    assert_eq!(s, 200, "latest kept version 1's ETag");
+    assert_ne!(header(&h, "etag"), Some(tag_v1.as_str()));
+    let now: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(now["version"], 2);
+    let (s, _, _) = fetch(
+        &app,
+        &ledger,
+        &format!("{latest}?format=csv"),
+        None,
+        Some(&csv_tag),
+    )
+    .await;
+    assert_eq!(s, 304, "the same table's CSV is the same bytes");
+
+    ledger.assert_no_undocumented_5xx();
+    assert_versions_exact(&app.client, &app.base, launch, &["B-e1", "B-e2"]).await;
+    app.stop().await;
+}
