@@ -159,6 +159,8 @@ async fn slow_clients_are_cut_at_the_header_timeout_and_probes_answer_at_the_cap
 
     // Half silent, half sending a head one byte every 100 ms.
     let mut held: Vec<(Instant, tokio::net::tcp::OwnedReadHalf)> = Vec::new();
+    // (Dropping a write half would send FIN: the silent ones keep theirs.)
+    let mut silent_writers = Vec::new();
     let mut tricklers = Vec::new();
     for i in 0..CAP {
         let opened = Instant::now();
@@ -184,6 +186,8 @@ async fn slow_clients_are_cut_at_the_header_timeout_and_probes_answer_at_the_cap
                 }
                 (sent, started.elapsed())
             }));
+        } else {
+            silent_writers.push(write);
         }
         held.push((opened, read));
     }
@@ -265,6 +269,7 @@ async fn slow_clients_are_cut_at_the_header_timeout_and_probes_answer_at_the_cap
         let at = closed_by(&mut s, opened + timeout + slack).await;
         assert!(at.is_some(), "reserve connection {i} still open");
     }
+    drop(silent_writers);
     for t in tricklers {
         let (sent, lasted) = t.await.unwrap();
         assert!(
@@ -607,7 +612,9 @@ async fn versions_and_plots_answer_304_to_a_current_etag() {
         format!("{v}?format=csv"),
         format!("{v}/plot.svg"),
         format!("{v}/winds.svg"),
-        format!("{v}/design-space.svg"),
+        // (The design-space plot answers through the same code as the
+        // assessment plot, a kept plot; it takes seconds to compute, so it
+        // is left to tests/service_plots.rs.)
         assessment_plot,
     ];
     for path in &paths {

@@ -16,7 +16,10 @@
 //!   response).
 //!
 //! A request in progress (its handler running) is never cut by either; the
-//! request timeout bounds it.
+//! request timeout bounds it. On shutdown hyper finishes the requests in
+//! progress and closes kept-alive connections between requests; the
+//! watchdog closes the ones that owe a head (hyper would wait for a new
+//! connection's first request), so silent clients cannot hold a stop.
 
 use std::convert::Infallible;
 use std::io;
@@ -133,6 +136,10 @@ enum Verdict {
     Wait(Instant),
     HeaderTimeout,
     IdleTimeout,
+    /// Shutting down, and no request has begun on it: hyper closes idle
+    /// kept-alive connections itself, but waits for a new connection's
+    /// first request.
+    Drained,
 }
 
 impl Activity {
@@ -177,17 +184,20 @@ impl Activity {
         InFlight(self.clone())
     }
 
-    fn check(&self, limits: &ConnLimits) -> Verdict {
-        self.check_at(self.now_ms(), limits)
+    fn check(&self, limits: &ConnLimits, draining: bool) -> Verdict {
+        self.check_at(self.now_ms(), limits, draining)
     }
 
-    fn check_at(&self, now: u64, limits: &ConnLimits) -> Verdict {
+    fn check_at(&self, now: u64, limits: &ConnLimits, draining: bool) -> Verdict {
         let at = |ms: u64| self.opened + Duration::from_millis(ms);
         if self.in_flight.load(Ordering::Acquire) > 0 {
             let next = limits.header_read_timeout.min(limits.idle_timeout);
             return Verdict::Wait(at(now) + next);
         }
         let head = self.head_since_ms.load(Ordering::Acquire);
+        if draining && head != NONE {
+            return Verdict::Drained;
+        }
         if head != NONE {
             let deadline = head.saturating_add(limits.header_read_timeout.as_millis() as u64);
             if now >= deadline {
@@ -494,8 +504,9 @@ async fn serve_connection(c: Conn) {
         .header_read_timeout(None);
     let conn = builder.serve_connection(io, svc);
     tokio::pin!(conn);
+    let mut draining = false;
     loop {
-        let wake = match activity.check(&limits) {
+        let wake = match activity.check(&limits, draining) {
             Verdict::Wait(at) => at,
             Verdict::HeaderTimeout => {
                 metrics
@@ -513,6 +524,10 @@ async fn serve_connection(c: Conn) {
                 tracing::debug!(%peer, "idle connection closed");
                 break;
             }
+            Verdict::Drained => {
+                tracing::debug!(%peer, "shutting down: connection without a request closed");
+                break;
+            }
         };
         tokio::select! {
             r = conn.as_mut() => {
@@ -526,7 +541,10 @@ async fn serve_connection(c: Conn) {
                 let now = if changed.is_ok() { *phase.borrow_and_update() } else { Phase::Abort };
                 match now {
                     Phase::Serving => {}
-                    Phase::Draining => conn.as_mut().graceful_shutdown(),
+                    Phase::Draining => {
+                        draining = true;
+                        conn.as_mut().graceful_shutdown();
+                    }
                     Phase::Abort => break,
                 }
             }
@@ -558,25 +576,25 @@ mod tests {
         let l = limits(); // header 100 ms, idle 300 ms
                           // A new connection owes its head at once: the header timeout runs.
         let a = Arc::new(Activity::new());
-        assert!(waits(a.check_at(99, &l)));
-        assert_eq!(a.check_at(100, &l), Verdict::HeaderTimeout);
+        assert!(waits(a.check_at(99, &l, false)));
+        assert_eq!(a.check_at(100, &l, false), Verdict::HeaderTimeout);
         // Bytes of the head do not extend it.
         a.read_at(90);
-        assert_eq!(a.check_at(100, &l), Verdict::HeaderTimeout);
+        assert_eq!(a.check_at(100, &l, false), Verdict::HeaderTimeout);
 
         // A request in progress is never cut, however long.
         let a = Arc::new(Activity::new());
         let guard = a.request_started();
-        assert!(waits(a.check_at(5_000, &l)));
+        assert!(waits(a.check_at(5_000, &l, false)));
         drop(guard);
         a.wrote_at(5_000);
         // Between requests the idle timeout runs, not the header one.
-        assert!(waits(a.check_at(5_200, &l)));
-        assert_eq!(a.check_at(5_300, &l), Verdict::IdleTimeout);
+        assert!(waits(a.check_at(5_200, &l, false)));
+        assert_eq!(a.check_at(5_300, &l, false), Verdict::IdleTimeout);
         // The next head's first byte starts the header timeout again.
         a.read_at(5_250);
-        assert!(waits(a.check_at(5_349, &l)));
-        assert_eq!(a.check_at(5_350, &l), Verdict::HeaderTimeout);
+        assert!(waits(a.check_at(5_349, &l, false)));
+        assert_eq!(a.check_at(5_350, &l, false), Verdict::HeaderTimeout);
 
         // Bytes moving out (a response being read) keep it alive; once
         // they stop, the idle timeout closes it.
@@ -584,10 +602,23 @@ mod tests {
         drop(a.request_started());
         for t in (250..=1250).step_by(250) {
             a.wrote_at(t);
-            assert!(waits(a.check_at(t + 10, &l)));
+            assert!(waits(a.check_at(t + 10, &l, false)));
         }
-        assert!(waits(a.check_at(1549, &l)));
-        assert_eq!(a.check_at(1550, &l), Verdict::IdleTimeout);
+        assert!(waits(a.check_at(1549, &l, false)));
+        assert_eq!(a.check_at(1550, &l, false), Verdict::IdleTimeout);
+
+        // Shutting down: a connection owing a head (a new one, or one that
+        // began its next head) is closed; one between requests, or writing
+        // a response, is left to hyper; a request in progress finishes.
+        let a = Arc::new(Activity::new());
+        assert_eq!(a.check_at(1, &l, true), Verdict::Drained);
+        let guard = a.request_started();
+        assert!(waits(a.check_at(2, &l, true)));
+        drop(guard);
+        a.wrote_at(3);
+        assert!(waits(a.check_at(4, &l, true)));
+        a.read_at(5);
+        assert_eq!(a.check_at(6, &l, true), Verdict::Drained);
     }
 
     #[test]
