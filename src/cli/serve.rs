@@ -9,7 +9,7 @@ use anyhow::Context;
 use chango::service::auth::Tokens;
 use chango::service::config::Settings;
 use chango::service::missions::Missions;
-use chango::service::{telemetry, Application};
+use chango::service::{server, telemetry, Application};
 
 /// Flags of `chango serve` (each also settable in the file or by `CHANGO_*`).
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -55,6 +55,13 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             "{}",
             toml::to_string(&settings).unwrap_or_else(|_| format!("{settings:?}"))
         );
+        server::check_open_file_limit(&settings)?;
+        if let Some(limit) = server::open_file_limit() {
+            println!(
+                "# open-file limit: {limit} (max_connections + connection_reserve + {} must fit)",
+                server::FDS_KEPT
+            );
+        }
         println!(
             "# missions: {}",
             missions
