@@ -6,6 +6,11 @@
 //! heading and altitude rate at separation. Its product is the Chi Table:
 //! roll, pitch, yaw and throttle commands against delta altitude.
 //!
+//! "MODEL.md §N", wherever the code cites it, is section N of
+//! `docs/MODEL.md` in this repository: the model contract, with chango's
+//! own choices where the contract is silent collected at the end of each
+//! section. `ARCHITECTURE.md` (the repository root) is the code map.
+//!
 //! # Frames (MODEL.md §2)
 //! - **ECEF**: WGS-84 Earth-fixed. **ECI**: inertial, coincident with ECEF
 //!   at liftoff; ECEF → ECI at time t is R3(-omega_E (t - t_lo)).
