@@ -378,6 +378,15 @@ fn design_space_plot_has_a_filled_log_contour_the_path_and_the_solution() {
         c.axis_labels,
         vec!["launch azimuth [deg]", "initial pitch rate [deg/s]"]
     );
+    // Its legend is the shared one: an entry for each kind of mark.
+    assert_eq!(
+        c.legend,
+        vec![
+            "Powell path (5 evaluations, in order)",
+            "initial guess",
+            "solution (87.6000 deg, 0.4700 deg/s)"
+        ]
+    );
     assert_eq!(
         c.series,
         vec![("design-space".into(), "Powell path".into())]

@@ -29,7 +29,10 @@ use crate::engine::fly::FlightReport;
 use crate::engine::model::Model;
 use crate::engine::optim::INFEASIBLE;
 
-use svg::{esc, legend, px, viridis, Axis, LegendEntry, Panel, Svg, COLORS};
+use svg::{
+    esc, legend, px, series_legend, viridis, Axis, Key, LegendEntry, Panel, Style, Svg,
+    SOLID_THEN_DASHED,
+};
 
 /// Most points drawn per time-history series.
 const MAX_POINTS: usize = 1500;
@@ -67,25 +70,12 @@ pub fn chi_table_svg(
     if let Some(c) = compare {
         tables.push(c);
     }
-    let (w, h) = (960.0, 780.0);
-    let mut svg = Svg::new(w, h, title);
-    svg.text(
-        w / 2.0,
-        26.0,
-        "middle",
-        r#" class="title" font-size="17" font-weight="bold""#,
-        title,
+    let mut svg = Svg::page(960.0, 780.0, title, "");
+    series_legend(
+        &mut svg,
+        tables.iter().map(|t| t.label.as_str()),
+        &SOLID_THEN_DASHED,
     );
-    let entries: Vec<LegendEntry<'_>> = tables
-        .iter()
-        .enumerate()
-        .map(|(i, t)| LegendEntry {
-            label: &t.label,
-            color: COLORS[i % COLORS.len()],
-            dash: if i == 0 { "" } else { "6,4" },
-        })
-        .collect();
-    legend(&mut svg, 90.0, 52.0, &entries);
     type Column = fn(&crate::engine::chi_table::ChiRow) -> f64;
     let columns: [(&str, &str, Column); 4] = [
         ("Roll", "roll [deg]", |r| r.roll_deg),
@@ -133,13 +123,7 @@ pub fn chi_table_svg(
                 .iter()
                 .map(|r| (r.delta_altitude_ft / FT_PER_KFT, f(r)))
                 .collect();
-            panel.series(
-                &mut svg,
-                &t.label,
-                COLORS[i % COLORS.len()],
-                if i == 0 { "" } else { "6,4" },
-                &pts,
-            );
+            panel.series(&mut svg, &t.label, Style::nth(i, &SOLID_THEN_DASHED), &pts);
         }
     }
     svg.finish()
@@ -157,25 +141,12 @@ pub struct LabelledFlight<'a> {
 /// time since liftoff for each flight (the design environment first, then
 /// the newer balloons), each peak marked with its value and time.
 pub fn assessment_svg(title: &str, flights: &[LabelledFlight<'_>]) -> String {
-    let (w, h) = (960.0, 720.0);
-    let mut svg = Svg::new(w, h, title);
-    svg.text(
-        w / 2.0,
-        26.0,
-        "middle",
-        r#" class="title" font-size="17" font-weight="bold""#,
-        title,
+    let mut svg = Svg::page(960.0, 720.0, title, "");
+    series_legend(
+        &mut svg,
+        flights.iter().map(|f| f.label.as_str()),
+        &SOLID_THEN_DASHED,
     );
-    let entries: Vec<LegendEntry<'_>> = flights
-        .iter()
-        .enumerate()
-        .map(|(i, f)| LegendEntry {
-            label: &f.label,
-            color: COLORS[i % COLORS.len()],
-            dash: if i == 0 { "" } else { "6,4" },
-        })
-        .collect();
-    legend(&mut svg, 90.0, 52.0, &entries);
     let (tlo, thi) = range(
         flights
             .iter()
@@ -234,7 +205,8 @@ pub fn assessment_svg(title: &str, flights: &[LabelledFlight<'_>]) -> String {
             },
         );
         for (i, f) in flights.iter().enumerate() {
-            let color = COLORS[i % COLORS.len()];
+            let style = Style::nth(i, &SOLID_THEN_DASHED);
+            let color = style.color;
             // Every step boundary is thousands of points; a stride keeps the
             // file small without visible change (the peak has its own marker).
             let hist = &f.report.history;
@@ -247,13 +219,7 @@ pub fn assessment_svg(title: &str, flights: &[LabelledFlight<'_>]) -> String {
             if let Some(last) = hist.last().filter(|_| (hist.len() - 1) % stride != 0) {
                 pts.push((last.time_since_liftoff_s, pick(last)));
             }
-            panel.series(
-                &mut svg,
-                &f.label,
-                color,
-                if i == 0 { "" } else { "6,4" },
-                &pts,
-            );
+            panel.series(&mut svg, &f.label, style, &pts);
             let (tp, vp) = peak_of(f.report);
             let (x, y) = panel.map(tp, vp);
             svg.open_g(
@@ -346,26 +312,10 @@ impl WindProfile {
 /// The winds plot: north and east wind \[m/s\] against altitude \[km\]
 /// (altitude upward), one series per profile, up to `top_altitude_m`.
 pub fn winds_svg(title: &str, profiles: &[WindProfile], top_altitude_m: f64) -> String {
-    let (w, h) = (960.0, 720.0);
-    let mut svg = Svg::new(w, h, title);
-    svg.text(
-        w / 2.0,
-        26.0,
-        "middle",
-        r#" class="title" font-size="17" font-weight="bold""#,
-        title,
-    );
+    let mut svg = Svg::page(960.0, 720.0, title, "");
+    // Solid, dashed, dotted (the profiles are few: measured, mean, prepared).
     let dashes = ["", "6,4", "2,3"];
-    let entries: Vec<LegendEntry<'_>> = profiles
-        .iter()
-        .enumerate()
-        .map(|(i, p)| LegendEntry {
-            label: &p.label,
-            color: COLORS[i % COLORS.len()],
-            dash: dashes[i % dashes.len()],
-        })
-        .collect();
-    legend(&mut svg, 90.0, 52.0, &entries);
+    series_legend(&mut svg, profiles.iter().map(|p| p.label.as_str()), &dashes);
     let top_km = top_altitude_m / 1000.0;
     let ya = Axis::linear("altitude above the ellipsoid [km]", 0.0, top_km);
     type Comp = fn(&WindProfile) -> &Vec<f64>;
@@ -398,13 +348,7 @@ pub fn winds_svg(title: &str, profiles: &[WindProfile], top_altitude_m: f64) -> 
                 .zip(comp(p))
                 .map(|(a, v)| (*v, a / 1000.0))
                 .collect();
-            panel.series(
-                &mut svg,
-                &p.label,
-                COLORS[i % COLORS.len()],
-                dashes[i % dashes.len()],
-                &pts,
-            );
+            panel.series(&mut svg, &p.label, Style::nth(i, &dashes), &pts);
         }
     }
     svg.finish()
@@ -529,15 +473,7 @@ fn clip(poly: &[(f64, f64, f64)], level: f64, keep_above: bool) -> Vec<(f64, f64
 /// grey where the run fails), the Powell path in evaluation order with its
 /// start, and the solution.
 pub fn design_space_svg(title: &str, ds: &DesignSpace) -> String {
-    let (w, h) = (900.0, 720.0);
-    let mut svg = Svg::new(w, h, title);
-    svg.text(
-        w / 2.0,
-        26.0,
-        "middle",
-        r#" class="title" font-size="17" font-weight="bold""#,
-        title,
-    );
+    let mut svg = Svg::page(900.0, 720.0, title, "");
     let (nx, ny) = (ds.azimuth_deg.len(), ds.pitch_rate_deg_s.len());
     let f: Vec<f64> = ds.cost.iter().map(|j| log_cost(*j)).collect();
     let (flo, fhi) = range(f.iter().copied());
@@ -670,22 +606,17 @@ pub fn design_space_svg(title: &str, ds: &DesignSpace) -> String {
         r#" class="tick" font-size="11""#,
         &format!("1e{}", (flo + step * nbands as f64) as i64),
     );
-    let (lx, ly) = (bx - 10.0, by + bh / 2.0);
-    svg.text(
-        lx,
-        ly,
+    svg.text_upward(
+        bx - 10.0,
+        by + bh / 2.0,
         "middle",
-        &format!(
-            r#" class="axis-label" transform="rotate(-90 {} {})""#,
-            px(lx),
-            px(ly)
-        ),
+        r#" class="axis-label""#,
         "cost J (log scale) [-]",
     );
     svg.close_g();
     // The Powell path, in order, then its start and the solution.
     let pts: Vec<(f64, f64)> = ds.path.iter().map(|(p, _)| (p[0], p[1])).collect();
-    panel.series(&mut svg, "Powell path", "#ffffff", "", &pts);
+    panel.series(&mut svg, "Powell path", Style::solid("#ffffff"), &pts);
     svg.open_g(
         "path-points",
         &format!(
@@ -699,7 +630,7 @@ pub fn design_space_svg(title: &str, ds: &DesignSpace) -> String {
         let (cx, cy) = panel.map(*x, *y);
         let _ = write!(
             o,
-            r##"<circle cx="{}" cy="{}" r="2.5" fill="#d55e00" stroke="#000000" stroke-width="0.5"><title>{} </title></circle>"##,
+            r#"<circle cx="{}" cy="{}" r="2.5" {PATH_POINT}><title>{} </title></circle>"#,
             px(cx),
             px(cy),
             i + 1
@@ -708,92 +639,57 @@ pub fn design_space_svg(title: &str, ds: &DesignSpace) -> String {
     }
     svg.raw(o.trim_end());
     svg.close_g();
-    if let Some(((x0, y0), _)) = pts.first().map(|p| (*p, ())) {
-        let (cx, cy) = panel.map(x0, y0);
+    if let Some((x0, y0)) = pts.first() {
+        let (cx, cy) = panel.map(*x0, *y0);
         svg.open_g("start", "");
-        svg.rect(
-            cx - 5.0,
-            cy - 5.0,
-            10.0,
-            10.0,
+        svg.square(
+            cx,
+            cy,
+            5.0,
             r##"fill="none" stroke="#ffffff" stroke-width="2""##,
         );
         svg.close_g();
     }
     let (sx, sy) = panel.map(ds.solution[0], ds.solution[1]);
     svg.open_g("solution", "");
-    svg.line(
-        sx - 7.0,
-        sy - 7.0,
-        sx + 7.0,
-        sy + 7.0,
-        r##"stroke="#e41a1c" stroke-width="3""##,
-    );
-    svg.line(
-        sx - 7.0,
-        sy + 7.0,
-        sx + 7.0,
-        sy - 7.0,
-        r##"stroke="#e41a1c" stroke-width="3""##,
-    );
+    svg.cross(sx, sy, 7.0, SOLUTION);
     svg.close_g();
-    svg.open_g("legend", "");
-    let ly = 62.0;
-    svg.line(
+    // The legend's keys are the marks as drawn; the start's square is grey
+    // there, since it is white on the contour.
+    let path_label = format!("Powell path ({} evaluations, in order)", pts.len());
+    let solution_label = format!(
+        "solution ({:.4} deg, {:.4} deg/s)",
+        ds.solution[0], ds.solution[1]
+    );
+    legend(
+        &mut svg,
         100.0,
-        ly - 4.0,
-        124.0,
-        ly - 4.0,
-        r##"stroke="#555555" stroke-width="2""##,
+        62.0,
+        &[
+            LegendEntry {
+                label: &path_label,
+                key: Key::Points { style: PATH_POINT },
+            },
+            LegendEntry {
+                label: "initial guess",
+                key: Key::Square {
+                    style: r##"fill="none" stroke="#555555" stroke-width="2""##,
+                },
+            },
+            LegendEntry {
+                label: &solution_label,
+                key: Key::Cross { style: SOLUTION },
+            },
+        ],
     );
-    svg.circle(
-        112.0,
-        ly - 4.0,
-        2.5,
-        r##"fill="#d55e00" stroke="#000000" stroke-width="0.5""##,
-    );
-    svg.text(
-        130.0,
-        ly,
-        "start",
-        "",
-        &format!("Powell path ({} evaluations, in order)", pts.len()),
-    );
-    svg.rect(
-        400.0,
-        ly - 9.0,
-        10.0,
-        10.0,
-        r##"fill="none" stroke="#555555" stroke-width="2""##,
-    );
-    svg.text(416.0, ly, "start", "", "initial guess");
-    svg.line(
-        520.0,
-        ly - 9.0,
-        530.0,
-        ly + 1.0,
-        r##"stroke="#e41a1c" stroke-width="3""##,
-    );
-    svg.line(
-        520.0,
-        ly + 1.0,
-        530.0,
-        ly - 9.0,
-        r##"stroke="#e41a1c" stroke-width="3""##,
-    );
-    svg.text(
-        536.0,
-        ly,
-        "start",
-        "",
-        &format!(
-            "solution ({:.4} deg, {:.4} deg/s)",
-            ds.solution[0], ds.solution[1]
-        ),
-    );
-    svg.close_g();
     svg.finish()
 }
+
+/// Attributes of a point of the design-space plot's Powell path.
+const PATH_POINT: &str = r##"fill="#d55e00" stroke="#000000" stroke-width="0.5""##;
+
+/// Attributes of the lines of the design-space plot's solution cross.
+const SOLUTION: &str = r##"stroke="#e41a1c" stroke-width="3""##;
 
 #[cfg(test)]
 mod tests {

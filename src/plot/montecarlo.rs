@@ -27,7 +27,9 @@
 use std::fmt::Write as _;
 
 use super::range;
-use super::svg::{esc, legend, px, Axis, LegendEntry, Panel, Svg, COLORS};
+use super::svg::{
+    esc, legend, px, Axis, LegendEntry, LineLabel, Panel, Style, Svg, COLORS, LEGEND_X, LEGEND_Y,
+};
 use crate::engine::montecarlo::{CaseOutcome, Percentiles, Summary};
 
 /// Series of cases whose design converged.
@@ -54,44 +56,19 @@ fn color_of(converged: bool) -> &'static str {
     }
 }
 
-fn heading(svg: &mut Svg, title: &str, note: &str) {
-    let w = svg.width();
-    svg.text(
-        w / 2.0,
-        26.0,
-        "middle",
-        r#" class="title" font-size="17" font-weight="bold""#,
-        title,
-    );
-    if !note.is_empty() {
-        svg.text(
-            w - 40.0,
-            52.0,
-            "end",
-            r##" class="note" font-size="11" fill="#555555""##,
-            note,
-        );
-    }
-}
-
 /// The legend of the convergence series actually drawn.
 fn convergence_legend(svg: &mut Svg, converged: bool, not_converged: bool) {
     let mut entries = Vec::new();
     if converged {
-        entries.push(LegendEntry {
-            label: CONVERGED,
-            color: color_of(true),
-            dash: "",
-        });
+        entries.push(LegendEntry::line(CONVERGED, Style::solid(color_of(true))));
     }
     if not_converged {
-        entries.push(LegendEntry {
-            label: NOT_CONVERGED,
-            color: color_of(false),
-            dash: "",
-        });
+        entries.push(LegendEntry::line(
+            NOT_CONVERGED,
+            Style::solid(color_of(false)),
+        ));
     }
-    legend(svg, 90.0, 52.0, &entries);
+    legend(svg, LEGEND_X, LEGEND_Y, &entries);
 }
 
 fn no_data(svg: &mut Svg, panel: &Panel, message: &str) {
@@ -187,16 +164,11 @@ fn stacked_bars(svg: &mut Svg, panel: &Panel, bars: &[Bar], label_counts: bool) 
             // 6 px a digit (no font metrics): turn the label upright when
             // it is wider than its bar.
             if 6.0 * label.len() as f64 > (xb - xa) + 2.0 {
-                let (lx, ly) = (mid + 3.5, ya - 4.0);
-                svg.text(
-                    lx,
-                    ly,
+                svg.text_upward(
+                    mid + 3.5,
+                    ya - 4.0,
                     "start",
-                    &format!(
-                        r#" class="count" font-size="10" transform="rotate(-90 {} {})""#,
-                        px(lx),
-                        px(ly)
-                    ),
+                    r#" class="count" font-size="10""#,
                     &label,
                 );
             } else {
@@ -220,9 +192,9 @@ fn stacked_bars(svg: &mut Svg, panel: &Panel, bars: &[Bar], label_counts: bool) 
 /// the top right. The x axis covers at least five iteration counts so a
 /// single bar does not fill the panel.
 pub fn iteration_histogram_svg(title: &str, summary: &Summary) -> String {
-    let mut svg = Svg::new(960.0, 560.0, title);
-    heading(
-        &mut svg,
+    let mut svg = Svg::page(
+        960.0,
+        560.0,
         title,
         &format!(
             "{} cases recorded, {} designed, {} converged ({:.1}%), {} solver",
@@ -472,9 +444,9 @@ pub fn separation_error_scatter_svg(title: &str, outcomes: &[CaseOutcome]) -> St
         .collect();
     let no_design = sorted.iter().filter(|o| o.design.is_none()).count();
     let no_flight = sorted.iter().filter(|o| o.flight.is_none()).count();
-    let mut svg = Svg::new(960.0, 570.0, title);
-    heading(
-        &mut svg,
+    let mut svg = Svg::page(
+        960.0,
+        570.0,
         title,
         &format!(
             "{} cases: {no_design} without a design, {no_flight} without a flight",
@@ -612,22 +584,21 @@ fn peak_panel(
                 esc(id)
             ),
         );
-        svg.line(
+        // A white halo keeps the labels legible across the other markers'
+        // lines.
+        let text = format!("{name} {value:.decimals$} {unit}");
+        panel.vline(
+            svg,
             x,
-            panel.y,
-            x,
-            panel.y + panel.h,
             r##"stroke="#222222" stroke-width="1.2" stroke-dasharray="5,3""##,
-        );
-        // Labels near the right edge run leftward so they stay inside; a
-        // white halo keeps them legible across the other markers' lines.
-        let right = x > panel.x + 0.75 * panel.w;
-        svg.text(
-            if right { x - 4.0 } else { x + 4.0 },
-            panel.y + 14.0 + 13.0 * row as f64,
-            if right { "end" } else { "start" },
-            r##" font-size="11" fill="#222222" stroke="#ffffff" stroke-width="3" paint-order="stroke""##,
-            &format!("{name} {value:.decimals$} {unit}"),
+            Some(&LineLabel {
+                text: &text,
+                attrs: r##" font-size="11" fill="#222222" stroke="#ffffff" stroke-width="3" paint-order="stroke""##,
+                gap: 4.0,
+                first_row: 14.0,
+                row_height: 13.0,
+                row,
+            }),
         );
         svg.close_g();
     }
@@ -660,9 +631,9 @@ pub fn alpha_peak_distribution_svg(title: &str, outcomes: &[CaseOutcome]) -> Str
             })
         })
         .collect();
-    let mut svg = Svg::new(960.0, 780.0, title);
-    heading(
-        &mut svg,
+    let mut svg = Svg::page(
+        960.0,
+        780.0,
         title,
         &format!(
             "{} flights on the second wind of {} cases",

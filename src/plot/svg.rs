@@ -1,11 +1,22 @@
 //! A small, deterministic SVG writer and the chart furniture every plot
-//! shares: panels with linear or log axes, "nice" ticks, grid lines, clipped
-//! series, markers, legends and a colour map.
+//! shares, so that no plot draws its own: the page and its heading
+//! ([`Svg::page`]), panels with their frame, linear or log axes, "nice"
+//! ticks and grid lines ([`Panel::frame`]), clipped series
+//! ([`Panel::series`]) in the colour and dash of their index ([`Style`]),
+//! vertical marker lines with their labels ([`Panel::vline`]), point
+//! markers ([`Svg::square`], [`Svg::cross`]), the legend with a key for
+//! each kind of mark ([`legend`], [`Key`]), and a colour map.
 //!
 //! Hand-written rather than a plotting crate so that the bytes are a pure
 //! function of the data (fixed number formatting, no font metrics, no
 //! random ids): the golden test compares them exactly, and text is plain
 //! `<text>` that any viewer renders with its own sans-serif font.
+//! `plotters`' SVG backend was considered and not taken: with its default
+//! `ttf` feature it lays text out with the system's fonts (font-kit), so
+//! the positions depend on the machine, and without it on a crude
+//! character-count estimate; it writes integer pixel coordinates; and its
+//! drawing backend has no way to put the `class` and `data-*` attributes
+//! and `<g>` groups on the parts that the tests and scripts read.
 
 use std::fmt::Write as _;
 
@@ -62,6 +73,30 @@ impl Svg {
             px(height)
         );
         Svg { out, width, height }
+    }
+
+    /// [`Svg::new`] with the page's heading: the title centred at the top
+    /// (`class="title"`) and, unless empty, a note at the top right
+    /// (`class="note"`, grey) for counts and totals.
+    pub fn page(width: f64, height: f64, title: &str, note: &str) -> Svg {
+        let mut svg = Svg::new(width, height, title);
+        svg.text(
+            width / 2.0,
+            26.0,
+            "middle",
+            r#" class="title" font-size="17" font-weight="bold""#,
+            title,
+        );
+        if !note.is_empty() {
+            svg.text(
+                width - 40.0,
+                52.0,
+                "end",
+                r##" class="note" font-size="11" fill="#555555""##,
+                note,
+            );
+        }
+        svg
     }
 
     /// Width \[px\].
@@ -134,6 +169,28 @@ impl Svg {
             px(y),
             esc(s)
         );
+    }
+
+    /// Text reading upward: [`Svg::text`] turned -90 deg about (x, y).
+    pub fn text_upward(&mut self, x: f64, y: f64, anchor: &str, extra: &str, s: &str) {
+        self.text(
+            x,
+            y,
+            anchor,
+            &format!(r#"{extra} transform="rotate(-90 {} {})""#, px(x), px(y)),
+            s,
+        );
+    }
+
+    /// An open square of half-width `half` centred on (x, y).
+    pub fn square(&mut self, x: f64, y: f64, half: f64, style: &str) {
+        self.rect(x - half, y - half, 2.0 * half, 2.0 * half, style);
+    }
+
+    /// A diagonal cross of half-width `half` centred on (x, y), as two lines.
+    pub fn cross(&mut self, x: f64, y: f64, half: f64, style: &str) {
+        self.line(x - half, y - half, x + half, y + half, style);
+        self.line(x - half, y + half, x + half, y - half, style);
     }
 
     /// A polygon.
@@ -395,16 +452,11 @@ impl Panel {
                 &self.ya.tick_label(t),
             );
         }
-        let (lx, ly) = (self.x - 52.0, self.y + self.h / 2.0);
-        svg.text(
-            lx,
-            ly,
+        svg.text_upward(
+            self.x - 52.0,
+            self.y + self.h / 2.0,
             "middle",
-            &format!(
-                r#" class="axis-label" transform="rotate(-90 {} {})""#,
-                px(lx),
-                px(ly)
-            ),
+            r#" class="axis-label""#,
             &self.ya.label,
         );
         svg.close_g();
@@ -412,7 +464,8 @@ impl Panel {
 
     /// A data series as a polyline clipped to the panel; NaN points break
     /// the line. One `<g class="series">` per call.
-    pub fn series(&self, svg: &mut Svg, name: &str, color: &str, dash: &str, pts: &[(f64, f64)]) {
+    pub fn series(&self, svg: &mut Svg, name: &str, style: Style, pts: &[(f64, f64)]) {
+        let Style { color, dash } = style;
         svg.open_g(
             "series",
             &format!(
@@ -442,46 +495,166 @@ impl Panel {
         svg.close_g();
     }
 
-    /// A vertical marker line at data x with a label at the top.
+    /// A vertical line across the panel at document x `x` in `line_style`,
+    /// and its label, if any: beside the line, on its right, or on its left
+    /// (anchored at its end) in the panel's right quarter so that it stays
+    /// inside.
+    pub fn vline(&self, svg: &mut Svg, x: f64, line_style: &str, label: Option<&LineLabel<'_>>) {
+        svg.line(x, self.y, x, self.y + self.h, line_style);
+        if let Some(l) = label {
+            let right = x > self.x + 0.75 * self.w;
+            svg.text(
+                if right { x - l.gap } else { x + l.gap },
+                self.y + l.first_row + l.row_height * l.row as f64,
+                if right { "end" } else { "start" },
+                l.attrs,
+                l.text,
+            );
+        }
+    }
+
+    /// An event's marker (`<g class="event">`): a dotted vertical line at
+    /// data x, labelled at the top in row `label_row` (so that neighbouring
+    /// events do not overprint); nothing outside the x axis.
     pub fn vmark(&self, svg: &mut Svg, x: f64, label: &str, label_row: usize) {
         if !(x >= self.xa.min && x <= self.xa.max) {
             return;
         }
         let (px_, _) = self.map(x, self.ya.min);
         svg.open_g("event", &format!(r#" data-event="{}""#, esc(label)));
-        svg.line(
+        let text = LineLabel {
+            text: label,
+            attrs: r##" font-size="10" fill="#555555""##,
+            gap: 3.0,
+            first_row: 12.0,
+            row_height: 11.0,
+            row: label_row,
+        };
+        self.vline(
+            svg,
             px_,
-            self.y,
-            px_,
-            self.y + self.h,
             r##"stroke="#888888" stroke-width="1" stroke-dasharray="2,3""##,
+            (!label.is_empty()).then_some(&text),
         );
-        if !label.is_empty() {
-            // Labels near the right edge run leftward so they stay inside.
-            let right = px_ > self.x + 0.75 * self.w;
-            svg.text(
-                if right { px_ - 3.0 } else { px_ + 3.0 },
-                self.y + 12.0 + 11.0 * label_row as f64,
-                if right { "end" } else { "start" },
-                r##" font-size="10" fill="#555555""##,
-                label,
-            );
-        }
         svg.close_g();
     }
 }
 
-/// A legend entry: label, colour, dash pattern ("" for solid), marker only.
+/// The label of a [`Panel::vline`].
+pub struct LineLabel<'a> {
+    /// Text.
+    pub text: &'a str,
+    /// Attributes of the `<text>` (font, fill), with a leading space.
+    pub attrs: &'a str,
+    /// Gap between the line and the text \[px\].
+    pub gap: f64,
+    /// Baseline of the first row below the panel's top \[px\].
+    pub first_row: f64,
+    /// Height of a row \[px\].
+    pub row_height: f64,
+    /// Row, counted from 0.
+    pub row: usize,
+}
+
+/// How the `i`-th series of a plot is drawn: colour `COLORS[i]` (cycling)
+/// and dash `dashes[i]` (the last repeating; `""` is solid). With
+/// [`SOLID_THEN_DASHED`] the first series is solid and every later one
+/// dashed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Style {
+    /// Stroke colour.
+    pub color: &'static str,
+    /// Dash pattern, `""` for solid.
+    pub dash: &'static str,
+}
+
+/// The first series solid, every other dashed: a version over an older
+/// one, a later balloon over the design environment.
+pub const SOLID_THEN_DASHED: [&str; 2] = ["", "6,4"];
+
+impl Style {
+    /// The style of series `i` (see [`Style`]).
+    pub fn nth(i: usize, dashes: &[&'static str]) -> Style {
+        Style {
+            color: COLORS[i % COLORS.len()],
+            dash: dashes
+                .get(i.min(dashes.len().saturating_sub(1)))
+                .copied()
+                .unwrap_or(""),
+        }
+    }
+
+    /// A solid line in `color`.
+    pub fn solid(color: &'static str) -> Style {
+        Style { color, dash: "" }
+    }
+}
+
+/// What a legend entry shows before its label, in a 24 px wide key.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Key<'a> {
+    /// A plotted line in its style.
+    Line(Style),
+    /// Points along a path: a grey line with a dot in the points' markup
+    /// (`style`, e.g. fill and stroke).
+    Points {
+        /// Attributes of the dot (`<circle r="2.5" …>`).
+        style: &'a str,
+    },
+    /// A point marked by an open square ([`Svg::square`]) in `style`.
+    Square {
+        /// Attributes of the square.
+        style: &'a str,
+    },
+    /// A point marked by a cross ([`Svg::cross`]) in `style`.
+    Cross {
+        /// Attributes of the cross's lines.
+        style: &'a str,
+    },
+}
+
+/// A legend entry: its key and its label.
 pub struct LegendEntry<'a> {
     /// Text.
     pub label: &'a str,
-    /// Stroke colour.
-    pub color: &'a str,
-    /// Dash pattern.
-    pub dash: &'a str,
+    /// The key drawn before it.
+    pub key: Key<'a>,
 }
 
-/// A horizontal legend starting at (x, y).
+impl<'a> LegendEntry<'a> {
+    /// The entry of a plotted line.
+    pub fn line(label: &'a str, style: Style) -> Self {
+        LegendEntry {
+            label,
+            key: Key::Line(style),
+        }
+    }
+}
+
+/// The legend of a plot's series, in the order they are drawn: series `i`
+/// labelled `labels[i]` in [`Style::nth`]`(i, dashes)`, at the standard
+/// place below the title.
+pub fn series_legend<'a>(
+    svg: &mut Svg,
+    labels: impl IntoIterator<Item = &'a str>,
+    dashes: &[&'static str],
+) {
+    let entries: Vec<LegendEntry<'_>> = labels
+        .into_iter()
+        .enumerate()
+        .map(|(i, label)| LegendEntry::line(label, Style::nth(i, dashes)))
+        .collect();
+    legend(svg, LEGEND_X, LEGEND_Y, &entries);
+}
+
+/// Where a plot's legend starts: left edge \[px\] (the panels' left edge).
+pub const LEGEND_X: f64 = 90.0;
+/// Where a plot's legend starts: text baseline \[px\], between the title
+/// and the first panel.
+pub const LEGEND_Y: f64 = 52.0;
+
+/// A horizontal legend starting at (x, y): `<g class="legend">`, one
+/// `<g class="legend-entry" data-label="…">` per entry.
 pub fn legend(svg: &mut Svg, x: f64, y: f64, entries: &[LegendEntry<'_>]) {
     svg.open_g("legend", "");
     let mut cx = x;
@@ -490,15 +663,32 @@ pub fn legend(svg: &mut Svg, x: f64, y: f64, entries: &[LegendEntry<'_>]) {
             "legend-entry",
             &format!(r#" data-label="{}""#, esc(e.label)),
         );
-        let style = if e.dash.is_empty() {
-            format!(r#"stroke="{}" stroke-width="2.5""#, e.color)
-        } else {
-            format!(
-                r#"stroke="{}" stroke-width="2.5" stroke-dasharray="{}""#,
-                e.color, e.dash
-            )
-        };
-        svg.line(cx, y - 4.0, cx + 24.0, y - 4.0, &style);
+        let (mid_x, mid_y) = (cx + 12.0, y - 4.0);
+        match e.key {
+            Key::Line(s) => {
+                let style = if s.dash.is_empty() {
+                    format!(r#"stroke="{}" stroke-width="2.5""#, s.color)
+                } else {
+                    format!(
+                        r#"stroke="{}" stroke-width="2.5" stroke-dasharray="{}""#,
+                        s.color, s.dash
+                    )
+                };
+                svg.line(cx, mid_y, cx + 24.0, mid_y, &style);
+            }
+            Key::Points { style } => {
+                svg.line(
+                    cx,
+                    mid_y,
+                    cx + 24.0,
+                    mid_y,
+                    r##"stroke="#555555" stroke-width="2""##,
+                );
+                svg.circle(mid_x, mid_y, 2.5, style);
+            }
+            Key::Square { style } => svg.square(mid_x, mid_y, 5.0, style),
+            Key::Cross { style } => svg.cross(mid_x, mid_y, 5.0, style),
+        }
         svg.text(cx + 30.0, y, "start", "", e.label);
         svg.close_g();
         // Width estimate: 6.5 px per character (no font metrics needed).
@@ -572,6 +762,27 @@ mod tests {
         assert!(t.first().is_some_and(|f| *f >= a.min - 1e-9));
         assert!(t.last().is_some_and(|l| *l <= a.max + 1e-9));
         assert!(t.len() >= 4);
+    }
+
+    #[test]
+    fn series_styles_cycle_colours_and_repeat_the_last_dash() {
+        let d = SOLID_THEN_DASHED;
+        assert_eq!(Style::nth(0, &d), Style::solid(COLORS[0]));
+        assert_eq!(Style::nth(1, &d).dash, "6,4");
+        assert_eq!(Style::nth(5, &d).dash, "6,4");
+        assert_eq!(Style::nth(COLORS.len(), &d).color, COLORS[0]);
+        assert_eq!(Style::nth(3, &[]).dash, "");
+    }
+
+    #[test]
+    fn markers_are_centred_on_their_point() {
+        let mut svg = Svg::new(10.0, 10.0, "t");
+        svg.square(5.0, 5.0, 2.0, "s");
+        svg.cross(5.0, 5.0, 1.5, "c");
+        let out = svg.finish();
+        assert!(out.contains(r#"<rect x="3" y="3" width="4" height="4" s/>"#));
+        assert!(out.contains(r#"<line x1="3.5" y1="3.5" x2="6.5" y2="6.5" c/>"#));
+        assert!(out.contains(r#"<line x1="3.5" y1="6.5" x2="6.5" y2="3.5" c/>"#));
     }
 
     #[test]
