@@ -175,11 +175,11 @@ fn roll_program_is_continuous_at_pitchover_start() {
             < 1e-12
     );
     // ...but the attitude matrix does not.
-    let (a, b) = (rise.to_rotation().m, po.attitude.to_rotation().m);
+    let (a, b) = (rise.to_rotation(), po.attitude.to_rotation());
     for r in 0..3 {
         for c in 0..3 {
             assert!(
-                (a.0[r][c] - b.0[r][c]).abs() < 1e-12,
+                (a.at(r, c) - b.at(r, c)).abs() < 1e-12,
                 "C_BL[{r}][{c}] jumps"
             );
         }

@@ -2,7 +2,6 @@
 
 use super::constants::{WGS84_A_M, WGS84_E2, WGS84_F};
 use super::frames::{Ecef, Rotation, Vector};
-use super::linalg::Mat3;
 
 /// A geodetic position.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,11 +113,24 @@ impl GeodeticTrig {
     #[inline]
     pub fn ned_rows<T>(&self) -> Rotation<Ecef, T> {
         let (sl, cl, so, co) = (self.sin_lat, self.cos_lat, self.sin_lon, self.cos_lon);
-        Rotation::from_mat3(Mat3([
+        Rotation::from_rows([
             [-sl * co, -sl * so, cl],
             [-so, co, 0.0],
             [-cl * co, -cl * so, -sl],
-        ]))
+        ])
+    }
+
+    /// The horizontal vector N w_n + E w_e of the local NED triad, in ECEF
+    /// (the wind of MODEL.md §4); the same sums as `ned_rows` rows 0 and 1
+    /// scaled and added.
+    #[inline(always)]
+    pub fn horizontal_in_ecef(&self, north: f64, east: f64) -> Vector<Ecef> {
+        let (sl, cl, so, co) = (self.sin_lat, self.cos_lat, self.sin_lon, self.cos_lon);
+        Vector::new(
+            -sl * co * north + -so * east,
+            -sl * so * north + co * east,
+            cl * north + 0.0 * east,
+        )
     }
 }
 
@@ -126,11 +138,11 @@ impl GeodeticTrig {
 pub fn ned_rows<T>(latitude_rad: f64, longitude_rad: f64) -> Rotation<Ecef, T> {
     let (sl, cl) = latitude_rad.sin_cos();
     let (so, co) = longitude_rad.sin_cos();
-    Rotation::from_mat3(Mat3([
+    Rotation::from_rows([
         [-sl * co, -sl * so, cl],
         [-so, co, 0.0],
         [-cl * co, -cl * so, -sl],
-    ]))
+    ])
 }
 
 #[cfg(test)]
@@ -187,13 +199,13 @@ mod tests {
         #[test]
         fn ned_is_orthonormal_and_down_is_down(lat in -89.0f64..89.0, lon in -180.0f64..180.0) {
             let g = Geodetic::from_degrees(lat, lon, 0.0);
-            let m = g.ecef_to_ned().m;
-            let p = m.mul_mat(&m.transpose());
+            let m = g.ecef_to_ned();
+            let p = m.inverse().then(&m);
             for i in 0..3 { for j in 0..3 {
                 let e = if i == j { 1.0 } else { 0.0 };
-                prop_assert!((p.0[i][j] - e).abs() < 1e-14);
+                prop_assert!((p.at(i, j) - e).abs() < 1e-14);
             }}
-            let step = Vector::<Ecef>::from_vec3(m.row(2) * 10.0);
+            let step = m.row(2) * 10.0;
             let lower = Geodetic::from_ecef(&(g.to_ecef() + step));
             prop_assert!((lower.height_m + 10.0).abs() < 1e-6);
         }

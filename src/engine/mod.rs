@@ -14,7 +14,6 @@ pub mod fly;
 pub mod frames;
 pub mod geodesy;
 pub mod gravity;
-pub mod linalg;
 pub mod model;
 pub mod montecarlo;
 pub mod newton;

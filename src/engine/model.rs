@@ -446,7 +446,7 @@ impl Model {
             atmosphere,
             wind,
             site_ecef,
-            eci_to_launch: Rotation::from_mat3(eci_to_launch.m),
+            eci_to_launch: eci_to_launch.retag(),
             liftoff,
             separation_time_s,
             pad_pressure_pa: pad_air.pressure_pa,

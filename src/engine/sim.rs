@@ -637,10 +637,9 @@ impl Dynamics<'_> {
         let air = m.atmosphere.at_hinted(h, &self.hints[0])?;
         let [wn, we] = m.wind.at_hinted(h, dh, &self.hints[1])?;
         // Wind: N w_n + E w_e of the vehicle's NED (ECEF), rotated to ECI by R3(-omega dt).
-        let ned = geo.ned_rows::<Ecef>();
-        let w = ned.m.row(0) * wn + ned.m.row(1) * we;
-        let wind_eci =
-            Vector::<Eci>::new(ce * w.0[0] - se * w.0[1], se * w.0[0] + ce * w.0[1], w.0[2]);
+        let w = geo.horizontal_in_ecef(wn, we);
+        let (w0, w1, w2) = (w.c(0), w.c(1), w.c(2));
+        let wind_eci = Vector::<Eci>::new(ce * w0 - se * w1, se * w0 + ce * w1, w2);
         let omega_x_r = Vector::<Eci>::new(-OMEGA_E_RAD_S * y, OMEGA_E_RAD_S * x, 0.0);
         let v_air = s.v - omega_x_r - wind_eci;
         // Everything attitude-related is done in L: v_air_L once, then
@@ -913,7 +912,7 @@ pub fn simulate<R: Recorder>(
     time_events.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut next_event = 0usize;
 
-    let r0 = Vector::<Eci>::from_vec3(model.site_ecef.v);
+    let r0: Vector<Eci> = model.site_ecef.retag();
     let mut state = State {
         r: r0,
         v: Vector::new(-OMEGA_E_RAD_S * r0.c(1), OMEGA_E_RAD_S * r0.c(0), 0.0),
@@ -1350,11 +1349,11 @@ mod tests {
         ));
         // The trig-only path gives the same matrix as the angle path.
         let att = closed_form(&v, 0.02, -0.01, 2.9, 2.9f64.sin_cos().into()).unwrap();
-        let m1 = rotation_from_trig(att.yaw, att.pitch, att.roll).m;
-        let m2 = att.form.angles().to_rotation().m;
+        let m1 = rotation_from_trig(att.yaw, att.pitch, att.roll);
+        let m2 = att.form.angles().to_rotation();
         for i in 0..3 {
             for j in 0..3 {
-                assert!((m1.0[i][j] - m2.0[i][j]).abs() < 1e-14);
+                assert!((m1.at(i, j) - m2.at(i, j)).abs() < 1e-14);
             }
         }
     }
