@@ -67,10 +67,32 @@ impl Aero {
         altitude_m: f64,
         hints: &[Cell<usize>; 2],
     ) -> [f64; 3] {
+        let base_n = self.base_force_hinted(altitude_m, &hints[1]);
+        self.body_force_with_base(q_pa, mach, alpha_rad, beta_rad, base_n, &hints[0])
+    }
+
+    /// The base force F_base(h) \[N\] with a caller-held table hint: the
+    /// part of [`Aero::body_force_n`] that depends on altitude alone.
+    #[inline(always)]
+    pub fn base_force_hinted(&self, altitude_m: f64, hint: &Cell<usize>) -> f64 {
+        self.base.eval_hinted(altitude_m, hint)[0]
+    }
+
+    /// [`Aero::body_force_n`] given the base force already looked up
+    /// ([`Aero::base_force_hinted`]); `hint` is the C_A table's.
+    #[inline(always)]
+    pub fn body_force_with_base(
+        &self,
+        q_pa: f64,
+        mach: f64,
+        alpha_rad: f64,
+        beta_rad: f64,
+        base_n: f64,
+        hint: &Cell<usize>,
+    ) -> [f64; 3] {
         let qs = q_pa * self.reference_area_m2;
         [
-            -(qs * self.axial.eval_hinted(mach, &hints[0])[0]
-                + self.base.eval_hinted(altitude_m, &hints[1])[0]),
+            -(qs * self.axial.eval_hinted(mach, hint)[0] + base_n),
             -qs * self.side_force_slope_per_rad * beta_rad,
             -qs * self.normal_force_slope_per_rad * alpha_rad,
         ]

@@ -10,6 +10,7 @@
 
 use std::cell::Cell;
 
+use super::atmosphere::AirState;
 use super::constants::{wrap180_deg, wrap360_deg, M_PER_FT, OMEGA_E_RAD_S};
 use super::error::{CaseError, FailureCause, RunFailure, SimError};
 use super::frames::{
@@ -127,7 +128,9 @@ pub struct Deriv {
 }
 
 /// One classical RK4 step of length `dt` from (t, s), given k1 = f(t, s)
-/// (MODEL.md §5.4). The simulation's only integrator.
+/// (MODEL.md §5.4): the integrator's reference form. The simulation's own
+/// step (`Dynamics::rk4`) computes the same sums in an order that overlaps
+/// the stages, and is tested against this one to the bit.
 #[inline(always)]
 pub fn rk4_step<E>(
     t: f64,
@@ -475,6 +478,21 @@ struct Eval {
     airspeed: f64,
 }
 
+/// The terms of an evaluation that depend on time and position alone.
+#[derive(Debug, Clone, Copy)]
+struct PosTerms {
+    /// Height above the ellipsoid \[m\].
+    h: f64,
+    /// h - h_lo \[m\].
+    dh: f64,
+    air: AirState,
+    wind_eci: Vector<Eci>,
+    omega_x_r: Vector<Eci>,
+    /// F_base(h) \[N\].
+    base_n: f64,
+    gravity: Vector<Eci>,
+}
+
 /// The closed-form attitude of MODEL.md §5.3 for commanded alpha_c, beta_c
 /// and roll phi, given the air-relative velocity resolved in L.
 pub fn attitude_for_air_angles(
@@ -564,6 +582,45 @@ fn closed_form(
     })
 }
 
+impl<'a> Dynamics<'a> {
+    /// The dynamics of one run: liftoff at `t_lo`, launch azimuth `psi_l`
+    /// and pitch rate `thetadot` \[rad, rad/s\] (0 for table guidance).
+    fn new(
+        model: &'a Model,
+        guidance: Guidance<'a>,
+        t_lo: f64,
+        psi_l: f64,
+        thetadot: f64,
+    ) -> Dynamics<'a> {
+        let mission = &model.mission;
+        Dynamics {
+            model,
+            guidance,
+            t_lo,
+            h_lo: mission.site.height_m,
+            eci_to_launch: model.eci_to_launch,
+            psi_l,
+            psi_l_sc: psi_l.sin_cos().into(),
+            thetadot,
+            roll: None,
+            t1_abs: t_lo + mission.ramp_start_s,
+            t2_abs: t_lo + mission.gravity_turn_start_s,
+            cache_key: [Cell::new(EMPTY_KEY), Cell::new(EMPTY_KEY)],
+            cache: [
+                Cell::new(TimeTerms::default()),
+                Cell::new(TimeTerms::default()),
+            ],
+            cache_next: Cell::new(0),
+            throttle_hint: Cell::new(0),
+            srb_hints: Default::default(),
+            core_hints: Default::default(),
+            hints: Default::default(),
+            aero_hints: Default::default(),
+            in_pitchover: Cell::new(false),
+        }
+    }
+}
+
 impl Dynamics<'_> {
     /// Forget cached time terms (the roll program or pitchover changed).
     fn invalidate(&self) {
@@ -623,13 +680,25 @@ impl Dynamics<'_> {
         terms
     }
 
+    /// The model at (t, s) under `law`: [`Dynamics::position_terms`] then
+    /// [`Dynamics::velocity_terms`].
     #[inline(always)]
     fn eval(&self, t: f64, s: &State, law: Law, engines: u32) -> Result<Eval, FailureCause> {
-        let m = self.model;
         let tt = self.time_terms(t);
+        let pos = self.position_terms(&tt, &s.r)?;
+        self.velocity_terms(&tt, &pos, s, law, engines)
+    }
+
+    /// The terms of an evaluation that depend on time and position alone:
+    /// geodetic height, air, wind, base force, gravity, omega x r. Split
+    /// from the rest so that a stage's position terms can be computed while
+    /// the previous stage's velocity terms are (see [`Dynamics::rk4`]).
+    #[inline(always)]
+    fn position_terms(&self, tt: &TimeTerms, r: &Vector<Eci>) -> Result<PosTerms, FailureCause> {
+        let m = self.model;
         let [se, ce] = tt.earth;
         // ECI -> ECEF is R3(+omega dt).
-        let (x, y, z) = (s.r.c(0), s.r.c(1), s.r.c(2));
+        let (x, y, z) = (r.c(0), r.c(1), r.c(2));
         let r_ecef = Vector::<Ecef>::new(ce * x + se * y, -se * x + ce * y, z);
         let geo = GeodeticTrig::from_ecef(&r_ecef);
         let h = geo.height_m;
@@ -641,12 +710,35 @@ impl Dynamics<'_> {
         let (w0, w1, w2) = (w.c(0), w.c(1), w.c(2));
         let wind_eci = Vector::<Eci>::new(ce * w0 - se * w1, se * w0 + ce * w1, w2);
         let omega_x_r = Vector::<Eci>::new(-OMEGA_E_RAD_S * y, OMEGA_E_RAD_S * x, 0.0);
-        let v_air = s.v - omega_x_r - wind_eci;
+        Ok(PosTerms {
+            h,
+            dh,
+            air,
+            wind_eci,
+            omega_x_r,
+            base_n: m.aero.base_force_hinted(h, &self.aero_hints[1]),
+            gravity: j2_gravity(r),
+        })
+    }
+
+    /// The rest of an evaluation at (t, s) given its position terms.
+    #[inline(always)]
+    fn velocity_terms(
+        &self,
+        tt: &TimeTerms,
+        pos: &PosTerms,
+        s: &State,
+        law: Law,
+        engines: u32,
+    ) -> Result<Eval, FailureCause> {
+        let m = self.model;
+        let (h, dh, air) = (pos.h, pos.dh, &pos.air);
+        let v_air = s.v - pos.omega_x_r - pos.wind_eci;
         // Everything attitude-related is done in L: v_air_L once, then
         // C_BL v_air_L (rather than forming C_BI = C_BL C_LI).
         let v_air_l = self.eci_to_launch * v_air;
 
-        let (attitude, throttle_pct, core_f, core_mdot) = self.command(&tt, dh, law, &v_air_l)?;
+        let (attitude, throttle_pct, core_f, core_mdot) = self.command(tt, dh, law, &v_air_l)?;
         let c_bl = rotation_from_trig(attitude.yaw, attitude.pitch, attitude.roll);
         let v_air_b = c_bl * v_air_l;
         let (u, v, wb) = (v_air_b.c(0), v_air_b.c(1), v_air_b.c(2));
@@ -670,15 +762,14 @@ impl Dynamics<'_> {
         let n_eng = engines as f64;
         let thrust = n_srb * (tt.srb_thrust_vac_n - p * srb.nozzle_exit_area_m2)
             + n_eng * (core_f - p * core.nozzle_exit_area_m2);
-        let aero = m
-            .aero
-            .body_force_hinted(q, mach, alpha, beta, h, &self.aero_hints);
+        let aero =
+            m.aero
+                .body_force_with_base(q, mach, alpha, beta, pos.base_n, &self.aero_hints[0]);
         let f_body = Vector::<Body>::new(thrust + aero[0], aero[1], aero[2]);
         let f_eci = self
             .eci_to_launch
             .inverse_apply(&c_bl.inverse_apply(&f_body));
-        let g = j2_gravity(&s.r);
-        let v_dot = g + f_eci * (1.0 / s.mass_kg);
+        let v_dot = pos.gravity + f_eci * (1.0 / s.mass_kg);
         let m_dot = -(n_srb * tt.srb_flow_kg_s + n_eng * core_mdot);
         Ok(Eval {
             deriv: Deriv {
@@ -698,6 +789,82 @@ impl Dynamics<'_> {
             thrust_n: thrust,
             airspeed: speed,
         })
+    }
+
+    /// One classical RK4 step of length `dt` from (t, s), given k1 = f(t, s):
+    /// the sums of [`rk4_step`] (MODEL.md §5.4), evaluated in an order that
+    /// shortens the chain of dependent operations. A stage's position is
+    /// known one stage early (r_3 = r + h/2 v_2 needs only k_1), so its
+    /// position terms are computed before the previous stage's velocity
+    /// terms and the processor overlaps the two; the position terms of the
+    /// state at the step's end (time `t_next`) come back with it, for the
+    /// next k1. A failure is reported in the order [`rk4_step`] meets it.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn rk4(
+        &self,
+        t: f64,
+        s: &State,
+        k1: &Deriv,
+        dt: f64,
+        t_next: f64,
+        law: Law,
+        engines: u32,
+    ) -> Result<(State, Result<PosTerms, FailureCause>), FailureCause> {
+        let half = 0.5 * dt;
+        let tt_half = self.time_terms(t + half);
+        let tt_full = self.time_terms(t + dt);
+        let s2 = s.add_scaled(k1, half);
+        let p2 = self.position_terms(&tt_half, &s2.r);
+        // k2.r_dot = s2.v, so stage 3's position is known now.
+        let r3 = s.r + s2.v * half;
+        let p3 = self.position_terms(&tt_half, &r3);
+        let k2 = self
+            .velocity_terms(&tt_half, &p2?, &s2, law, engines)?
+            .deriv;
+        let s3 = State {
+            r: r3,
+            v: s.v + k2.v_dot * half,
+            mass_kg: s.mass_kg + k2.m_dot * half,
+        };
+        let r4 = s.r + s3.v * dt;
+        let p4 = self.position_terms(&tt_full, &r4);
+        let k3 = self
+            .velocity_terms(&tt_half, &p3?, &s3, law, engines)?
+            .deriv;
+        let s4 = State {
+            r: r4,
+            v: s.v + k3.v_dot * dt,
+            mass_kg: s.mass_kg + k3.m_dot * dt,
+        };
+        let sixth = dt / 6.0;
+        // k1.r_dot = s.v, k2.r_dot = s2.v, k3.r_dot = s3.v, k4.r_dot = s4.v.
+        let r_new = s.r + (k1.r_dot + (s2.v + s3.v) * 2.0 + s4.v) * sixth;
+        let p_new = self.position_terms(&self.time_terms(t_next), &r_new);
+        let k4 = self
+            .velocity_terms(&tt_full, &p4?, &s4, law, engines)?
+            .deriv;
+        let new_state = State {
+            r: r_new,
+            v: s.v + (k1.v_dot + (k2.v_dot + k3.v_dot) * 2.0 + k4.v_dot) * sixth,
+            mass_kg: s.mass_kg + (k1.m_dot + 2.0 * (k2.m_dot + k3.m_dot) + k4.m_dot) * sixth,
+        };
+        Ok((new_state, p_new))
+    }
+
+    /// The evaluation at the end of a step from the position terms
+    /// [`Dynamics::rk4`] returned with it.
+    #[inline(always)]
+    fn eval_after(
+        &self,
+        t: f64,
+        pos: Result<PosTerms, FailureCause>,
+        s: &State,
+        law: Law,
+        engines: u32,
+    ) -> Result<Eval, FailureCause> {
+        let tt = self.time_terms(t);
+        self.velocity_terms(&tt, &pos?, s, law, engines)
     }
 
     /// The commanded attitude, throttle and per-engine core thrust and flow
@@ -873,31 +1040,7 @@ pub fn simulate<R: Recorder>(
         ),
         Guidance::Table(_) => (0.0, 0.0),
     };
-    let mut dynamics = Dynamics {
-        model,
-        guidance,
-        t_lo,
-        h_lo: mission.site.height_m,
-        eci_to_launch: model.eci_to_launch,
-        psi_l,
-        psi_l_sc: psi_l.sin_cos().into(),
-        thetadot,
-        roll: None,
-        t1_abs: t_lo + mission.ramp_start_s,
-        t2_abs: t_lo + mission.gravity_turn_start_s,
-        cache_key: [Cell::new(EMPTY_KEY), Cell::new(EMPTY_KEY)],
-        cache: [
-            Cell::new(TimeTerms::default()),
-            Cell::new(TimeTerms::default()),
-        ],
-        cache_next: Cell::new(0),
-        throttle_hint: Cell::new(0),
-        srb_hints: Default::default(),
-        core_hints: Default::default(),
-        hints: Default::default(),
-        aero_hints: Default::default(),
-        in_pitchover: Cell::new(false),
-    };
+    let mut dynamics = Dynamics::new(model, guidance, t_lo, psi_l, thetadot);
 
     // Time events after liftoff, in order.
     let mut time_events: Vec<(f64, Event)> = Vec::with_capacity(4);
@@ -973,21 +1116,6 @@ pub fn simulate<R: Recorder>(
     }
     recorder.record(&sample_of(&ev, t, t_lo, &state, None, true));
 
-    let rk4 = |dynamics: &Dynamics,
-               t: f64,
-               s: &State,
-               k1: &Deriv,
-               dt: f64,
-               law: Law,
-               engines: u32,
-               n_eval: &mut u64|
-     -> Result<State, FailureCause> {
-        *n_eval += 3;
-        rk4_step(t, s, k1, dt, |t, s| {
-            dynamics.eval(t, s, law, engines).map(|e| e.deriv)
-        })
-    };
-
     loop {
         // The next boundary: the grid time, or an earlier event.
         let t_grid = t_lo + (k + 1) as f64 * h;
@@ -999,21 +1127,14 @@ pub fn simulate<R: Recorder>(
             }
         }
         let dt = t_end - t;
-        let mut new_state = rk4(
-            &dynamics,
-            t,
-            &state,
-            &ev.deriv,
-            dt,
-            law,
-            engines,
-            &mut n_eval,
-        )
-        .map_err(|c| fail(t, c))?;
+        n_eval += 3;
+        let (mut new_state, pos_new) = dynamics
+            .rk4(t, &state, &ev.deriv, dt, t_end, law, engines)
+            .map_err(|c| fail(t, c))?;
         let mut t_new = t_end;
         check_state(&new_state).map_err(|c| fail(t_new, c))?;
         let mut ev_new = dynamics
-            .eval(t_new, &new_state, law, engines)
+            .eval_after(t_new, pos_new, &new_state, law, engines)
             .map_err(|c| fail(t_new, c))?;
         n_eval += 1;
 
@@ -1023,20 +1144,13 @@ pub fn simulate<R: Recorder>(
             let mut hi_state = new_state;
             while hi - lo > EVENT_SNAP_S {
                 let mid = 0.5 * (lo + hi);
-                let s_mid = rk4(
-                    &dynamics,
-                    t,
-                    &state,
-                    &ev.deriv,
-                    mid,
-                    law,
-                    engines,
-                    &mut n_eval,
-                )
-                .map_err(|c| fail(t + mid, c))?;
+                n_eval += 3;
+                let (s_mid, pos_mid) = dynamics
+                    .rk4(t, &state, &ev.deriv, mid, t + mid, law, engines)
+                    .map_err(|c| fail(t + mid, c))?;
                 check_state(&s_mid).map_err(|c| fail(t + mid, c))?;
                 let probe = dynamics
-                    .eval(t + mid, &s_mid, law, engines)
+                    .eval_after(t + mid, pos_mid, &s_mid, law, engines)
                     .map_err(|c| fail(t + mid, c))?;
                 n_eval += 1;
                 if probe.dh_m >= tower {
@@ -1267,6 +1381,92 @@ mod tests {
             (h1 - h0).norm() / h0.norm() < 1e-11,
             "the orbit plane is fixed"
         );
+    }
+
+    /// The simulation's RK4 ([`Dynamics::rk4`], which computes each
+    /// stage's position terms early) gives the sums of the reference
+    /// [`rk4_step`] to the bit, and so does the end-of-step evaluation from
+    /// the position terms it hands back: 150 steps of 0.02 s under each law
+    /// that integrates after liftoff, from a climbing state over the
+    /// reference pad (January mean wind), every state and derivative
+    /// compared bit for bit.
+    #[test]
+    fn pipelined_rk4_is_the_reference_rk4_to_the_bit() {
+        use crate::engine::reference::MissionData;
+        let case = MissionData::reference().case_for_month(1, None).unwrap();
+        let model = Model::from_case(&case).unwrap();
+        let g = case.mission.initial_guess;
+        let guidance = Guidance::Phases {
+            launch_azimuth_deg: g.launch_azimuth_deg,
+            pitch_rate_deg_s: g.pitch_rate_deg_s,
+        };
+        let t_lo = model.liftoff.time_s;
+        let (psi_l, thetadot) = (
+            g.launch_azimuth_deg.to_radians(),
+            g.pitch_rate_deg_s.to_radians(),
+        );
+        let engines = model.core.count;
+        let bits = |s: &State| {
+            let mut b = [0u64; 7];
+            for i in 0..3 {
+                b[i] = s.r.c(i).to_bits();
+                b[3 + i] = s.v.c(i).to_bits();
+            }
+            b[6] = s.mass_kg.to_bits();
+            b
+        };
+        let dbits = |d: &Deriv| {
+            let mut b = [0u64; 7];
+            for i in 0..3 {
+                b[i] = d.r_dot.c(i).to_bits();
+                b[3 + i] = d.v_dot.c(i).to_bits();
+            }
+            b[6] = d.m_dot.to_bits();
+            b
+        };
+        for law in [
+            Law::VerticalRise,
+            Law::Pitchover,
+            Law::Ramp {
+                alpha1: 0.02,
+                beta1: -0.01,
+            },
+            Law::GravityTurn,
+        ] {
+            let mut d = Dynamics::new(&model, guidance, t_lo, psi_l, thetadot);
+            if !matches!(law, Law::VerticalRise) {
+                d.roll = Some(RollProgram::new(t_lo + 4.0, 0.3, 1.2, 4.0));
+                d.in_pitchover.set(matches!(law, Law::Pitchover));
+            }
+            let r: Vector<Eci> = model.site_ecef.retag();
+            let l = &model.eci_to_launch;
+            let omega_x_r =
+                Vector::<Eci>::new(-OMEGA_E_RAD_S * r.c(1), OMEGA_E_RAD_S * r.c(0), 0.0);
+            let mut s = State {
+                r: r - l.row(2) * 300.0,
+                v: omega_x_r - l.row(2) * 120.0 + l.row(0) * 25.0 + l.row(1) * 6.0,
+                mass_kg: model.liftoff.mass_kg,
+            };
+            let h = 0.02;
+            let t0 = t_lo + 4.0;
+            let mut k1 = d.eval(t0, &s, law, engines).unwrap().deriv;
+            for k in 0..150u32 {
+                let t = t0 + k as f64 * h;
+                let t_next = t0 + (k + 1) as f64 * h;
+                let want = rk4_step(t, &s, &k1, t_next - t, |t, s| {
+                    d.eval(t, s, law, engines).map(|e| e.deriv)
+                })
+                .unwrap();
+                let (got, pos) = d.rk4(t, &s, &k1, t_next - t, t_next, law, engines).unwrap();
+                assert_eq!(bits(&got), bits(&want), "{law:?} step {k}");
+                let end = d.eval(t_next, &want, law, engines).unwrap().deriv;
+                let end_got = d.eval_after(t_next, pos, &got, law, engines).unwrap().deriv;
+                assert_eq!(dbits(&end_got), dbits(&end), "{law:?} step {k} end");
+                s = got;
+                k1 = end_got;
+            }
+            assert!(s.r.norm() > r.norm() + 500.0, "{law:?}: it climbed");
+        }
     }
 
     /// The small-angle series agrees with libm to an ulp or two over the
