@@ -381,7 +381,10 @@ impl WorkerPool {
             handles.push(
                 std::thread::Builder::new()
                     .name(format!("chango-worker-{i}"))
-                    .spawn(move || worker_loop(&ctx))?,
+                    .spawn(move || {
+                        lower_priority();
+                        worker_loop(&ctx)
+                    })?,
             );
         }
         Ok(WorkerPool {
@@ -448,6 +451,20 @@ impl WorkerPool {
             }
         })
         .await;
+    }
+}
+
+/// A design or Monte Carlo chunk holds a core for up to seconds; the
+/// async runtime's threads answer reads in microseconds. Workers run at the
+/// lowest normal priority (nice 19, and the threads they start inherit it)
+/// so that the kernel gives a core to a runtime thread at once when both
+/// want one, and `GET …/latest` stays fast while designs run (issue 15).
+/// Lowering one's own priority needs no privilege; if it fails anyway the
+/// worker runs at the normal priority, with a warning.
+fn lower_priority() {
+    use thread_priority::{set_current_thread_priority, ThreadPriority};
+    if let Err(error) = set_current_thread_priority(ThreadPriority::Min) {
+        tracing::warn!(?error, "could not lower the design worker's priority");
     }
 }
 
