@@ -863,3 +863,35 @@ where
         .await
         .map_err(AppError::internal)
 }
+
+#[cfg(test)]
+mod tests {
+    /// The nice value of the calling thread, from /proc/thread-self/stat
+    /// (field 19, after the parenthesised command name).
+    fn own_nice() -> i32 {
+        let stat = std::fs::read_to_string("/proc/thread-self/stat").expect("procfs");
+        let after = &stat[stat.rfind(')').expect("comm") + 2..];
+        after
+            .split_whitespace()
+            .nth(16)
+            .expect("nice field")
+            .parse()
+            .expect("a number")
+    }
+
+    /// A worker thread that lowers its priority runs at nice 19 (the
+    /// lowest), and only that thread: the caller's stays where it was.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn workers_run_at_the_lowest_priority() {
+        let before = own_nice();
+        let worker = std::thread::spawn(|| {
+            super::lower_priority();
+            own_nice()
+        })
+        .join()
+        .expect("worker thread");
+        assert_eq!(worker, 19);
+        assert_eq!(own_nice(), before);
+    }
+}
