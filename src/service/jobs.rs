@@ -204,7 +204,10 @@ impl WorkerPool {
             handles.push(
                 std::thread::Builder::new()
                     .name(format!("chango-worker-{i}"))
-                    .spawn(move || worker_loop(&ctx))?,
+                    .spawn(move || {
+                        lower_priority();
+                        worker_loop(&ctx)
+                    })?,
             );
         }
         Ok(WorkerPool {
@@ -271,6 +274,20 @@ impl WorkerPool {
             }
         })
         .await;
+    }
+}
+
+/// A design or Monte Carlo chunk holds a core for up to seconds; the
+/// async runtime's threads answer reads in microseconds. Workers run at the
+/// lowest normal priority (nice 19, and the threads they start inherit it)
+/// so that the kernel gives a core to a runtime thread at once when both
+/// want one, and `GET …/latest` stays fast while designs run (issue 15).
+/// Lowering one's own priority needs no privilege; if it fails anyway the
+/// worker runs at the normal priority, with a warning.
+fn lower_priority() {
+    use thread_priority::{set_current_thread_priority, ThreadPriority};
+    if let Err(error) = set_current_thread_priority(ThreadPriority::Min) {
+        tracing::warn!(?error, "could not lower the design worker's priority");
     }
 }
 
@@ -618,4 +635,36 @@ where
     tokio::task::spawn_blocking(move || span.in_scope(f))
         .await
         .map_err(AppError::internal)
+}
+
+#[cfg(test)]
+mod tests {
+    /// The nice value of the calling thread, from /proc/thread-self/stat
+    /// (field 19, after the parenthesised command name).
+    fn own_nice() -> i32 {
+        let stat = std::fs::read_to_string("/proc/thread-self/stat").expect("procfs");
+        let after = &stat[stat.rfind(')').expect("comm") + 2..];
+        after
+            .split_whitespace()
+            .nth(16)
+            .expect("nice field")
+            .parse()
+            .expect("a number")
+    }
+
+    /// A worker thread that lowers its priority runs at nice 19 (the
+    /// lowest), and only that thread: the caller's stays where it was.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn workers_run_at_the_lowest_priority() {
+        let before = own_nice();
+        let worker = std::thread::spawn(|| {
+            super::lower_priority();
+            own_nice()
+        })
+        .join()
+        .expect("worker thread");
+        assert_eq!(worker, 19);
+        assert_eq!(own_nice(), before);
+    }
 }

@@ -181,7 +181,7 @@ pub struct Extra<'a> {
 impl Representation {
     /// `body`, tagged by its SHA-256.
     pub fn hashed(content_type: &'static str, body: Bytes, effort: Effort) -> Representation {
-        let tag = crate::engine::chi_table::sha256_hex(&body);
+        let tag = crate::engine::flight::chi_table::sha256_hex(&body);
         Representation::tagged(content_type, tag, body, effort)
     }
 
