@@ -350,6 +350,7 @@ mod tests {
         /// matrix algebra, to the bit: C v, C^T v and C_2 C_1 against the
         /// written-out sums (the simulation's numbers depend on that order).
         #[test]
+        #[allow(clippy::needless_range_loop)] // i indexes rows and columns alike
         fn products_are_left_to_right_sums(
             y in -3.2f64..3.2, p in -1.6f64..1.6, r in -3.2f64..3.2,
             x0 in -1e7f64..1e7, x1 in -1e7f64..1e7, x2 in -1e7f64..1e7,
