@@ -9,18 +9,21 @@
 pub mod api;
 pub mod auth;
 pub mod cache;
-pub mod cli;
 pub mod config;
 pub mod error;
+pub mod ids;
 pub mod jobs;
 pub mod metrics;
 pub mod missions;
 pub mod montecarlo;
 pub mod profile;
+pub mod representation;
 pub mod request;
+pub mod server;
 pub mod store;
 pub mod telemetry;
 pub mod time;
+pub mod worker;
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -34,11 +37,12 @@ use tokio::sync::Semaphore;
 use self::api::AppState;
 use self::auth::Tokens;
 use self::config::Settings;
-use self::jobs::{JobQueue, PoolOptions, QueuedJob, WorkerPool};
+use self::jobs::{PoolOptions, WorkerPool};
 use self::metrics::Metrics;
 use self::missions::Missions;
 use self::montecarlo::McRuntime;
 use self::store::{Store, StoreOptions};
+use self::worker::{JobQueue, QueuedJob};
 
 /// A built service, bound to its port, workers running.
 pub struct Application {
@@ -47,6 +51,8 @@ pub struct Application {
     router: axum::Router,
     pool: Arc<WorkerPool>,
     store: Arc<dyn Store>,
+    metrics: Arc<Metrics>,
+    limits: server::ConnLimits,
     grace: Duration,
 }
 
@@ -66,6 +72,7 @@ impl Application {
     /// workers, re-queue unfinished jobs and bind the listener.
     pub async fn build(settings: Settings) -> anyhow::Result<Application> {
         settings.validate()?;
+        server::check_open_file_limit(&settings)?;
         let tokens = match &settings.tokens_file {
             Some(p) => Tokens::from_file(p).map_err(|e| anyhow::anyhow!("tokens_file: {e}"))?,
             None => Tokens::none(),
@@ -81,7 +88,10 @@ impl Application {
         )
         .await?;
         let metrics = Arc::new(Metrics::new(&replica));
-        let versions = Arc::new(cache::VersionCache::new(256));
+        let versions = Arc::new(cache::VersionCache::new(
+            cache::VERSIONS_KEPT,
+            cache::VERSION_BYTES_KEPT,
+        ));
         let queue = JobQueue::new(settings.queue_bound);
         let mc = Arc::new(McRuntime::new());
         // Chunks and finalizations a previous process left running.
@@ -142,7 +152,7 @@ impl Application {
             missions,
             pool: pool.clone(),
             montecarlo: mc,
-            metrics,
+            metrics: metrics.clone(),
             versions,
             cpu: Arc::new(Semaphore::new(settings.workers.max(2))),
             plots: Arc::default(),
@@ -154,6 +164,7 @@ impl Application {
         tracing::info!(
             %addr, workers = settings.workers, queue_bound = settings.queue_bound,
             missions = missions_n, backend = state_backend, replica = %replica,
+            max_connections = settings.max_connections,
             "chango listening"
         );
         Ok(Application {
@@ -162,6 +173,8 @@ impl Application {
             router,
             pool,
             store,
+            metrics,
+            limits: server::ConnLimits::of(&settings),
             grace: Duration::from_secs(settings.shutdown_grace_s),
         })
     }
@@ -181,20 +194,35 @@ impl Application {
         self.run_until(shutdown_signal()).await
     }
 
-    /// Serve until `stop` completes, then shut down gracefully.
+    /// Serve until `stop` completes, then shut down gracefully: stop
+    /// accepting, and within one grace period let the connections finish
+    /// their requests and the running designs finish (both at once).
     pub async fn run_until(
         self,
         stop: impl Future<Output = ()> + Send + 'static,
     ) -> anyhow::Result<()> {
-        axum::serve(self.listener, self.router)
-            .with_graceful_shutdown(stop)
+        let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel::<()>();
+        let http = server::Server::new(self.listener, self.router, self.limits, self.metrics);
+        let grace = self.grace;
+        let serving = tokio::spawn(async move {
+            http.run(
+                async move {
+                    stop.await;
+                    let _ = stopped_tx.send(());
+                },
+                grace,
+            )
             .await
-            .context("serving HTTP")?;
+        });
+        // The accept loop ends only after the stop signal; an error here
+        // is the serving task's panic.
+        let _ = stopped_rx.await;
         tracing::info!(
             grace_s = self.grace.as_secs(),
-            "stopped accepting; letting running designs finish"
+            "stopped accepting; letting open requests and running designs finish"
         );
-        self.pool.shutdown(self.grace).await;
+        let (served, ()) = tokio::join!(serving, self.pool.shutdown(self.grace));
+        served.context("serving HTTP")?;
         self.store.close().await;
         tracing::info!("chango stopped");
         Ok(())
@@ -227,53 +255,6 @@ pub async fn shutdown_signal() {
         _ = ctrl_c => tracing::info!("Ctrl-C: shutting down"),
         _ = term => tracing::info!("SIGTERM: shutting down"),
     }
-}
-
-/// `chango serve`: settings from the file, the environment and the flags,
-/// then serve until stopped.
-pub fn cli(args: cli::ServeArgs) -> anyhow::Result<()> {
-    let mut settings = Settings::load(args.config.as_deref(), |k| std::env::var(k).ok())?;
-    if let Some(l) = args.listen {
-        settings.listen = l;
-    }
-    if let Some(u) = args.database_url {
-        settings.database_url = u;
-    }
-    if let Some(w) = args.workers {
-        settings.workers = w;
-    }
-    settings.validate()?;
-    telemetry::init(settings.log_format);
-    if args.check {
-        let missions = Missions::load(settings.mission_dir.as_deref())?;
-        if let Some(p) = &settings.tokens_file {
-            Tokens::from_file(p).map_err(|e| anyhow::anyhow!("tokens_file: {e}"))?;
-        }
-        println!(
-            "{}",
-            toml::to_string(&settings).unwrap_or_else(|_| format!("{settings:?}"))
-        );
-        println!(
-            "# missions: {}",
-            missions
-                .iter()
-                .map(|m| m.data.id.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-        return Ok(());
-    }
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .thread_name("chango-http")
-        .build()
-        .context("starting the async runtime")?;
-    runtime.block_on(async move {
-        Application::build(settings)
-            .await?
-            .run_until_stopped()
-            .await
-    })
 }
 
 #[cfg(test)]
