@@ -1,8 +1,7 @@
 //! Geometry (MODEL.md §2–3): typed reference frames, WGS-84 geodesy, J2
-//! gravity and the small linear algebra beneath them. Depends only on the
+//! gravity, over nalgebra's vectors and rotations. Depends only on the
 //! foundation (`constants`).
 
 pub mod frames;
 pub mod geodesy;
 pub mod gravity;
-pub mod linalg;
