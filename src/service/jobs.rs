@@ -11,10 +11,12 @@
 //! if the renewal finds the job no longer held here (cancelled through
 //! another replica, or taken over), the design stops.
 //!
-//! The same workers run Monte Carlo chunks ([`super::montecarlo`]), but
-//! only when no design is waiting for them: each turn of a worker takes
-//! this process's queue first, then (shared store) the store's designs,
-//! and only then asks the store for a chunk; a running chunk gives way
+//! The same workers run engine-out fits ([`super::fits`]) and Monte Carlo
+//! chunks ([`super::montecarlo`]), but only when no design is waiting for
+//! them: each turn of a worker takes this process's queue first, then
+//! (shared store) the store's designs, then a fit, and only then asks the
+//! store for a chunk; a running fit runs waiting designs between two of
+//! its iterations; a running chunk gives way
 //! between two cases when a design arrives. Posting a set wakes idle
 //! workers ([`JobQueue::notify_work`]).
 //!
@@ -43,6 +45,7 @@ use uuid::Uuid;
 
 use super::cache::VersionCache;
 use super::error::AppError;
+use super::fits;
 use super::metrics::Metrics;
 use super::missions::Missions;
 use super::montecarlo::{self, McRuntime};
@@ -318,6 +321,9 @@ fn worker_loop(ctx: &WorkerContext) {
         if ctx.worker.store.shared() && claim_from_store(ctx) {
             continue;
         }
+        if fits::run_next(&ctx.worker, ctx.job_timeout, &|| run_waiting_designs(ctx)) {
+            continue;
+        }
         if montecarlo::run_next(&ctx.worker, &ctx.mc) {
             continue;
         }
@@ -325,6 +331,23 @@ fn worker_loop(ctx: &WorkerContext) {
             None => return,
             Some(Some(job)) => run_queued(ctx, job),
             Some(None) => {}
+        }
+    }
+}
+
+/// Run every design waiting for this worker now: this process's queue,
+/// then (shared store) the store's. Called by a fit between two of its
+/// iterations, so that designs come first.
+fn run_waiting_designs(ctx: &WorkerContext) {
+    loop {
+        match ctx.worker.queue.pop(Some(Duration::ZERO), None) {
+            Some(Some(job)) => run_queued(ctx, job),
+            None => return,
+            Some(None) => {
+                if !(ctx.worker.store.shared() && claim_from_store(ctx)) {
+                    return;
+                }
+            }
         }
     }
 }

@@ -11,6 +11,7 @@ pub mod auth;
 pub mod cache;
 pub mod config;
 pub mod error;
+pub mod fits;
 pub mod ids;
 pub mod jobs;
 pub mod metrics;
@@ -100,6 +101,14 @@ impl Application {
             tracing::info!(
                 claims = mc_recovered,
                 "re-queued Monte Carlo chunks left unfinished by the previous process"
+            );
+        }
+        // Engine-out fits a previous process left running.
+        let fits_recovered = store.recover_fits(&time::now_rfc3339()).await?;
+        if fits_recovered > 0 {
+            tracing::info!(
+                fits = fits_recovered,
+                "re-queued engine-out fits left unfinished by the previous process"
             );
         }
         let pool = Arc::new(

@@ -207,6 +207,78 @@ pub fn default_engine_out_times_s(model: &Model) -> Vec<f64> {
         .collect()
 }
 
+/// Most engine-out cases of one fit.
+pub const MAX_FIT_CASES: usize = 100;
+
+/// The engine-out times and start coefficients of a fit, defaults filled
+/// in, or the first rule they break: at least one and at most
+/// [`MAX_FIT_CASES`] times, each finite, after liftoff and before
+/// separation (0 < t_eo < t_sep - t_lo), in strictly increasing order
+/// (field `engine_out_times_s[i]`); finite start coefficients (field
+/// `start.c1_deg_per_ft` / `start.c2_deg_per_ft2`). Nothing is flown.
+pub fn checked_options(
+    model: &Model,
+    options: &FitOptions,
+) -> Result<(Vec<f64>, EngineOutCase), CaseError> {
+    let times = match &options.times_s {
+        Some(t) => t.clone(),
+        None => default_engine_out_times_s(model),
+    };
+    if times.is_empty() {
+        return Err(CaseError::invalid(
+            "engine_out_times_s",
+            "no engine-out case to fit (give at least one time)",
+        ));
+    }
+    if times.len() > MAX_FIT_CASES {
+        return Err(CaseError::invalid(
+            "engine_out_times_s",
+            format!(
+                "at most {MAX_FIT_CASES} engine-out cases (got {})",
+                times.len()
+            ),
+        ));
+    }
+    let flight_s = model.separation_time_s - model.liftoff.time_s;
+    for (i, &t) in times.iter().enumerate() {
+        let field = format!("engine_out_times_s[{i}]");
+        if !t.is_finite() {
+            return Err(CaseError::invalid(field, format!("must be finite (got {t})")));
+        }
+        if !(t > 0.0 && t < flight_s) {
+            return Err(CaseError::invalid(
+                field,
+                format!(
+                    "must lie after liftoff and before SRB separation, 0 < t < {flight_s} s (got {t})"
+                ),
+            ));
+        }
+        if i > 0 && t <= times[i - 1] {
+            return Err(CaseError::invalid(
+                field,
+                format!(
+                    "times must be strictly increasing (got {t} after {})",
+                    times[i - 1]
+                ),
+            ));
+        }
+    }
+    let start = options.start.unwrap_or(model.case.mission.engine_out);
+    if !start.c1_deg_per_ft.is_finite() {
+        return Err(CaseError::invalid(
+            "start.c1_deg_per_ft",
+            format!("must be finite (got {})", start.c1_deg_per_ft),
+        ));
+    }
+    if !start.c2_deg_per_ft2.is_finite() {
+        return Err(CaseError::invalid(
+            "start.c2_deg_per_ft2",
+            format!("must be finite (got {})", start.c2_deg_per_ft2),
+        ));
+    }
+    Ok((times, start))
+}
+
 /// A case of the problem: its checkpoint at t_eo on the nominal flight.
 struct Case {
     t_eo_s: f64,
@@ -383,28 +455,7 @@ pub fn fit_engine_out(
     } else {
         options.threads
     };
-    let times = match &options.times_s {
-        Some(t) => t.clone(),
-        None => default_engine_out_times_s(model),
-    };
-    if times.is_empty() {
-        return Err(CaseError::invalid("engine_out_times_s", "no engine-out case to fit").into());
-    }
-    if let Some((i, t)) = times.iter().enumerate().find(|(_, t)| !t.is_finite()) {
-        return Err(CaseError::invalid(
-            format!("engine_out_times_s[{i}]"),
-            format!("must be finite (got {t})"),
-        )
-        .into());
-    }
-    let start = options.start.unwrap_or(model.case.mission.engine_out);
-    if !(start.c1_deg_per_ft.is_finite() && start.c2_deg_per_ft2.is_finite()) {
-        return Err(CaseError::invalid(
-            "engine_out.c1_deg_per_ft",
-            "the start coefficients must be finite",
-        )
-        .into());
-    }
+    let (times, start) = checked_options(model, options)?;
     table
         .validate()
         .map_err(|e| CaseError::invalid("chi_table", e.to_string()))?;

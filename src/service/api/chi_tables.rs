@@ -349,6 +349,10 @@ pub struct AdjustQuery {
     /// Engine-out time since liftoff [s] (MODEL.md §9).
     #[serde(default)]
     pub engine_out_s: Option<f64>,
+    /// With `engine_out_s`: take (c1, c2) from this succeeded engine-out
+    /// fit of the launch instead of the mission's.
+    #[serde(default)]
+    pub fit: Option<String>,
     /// `json` or `csv`.
     #[serde(default)]
     pub format: Option<String>,
@@ -356,7 +360,9 @@ pub struct AdjustQuery {
 
 /// `GET /v1/launches/{launch}/chi-tables/{version}/adjusted`: the table
 /// with the launch-slip yaw bias and/or the engine-out I-Loads applied,
-/// computed on request and never stored.
+/// computed on request and never stored. The engine-out coefficients are
+/// the mission's, or those of a stored fit (`fit=ID`: 404 for an unknown
+/// fit, 422 for a fit of another launch or one not succeeded).
 pub async fn adjusted(
     State(st): State<AppState>,
     ApiPath((launch, version)): ApiPath<(String, String)>,
@@ -378,8 +384,21 @@ pub async fn adjusted(
             "give launch_slip_min and/or engine_out_s",
         ));
     }
+    if q.fit.is_some() && t_eo.is_none() {
+        return Err(AppError::invalid(
+            "fit",
+            "a fit's coefficients apply to an engine out: give engine_out_s too",
+        ));
+    }
     let v = load_version(&st, &launch, &version).await?;
+    let fit = match &q.fit {
+        Some(id) => Some(super::fits::usable_fit(&st, &v.launch, id).await?),
+        None => None,
+    };
     let (table, case) = table_and_case(&st, &v).await?;
+    let coefficients = fit
+        .as_ref()
+        .map_or(case.mission.engine_out, |(_, f)| f.coefficients());
     let adjusted = run_cpu(&st.cpu, move || -> Result<_, AppError> {
         let mut t = table;
         if let Some(s) = slip {
@@ -389,7 +408,7 @@ pub async fn adjusted(
         let mut dh_eo_ft = None;
         if let Some(t_eo) = t_eo {
             let model = Model::from_case(&case).map_err(|e| AppError::from_case("case", &e))?;
-            let (eo, dh) = engine_out_table(&model, &t, t_eo, &case.mission.engine_out).map_err(
+            let (eo, dh) = engine_out_table(&model, &t, t_eo, &coefficients).map_err(
                 |e| match e {
                     FlyError::Sim(SimError::Case(c)) => AppError::from_case("", &c),
                     other => AppError::invalid(
@@ -401,7 +420,7 @@ pub async fn adjusted(
             t = eo;
             dh_eo_ft = Some(dh);
         }
-        Ok((t, dh_eo_ft, case.mission.engine_out))
+        Ok((t, dh_eo_ft, coefficients))
     })
     .await??;
     let (table, dh_eo_ft, coefficients) = adjusted;
@@ -429,6 +448,13 @@ pub async fn adjusted(
             "engine_out_s": t_eo,
             "engine_out_delta_altitude_ft": dh_eo_ft,
             "engine_out_coefficients": t_eo.map(|_| coefficients),
+            "engine_out_coefficients_source": t_eo.map(|_| if fit.is_some() { "fit" } else { "mission" }),
+            "engine_out_fit": fit.as_ref().map(|(rec, _)| json!({
+                "id": rec.id,
+                "url": super::fits::fit_url(rec.id),
+                "version": rec.version,
+                "chi_table_sha256": rec.chi_table_sha256,
+            })),
         },
         "chi_table_sha256": sha,
         "chi_table": table,

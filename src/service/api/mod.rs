@@ -4,6 +4,7 @@
 
 mod chi_tables;
 mod designs;
+mod fits;
 mod health;
 mod jobs;
 mod missions;
@@ -157,6 +158,11 @@ fn v1_routes() -> Routes {
             "/v1/launches/{launch}/chi-tables/{version}/assessments",
             chi_tables::assess,
         )
+        .post(
+            "/v1/launches/{launch}/chi-tables/{version}/engine-out-fit",
+            fits::post_fit,
+        )
+        .get("/v1/engine-out-fits/{id}", fits::get_fit)
         .get(
             "/v1/launches/{launch}/chi-tables/{version}/plot.svg",
             plots::table_plot,

@@ -432,6 +432,54 @@ pub enum Recorded {
     NotHeld,
 }
 
+/// An engine-out coefficient fit to store, queued (issue 11).
+#[derive(Debug, Clone)]
+pub struct NewFit {
+    /// Fit id.
+    pub id: Uuid,
+    /// Launch id.
+    pub launch: String,
+    /// The version it fits on.
+    pub version: i64,
+    /// That version's Chi Table SHA-256.
+    pub chi_table_sha256: String,
+    /// The request with every default filled in (JSON).
+    pub request: String,
+    /// Now (RFC 3339).
+    pub created_at: String,
+}
+
+/// A stored engine-out fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitRecord {
+    /// Fit id.
+    pub id: Uuid,
+    /// Launch id.
+    pub launch: String,
+    /// The version it fits on.
+    pub version: i64,
+    /// That version's Chi Table SHA-256.
+    pub chi_table_sha256: String,
+    /// The request (JSON).
+    pub request: String,
+    /// State.
+    pub state: JobState,
+    /// The engine's fit (JSON), once succeeded.
+    pub result: Option<String>,
+    /// Why it failed or was cancelled.
+    pub error: Option<String>,
+    /// Times a worker started it.
+    pub attempt: i64,
+    /// Replica that claimed it last.
+    pub replica: Option<String>,
+    /// Accepted at.
+    pub created_at: String,
+    /// Last started at.
+    pub started_at: Option<String>,
+    /// Finished at.
+    pub finished_at: Option<String>,
+}
+
 /// Store errors are internal: the caller maps them to 500.
 pub type StoreResult<T> = Result<T, anyhow::Error>;
 
@@ -589,4 +637,35 @@ pub trait Store: Send + Sync + 'static {
     /// (every one on SQLite; on PostgreSQL those this replica id held, the
     /// others being claimable once their leases run out). How many.
     async fn recover_mc(&self, now: &str) -> StoreResult<u64>;
+
+    // Engine-out fits (issue 11): claimed, leased, renewed and fenced like
+    // jobs; a finished fit is never changed.
+
+    /// Store a queued fit (its version must exist).
+    async fn create_fit(&self, fit: NewFit) -> StoreResult<FitRecord>;
+
+    /// A fit by id.
+    async fn get_fit(&self, id: Uuid) -> StoreResult<Option<FitRecord>>;
+
+    /// Claim the oldest fit that is queued, or running under a lease that
+    /// has run out, skipping fits other claims hold at this moment:
+    /// running on this replica with a fresh lease, attempt + 1.
+    async fn claim_fit(&self, now: &str) -> StoreResult<Option<FitRecord>>;
+
+    /// Extend this replica's lease on a running fit; `false` when it is no
+    /// longer running here.
+    async fn renew_fit(&self, id: Uuid) -> StoreResult<bool>;
+
+    /// running here -> succeeded with the fit's result (JSON).
+    async fn complete_fit(&self, id: Uuid, result: &str, now: &str) -> StoreResult<Finish>;
+
+    /// queued, or running here -> failed.
+    async fn fail_fit(&self, id: Uuid, error: &str, now: &str) -> StoreResult<Finish>;
+
+    /// running here -> queued (a shutdown interrupted it).
+    async fn release_fit(&self, id: Uuid, now: &str) -> StoreResult<()>;
+
+    /// At start: fits left running set back to queued (every one on
+    /// SQLite; on PostgreSQL those this replica id held). How many.
+    async fn recover_fits(&self, now: &str) -> StoreResult<u64>;
 }

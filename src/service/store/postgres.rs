@@ -39,6 +39,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "monte carlo",
         include_str!("../../../migrations/postgres/0002_montecarlo.sql"),
     ),
+    (
+        3,
+        "engine out fits",
+        include_str!("../../../migrations/postgres/0003_engine_out_fits.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,

@@ -18,8 +18,8 @@
 //!   as read until commit;
 //! - `{skip_locked}`: closing a claim's subselect, whose table is named
 //!   `claim`: rows other claims are taking at this moment are skipped;
-//! - `{job_columns}`, `{set_columns}`: the columns [`job_of`] and
-//!   [`mc_set_of`] read.
+//! - `{job_columns}`, `{set_columns}`, `{fit_columns}`: the columns
+//!   [`job_of`], [`mc_set_of`] and [`fit_of`] read.
 //!
 //! How one finish at a time is made safe:
 //! - SQLite runs one writer at a time, and every transaction here begins
@@ -41,9 +41,9 @@ use sqlx::{
 use uuid::Uuid;
 
 use super::{
-    Backend, ChunkStep, Created, Finish, JobProgress, JobRecord, JobState, McCase, McChunk,
-    McCreated, McSetRecord, McWork, NewJob, NewMcSet, NewVersion, Recorded, Store, StoreOptions,
-    StoreResult, VersionRecord, VersionSelector, VersionSummary,
+    Backend, ChunkStep, Created, Finish, FitRecord, JobProgress, JobRecord, JobState, McCase,
+    McChunk, McCreated, McSetRecord, McWork, NewFit, NewJob, NewMcSet, NewVersion, Recorded,
+    Store, StoreOptions, StoreResult, VersionRecord, VersionSelector, VersionSummary,
 };
 
 /// A backend's connection.
@@ -136,6 +136,11 @@ const MC_SET_COLUMNS: &str =
     "id, client_key, mission, spec, nominal, state, cases_total, chunk_cases, chunks_total, \
      chunks_done, cases_done, finalized_by, summary, error, created_at, started_at, finished_at";
 
+/// `{fit_columns}`: what [`fit_of`] reads.
+const FIT_COLUMNS: &str =
+    "id, launch, version, chi_table_sha256, request, state, result, error, attempt, claimed_by, \
+     created_at, started_at, finished_at";
+
 /// A version's columns: the listing's, then the rest.
 const VERSION_SUMMARY_COLUMNS: &str = "version, job_id, balloon_id, summary, sha256, created_at";
 
@@ -222,6 +227,24 @@ fn mc_set_of(row: &impl Cells) -> StoreResult<McSetRecord> {
     })
 }
 
+fn fit_of(row: &impl Cells) -> StoreResult<FitRecord> {
+    Ok(FitRecord {
+        id: uuid_of(row, "id", "fit")?,
+        launch: row.text("launch")?,
+        version: row.int("version")?,
+        chi_table_sha256: row.text("chi_table_sha256")?,
+        request: row.text("request")?,
+        state: state_of(&row.text("state")?, "fit")?,
+        result: row.text_opt("result")?,
+        error: row.text_opt("error")?,
+        attempt: row.int("attempt")?,
+        replica: row.text_opt("claimed_by")?,
+        created_at: row.text("created_at")?,
+        started_at: row.text_opt("started_at")?,
+        finished_at: row.text_opt("finished_at")?,
+    })
+}
+
 fn mc_chunk_of(row: &impl Cells) -> StoreResult<McChunk> {
     Ok(McChunk {
         set_id: uuid_of(row, "set_id", "set")?,
@@ -273,6 +296,7 @@ impl<D: Dialect> SqlStore<D> {
         let sql = template
             .replace("{job_columns}", JOB_COLUMNS)
             .replace("{set_columns}", MC_SET_COLUMNS)
+            .replace("{fit_columns}", FIT_COLUMNS)
             .replace("{lease_until}", &self.lease_until)
             .replace("{lease}", D::LEASE)
             .replace("{finalize_lease}", D::FINALIZE_LEASE)
@@ -1031,6 +1055,134 @@ where
         };
         tx.commit().await?;
         Ok(chunks.rows_affected() + sets.rows_affected())
+    }
+
+    async fn create_fit(&self, fit: NewFit) -> StoreResult<FitRecord> {
+        sqlx::query(
+            "INSERT INTO engine_out_fits (id, launch, version, chi_table_sha256, request, state, attempt, \
+                                          created_at, updated_at) \
+             VALUES ($1, $2, $3, $4, $5, 'queued', 0, $6, $6)",
+        )
+        .bind(fit.id.to_string())
+        .bind(fit.launch.as_str())
+        .bind(fit.version)
+        .bind(fit.chi_table_sha256.as_str())
+        .bind(fit.request.as_str())
+        .bind(fit.created_at.as_str())
+        .execute(&self.pool)
+        .await?;
+        self.get_fit(fit.id)
+            .await?
+            .context("fit vanished after insert")
+    }
+
+    async fn get_fit(&self, id: Uuid) -> StoreResult<Option<FitRecord>> {
+        let row = sqlx::query(&self.sql("SELECT {fit_columns} FROM engine_out_fits WHERE id = $1"))
+            .bind(id.to_string())
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(fit_of).transpose()
+    }
+
+    async fn claim_fit(&self, now: &str) -> StoreResult<Option<FitRecord>> {
+        let row = sqlx::query(&self.sql(
+            "UPDATE engine_out_fits SET state = 'running', attempt = attempt + 1, started_at = $1, \
+                                        updated_at = $1, claimed_by = $2, {lease} = {lease_until} \
+             WHERE id = (SELECT claim.id FROM engine_out_fits claim \
+                         WHERE claim.state = 'queued' \
+                            OR (claim.state = 'running' AND claim.{lease} < {now}) \
+                         ORDER BY claim.{seq} LIMIT 1{skip_locked}) \
+             RETURNING {fit_columns}",
+        ))
+        .bind(now)
+        .bind(self.replica())
+        .fetch_optional(&self.pool)
+        .await?;
+        row.as_ref().map(fit_of).transpose()
+    }
+
+    async fn renew_fit(&self, id: Uuid) -> StoreResult<bool> {
+        let n = sqlx::query(&self.sql(
+            "UPDATE engine_out_fits SET {lease} = {lease_until} \
+             WHERE id = $1 AND state = 'running' AND claimed_by = $2",
+        ))
+        .bind(id.to_string())
+        .bind(self.replica())
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(n == 1)
+    }
+
+    async fn complete_fit(&self, id: Uuid, result: &str, now: &str) -> StoreResult<Finish> {
+        let id_s = id.to_string();
+        let n = sqlx::query(&self.sql(
+            "UPDATE engine_out_fits SET state = 'succeeded', result = $2, error = NULL, finished_at = $3, \
+                                        updated_at = $3, {lease} = NULL \
+             WHERE id = $1 AND state = 'running' AND claimed_by = $4",
+        ))
+        .bind(id_s.as_str())
+        .bind(result)
+        .bind(now)
+        .bind(self.replica())
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        self.finished(n, "engine_out_fits", &id_s, "completing an unknown fit")
+            .await
+    }
+
+    async fn fail_fit(&self, id: Uuid, error: &str, now: &str) -> StoreResult<Finish> {
+        let id_s = id.to_string();
+        let n = sqlx::query(&self.sql(
+            "UPDATE engine_out_fits SET state = 'failed', error = $2, finished_at = $3, updated_at = $3, \
+                                        {lease} = NULL \
+             WHERE id = $1 AND (state = 'queued' OR (state = 'running' AND claimed_by = $4))",
+        ))
+        .bind(id_s.as_str())
+        .bind(error)
+        .bind(now)
+        .bind(self.replica())
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        self.finished(n, "engine_out_fits", &id_s, "failing an unknown fit")
+            .await
+    }
+
+    async fn release_fit(&self, id: Uuid, now: &str) -> StoreResult<()> {
+        sqlx::query(&self.sql(
+            "UPDATE engine_out_fits SET state = 'queued', updated_at = $2, claimed_by = NULL, {lease} = NULL \
+             WHERE id = $1 AND state = 'running' AND claimed_by = $3",
+        ))
+        .bind(id.to_string())
+        .bind(now)
+        .bind(self.replica())
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    async fn recover_fits(&self, now: &str) -> StoreResult<u64> {
+        let requeue = "UPDATE engine_out_fits SET state = 'queued', updated_at = $1, claimed_by = NULL, \
+                                                  {lease} = NULL \
+                       WHERE state = 'running'";
+        let done = if D::SHARED {
+            // Another replica's fit is claimable once its lease runs out.
+            sqlx::query(&self.sql(&format!("{requeue} AND claimed_by = $2")))
+                .bind(now)
+                .bind(self.replica())
+                .execute(&self.pool)
+                .await?
+        } else {
+            // Only this process uses the file: a running fit was left by
+            // the one before.
+            sqlx::query(&self.sql(requeue))
+                .bind(now)
+                .execute(&self.pool)
+                .await?
+        };
+        Ok(done.rows_affected())
     }
 }
 

@@ -44,6 +44,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "monte carlo",
         include_str!("../../../migrations/sqlite/0003_montecarlo.sql"),
     ),
+    (
+        4,
+        "engine out fits",
+        include_str!("../../../migrations/sqlite/0004_engine_out_fits.sql"),
+    ),
 ];
 
 /// SQLite's words for [`SqlStore`].

@@ -1,0 +1,360 @@
+//! Engine-out coefficient fits (issue 11) on the design workers.
+//!
+//! `POST …/chi-tables/{version}/engine-out-fit` checks the request against
+//! the version's case (every rule of [`checked_options`], nothing flown)
+//! and stores the fit queued, with the version it fits on and that
+//! version's table SHA-256. Workers claim fits from the store like Monte
+//! Carlo chunks (the same lease and holder rules: a replica whose lease ran
+//! out cannot write; another takes an expired fit over), after designs and
+//! before Monte Carlo work, and store the engine's [`EngineOutFit`] once.
+//!
+//! Designs come first: a fit cannot give its work back between two
+//! iterations without changing its result (the solver's state is more
+//! than its point), so instead the worker running it runs every design
+//! waiting for this process (and, with a shared store, the store's) inline
+//! between two iterations, then goes on with the fit. A design waits at
+//! most one iteration of the fit (about a second on the reference
+//! mission), and the fit's numbers do not depend on what ran meanwhile.
+//!
+//! A fit flies its cases on as many threads as the machine has cores (the
+//! worker's and its helpers, all at the workers' low priority).
+
+use std::ops::ControlFlow;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+use uuid::Uuid;
+
+use super::store::{Finish, FitRecord, VersionSelector};
+use super::time::now_rfc3339;
+use super::worker::{keep_lease_with, Worker};
+use crate::engine::design::engine_out_fit::{
+    checked_options, fit_engine_out, EngineOutFit, FitError, FitOptions, FitSolver,
+};
+use crate::engine::error::CaseError;
+use crate::engine::flight::adjust::apply_slip;
+use crate::engine::flight::chi_table::ChiTable;
+use crate::engine::models::case::{Case, EngineOutCase};
+use crate::engine::models::model::Model;
+
+/// The body of `POST …/engine-out-fit`. Every field is optional.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitRequest {
+    /// `lm` / `levenberg_marquardt` (the default) or `powell`.
+    #[serde(default)]
+    pub solver: Option<String>,
+    /// Engine-out times since liftoff \[s\] (default: every 10 s from 10 s
+    /// after liftoff to 10 s before separation).
+    #[serde(default)]
+    pub engine_out_times_s: Option<Vec<f64>>,
+    /// Start coefficients (default: the mission's).
+    #[serde(default)]
+    pub start: Option<EngineOutCase>,
+    /// Fit on the table with this launch slip's yaw bias \[min\] (MODEL.md
+    /// §8); default: the table as designed.
+    #[serde(default)]
+    pub launch_slip_min: Option<f64>,
+}
+
+/// What a fit runs, every default filled in (stored with the fit).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitSpec {
+    /// The solver.
+    pub solver: FitSolver,
+    /// Engine-out times since liftoff \[s\].
+    pub engine_out_times_s: Vec<f64>,
+    /// Start coefficients.
+    pub start: EngineOutCase,
+    /// The launch slip whose yaw bias the table carries \[min\], if any.
+    pub launch_slip_min: Option<f64>,
+}
+
+impl FitSpec {
+    /// The engine's options on `threads` threads.
+    pub fn options(&self, threads: usize) -> FitOptions {
+        FitOptions {
+            solver: self.solver,
+            times_s: Some(self.engine_out_times_s.clone()),
+            start: Some(self.start),
+            threads,
+        }
+    }
+}
+
+/// Check a request against the version's table and case: the spec it
+/// runs, and the table it fits on (slip-adjusted when asked). Nothing is
+/// flown.
+pub fn check_request(
+    req: &FitRequest,
+    table: &ChiTable,
+    case: &Case,
+) -> Result<(FitSpec, ChiTable), CaseError> {
+    let solver = match req.solver.as_deref() {
+        None => FitSolver::default(),
+        Some(s) => s
+            .parse::<FitSolver>()
+            .map_err(|e| CaseError::invalid("solver", e))?,
+    };
+    let model = Model::from_case(case)?;
+    let table = match req.launch_slip_min {
+        Some(s) => apply_slip(table, case.mission.launch_slip_yaw_bias.as_ref(), s)?,
+        None => table.clone(),
+    };
+    let options = FitOptions {
+        solver,
+        times_s: req.engine_out_times_s.clone(),
+        start: req.start,
+        threads: 1,
+    };
+    let (times, start) = checked_options(&model, &options)?;
+    Ok((
+        FitSpec {
+            solver,
+            engine_out_times_s: times,
+            start,
+            launch_slip_min: req.launch_slip_min,
+        },
+        table,
+    ))
+}
+
+/// The stored spec of a fit.
+pub fn spec_of(rec: &FitRecord) -> anyhow::Result<FitSpec> {
+    serde_json::from_str(&rec.request)
+        .map_err(|e| anyhow::anyhow!("stored request of fit {}: {e}", rec.id))
+}
+
+/// The stored result of a succeeded fit.
+pub fn result_of(rec: &FitRecord) -> anyhow::Result<Option<EngineOutFit>> {
+    rec.result
+        .as_deref()
+        .map(|r| {
+            serde_json::from_str(r)
+                .map_err(|e| anyhow::anyhow!("stored result of fit {}: {e}", rec.id))
+        })
+        .transpose()
+}
+
+/// How a fit ended on this worker.
+enum Outcome {
+    Done(Box<EngineOutFit>),
+    /// It can never succeed: fail it with the reason.
+    Failed(String),
+    /// The store did not answer, or a shutdown: give it back, queued.
+    Release(String),
+    /// The lease was lost: write nothing.
+    Lost,
+}
+
+/// Why the observer stopped a fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stop {
+    Shutdown,
+    Lost,
+    Timeout,
+}
+
+/// Claim and run the next fit, if the store has one; whether there was
+/// one. `run_designs` runs the designs waiting for this worker (called
+/// between two iterations of the fit); `timeout` bounds a fit's run.
+pub(super) fn run_next(ctx: &Worker, timeout: Duration, run_designs: &dyn Fn()) -> bool {
+    if ctx.queue.is_closed() {
+        return false;
+    }
+    match ctx.runtime.block_on(ctx.store.claim_fit(&now_rfc3339())) {
+        Ok(Some(rec)) => {
+            let span = tracing::info_span!(
+                "fit", fit_id = %rec.id, launch = %rec.launch, version = rec.version,
+                attempt = rec.attempt
+            );
+            span.in_scope(|| run_fit(ctx, rec, timeout, run_designs));
+            true
+        }
+        Ok(None) => false,
+        Err(e) => {
+            tracing::warn!(error = ?e, "could not ask the store for an engine-out fit");
+            false
+        }
+    }
+}
+
+fn run_fit(ctx: &Worker, rec: FitRecord, timeout: Duration, run_designs: &dyn Fn()) {
+    ctx.busy.fetch_add(1, Ordering::SeqCst);
+    let id = rec.id;
+    let lost = Arc::new(AtomicBool::new(false));
+    let lease = keep_lease_with(ctx, lost.clone(), move |store| async move {
+        store.renew_fit(id).await
+    });
+    tracing::info!(replica = ctx.store.replica(), "engine-out fit started");
+    let started = Instant::now();
+    let outcome = catch_unwind(AssertUnwindSafe(|| {
+        execute(ctx, &rec, &lost, started, timeout, run_designs)
+    }))
+    .unwrap_or_else(|_| Outcome::Failed("internal error: the fit panicked".to_string()));
+    let lease_lost = lease.stop();
+    let now = now_rfc3339();
+    let store = &ctx.store;
+    let written = match outcome {
+        Outcome::Done(fit) => match serde_json::to_string(&*fit) {
+            Ok(json) => match ctx.runtime.block_on(store.complete_fit(id, &json, &now)) {
+                Ok(Finish::Done(_)) => {
+                    tracing::info!(
+                        c1_deg_per_ft = fit.c1_deg_per_ft,
+                        c2_deg_per_ft2 = fit.c2_deg_per_ft2,
+                        summed_cost = fit.summed_cost,
+                        converged = fit.converged,
+                        iterations = fit.iterations,
+                        flights = fit.flights,
+                        fit_wall_s = fit.wall_s,
+                        "engine-out fit stored"
+                    );
+                    Ok(())
+                }
+                Ok(Finish::NotRunning(state)) => {
+                    tracing::warn!(
+                        state = state.as_str(),
+                        "fit no longer held here (lease ran out); nothing stored"
+                    );
+                    Ok(())
+                }
+                Err(e) => Err(e),
+            },
+            Err(e) => ctx
+                .runtime
+                .block_on(store.fail_fit(id, &format!("internal error: {e}"), &now))
+                .map(|_| ()),
+        },
+        Outcome::Failed(reason) => {
+            tracing::warn!(%reason, "engine-out fit failed");
+            ctx.runtime
+                .block_on(store.fail_fit(id, &reason, &now))
+                .map(|_| ())
+        }
+        Outcome::Release(reason) => {
+            tracing::info!(%reason, "engine-out fit given back, queued");
+            ctx.runtime.block_on(store.release_fit(id, &now))
+        }
+        Outcome::Lost => {
+            tracing::warn!(lease_lost, "fit stopped: its lease ran out and another replica holds it");
+            Ok(())
+        }
+    };
+    if let Err(e) = written {
+        // Its lease runs out and a worker (or the next start) runs it again.
+        tracing::error!(error = ?e, "could not store the fit's outcome");
+    }
+    ctx.busy.fetch_sub(1, Ordering::SeqCst);
+}
+
+/// The version's table and case, from the store.
+fn load(ctx: &Worker, rec: &FitRecord) -> Result<(ChiTable, Case), Outcome> {
+    #[derive(Deserialize)]
+    struct JustTable {
+        chi_table: ChiTable,
+    }
+    let transient = |e: anyhow::Error| Outcome::Release(format!("reading the version: {e:#}"));
+    let v = ctx
+        .runtime
+        .block_on(
+            ctx.store
+                .get_version(&rec.launch, VersionSelector::Number(rec.version)),
+        )
+        .map_err(transient)?
+        .ok_or_else(|| Outcome::Failed(format!("version {} is not in the store", rec.version)))?;
+    if v.head.sha256 != rec.chi_table_sha256 {
+        return Err(Outcome::Failed(format!(
+            "version {} has table {}, not the {} the fit was posted for",
+            rec.version, v.head.sha256, rec.chi_table_sha256
+        )));
+    }
+    let table = serde_json::from_str::<JustTable>(&v.result)
+        .map_err(|e| Outcome::Failed(format!("stored table unreadable: {e}")))?
+        .chi_table;
+    let job = ctx
+        .runtime
+        .block_on(ctx.store.get_job(v.head.job_id))
+        .map_err(transient)?
+        .ok_or_else(|| Outcome::Failed(format!("the version's job {} is missing", v.head.job_id)))?;
+    let case: Case = serde_json::from_str(&job.case_json)
+        .map_err(|e| Outcome::Failed(format!("stored case unreadable: {e}")))?;
+    Ok((table, case))
+}
+
+fn execute(
+    ctx: &Worker,
+    rec: &FitRecord,
+    lost: &AtomicBool,
+    started: Instant,
+    timeout: Duration,
+    run_designs: &dyn Fn(),
+) -> Outcome {
+    let spec = match spec_of(rec) {
+        Ok(s) => s,
+        Err(e) => return Outcome::Failed(e.to_string()),
+    };
+    let (table, case) = match load(ctx, rec) {
+        Ok(x) => x,
+        Err(o) => return o,
+    };
+    let model = match Model::from_case(&case) {
+        Ok(m) => m,
+        Err(e) => return Outcome::Failed(format!("case error: {e}")),
+    };
+    let table = match spec.launch_slip_min {
+        Some(s) => match apply_slip(&table, case.mission.launch_slip_yaw_bias.as_ref(), s) {
+            Ok(t) => t,
+            Err(e) => return Outcome::Failed(format!("case error: {e}")),
+        },
+        None => table,
+    };
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut stop = None;
+    let fit = fit_engine_out(&model, &table, &spec.options(threads), |p| {
+        tracing::debug!(
+            iteration = p.iteration,
+            summed_cost = p.summed_cost,
+            flights = p.flights,
+            "fit iteration"
+        );
+        stop = if ctx.hard_stop.load(Ordering::SeqCst) {
+            Some(Stop::Shutdown)
+        } else if lost.load(Ordering::SeqCst) {
+            Some(Stop::Lost)
+        } else if started.elapsed() > timeout {
+            Some(Stop::Timeout)
+        } else {
+            None
+        };
+        if stop.is_some() {
+            return ControlFlow::Break(());
+        }
+        // Designs first: whatever waits runs now, on this thread; the fit
+        // goes on where it was.
+        ctx.busy.fetch_sub(1, Ordering::SeqCst);
+        run_designs();
+        ctx.busy.fetch_add(1, Ordering::SeqCst);
+        ControlFlow::Continue(())
+    });
+    match fit {
+        Ok(fit) => Outcome::Done(Box::new(fit)),
+        Err(FitError::Cancelled { iteration }) => match stop {
+            Some(Stop::Shutdown) => Outcome::Release("shutdown".to_string()),
+            Some(Stop::Timeout) => Outcome::Failed(format!(
+                "timed out: still running after the job timeout of {} s (at iteration {iteration})",
+                timeout.as_secs_f64()
+            )),
+            _ => Outcome::Lost,
+        },
+        Err(e) => Outcome::Failed(e.to_string()),
+    }
+}
+
+/// The id of a fit in a URL or a query (`None`: not an id, so no fit).
+pub fn parse_id(s: &str) -> Option<Uuid> {
+    Uuid::parse_str(s).ok()
+}
