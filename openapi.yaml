@@ -341,7 +341,8 @@ paths:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
         - { name: launch_slip_min, in: query, required: false, schema: { type: number }, description: "Launch slip [min] after the reference time, inside the mission's yaw-bias table." }
-        - { name: engine_out_s, in: query, required: false, schema: { type: number }, description: "Engine-out time since liftoff [s]." }
+        - { name: engine_out_s, in: query, required: false, schema: { type: number }, description: "Engine-out time since liftoff [s]: the table as the flight software holds it after the engine out (modified at the dh of the flight of the — slip-adjusted — table at that time). Flying it from liftoff is not the engine-out flight (MODEL.md §9)." }
+        - { name: fit, in: query, required: false, schema: { type: string, format: uuid }, description: "With engine_out_s: (c1, c2) from this succeeded engine-out fit of the same launch (any of its versions) instead of the mission's. 404 for an unknown fit; 422 (field `fit`) for a fit of another launch, one not succeeded, or without engine_out_s." }
         - { name: format, in: query, required: false, schema: { type: string, enum: [json, csv] } }
       responses:
         "200":
@@ -360,7 +361,9 @@ paths:
                       launch_slip_min: { type: [number, "null"] }
                       engine_out_s: { type: [number, "null"] }
                       engine_out_delta_altitude_ft: { type: [number, "null"] }
-                      engine_out_coefficients: { type: [object, "null"] }
+                      engine_out_coefficients: { type: [object, "null"], description: "{c1_deg_per_ft, c2_deg_per_ft2} applied." }
+                      engine_out_coefficients_source: { type: [string, "null"], enum: [mission, fit, null] }
+                      engine_out_fit: { type: [object, "null"], description: "With fit=ID: {id, url, version, chi_table_sha256} of the fit used." }
                   chi_table_sha256: { type: string }
                   chi_table: { type: array, items: { $ref: "#/components/schemas/ChiRow" } }
             text/csv:
@@ -398,6 +401,59 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "413": { $ref: "#/components/responses/TooLarge" }
         "422": { $ref: "#/components/responses/Invalid" }
+  /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
+    post:
+      tags: [chi-tables]
+      summary: Fit the engine-out pitch coefficients (c1, c2) on this version (MODEL.md §9), as a job on the workers.
+      description: |
+        Checks the body against the version's case (nothing is flown) and
+        stores the fit queued with the version it fits on and that
+        version's table SHA-256; answers 202 with its URL. A worker fits
+        (c1, c2) minimising the summed §6 cost at separation over the
+        engine-out cases, each flown as the engine-out flight (the table up
+        to t_eo, the modified table after), by Levenberg–Marquardt (default)
+        or the heritage Powell, and stores the result once; a stored fit is
+        never changed. Designs always come first: workers take a fit only
+        when no design waits, and a running fit runs waiting designs between
+        two of its iterations. A fit past the job timeout fails. Nothing is
+        stored for a refused post.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+        - $ref: "#/components/parameters/Version"
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/EngineOutFitRequest" }
+      responses:
+        "202":
+          description: Accepted; the fit is queued.
+          headers:
+            Location: { schema: { type: string }, description: The fit URL. }
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/EngineOutFit" }
+        "400": { $ref: "#/components/responses/BadJson" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+  /v1/engine-out-fits/{id}:
+    get:
+      tags: [chi-tables]
+      summary: An engine-out fit's state and, once succeeded, its result.
+      parameters:
+        - { name: id, in: path, required: true, schema: { type: string, format: uuid }, description: The fit id. }
+      responses:
+        "200":
+          description: The fit.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/EngineOutFit" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
 
   /v1/launches/{launch}/chi-tables/{version}/plot.svg:
     get:
@@ -690,7 +746,7 @@ components:
       description: The token's role may not use this route (a reader on a write route).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     NotFound:
-      description: Unknown launch, version, job or mission.
+      description: Unknown launch, version, job, mission, Monte Carlo set or engine-out fit.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     Conflict:
       description: The job or set has already finished, or a Monte Carlo key belongs to another set (code `conflict`).
@@ -790,6 +846,72 @@ components:
             srb: { type: object }
             core: { type: object }
             liftoff_mass: { type: object }
+    EngineOutFitRequest:
+      type: object
+      additionalProperties: false
+      description: Every field optional (`{}` fits the mission's default cases with Levenberg–Marquardt).
+      properties:
+        solver: { type: string, enum: [lm, levenberg_marquardt, powell], default: lm, description: "Levenberg–Marquardt on the stacked weighted residuals in variables scaled by the heritage steps, or the heritage Powell on the summed cost (slow: minutes)." }
+        engine_out_times_s:
+          type: array
+          minItems: 1
+          maxItems: 100
+          items: { type: number }
+          description: "Engine-out times since liftoff [s], strictly increasing, each 0 < t < t_sep - t_lo (field `engine_out_times_s[i]`); default every 10 s from 10 s after liftoff to 10 s before separation."
+        start:
+          type: object
+          additionalProperties: false
+          required: [c1_deg_per_ft, c2_deg_per_ft2]
+          description: Start coefficients (default the mission's).
+          properties:
+            c1_deg_per_ft: { type: number }
+            c2_deg_per_ft2: { type: number }
+        launch_slip_min: { type: number, description: "Fit on the table with this launch slip's yaw bias (MODEL.md §8); default the table as designed." }
+    EngineOutFit:
+      type: object
+      required: [id, url, state, launch, version, version_url, chi_table_sha256, request, attempt, created_at]
+      properties:
+        id: { type: string, format: uuid }
+        url: { type: string }
+        state: { type: string, enum: [queued, running, succeeded, failed, cancelled] }
+        launch: { type: string }
+        version: { type: integer, description: The version fitted on. }
+        version_url: { type: string }
+        chi_table_sha256: { type: string, description: "That version's table SHA-256." }
+        request: { type: object, description: "The request as run, every default filled in (solver, engine_out_times_s, start, launch_slip_min)." }
+        attempt: { type: integer, description: Times a worker started it. }
+        created_at: { type: string, format: date-time }
+        started_at: { type: string, format: date-time }
+        finished_at: { type: string, format: date-time }
+        error: { type: string, description: Why it failed. }
+        result:
+          type: object
+          description: Once succeeded, the engine's fit.
+          properties:
+            c1_deg_per_ft: { type: number }
+            c2_deg_per_ft2: { type: number }
+            solver: { type: string, enum: [levenberg_marquardt, powell] }
+            summed_cost: { type: number, description: "Summed §6 cost over the cases at the fit." }
+            summed_cost_start: { type: number }
+            start: { type: object }
+            converged: { type: boolean }
+            stop_reason: { type: string, description: "cost_reduction, small_step, cost_floor, gradient, max_iterations, no_progress (Levenberg–Marquardt); converged, max_iterations, brent_max_iterations (Powell)." }
+            iterations: { type: integer }
+            evaluations: { type: integer }
+            flights: { type: integer, description: "Flights flown (setup flights to each t_eo included; the rest continue from t_eo)." }
+            wall_s: { type: number }
+            table_flown: { type: string }
+            cases:
+              type: array
+              items:
+                type: object
+                properties:
+                  t_eo_s: { type: number }
+                  dh_eo_ft: { type: number }
+                  cost: { type: number }
+                  errors: { type: object, description: "{altitude_rate_m_s, heading_deg} with the fitted coefficients." }
+                  cost_start: { type: number }
+                  errors_start: { type: object }
     MonteCarloSet:
       type: object
       required: [id, url, state, mission, spec, created_at, progress, cases_url]

@@ -7,6 +7,9 @@
 //! replicas: held jobs skipped, expired leases taken over, the old holder
 //! fenced off. The same for Monte Carlo sets: chunks claimed, resumed,
 //! taken over and fenced, every case stored once, the set finished once.
+//! And for engine-out fits: stored against an existing version only,
+//! claimed once, renewed, taken over and fenced, finished once and never
+//! changed or deleted, released and recovered.
 
 mod common;
 
@@ -16,7 +19,7 @@ use std::time::Duration;
 
 use chango::service::store::{
     self, ChunkStep, Created, Finish, JobProgress, JobState, McCase, McChunk, McCreated, McWork,
-    NewJob, NewMcSet, NewVersion, Recorded, Store, StoreOptions, VersionSelector,
+    NewFit, NewJob, NewMcSet, NewVersion, Recorded, Store, StoreOptions, VersionSelector,
 };
 use common::pg::PgDb;
 use sqlx::Connection;
@@ -918,5 +921,156 @@ async fn mc_concurrent_chunks_finish_the_set_exactly_once() {
             all.iter().map(|c| c.index).collect::<Vec<_>>(),
             (0..60).collect::<Vec<_>>()
         );
+    }
+}
+
+fn new_fit(launch: &str, version: i64, sha: &str) -> NewFit {
+    NewFit {
+        id: Uuid::new_v4(),
+        launch: launch.into(),
+        version,
+        chi_table_sha256: sha.into(),
+        request: "{\"solver\":\"levenberg_marquardt\"}".into(),
+        created_at: now(),
+    }
+}
+
+/// Engine-out fits: a fit needs its version; one claim at a time, the
+/// oldest first; the holder renews and finishes, another replica cannot;
+/// an expired lease is taken over (attempt + 1) and the old holder fenced
+/// off; a finished fit is never changed (by the store or straight at the
+/// database) nor deleted; release and recovery put a running fit back.
+#[tokio::test]
+async fn engine_out_fits_are_claimed_fenced_and_kept() {
+    const TEST: &str = "engine_out_fits_are_claimed_fenced_and_kept";
+    for b in backends(TEST).await {
+        let s = &b.store;
+        let name = b.name;
+        let Created::New(j) = s.create_job(job("L", "A")).await.unwrap() else {
+            panic!()
+        };
+        s.claim_job(j.id, &now()).await.unwrap().unwrap();
+        s.succeed_job(j.id, version("a")).await.unwrap();
+        let sha = s
+            .get_version("L", VersionSelector::Number(1))
+            .await
+            .unwrap()
+            .unwrap()
+            .head
+            .sha256;
+        // No version 2: the database refuses the fit.
+        assert!(
+            s.create_fit(new_fit("L", 2, &sha)).await.is_err(),
+            "{name}: a fit of a missing version"
+        );
+        let first = s.create_fit(new_fit("L", 1, &sha)).await.unwrap();
+        assert_eq!(
+            (first.state, first.attempt, first.version, first.result.clone()),
+            (JobState::Queued, 0, 1, None),
+            "{name}"
+        );
+        assert_eq!(first.chi_table_sha256, sha);
+        let second = s.create_fit(new_fit("L", 1, &sha)).await.unwrap();
+
+        // Oldest first, one claim each.
+        let c1 = s.claim_fit(&now()).await.unwrap().unwrap();
+        assert_eq!((c1.id, c1.state, c1.attempt), (first.id, JobState::Running, 1));
+        assert_eq!(c1.replica.as_deref(), Some("a"));
+        let c2 = s.claim_fit(&now()).await.unwrap().unwrap();
+        assert_eq!(c2.id, second.id);
+        assert!(s.claim_fit(&now()).await.unwrap().is_none(), "{name}: nothing left");
+
+        // Another replica can neither claim (the leases hold), renew nor finish.
+        let other = b.replica("b", Duration::from_secs(30)).await;
+        assert!(other.claim_fit(&now()).await.unwrap().is_none());
+        assert!(s.renew_fit(first.id).await.unwrap());
+        assert!(!other.renew_fit(first.id).await.unwrap());
+        assert_eq!(
+            other.complete_fit(first.id, "{}", &now()).await.unwrap(),
+            Finish::NotRunning(JobState::Running)
+        );
+        assert_eq!(
+            other.fail_fit(first.id, "no", &now()).await.unwrap(),
+            Finish::NotRunning(JobState::Running)
+        );
+
+        // The holder finishes once; then nothing changes it.
+        assert_eq!(
+            s.complete_fit(first.id, "{\"c1_deg_per_ft\":1e-4}", &now())
+                .await
+                .unwrap(),
+            Finish::Done(None)
+        );
+        let done = s.get_fit(first.id).await.unwrap().unwrap();
+        assert_eq!(done.state, JobState::Succeeded);
+        assert_eq!(done.result.as_deref(), Some("{\"c1_deg_per_ft\":1e-4}"));
+        assert!(done.finished_at.is_some());
+        assert_eq!(
+            s.complete_fit(first.id, "{}", &now()).await.unwrap(),
+            Finish::NotRunning(JobState::Succeeded)
+        );
+        assert_eq!(
+            s.fail_fit(first.id, "late", &now()).await.unwrap(),
+            Finish::NotRunning(JobState::Succeeded)
+        );
+        s.release_fit(first.id, &now()).await.unwrap();
+        assert_eq!(
+            s.get_fit(first.id).await.unwrap().unwrap(),
+            done,
+            "{name}: release only from running"
+        );
+        for sql in [
+            "UPDATE engine_out_fits SET result = 'x' WHERE state = 'succeeded'",
+            "DELETE FROM engine_out_fits",
+            // Identity of an unfinished fit too.
+            "UPDATE engine_out_fits SET request = '{}' WHERE state = 'running'",
+        ] {
+            assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
+        }
+        if name == "postgresql" {
+            assert!(raw_exec(&b.url, "TRUNCATE engine_out_fits").await.is_err());
+        }
+        assert!(s.complete_fit(Uuid::new_v4(), "{}", &now()).await.is_err());
+        assert!(s.get_fit(Uuid::new_v4()).await.unwrap().is_none());
+
+        // Release: queued again, claimed again (attempt 2), then failed.
+        s.release_fit(second.id, &now()).await.unwrap();
+        let back = s.get_fit(second.id).await.unwrap().unwrap();
+        assert_eq!((back.state, back.replica.clone()), (JobState::Queued, None));
+        let again = s.claim_fit(&now()).await.unwrap().unwrap();
+        assert_eq!((again.id, again.attempt), (second.id, 2));
+        assert_eq!(
+            s.fail_fit(second.id, "flight failed", &now()).await.unwrap(),
+            Finish::Done(None)
+        );
+        let failed = s.get_fit(second.id).await.unwrap().unwrap();
+        assert_eq!(
+            (failed.state, failed.error.as_deref()),
+            (JobState::Failed, Some("flight failed"))
+        );
+
+        // Taken over: a short lease runs out, replica a claims it (attempt
+        // + 1) and the old holder is fenced off.
+        let third = s.create_fit(new_fit("L", 1, &sha)).await.unwrap();
+        let short = b.replica("c", Duration::from_millis(100)).await;
+        assert_eq!(short.claim_fit(&now()).await.unwrap().unwrap().id, third.id);
+        assert!(s.claim_fit(&now()).await.unwrap().is_none(), "{name}: held");
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let taken = s.claim_fit(&now()).await.unwrap().unwrap();
+        assert_eq!((taken.id, taken.attempt), (third.id, 2));
+        assert_eq!(taken.replica.as_deref(), Some("a"));
+        assert!(!short.renew_fit(third.id).await.unwrap());
+        assert_eq!(
+            short.complete_fit(third.id, "{}", &now()).await.unwrap(),
+            Finish::NotRunning(JobState::Running)
+        );
+
+        // Recovery at start puts this replica's running fit back.
+        assert_eq!(s.recover_fits(&now()).await.unwrap(), 1, "{name}");
+        assert_eq!(
+            s.get_fit(third.id).await.unwrap().unwrap().state,
+            JobState::Queued
+        );
+        assert_eq!(s.recover_fits(&now()).await.unwrap(), 0);
     }
 }
