@@ -965,7 +965,12 @@ async fn engine_out_fits_are_claimed_fenced_and_kept() {
         );
         let first = s.create_fit(new_fit("L", 1, &sha)).await.unwrap();
         assert_eq!(
-            (first.state, first.attempt, first.version, first.result.clone()),
+            (
+                first.state,
+                first.attempt,
+                first.version,
+                first.result.clone()
+            ),
             (JobState::Queued, 0, 1, None),
             "{name}"
         );
@@ -974,11 +979,17 @@ async fn engine_out_fits_are_claimed_fenced_and_kept() {
 
         // Oldest first, one claim each.
         let c1 = s.claim_fit(&now()).await.unwrap().unwrap();
-        assert_eq!((c1.id, c1.state, c1.attempt), (first.id, JobState::Running, 1));
+        assert_eq!(
+            (c1.id, c1.state, c1.attempt),
+            (first.id, JobState::Running, 1)
+        );
         assert_eq!(c1.replica.as_deref(), Some("a"));
         let c2 = s.claim_fit(&now()).await.unwrap().unwrap();
         assert_eq!(c2.id, second.id);
-        assert!(s.claim_fit(&now()).await.unwrap().is_none(), "{name}: nothing left");
+        assert!(
+            s.claim_fit(&now()).await.unwrap().is_none(),
+            "{name}: nothing left"
+        );
 
         // Another replica can neither claim (the leases hold), renew nor finish.
         let other = b.replica("b", Duration::from_secs(30)).await;
@@ -1040,7 +1051,9 @@ async fn engine_out_fits_are_claimed_fenced_and_kept() {
         let again = s.claim_fit(&now()).await.unwrap().unwrap();
         assert_eq!((again.id, again.attempt), (second.id, 2));
         assert_eq!(
-            s.fail_fit(second.id, "flight failed", &now()).await.unwrap(),
+            s.fail_fit(second.id, "flight failed", &now())
+                .await
+                .unwrap(),
             Finish::Done(None)
         );
         let failed = s.get_fit(second.id).await.unwrap().unwrap();

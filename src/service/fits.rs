@@ -240,7 +240,10 @@ fn run_fit(ctx: &Worker, rec: FitRecord, timeout: Duration, run_designs: &dyn Fn
             ctx.runtime.block_on(store.release_fit(id, &now))
         }
         Outcome::Lost => {
-            tracing::warn!(lease_lost, "fit stopped: its lease ran out and another replica holds it");
+            tracing::warn!(
+                lease_lost,
+                "fit stopped: its lease ran out and another replica holds it"
+            );
             Ok(())
         }
     };
@@ -279,7 +282,9 @@ fn load(ctx: &Worker, rec: &FitRecord) -> Result<(ChiTable, Case), Outcome> {
         .runtime
         .block_on(ctx.store.get_job(v.head.job_id))
         .map_err(transient)?
-        .ok_or_else(|| Outcome::Failed(format!("the version's job {} is missing", v.head.job_id)))?;
+        .ok_or_else(|| {
+            Outcome::Failed(format!("the version's job {} is missing", v.head.job_id))
+        })?;
     let case: Case = serde_json::from_str(&job.case_json)
         .map_err(|e| Outcome::Failed(format!("stored case unreadable: {e}")))?;
     Ok((table, case))

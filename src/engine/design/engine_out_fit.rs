@@ -243,7 +243,10 @@ pub fn checked_options(
     for (i, &t) in times.iter().enumerate() {
         let field = format!("engine_out_times_s[{i}]");
         if !t.is_finite() {
-            return Err(CaseError::invalid(field, format!("must be finite (got {t})")));
+            return Err(CaseError::invalid(
+                field,
+                format!("must be finite (got {t})"),
+            ));
         }
         if !(t > 0.0 && t < flight_s) {
             return Err(CaseError::invalid(

@@ -378,16 +378,16 @@ pub async fn adjusted(
     )?;
     let slip = finite_param("launch_slip_min", q.launch_slip_min)?;
     let t_eo = finite_param("engine_out_s", q.engine_out_s)?;
-    if slip.is_none() && t_eo.is_none() {
-        return Err(AppError::invalid(
-            "launch_slip_min",
-            "give launch_slip_min and/or engine_out_s",
-        ));
-    }
     if q.fit.is_some() && t_eo.is_none() {
         return Err(AppError::invalid(
             "fit",
             "a fit's coefficients apply to an engine out: give engine_out_s too",
+        ));
+    }
+    if slip.is_none() && t_eo.is_none() {
+        return Err(AppError::invalid(
+            "launch_slip_min",
+            "give launch_slip_min and/or engine_out_s",
         ));
     }
     let v = load_version(&st, &launch, &version).await?;
@@ -408,15 +408,14 @@ pub async fn adjusted(
         let mut dh_eo_ft = None;
         if let Some(t_eo) = t_eo {
             let model = Model::from_case(&case).map_err(|e| AppError::from_case("case", &e))?;
-            let (eo, dh) = engine_out_table(&model, &t, t_eo, &coefficients).map_err(
-                |e| match e {
+            let (eo, dh) =
+                engine_out_table(&model, &t, t_eo, &coefficients).map_err(|e| match e {
                     FlyError::Sim(SimError::Case(c)) => AppError::from_case("", &c),
                     other => AppError::invalid(
                         "engine_out_s",
                         format!("the flight to the engine out failed: {other}"),
                     ),
-                },
-            )?;
+                })?;
             t = eo;
             dh_eo_ft = Some(dh);
         }

@@ -92,7 +92,8 @@ pub async fn post_fit(
         .map_err(|e| AppError::from_case("", &e))?
         .0;
     let id = Uuid::new_v4();
-    let span = tracing::info_span!("fit", fit_id = %id, launch = %v.launch, version = v.head.version);
+    let span =
+        tracing::info_span!("fit", fit_id = %id, launch = %v.launch, version = v.head.version);
     async move {
         let fit = NewFit {
             id,
@@ -163,13 +164,18 @@ pub async fn usable_fit(
         };
         return Err(AppError::invalid(
             "fit",
-            format!("fit {} {why}; only a succeeded fit has coefficients", rec.id),
+            format!(
+                "fit {} {why}; only a succeeded fit has coefficients",
+                rec.id
+            ),
         ));
     }
     // Read back to check the stored request too.
     spec_of(&rec).map_err(AppError::internal)?;
     let fit = result_of(&rec)
         .map_err(AppError::internal)?
-        .ok_or_else(|| AppError::internal(anyhow::anyhow!("succeeded fit {} has no result", rec.id)))?;
+        .ok_or_else(|| {
+            AppError::internal(anyhow::anyhow!("succeeded fit {} has no result", rec.id))
+        })?;
     Ok((rec, fit))
 }

@@ -42,8 +42,8 @@ use uuid::Uuid;
 
 use super::{
     Backend, ChunkStep, Created, Finish, FitRecord, JobProgress, JobRecord, JobState, McCase,
-    McChunk, McCreated, McSetRecord, McWork, NewFit, NewJob, NewMcSet, NewVersion, Recorded,
-    Store, StoreOptions, StoreResult, VersionRecord, VersionSelector, VersionSummary,
+    McChunk, McCreated, McSetRecord, McWork, NewFit, NewJob, NewMcSet, NewVersion, Recorded, Store,
+    StoreOptions, StoreResult, VersionRecord, VersionSelector, VersionSummary,
 };
 
 /// A backend's connection.
@@ -1164,7 +1164,8 @@ where
     }
 
     async fn recover_fits(&self, now: &str) -> StoreResult<u64> {
-        let requeue = "UPDATE engine_out_fits SET state = 'queued', updated_at = $1, claimed_by = NULL, \
+        let requeue =
+            "UPDATE engine_out_fits SET state = 'queued', updated_at = $1, claimed_by = NULL, \
                                                   {lease} = NULL \
                        WHERE state = 'running'";
         let done = if D::SHARED {

@@ -1,0 +1,313 @@
+//! Engine-out coefficient fits through HTTP (port 0, fresh SQLite
+//! database, one worker): a small fit (two engine-out cases) posted, run on
+//! the worker and stored, equal to the engine's own fit of the same table
+//! and case; its coefficients used by `…/adjusted?fit=ID` and equal to the
+//! engine's adjusted table; refusals naming their field and storing
+//! nothing; a fit of another launch or one not finished refused; and a
+//! design posted while a (long) fit runs on the only worker finishing
+//! while the fit is still running (designs come first).
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use chango::engine::design::engine_out_fit::{fit_engine_out, FitOptions, FitSolver};
+use chango::engine::flight::chi_table::ChiTable;
+use chango::engine::flight::fly::engine_out_table;
+use chango::engine::models::case::EngineOutCase;
+use chango::engine::models::model::Model;
+use chango::service::missions::Missions;
+use chango::service::request::DesignRequest;
+use common::*;
+use serde_json::{json, Value};
+use sqlx::Connection;
+
+const LIMIT: Duration = Duration::from_secs(60);
+
+fn field(v: &Value) -> &str {
+    v["error"]["field"].as_str().unwrap_or("")
+}
+
+/// Post a design and wait for its version; the version number.
+async fn designed(app: &TestApp, launch: &str, balloon: &str) -> i64 {
+    let (status, job) = app
+        .post_json(
+            &format!("/v1/launches/{launch}/designs"),
+            &design_body(balloon),
+        )
+        .await;
+    assert_eq!(status, 202, "{job}");
+    let done = app.wait_job(job["id"].as_str().unwrap(), LIMIT).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    done["version"].as_i64().unwrap()
+}
+
+/// Poll a fit until it leaves queued/running.
+async fn wait_fit(app: &TestApp, id: &str) -> Value {
+    let start = Instant::now();
+    loop {
+        let (status, fit) = app.get_json(&format!("/v1/engine-out-fits/{id}")).await;
+        assert_eq!(status, 200, "{fit}");
+        let state = fit["state"].as_str().unwrap().to_string();
+        if state != "queued" && state != "running" {
+            return fit;
+        }
+        assert!(start.elapsed() < LIMIT, "fit {id} still {state}: {fit}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// Rows in the fits table, straight from the database file.
+async fn stored_fits(app: &TestApp) -> i64 {
+    let url = format!("sqlite://{}", app.dir.path().join("chango.db").display());
+    let mut c = sqlx::SqliteConnection::connect(&url).await.unwrap();
+    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM engine_out_fits")
+        .fetch_one(&mut c)
+        .await
+        .unwrap();
+    c.close().await.unwrap();
+    n
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fit_runs_on_the_worker_and_its_coefficients_adjust_the_table() {
+    let app = TestApp::spawn_with(Options {
+        workers: 1,
+        tokens: true,
+        shutdown_grace_s: 1,
+        ..Options::default()
+    })
+    .await;
+    let v = designed(&app, "L1", "B1").await;
+    assert_eq!(v, 1);
+    let post = "/v1/launches/L1/chi-tables/1/engine-out-fit";
+
+    // Refusals: each names its field, and none stores a fit.
+    for (body, status, name) in [
+        (json!({ "solver": "bfgs" }), 422, "solver"),
+        (json!({ "bogus": 1 }), 422, "bogus"),
+        (
+            json!({ "engine_out_times_s": [] }),
+            422,
+            "engine_out_times_s",
+        ),
+        (
+            json!({ "engine_out_times_s": [30, 20] }),
+            422,
+            "engine_out_times_s[1]",
+        ),
+        (
+            json!({ "engine_out_times_s": [40, 500] }),
+            422,
+            "engine_out_times_s[1]",
+        ),
+        (
+            json!({ "engine_out_times_s": [-1] }),
+            422,
+            "engine_out_times_s[0]",
+        ),
+        (
+            json!({ "start": { "c1_deg_per_ft": 1e-4 } }),
+            422,
+            "start.c2_deg_per_ft2",
+        ),
+        (json!({ "launch_slip_min": 1e6 }), 422, "launch_slip_min"),
+    ] {
+        let (s, e) = app.post_json(post, &body).await;
+        assert_eq!((s, field(&e)), (status, name), "{body}: {e}");
+    }
+    let (s, e) = app.post_raw(post, "{\"solver\": ").await;
+    assert_eq!(s, 400, "{e}");
+    let (s, _) = app
+        .post_json("/v1/launches/L1/chi-tables/7/engine-out-fit", &json!({}))
+        .await;
+    assert_eq!(s, 404);
+    let (s, _) = app
+        .post_json("/v1/launches/nope/chi-tables/1/engine-out-fit", &json!({}))
+        .await;
+    assert_eq!(s, 404);
+    let reader = app
+        .client
+        .post(app.url(post))
+        .bearer_auth(READER)
+        .json(&json!({}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(reader.status(), 403, "a reader may not fit");
+    assert_eq!(stored_fits(&app).await, 0, "a refused post stores nothing");
+
+    // A small fit: two cases, Levenberg–Marquardt.
+    let times = [40.0, 80.0];
+    let (s, accepted) = app
+        .post_json(
+            post,
+            &json!({ "engine_out_times_s": times, "solver": "lm" }),
+        )
+        .await;
+    assert_eq!(s, 202, "{accepted}");
+    let id = accepted["id"].as_str().unwrap().to_string();
+    assert_eq!(accepted["url"], format!("/v1/engine-out-fits/{id}"));
+    assert_eq!(accepted["request"]["solver"], "levenberg_marquardt");
+    assert_eq!(accepted["request"]["engine_out_times_s"], json!(times));
+    let fit = wait_fit(&app, &id).await;
+    assert_eq!(fit["state"], "succeeded", "{fit}");
+    let (_, version) = app.get_json("/v1/launches/L1/chi-tables/1").await;
+    assert_eq!(fit["version"], 1);
+    assert_eq!(fit["chi_table_sha256"], version["chi_table_sha256"]);
+    let r = &fit["result"];
+    assert_eq!(r["cases"].as_array().unwrap().len(), 2);
+    assert!(r["converged"].as_bool().unwrap(), "{r}");
+
+    // The engine's own fit of the same table and case, beside it. The fit
+    // is deterministic whatever the threads, so the numbers are equal
+    // bit for bit.
+    let table: ChiTable = serde_json::from_value(version["result"]["chi_table"].clone()).unwrap();
+    let req: DesignRequest = serde_json::from_value(design_body("B1")).unwrap();
+    let missions = Missions::load(None).unwrap();
+    let case = req
+        .prepare(
+            &missions,
+            chango::service::config::Settings::default().min_profile_levels,
+        )
+        .unwrap()
+        .case;
+    let engine = tokio::task::spawn_blocking({
+        let table = table.clone();
+        let case = case.clone();
+        move || {
+            let model = Model::from_case(&case).unwrap();
+            let fit = fit_engine_out(
+                &model,
+                &table,
+                &FitOptions {
+                    solver: FitSolver::LevenbergMarquardt,
+                    times_s: Some(times.to_vec()),
+                    start: None,
+                    threads: 1,
+                },
+                |_| std::ops::ControlFlow::Continue(()),
+            )
+            .unwrap();
+            let adjusted = engine_out_table(&model, &table, 60.0, &fit.coefficients())
+                .unwrap()
+                .0;
+            (fit, adjusted)
+        }
+    })
+    .await
+    .unwrap();
+    let (efit, eadjusted) = engine;
+    assert_eq!(r["c1_deg_per_ft"].as_f64().unwrap(), efit.c1_deg_per_ft);
+    assert_eq!(r["c2_deg_per_ft2"].as_f64().unwrap(), efit.c2_deg_per_ft2);
+    assert_eq!(r["summed_cost"].as_f64().unwrap(), efit.summed_cost);
+    assert_eq!(
+        r["iterations"].as_u64().unwrap(),
+        u64::from(efit.iterations)
+    );
+    for (c, e) in r["cases"].as_array().unwrap().iter().zip(&efit.cases) {
+        assert_eq!(c["t_eo_s"].as_f64().unwrap(), e.t_eo_s);
+        assert_eq!(c["cost"].as_f64().unwrap(), e.cost);
+        assert_eq!(
+            c["errors"]["altitude_rate_m_s"].as_f64().unwrap(),
+            e.errors.altitude_rate_m_s
+        );
+    }
+    // The fit lowered the summed cost from the mission's (0, 0).
+    assert!(efit.summed_cost < efit.summed_cost_start, "{efit:?}");
+
+    // The adjusted table with the fit's coefficients is the engine's.
+    let (s, adj) = app
+        .get_json(&format!(
+            "/v1/launches/L1/chi-tables/1/adjusted?engine_out_s=60&fit={id}"
+        ))
+        .await;
+    assert_eq!(s, 200, "{adj}");
+    let a = &adj["adjustments"];
+    assert_eq!(a["engine_out_coefficients_source"], "fit");
+    assert_eq!(a["engine_out_fit"]["id"], id.as_str());
+    let coefficients: EngineOutCase =
+        serde_json::from_value(a["engine_out_coefficients"].clone()).unwrap();
+    assert_eq!(coefficients, efit.coefficients());
+    assert_eq!(
+        adj["chi_table_sha256"],
+        sha256_hex(eadjusted.to_csv().as_bytes())
+    );
+    let (_, mission) = app
+        .get_json("/v1/launches/L1/chi-tables/1/adjusted?engine_out_s=60")
+        .await;
+    assert_eq!(
+        mission["adjustments"]["engine_out_coefficients_source"],
+        "mission"
+    );
+    assert_ne!(mission["chi_table_sha256"], adj["chi_table_sha256"]);
+
+    // Fits the adjusted table refuses.
+    let adjusted = |q: String| format!("/v1/launches/L1/chi-tables/1/adjusted?{q}");
+    let (s, e) = app.get_json(&adjusted(format!("fit={id}"))).await;
+    assert_eq!((s, field(&e)), (422, "fit"), "no engine out: {e}");
+    let (s, _) = app
+        .get_json(&adjusted(format!(
+            "engine_out_s=60&fit={}",
+            uuid::Uuid::new_v4()
+        )))
+        .await;
+    assert_eq!(s, 404, "unknown fit");
+    let (s, _) = app
+        .get_json(&adjusted("engine_out_s=60&fit=x".into()))
+        .await;
+    assert_eq!(s, 404, "not an id");
+    designed(&app, "L2", "B1").await;
+    let (s, e) = app
+        .get_json(&format!(
+            "/v1/launches/L2/chi-tables/1/adjusted?engine_out_s=60&fit={id}"
+        ))
+        .await;
+    assert_eq!((s, field(&e)), (422, "fit"), "another launch's fit: {e}");
+
+    // A long fit (Powell, the default cases: minutes) on the only worker:
+    // not usable while it runs, and a design posted meanwhile finishes
+    // while the fit is still running.
+    let (s, long) = app.post_json(post, &json!({ "solver": "powell" })).await;
+    assert_eq!(s, 202, "{long}");
+    let long_id = long["id"].as_str().unwrap().to_string();
+    let (s, e) = app
+        .get_json(&adjusted(format!("engine_out_s=60&fit={long_id}")))
+        .await;
+    assert_eq!((s, field(&e)), (422, "fit"), "an unfinished fit: {e}");
+    let start = Instant::now();
+    loop {
+        let (_, f) = app
+            .get_json(&format!("/v1/engine-out-fits/{long_id}"))
+            .await;
+        if f["state"] == "running" {
+            break;
+        }
+        assert!(start.elapsed() < LIMIT, "the fit did not start: {f}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let (s, job) = app
+        .post_json("/v1/launches/L1/designs", &design_body("B2"))
+        .await;
+    assert_eq!(s, 202, "{job}");
+    let done = app.wait_job(job["id"].as_str().unwrap(), LIMIT).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let (_, f) = app
+        .get_json(&format!("/v1/engine-out-fits/{long_id}"))
+        .await;
+    assert_eq!(
+        f["state"], "running",
+        "the design did not wait for the fit: {f}"
+    );
+    assert_eq!(stored_fits(&app).await, 2);
+    // Shutdown gives the running fit back, queued, for the next start.
+    let dir = app.stop().await;
+    let url = format!("sqlite://{}", dir.path().join("chango.db").display());
+    let mut c = sqlx::SqliteConnection::connect(&url).await.unwrap();
+    let state: String = sqlx::query_scalar("SELECT state FROM engine_out_fits WHERE id = $1")
+        .bind(&long_id)
+        .fetch_one(&mut c)
+        .await
+        .unwrap();
+    assert_eq!(state, "queued");
+}
