@@ -1,49 +1,46 @@
-//! A small, seedable, platform-independent random number generator for the
-//! Monte Carlo (no dependency): SplitMix64 to expand seeds, xoshiro256++ as
-//! the generator, Box–Muller normals.
+//! The Monte Carlo's seedable, platform-independent random numbers:
+//! xoshiro256++ and SplitMix64 from `rand_xoshiro` (the rust-random
+//! project's implementations of Vigna and Blackman's generators), with the
+//! uniform and Box–Muller normal draws written here.
 //!
-//! Both algorithms are public domain (Vigna and Blackman); they are written
-//! here from their published definitions. Integer arithmetic only up to the
-//! uniform draw, so every platform gives the same bits; the normal draw uses
-//! `ln`, `sqrt`, `sin` and `cos` from the platform's libm, which is fixed on
-//! one build target.
+//! Integer arithmetic only up to the uniform draw, so every platform gives
+//! the same bits; the normal draw uses `ln`, `sqrt`, `sin` and `cos` from the
+//! platform's libm, which is fixed on one build target.
+//!
+//! Why the normals are not `rand_distr`'s: its `StandardNormal` is a
+//! ziggurat, which would give every set seed different cases from the ones
+//! chango has drawn so far. A stored Monte Carlo set records only its seed,
+//! and the service resumes unfinished sets chunk by chunk, possibly on a newer
+//! binary: a set must draw the same cases for the same (seed, index) across
+//! releases, so the Box–Muller transform on top of the crate's bits stays.
 //!
 //! Streams: [`Rng::for_case`] derives an independent generator from
 //! (set seed, case index, stream id) alone, so a case never depends on the
 //! order, thread or replica that ran it, and switching one dispersion off
 //! (not drawing its stream) leaves every other dispersion's draw unchanged.
 
-/// One SplitMix64 step: advance `state` and return the next output.
-pub fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+use rand_core::{Rng as _, SeedableRng};
+use rand_xoshiro::{SplitMix64, Xoshiro256PlusPlus};
+
+/// The first SplitMix64 output from `seed`: the mixing step of the stream
+/// derivation.
+fn splitmix64(seed: u64) -> u64 {
+    SplitMix64::seed_from_u64(seed).next_u64()
 }
 
 /// xoshiro256++ with a cached second Box–Muller normal.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rng {
-    s: [u64; 4],
+    gen: Xoshiro256PlusPlus,
     spare_normal: Option<f64>,
 }
 
 impl Rng {
-    /// A generator whose state is four SplitMix64 outputs from `seed`.
+    /// A generator whose state is four SplitMix64 outputs from `seed`
+    /// (`rand_xoshiro`'s `seed_from_u64`).
     pub fn from_seed(seed: u64) -> Rng {
-        let mut sm = seed;
-        let s = [
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-        ];
-        // SplitMix64 never yields four zero words from one seed, but the
-        // all-zero state is the one xoshiro forbids: guard it anyway.
-        let s = if s == [0; 4] { [1, 0, 0, 0] } else { s };
         Rng {
-            s,
+            gen: Xoshiro256PlusPlus::seed_from_u64(seed),
             spare_normal: None,
         }
     }
@@ -52,26 +49,14 @@ impl Rng {
     /// `set_seed`: the three are mixed through SplitMix64 in turn, so nearby
     /// indices give unrelated streams.
     pub fn for_case(set_seed: u64, index: u64, stream: u64) -> Rng {
-        let mut sm = set_seed;
-        let a = splitmix64(&mut sm);
-        let mut sm = a ^ index;
-        let b = splitmix64(&mut sm);
-        let mut sm = b ^ stream.wrapping_mul(0xD6E8_FEB8_6659_FD93);
-        Rng::from_seed(splitmix64(&mut sm))
+        let a = splitmix64(set_seed);
+        let b = splitmix64(a ^ index);
+        Rng::from_seed(splitmix64(b ^ stream.wrapping_mul(0xD6E8_FEB8_6659_FD93)))
     }
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        let [s0, s1, s2, s3] = self.s;
-        let result = s0.wrapping_add(s3).rotate_left(23).wrapping_add(s0);
-        let t = s1 << 17;
-        let mut s = [s0, s1, s2 ^ s0, s3 ^ s1];
-        s[1] ^= s[2];
-        s[0] ^= s[3];
-        s[2] ^= t;
-        s[3] = s[3].rotate_left(45);
-        self.s = s;
-        result
+        self.gen.next_u64()
     }
 
     /// Uniform on [0, 1) with 53 random bits.
@@ -130,8 +115,8 @@ mod tests {
     /// (the first five values of the reference C implementation).
     #[test]
     fn splitmix64_reference_values() {
-        let mut s = 1234567u64;
-        let got: Vec<u64> = (0..5).map(|_| splitmix64(&mut s)).collect();
+        let mut sm = SplitMix64::seed_from_u64(1234567);
+        let got: Vec<u64> = (0..5).map(|_| sm.next_u64()).collect();
         assert_eq!(
             got,
             vec![
@@ -142,6 +127,32 @@ mod tests {
                 16408922859458223821
             ]
         );
+    }
+
+    /// xoshiro256++ written from its published definition (Blackman and
+    /// Vigna, "Scrambled linear pseudorandom number generators", 2021): the
+    /// crate's stream must be this one, bit for bit, or every stored set's
+    /// cases would change.
+    #[test]
+    fn crate_generator_is_the_published_xoshiro256plusplus() {
+        let mut sm = SplitMix64::seed_from_u64(99);
+        let mut s = [0u64; 4];
+        for w in &mut s {
+            *w = sm.next_u64();
+        }
+        let mut r = Rng::from_seed(99);
+        for _ in 0..1000 {
+            let [s0, s1, s2, s3] = s;
+            let expected = s0.wrapping_add(s3).rotate_left(23).wrapping_add(s0);
+            let t = s1 << 17;
+            let mut n = [s0, s1, s2 ^ s0, s3 ^ s1];
+            n[1] ^= n[2];
+            n[0] ^= n[3];
+            n[2] ^= t;
+            n[3] = n[3].rotate_left(45);
+            s = n;
+            assert_eq!(r.next_u64(), expected);
+        }
     }
 
     #[test]
