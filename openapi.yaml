@@ -384,6 +384,8 @@ paths:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
         - { name: history, in: query, required: false, schema: { type: boolean, default: false }, description: Include the histories at every step boundary. }
+        - { name: engine_out_s, in: query, required: false, schema: { type: number }, description: "Fly the engine-out flight (MODEL.md §9): one core engine lost at this time since liftoff [s]; the table up to it, the table modified at the flight's dh there after it. The answer's `engine_out` says what was flown. Both flights of the plot have the engine out." }
+        - { name: fit, in: query, required: false, schema: { type: string, format: uuid }, description: "With engine_out_s: (c1, c2) of this succeeded engine-out fit of the launch instead of the mission's (404 unknown; 422 field `fit` for another launch's, an unfinished one, or without engine_out_s)." }
       requestBody:
         required: true
         content:
@@ -1129,5 +1131,7 @@ components:
         separation_errors: { type: object }
         cost: { type: number }
         events: { type: array, items: { type: object } }
+        engine_out: { type: object, description: "With engine_out_s: {since_liftoff_s, delta_altitude_ft, table (modified), coefficients}." }
+        engine_out_fit: { type: [object, "null"], description: "With fit=ID: {id, url, version, chi_table_sha256}." }
         environment_provenance: { type: object }
         history: { type: array, items: { type: object } }

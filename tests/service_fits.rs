@@ -2,10 +2,15 @@
 //! database, one worker): a small fit (two engine-out cases) posted, run on
 //! the worker and stored, equal to the engine's own fit of the same table
 //! and case; its coefficients used by `…/adjusted?fit=ID` and equal to the
-//! engine's adjusted table; refusals naming their field and storing
+//! engine's adjusted table, and by an assessment with an engine out
+//! (the engine-out flight against a newer balloon); refusals naming their field and storing
 //! nothing; a fit of another launch or one not finished refused; and a
 //! design posted while a (long) fit runs on the only worker finishing
 //! while the fit is still running (designs come first).
+
+// The service's fit and flights are the engine's own arithmetic on the same
+// inputs, and JSON numbers round-trip exactly, so they compare exactly.
+#![allow(clippy::float_cmp)]
 
 mod common;
 
@@ -13,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use chango::engine::design::engine_out_fit::{fit_engine_out, FitOptions, FitSolver};
 use chango::engine::flight::chi_table::ChiTable;
-use chango::engine::flight::fly::engine_out_table;
+use chango::engine::flight::fly::{engine_out_table, fly_table, EngineOut};
 use chango::engine::models::case::EngineOutCase;
 use chango::engine::models::model::Model;
 use chango::service::missions::Missions;
@@ -192,12 +197,18 @@ async fn a_fit_runs_on_the_worker_and_its_coefficients_adjust_the_table() {
             let adjusted = engine_out_table(&model, &table, 60.0, &fit.coefficients())
                 .unwrap()
                 .0;
-            (fit, adjusted)
+            let flown = fly_table(
+                &model,
+                &table,
+                Some(&EngineOut::modified(60.0, fit.coefficients())),
+            )
+            .unwrap();
+            (fit, adjusted, flown)
         }
     })
     .await
     .unwrap();
-    let (efit, eadjusted) = engine;
+    let (efit, eadjusted, eflown) = engine;
     assert_eq!(r["c1_deg_per_ft"].as_f64().unwrap(), efit.c1_deg_per_ft);
     assert_eq!(r["c2_deg_per_ft2"].as_f64().unwrap(), efit.c2_deg_per_ft2);
     assert_eq!(r["summed_cost"].as_f64().unwrap(), efit.summed_cost);
@@ -241,6 +252,38 @@ async fn a_fit_runs_on_the_worker_and_its_coefficients_adjust_the_table() {
         "mission"
     );
     assert_ne!(mission["chi_table_sha256"], adj["chi_table_sha256"]);
+
+    // An assessment with the engine out flies the engine-out flight with
+    // the fit's coefficients: the engine's flight, to the bit.
+    let assess = "/v1/launches/L1/chi-tables/1/assessments";
+    let (s, a) = app
+        .post_json(
+            &format!("{assess}?engine_out_s=60&fit={id}"),
+            &design_body("B9"),
+        )
+        .await;
+    assert_eq!(s, 200, "{a}");
+    assert_eq!(a["engine_out"]["table"], "modified");
+    assert_eq!(a["engine_out_fit"]["id"], id.as_str());
+    let flown: EngineOutCase =
+        serde_json::from_value(a["engine_out"]["coefficients"].clone()).unwrap();
+    assert_eq!(flown, efit.coefficients());
+    assert_eq!(
+        a["separation"]["altitude_rate_m_s"].as_f64().unwrap(),
+        eflown.separation.altitude_rate_m_s
+    );
+    assert_eq!(
+        a["separation"]["altitude_m"].as_f64().unwrap(),
+        eflown.separation.altitude_m
+    );
+    let (s, e) = app
+        .post_json(&format!("{assess}?engine_out_s=500"), &design_body("B9"))
+        .await;
+    assert_eq!((s, field(&e)), (422, "engine_out_s"), "{e}");
+    let (s, e) = app
+        .post_json(&format!("{assess}?fit={id}"), &design_body("B9"))
+        .await;
+    assert_eq!((s, field(&e)), (422, "fit"), "{e}");
 
     // Fits the adjusted table refuses.
     let adjusted = |q: String| format!("/v1/launches/L1/chi-tables/1/adjusted?{q}");

@@ -19,7 +19,7 @@ use crate::engine::design::Targets;
 use crate::engine::error::SimError;
 use crate::engine::flight::adjust::apply_slip;
 use crate::engine::flight::chi_table::ChiTable;
-use crate::engine::flight::fly::{engine_out_table, fly_table, FlyError};
+use crate::engine::flight::fly::{engine_out_table, fly_table, EngineOut, FlyError};
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
 use crate::service::cache::CachedVersion;
@@ -468,6 +468,15 @@ pub struct AssessQuery {
     /// Include the step-by-step histories.
     #[serde(default)]
     pub history: bool,
+    /// Fly the engine-out flight (MODEL.md §9) with one core engine lost at
+    /// this time since liftoff \[s\]: the table up to it, then the table
+    /// modified at the flight's dh there.
+    #[serde(default)]
+    pub engine_out_s: Option<f64>,
+    /// With `engine_out_s`: (c1, c2) of this succeeded fit of the launch
+    /// instead of the mission's.
+    #[serde(default)]
+    pub fit: Option<String>,
 }
 
 /// `POST /v1/launches/{launch}/chi-tables/{version}/assessments`: fly the
@@ -480,7 +489,18 @@ pub async fn assess(
     ApiQuery(q): ApiQuery<AssessQuery>,
     ApiJson(req): ApiJson<DesignRequest>,
 ) -> Result<Response, AppError> {
+    let t_eo = finite_param("engine_out_s", q.engine_out_s)?;
+    if q.fit.is_some() && t_eo.is_none() {
+        return Err(AppError::invalid(
+            "fit",
+            "a fit's coefficients apply to an engine out: give engine_out_s too",
+        ));
+    }
     let v = load_version(&st, &launch, &version).await?;
+    let fit = match &q.fit {
+        Some(id) => Some(super::fits::usable_fit(&st, &v.launch, id).await?),
+        None => None,
+    };
     let designed: Value = serde_json::from_str(&v.provenance).map_err(AppError::internal)?;
     if let Some(m) = designed["mission"].as_str() {
         if m != req.mission {
@@ -494,6 +514,21 @@ pub async fn assess(
         }
     }
     let (table, design_case) = table_and_case(&st, &v).await?;
+    let engine_out = t_eo.map(|t| {
+        EngineOut::modified(
+            t,
+            fit.as_ref()
+                .map_or(design_case.mission.engine_out, |(_, f)| f.coefficients()),
+        )
+    });
+    let fit_used = fit.as_ref().map(|(rec, _)| {
+        json!({
+            "id": rec.id,
+            "url": super::fits::fit_url(rec.id),
+            "version": rec.version,
+            "chi_table_sha256": rec.chi_table_sha256,
+        })
+    });
     let missions = st.missions.clone();
     let min_levels = st.settings.min_profile_levels;
     let balloon_id = req.balloon.id.clone();
@@ -513,11 +548,14 @@ pub async fn assess(
             let prepared = req.prepare(&missions, min_levels)?;
             let model =
                 Model::from_case(&prepared.case).map_err(|e| AppError::from_case("case", &e))?;
-            let report = fly_table(&model, &table, None).map_err(|e| match e {
+            let report = fly_table(&model, &table, engine_out.as_ref()).map_err(|e| match e {
                 FlyError::Sim(SimError::Run(r)) => AppError::invalid(
                     prepared_field(&req),
                     format!("the table cannot be flown in this environment: {r}"),
                 ),
+                FlyError::Sim(SimError::Case(c)) if engine_out.is_some() => {
+                    AppError::from_case("", &c)
+                }
                 other => AppError::internal(anyhow::anyhow!("flying a stored table: {other}")),
             })?;
             let targets = Targets::of(&model);
@@ -527,7 +565,7 @@ pub async fn assess(
             // plot: the two alpha_t histories side by side.
             let design_model =
                 Model::from_case(&design_case).map_err(|e| AppError::from_case("case", &e))?;
-            let designed = fly_table(&design_model, &table, None).map_err(|e| {
+            let designed = fly_table(&design_model, &table, engine_out.as_ref()).map_err(|e| {
                 AppError::internal(anyhow::anyhow!(
                     "flying a stored table on its design case: {e}"
                 ))
@@ -566,6 +604,8 @@ pub async fn assess(
         "separation_errors": errors,
         "cost": cost,
         "events": report.events,
+        "engine_out": report.engine_out,
+        "engine_out_fit": fit_used,
         "environment_provenance": env_provenance,
         "plot_url": format!(
             "{}/assessments/{plot_id}/plot.svg",
