@@ -13,8 +13,9 @@
 //! than its point), so instead the worker running it runs every design
 //! waiting for this process (and, with a shared store, the store's) inline
 //! between two iterations, then goes on with the fit. A design waits at
-//! most one iteration of the fit (about a second on the reference
-//! mission), and the fit's numbers do not depend on what ran meanwhile.
+//! most one iteration of the fit (on the reference mission about 0.3 s
+//! with Levenberg–Marquardt, about 2 s with Powell), and the fit's numbers
+//! do not depend on what ran meanwhile.
 //!
 //! A fit flies its cases on as many threads as the machine has cores (the
 //! worker's and its helpers, all at the workers' low priority).
