@@ -76,6 +76,40 @@ fn case_file_reproduces_the_design() {
     let csv_a = std::fs::read(a.join("chi_table.csv")).unwrap();
     let csv_b = std::fs::read(b.join("chi_table.csv")).unwrap();
     assert_eq!(csv_a, csv_b);
+    // A second design into a directory that holds one is refused, naming
+    // --force, and leaves the files as they were; with --force it overwrites.
+    let again = chango()
+        .arg("design")
+        .arg(&case_path)
+        .arg("-o")
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        err.contains("--force") && err.contains("already holds a design"),
+        "{err}"
+    );
+    std::fs::write(b.join("chi_table.csv"), "marker").unwrap();
+    let refused = chango()
+        .arg("design")
+        .arg(&case_path)
+        .arg("-o")
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert_eq!(std::fs::read(b.join("chi_table.csv")).unwrap(), b"marker");
+    let forced = chango()
+        .arg("design")
+        .arg(&case_path)
+        .args(["--force", "-o"])
+        .arg(&b)
+        .status()
+        .unwrap();
+    assert!(forced.success());
+    assert_eq!(std::fs::read(b.join("chi_table.csv")).unwrap(), csv_a);
     let r: serde_json::Value =
         serde_json::from_slice(&std::fs::read(a.join("result.json")).unwrap()).unwrap();
     assert_eq!(r["converged"], true);

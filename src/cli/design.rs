@@ -21,10 +21,18 @@ pub struct DesignArgs {
     /// Newton–Broyden root finder from the case's initial guess).
     #[arg(long, default_value = "powell")]
     solver: SolverKind,
-    /// Output directory.
+    /// Output directory. A directory that already holds a design's files is
+    /// refused unless --force is given.
     #[arg(short = 'o', long = "out", default_value = "out")]
     out: PathBuf,
+    /// Overwrite result.json, chi_table.csv and case.json in the output
+    /// directory if they are there.
+    #[arg(long)]
+    force: bool,
 }
+
+/// The files `design` writes into its output directory.
+const OUTPUT_FILES: [&str; 3] = ["result.json", "chi_table.csv", "case.json"];
 
 /// Design a Chi Table; write result.json, chi_table.csv and case.json.
 pub fn run(args: DesignArgs) -> Result<()> {
@@ -32,7 +40,16 @@ pub fn run(args: DesignArgs) -> Result<()> {
         source,
         solver,
         out,
+        force,
     } = args;
+    if !force {
+        if let Some(existing) = OUTPUT_FILES.iter().find(|f| out.join(f).exists()) {
+            anyhow::bail!(
+                "{} already holds a design ({existing}): pass --force to overwrite it, or -o another directory",
+                out.display()
+            );
+        }
+    }
     let case = source.load()?;
     let model = Model::from_case(&case)?;
     let t0 = Instant::now();
@@ -70,7 +87,7 @@ fn print_design_summary(r: &DesignResult, wall_s: f64) {
         r.solution.launch_azimuth_deg, r.solution.pitch_rate_deg_s
     );
     println!(
-        "{}: {} iterations, {} cost evaluations, final cost {:.3e}, {}",
+        "{}: {} iterations, {} cost evaluations, final cost J {:.3e}, {}",
         r.solver.as_str(),
         r.iterations,
         r.cost_evaluations,
@@ -80,6 +97,9 @@ fn print_design_summary(r: &DesignResult, wall_s: f64) {
         } else {
             format!("NOT converged ({:?})", r.reason)
         }
+    );
+    println!(
+        "  (J = w_h ((hdot - hdot_d)/hdot_d)^2 + w_psi (heading error/psi_d)^2 at separation: the squared relative miss of the two targets; docs/MODEL.md section 6)"
     );
     println!(
         "separation: t = {:.3} s after liftoff, hdot {:.4} m/s (error {:+.2e}), heading {:.6} deg (error {:+.2e}), h {:.0} m, v_rel {:.1} m/s",

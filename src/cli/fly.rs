@@ -168,7 +168,7 @@ pub fn run_fly(args: FlyArgs) -> Result<()> {
     }
     let p = &rep.peaks;
     println!(
-        "peaks: |alpha| {:+.4} deg at {:.2} s, |beta| {:+.4} deg at {:.2} s, alpha_t {:.4} deg at {:.2} s",
+        "peaks (largest magnitude, signed): alpha {:+.4} deg at {:.2} s, beta {:+.4} deg at {:.2} s; alpha_t {:.4} deg at {:.2} s",
         p.alpha_deg.value, p.alpha_deg.time_since_liftoff_s, p.beta_deg.value,
         p.beta_deg.time_since_liftoff_s, p.alpha_total_deg.value, p.alpha_total_deg.time_since_liftoff_s
     );
