@@ -149,6 +149,22 @@ impl TestApp {
         self.auth(self.client.get(self.url(path)))
     }
 
+    /// GET an SVG route: asserts 200 and `image/svg+xml`, returns the body.
+    pub async fn get_svg(&self, path: &str) -> String {
+        let r = self.get(path).await;
+        let status = r.status().as_u16();
+        let ct = r
+            .headers()
+            .get("content-type")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("")
+            .to_string();
+        let body = r.text().await.unwrap();
+        assert_eq!(status, 200, "{path}: {body}");
+        assert_eq!(ct, "image/svg+xml", "{path}");
+        body
+    }
+
     pub async fn get(&self, path: &str) -> reqwest::Response {
         self.auth(self.client.get(self.url(path)))
             .send()
@@ -323,4 +339,20 @@ pub fn sounding_body(balloon: &str, file: &str) -> Value {
 
 pub fn sha256_hex(bytes: &[u8]) -> String {
     chango::engine::flight::chi_table::sha256_hex(bytes)
+}
+
+/// A fresh application with one succeeded design per balloon on `launch`.
+pub async fn designed_app(launch: &str, balloons: &[&str]) -> TestApp {
+    let app = TestApp::spawn().await;
+    for b in balloons {
+        let (status, job) = app
+            .post_json(&format!("/v1/launches/{launch}/designs"), &design_body(b))
+            .await;
+        assert_eq!(status, 202, "{job}");
+        let done = app
+            .wait_job(job["id"].as_str().unwrap(), Duration::from_secs(120))
+            .await;
+        assert_eq!(done["state"], "succeeded", "{done}");
+    }
+    app
 }
