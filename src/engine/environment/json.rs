@@ -28,10 +28,11 @@
 use serde::{Deserialize, Serialize};
 
 use super::measured::{
-    direction_rule, speed_rule, validate_levels, wind_components_m_s, HeightKind, MeasuredError,
-    MeasuredLevel, MeasuredProfile, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
+    direction_rule, speed_rule, wind_components_m_s, GivenUnits, HeightKind, HeightUnit,
+    LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile, PressureUnit, SpeedUnit,
+    TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
 };
-use crate::engine::constants::M_S_PER_KT;
+use crate::engine::constants::{M_PER_FT, M_S_PER_KT};
 use crate::engine::error::CaseError;
 use crate::engine::models::case::parse_json;
 
@@ -40,9 +41,13 @@ use crate::engine::models::case::parse_json;
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeasuredLevelJson {
-    /// Height of the profile's `height_kind`, m (required).
+    /// Height of the profile's `height_kind`, m (or `altitude_ft`; one is
+    /// required).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub altitude_m: Option<f64>,
+    /// Height of the profile's `height_kind`, ft (or `altitude_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub altitude_ft: Option<f64>,
     /// Pressure, Pa (or `pressure_hpa`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pressure_pa: Option<f64>,
@@ -92,9 +97,22 @@ pub struct MeasuredProfileJson {
 
 /// The field names a level actually used, to name them in later errors.
 struct UsedFields {
-    pressure: &'static str,
-    temperature: &'static str,
+    height: &'static str,
+    pressure: Option<&'static str>,
+    temperature: Option<&'static str>,
     wind_speed: Option<&'static str>,
+}
+
+/// At most one of two alternatives, or an error naming them.
+fn at_most_one(
+    i: usize,
+    a: (&'static str, Option<f64>),
+    b: (&'static str, Option<f64>),
+) -> Result<Option<(&'static str, f64)>, MeasuredError> {
+    match (a.1, b.1) {
+        (None, None) => Ok(None),
+        _ => one_of(i, a, b).map(Some),
+    }
 }
 
 /// Exactly one of two alternatives, or an error naming them.
@@ -146,22 +164,50 @@ impl MeasuredProfileJson {
     pub fn to_profile(&self) -> Result<MeasuredProfile, MeasuredError> {
         let mut levels = Vec::with_capacity(self.levels.len());
         let mut used = Vec::with_capacity(self.levels.len());
+        let mut origin = Vec::with_capacity(self.levels.len());
         for (i, l) in self.levels.iter().enumerate() {
             let (level, fields) = convert_level(i, l)?;
             levels.push(level);
+            origin.push(LevelOrigin {
+                index: i,
+                line: None,
+                units: GivenUnits {
+                    height: if fields.height == "altitude_ft" {
+                        HeightUnit::Ft
+                    } else {
+                        HeightUnit::M
+                    },
+                    pressure: if fields.pressure == Some("pressure_hpa") {
+                        PressureUnit::HPa
+                    } else {
+                        PressureUnit::Pa
+                    },
+                    temperature: if fields.temperature == Some("temperature_c") {
+                        TemperatureUnit::C
+                    } else {
+                        TemperatureUnit::K
+                    },
+                    speed: if fields.wind_speed == Some("wind_speed_kt") {
+                        SpeedUnit::Kt
+                    } else {
+                        SpeedUnit::MS
+                    },
+                },
+            });
             used.push(fields);
         }
-        validate_levels(&levels, None).map_err(|e| rename_fields(e, &used))?;
         let mut provenance = serde_json::Map::new();
         provenance.insert("format".into(), "json_levels".into());
         if let Some(p) = &self.provenance {
             provenance.insert("supplied".into(), p.clone());
         }
-        Ok(MeasuredProfile {
-            height_kind: self.height_kind,
+        MeasuredProfile::from_parsed(
+            self.height_kind,
             levels,
-            provenance: serde_json::Value::Object(provenance),
-        })
+            origin,
+            serde_json::Value::Object(provenance),
+        )
+        .map_err(|e| rename_fields(e, &used))
     }
 }
 
@@ -169,34 +215,30 @@ fn convert_level(
     i: usize,
     l: &MeasuredLevelJson,
 ) -> Result<(MeasuredLevel, UsedFields), MeasuredError> {
-    let height_m = l.altitude_m.ok_or_else(|| {
-        MeasuredError::level(
-            i,
-            None,
-            "altitude_m",
-            "missing: every level needs its altitude",
-        )
-    })?;
-    let (pressure, p) = one_of(
+    let (height, h) = one_of(i, ("altitude_m", l.altitude_m), ("altitude_ft", l.altitude_ft))?;
+    let height_m = if height == "altitude_ft" {
+        h * M_PER_FT
+    } else {
+        h
+    };
+    let pressure = at_most_one(
         i,
         ("pressure_pa", l.pressure_pa),
         ("pressure_hpa", l.pressure_hpa),
     )?;
-    let pressure_pa = if pressure == "pressure_hpa" {
-        p * PA_PER_HPA
-    } else {
-        p
-    };
-    let (temperature, t) = one_of(
+    let pressure_pa = pressure.map(|(f, p)| if f == "pressure_hpa" { p * PA_PER_HPA } else { p });
+    let temperature = at_most_one(
         i,
         ("temperature_k", l.temperature_k),
         ("temperature_c", l.temperature_c),
     )?;
-    let temperature_k = if temperature == "temperature_c" {
-        t + KELVIN_AT_ZERO_CELSIUS_K
-    } else {
-        t
-    };
+    let temperature_k = temperature.map(|(f, t)| {
+        if f == "temperature_c" {
+            t + KELVIN_AT_ZERO_CELSIUS_K
+        } else {
+            t
+        }
+    });
 
     let polar = [
         ("wind_speed_m_s", l.wind_speed_m_s),
@@ -221,15 +263,7 @@ fn convert_level(
                 ),
             ))
         }
-        (None, None) => {
-            return Err(MeasuredError::level(
-                i,
-                None,
-                "wind_speed_m_s",
-                "missing: give wind_speed_m_s or wind_speed_kt with wind_direction_deg, \
-                 or wind_north_m_s with wind_east_m_s",
-            ))
-        }
+        (None, None) => (None, None, None),
         (Some(_), None) => {
             let (speed_field, v) = one_of(i, ("wind_speed_m_s", l.wind_speed_m_s), ("wind_speed_kt", l.wind_speed_kt))?;
             let speed_m_s = if speed_field == "wind_speed_kt" { v * M_S_PER_KT } else { v };
@@ -243,7 +277,7 @@ fn convert_level(
                 return Err(MeasuredError::level(i, None, "wind_direction_deg", rule));
             }
             let (n, e) = wind_components_m_s(speed_m_s, dir);
-            (n, e, Some(speed_field))
+            (Some(n), Some(e), Some(speed_field))
         }
         (None, Some(_)) => {
             let n = l.wind_north_m_s.ok_or_else(|| {
@@ -252,21 +286,30 @@ fn convert_level(
             let e = l.wind_east_m_s.ok_or_else(|| {
                 MeasuredError::level(i, None, "wind_east_m_s", "missing: required with wind_north_m_s")
             })?;
-            (n, e, None)
+            (Some(n), Some(e), None)
         }
     };
+    if pressure_pa.is_none() && temperature_k.is_none() && wind_north_m_s.is_none() {
+        return Err(MeasuredError::level(
+            i,
+            None,
+            "pressure_pa",
+            "the level has only a height: give at least one of pressure, temperature and wind",
+        ));
+    }
     Ok((
         MeasuredLevel {
             height_m,
-            pressure_pa: Some(pressure_pa),
-            temperature_k: Some(temperature_k),
+            pressure_pa,
+            temperature_k,
             density_kg_m3: l.density_kg_m3,
-            wind_north_m_s: Some(wind_north_m_s),
-            wind_east_m_s: Some(wind_east_m_s),
+            wind_north_m_s,
+            wind_east_m_s,
         },
         UsedFields {
-            pressure,
-            temperature,
+            height,
+            pressure: pressure.map(|p| p.0),
+            temperature: temperature.map(|t| t.0),
             wind_speed,
         },
     ))
@@ -284,9 +327,10 @@ fn rename_fields(e: MeasuredError, used: &[UsedFields]) -> MeasuredError {
         } => {
             let u = used.get(level);
             let field = match (field.as_str(), u) {
-                ("height_m", _) => "altitude_m".to_string(),
-                ("pressure_pa", Some(u)) => u.pressure.to_string(),
-                ("temperature_k", Some(u)) => u.temperature.to_string(),
+                ("height_m", Some(u)) => u.height.to_string(),
+                ("height_m", None) => "altitude_m".to_string(),
+                ("pressure_pa", Some(UsedFields { pressure: Some(p), .. })) => p.to_string(),
+                ("temperature_k", Some(UsedFields { temperature: Some(t), .. })) => t.to_string(),
                 (
                     "wind_north_m_s" | "wind_east_m_s",
                     Some(UsedFields {
@@ -360,7 +404,7 @@ mod tests {
     fn height_kind_defaults_to_geopotential() {
         let text = r#"{ "levels": [
             { "altitude_m": 0, "pressure_pa": 1e5, "temperature_k": 288, "wind_north_m_s": 0, "wind_east_m_s": 0 },
-            { "altitude_m": 9, "pressure_pa": 9.9e4, "temperature_k": 288, "wind_north_m_s": 0, "wind_east_m_s": 0 } ] }"#;
+            { "altitude_m": 9, "pressure_pa": 9.99e4, "temperature_k": 288, "wind_north_m_s": 0, "wind_east_m_s": 0 } ] }"#;
         assert_eq!(
             parse_measured_json(text).unwrap().height_kind,
             HeightKind::Geopotential
@@ -391,12 +435,9 @@ mod tests {
     #[case::speed_and_components(|m: &mut Obj| { m.insert("wind_north_m_s".into(), 1.0.into()); }, "wind_north_m_s", "not both")]
     #[case::both_speeds(|m: &mut Obj| { m.insert("wind_speed_kt".into(), 1.0.into()); }, "wind_speed_kt", "exactly one")]
     #[case::both_pressures(|m: &mut Obj| { m.insert("pressure_hpa".into(), 990.0.into()); }, "pressure_hpa", "exactly one")]
-    #[case::no_pressure(|m: &mut Obj| { m.remove("pressure_pa"); }, "pressure_pa", "missing")]
-    #[case::no_temperature(|m: &mut Obj| { m.remove("temperature_k"); }, "temperature_k", "missing")]
     #[case::no_altitude(|m: &mut Obj| { m.remove("altitude_m"); }, "altitude_m", "missing")]
     #[case::no_direction(|m: &mut Obj| { m.remove("wind_direction_deg"); }, "wind_direction_deg", "missing")]
     #[case::no_speed(|m: &mut Obj| { m.remove("wind_speed_m_s"); }, "wind_speed_m_s", "missing")]
-    #[case::no_wind(|m: &mut Obj| { m.remove("wind_speed_m_s"); m.remove("wind_direction_deg"); }, "wind_speed_m_s", "missing")]
     #[case::half_components(|m: &mut Obj| {
         m.remove("wind_speed_m_s"); m.remove("wind_direction_deg"); m.insert("wind_east_m_s".into(), 1.0.into());
     }, "wind_north_m_s", "missing")]
@@ -411,7 +452,7 @@ mod tests {
     }, "pressure_hpa", "> 0")]
     #[case::below_absolute_zero(|m: &mut Obj| {
         m.remove("temperature_k"); m.insert("temperature_c".into(), (-300.0).into());
-    }, "temperature_c", "> 0")]
+    }, "temperature_c", "above absolute zero (got -300 °C)")]
     #[case::unsorted(|m: &mut Obj| { m.insert("altitude_m".into(), (-1.0).into()); }, "altitude_m", "strictly increasing")]
     fn level_errors_name_the_field(
         #[case] edit: fn(&mut Obj),

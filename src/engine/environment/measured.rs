@@ -23,6 +23,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::engine::constants::{M_PER_FT, M_S_PER_KT};
 use crate::engine::data::ussa76::GEOPOTENTIAL_EARTH_RADIUS_M;
 
 /// Largest accepted wind speed, m/s (MODEL.md is silent; 150 m/s is above
@@ -146,15 +147,185 @@ pub struct MeasuredProfile {
     /// time, source lines, ...); `null` when absent.
     #[serde(default)]
     pub provenance: serde_json::Value,
+    /// How each level was given (index, source line, units), for messages
+    /// in the user's terms; empty means levels\[i\] in SI units. Not part
+    /// of the wire form.
+    #[serde(skip)]
+    pub origin: Vec<LevelOrigin>,
+}
+
+/// Unit a height was given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HeightUnit {
+    /// Metres.
+    #[default]
+    M,
+    /// International feet (0.3048 m).
+    Ft,
+    /// Kilometres.
+    Km,
+}
+
+/// Unit a pressure was given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PressureUnit {
+    /// Pascals.
+    #[default]
+    Pa,
+    /// Hectopascals (= millibars).
+    HPa,
+}
+
+/// Unit a temperature was given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TemperatureUnit {
+    /// Kelvin.
+    #[default]
+    K,
+    /// Degrees Celsius.
+    C,
+    /// Degrees Fahrenheit.
+    F,
+}
+
+/// Unit a wind speed was given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SpeedUnit {
+    /// Metres per second.
+    #[default]
+    MS,
+    /// Knots (1852/3600 m/s).
+    Kt,
+}
+
+/// The units one level's quantities were given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct GivenUnits {
+    /// Height.
+    pub height: HeightUnit,
+    /// Pressure.
+    pub pressure: PressureUnit,
+    /// Temperature.
+    pub temperature: TemperatureUnit,
+    /// Wind speed.
+    pub speed: SpeedUnit,
+}
+
+/// Short decimal form of a value for messages: at most 6 significant
+/// digits, trailing zeros dropped, exponent form outside [1e-4, 1e7).
+pub fn short_number(v: f64) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if !(1e-4..1e7).contains(&a) {
+        let s = format!("{v:.5e}");
+        let (mant, exp) = s.split_once('e').unwrap_or((&s, "0"));
+        let mant = if mant.contains('.') {
+            mant.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            mant
+        };
+        return format!("{mant}e{exp}");
+    }
+    let digits = (5 - a.log10().floor() as i32).clamp(0, 12) as usize;
+    let s = format!("{v:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+impl GivenUnits {
+    /// A height (m, of the profile's kind) in the unit given.
+    pub fn height(&self, height_m: f64) -> String {
+        match self.height {
+            HeightUnit::M => format!("{} m", short_number(height_m)),
+            HeightUnit::Ft => format!("{} ft", short_number(height_m / M_PER_FT)),
+            HeightUnit::Km => format!("{} km", short_number(height_m / 1000.0)),
+        }
+    }
+
+    /// A height difference (m) in the unit given.
+    pub fn length(&self, length_m: f64) -> String {
+        self.height(length_m)
+    }
+
+    /// A pressure (Pa) in the unit given.
+    pub fn pressure(&self, pressure_pa: f64) -> String {
+        match self.pressure {
+            PressureUnit::Pa => format!("{} Pa", short_number(pressure_pa)),
+            PressureUnit::HPa => format!("{} hPa", short_number(pressure_pa / PA_PER_HPA)),
+        }
+    }
+
+    /// A temperature (K) in the unit given.
+    pub fn temperature(&self, temperature_k: f64) -> String {
+        match self.temperature {
+            TemperatureUnit::K => format!("{} K", short_number(temperature_k)),
+            TemperatureUnit::C => format!(
+                "{} °C",
+                short_number(temperature_k - KELVIN_AT_ZERO_CELSIUS_K)
+            ),
+            TemperatureUnit::F => format!(
+                "{} °F",
+                short_number((temperature_k - KELVIN_AT_ZERO_CELSIUS_K) * 1.8 + 32.0)
+            ),
+        }
+    }
+
+    /// A temperature difference (K) in the unit given.
+    pub fn temperature_difference(&self, delta_k: f64) -> String {
+        match self.temperature {
+            TemperatureUnit::K => format!("{} K", short_number(delta_k)),
+            TemperatureUnit::C => format!("{} °C", short_number(delta_k)),
+            TemperatureUnit::F => format!("{} °F", short_number(delta_k * 1.8)),
+        }
+    }
+
+    /// A wind speed (m/s) in the unit given.
+    pub fn speed(&self, speed_m_s: f64) -> String {
+        match self.speed {
+            SpeedUnit::MS => format!("{} m/s", short_number(speed_m_s)),
+            SpeedUnit::Kt => format!("{} kt", short_number(speed_m_s / M_S_PER_KT)),
+        }
+    }
+}
+
+/// Where one level came from: its index as given (`levels[i]`, or the i-th
+/// data row), its source line for text, and the units of its quantities.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LevelOrigin {
+    /// 0-based index as given.
+    pub index: usize,
+    /// 1-based source line, for text layouts.
+    pub line: Option<usize>,
+    /// The units given.
+    pub units: GivenUnits,
+}
+
+/// The origin of level `i`: `origin[i]`, or levels\[i\] in SI units.
+pub(crate) fn origin_of(origin: &[LevelOrigin], i: usize) -> LevelOrigin {
+    origin.get(i).copied().unwrap_or(LevelOrigin {
+        index: i,
+        line: None,
+        units: GivenUnits::default(),
+    })
 }
 
 impl MeasuredProfile {
-    /// Check the rules of this module's documentation.
+    /// Check the rules of this module's documentation, then the physical
+    /// plausibility checks of [`super::plausible`].
     ///
     /// # Errors
     /// The first rule broken, in level order, naming `levels[i].field`.
     pub fn validate(&self) -> Result<(), MeasuredError> {
-        validate_levels(&self.levels, None)
+        validate_levels(&self.levels, &self.origin)?;
+        super::plausible::check_plausible(self)
     }
 
     /// Number of complete levels ([`MeasuredLevel::is_complete`]).
@@ -291,17 +462,19 @@ pub(crate) fn direction_rule(direction_deg: f64) -> Option<String> {
     }
 }
 
-/// Check the profile rules; `lines[i]`, when given, is the source line of
-/// level i (for the text layouts' errors).
+/// Check the profile rules; `origin[i]` (when given) names level i as the
+/// user gave it (index, source line, units) in the messages.
 pub(crate) fn validate_levels(
     levels: &[MeasuredLevel],
-    lines: Option<&[usize]>,
+    origin: &[LevelOrigin],
 ) -> Result<(), MeasuredError> {
-    let line_of = |i: usize| lines.and_then(|l| l.get(i).copied());
-    let err =
-        |i: usize, field: &str, rule: String| MeasuredError::level(i, line_of(i), field, rule);
+    let err = |i: usize, field: &str, rule: String| {
+        let o = origin_of(origin, i);
+        MeasuredError::level(o.index, o.line, field, rule)
+    };
     let mut previous_pressure: Option<(usize, f64)> = None;
     for (i, level) in levels.iter().enumerate() {
+        let u = origin_of(origin, i).units;
         let h = level.height_m;
         if !h.is_finite() {
             return Err(err(i, "height_m", format!("must be finite (got {h})")));
@@ -310,7 +483,12 @@ pub(crate) fn validate_levels(
             return Err(err(
                 i,
                 "height_m",
-                format!("must lie in [{MIN_LEVEL_HEIGHT_M}, {MAX_LEVEL_HEIGHT_M}] m (got {h})"),
+                format!(
+                    "must lie in [{}, {}] (got {})",
+                    u.height(MIN_LEVEL_HEIGHT_M),
+                    u.height(MAX_LEVEL_HEIGHT_M),
+                    u.height(h)
+                ),
             ));
         }
         if i > 0 {
@@ -320,24 +498,49 @@ pub(crate) fn validate_levels(
                     i,
                     "height_m",
                     format!(
-                        "heights must be strictly increasing: {h} m does not exceed levels[{}]'s {prev} m",
-                        i - 1
+                        "heights must be strictly increasing: {} does not exceed levels[{}]'s {}",
+                        u.height(h),
+                        origin_of(origin, i - 1).index,
+                        origin_of(origin, i - 1).units.height(prev)
                     ),
                 ));
             }
         }
-        let positive = [
-            ("pressure_pa", level.pressure_pa),
-            ("temperature_k", level.temperature_k),
-            ("density_kg_m3", level.density_kg_m3),
+        let positive: [(&str, Option<f64>, String); 3] = [
+            (
+                "pressure_pa",
+                level.pressure_pa,
+                level.pressure_pa.map(|v| u.pressure(v)).unwrap_or_default(),
+            ),
+            (
+                "temperature_k",
+                level.temperature_k,
+                level
+                    .temperature_k
+                    .map(|v| u.temperature(v))
+                    .unwrap_or_default(),
+            ),
+            (
+                "density_kg_m3",
+                level.density_kg_m3,
+                level
+                    .density_kg_m3
+                    .map(|v| format!("{} kg/m^3", short_number(v)))
+                    .unwrap_or_default(),
+            ),
         ];
-        for (field, value) in positive {
+        for (field, value, shown) in positive {
             if let Some(v) = value {
                 if !v.is_finite() {
                     return Err(err(i, field, format!("must be finite (got {v})")));
                 }
                 if v <= 0.0 {
-                    return Err(err(i, field, format!("must be > 0 (got {v})")));
+                    let rule = if field == "temperature_k" {
+                        format!("must be above absolute zero (got {shown})")
+                    } else {
+                        format!("must be > 0 (got {shown})")
+                    };
+                    return Err(err(i, field, rule));
                 }
             }
         }
@@ -354,7 +557,9 @@ pub(crate) fn validate_levels(
                         i,
                         "wind_north_m_s",
                         format!(
-                            "wind speed must be at most {MAX_WIND_SPEED_M_S} m/s (got {speed} m/s)"
+                            "wind speed must be at most {} (got {})",
+                            u.speed(MAX_WIND_SPEED_M_S),
+                            u.speed(speed)
                         ),
                     ));
                 }
@@ -382,7 +587,12 @@ pub(crate) fn validate_levels(
                     return Err(err(
                         i,
                         "pressure_pa",
-                        format!("pressure must not increase with height: {p} Pa exceeds levels[{j}]'s {p_prev} Pa"),
+                        format!(
+                            "pressure must not increase with height: {} exceeds levels[{}]'s {}",
+                            u.pressure(p),
+                            origin_of(origin, j).index,
+                            origin_of(origin, j).units.pressure(p_prev)
+                        ),
                     ));
                 }
             }
@@ -397,6 +607,128 @@ pub(crate) fn validate_levels(
         });
     }
     Ok(())
+}
+
+/// What [`merge_same_pressure`] did to one pair of reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MergedPair {
+    /// Index as given of the report whose height was kept.
+    pub kept: usize,
+    /// Index as given of the report folded into it.
+    pub folded: usize,
+}
+
+/// MODEL.md §11's same-pressure merge. Two consecutive reports at the same
+/// pressure of which exactly one has a temperature are one level: each
+/// quantity from the report that has it (from the one with the temperature
+/// when both have it), the height from the report with the temperature.
+/// chango's extension (MODEL.md §11, chango's choices): two consecutive
+/// reports at the same pressure that both have a temperature and whose
+/// second height does not exceed the first (Wyoming lists interpolate a
+/// temperature onto wind levels reported at round heights in feet) are one
+/// level too, the lower report's height and quantities kept and the
+/// other's filling what it lacks. Other pairs are left alone; the profile
+/// rules then require strictly increasing heights.
+pub fn merge_same_pressure(
+    levels: Vec<MeasuredLevel>,
+    origin: Vec<LevelOrigin>,
+) -> (Vec<MeasuredLevel>, Vec<LevelOrigin>, Vec<MergedPair>) {
+    let origin: Vec<LevelOrigin> = (0..levels.len()).map(|i| origin_of(&origin, i)).collect();
+    let mut out: Vec<MeasuredLevel> = Vec::with_capacity(levels.len());
+    let mut out_origin: Vec<LevelOrigin> = Vec::with_capacity(levels.len());
+    let mut merged = Vec::new();
+    let mut last_merged = false;
+    for (level, o) in levels.into_iter().zip(origin) {
+        let fold = match (out.last(), last_merged) {
+            (Some(prev), false) => match (prev.pressure_pa, level.pressure_pa) {
+                (Some(a), Some(b)) if a == b => {
+                    match (prev.temperature_k.is_some(), level.temperature_k.is_some()) {
+                        (true, false) => Some(true),
+                        (false, true) => Some(false),
+                        (true, true) if level.height_m <= prev.height_m => Some(false),
+                        _ => None,
+                    }
+                }
+                _ => None,
+            },
+            _ => None,
+        };
+        match fold {
+            // Some(true): keep the previous report's height, fill from this one.
+            Some(keep_previous) => {
+                let (Some(prev), Some(prev_o)) = (out.pop(), out_origin.pop()) else {
+                    continue;
+                };
+                let (primary, secondary, po, so) = if keep_previous {
+                    (prev, level, prev_o, o)
+                } else {
+                    (level, prev, o, prev_o)
+                };
+                let wind = if primary.has_wind() {
+                    (primary.wind_north_m_s, primary.wind_east_m_s)
+                } else {
+                    (secondary.wind_north_m_s, secondary.wind_east_m_s)
+                };
+                out.push(MeasuredLevel {
+                    height_m: primary.height_m,
+                    pressure_pa: primary.pressure_pa,
+                    temperature_k: primary.temperature_k.or(secondary.temperature_k),
+                    density_kg_m3: primary.density_kg_m3.or(secondary.density_kg_m3),
+                    wind_north_m_s: wind.0,
+                    wind_east_m_s: wind.1,
+                });
+                out_origin.push(po);
+                merged.push(MergedPair {
+                    kept: po.index,
+                    folded: so.index,
+                });
+                last_merged = true;
+            }
+            None => {
+                out.push(level);
+                out_origin.push(o);
+                last_merged = false;
+            }
+        }
+    }
+    (out, out_origin, merged)
+}
+
+impl MeasuredProfile {
+    /// A profile from parsed levels: the same-pressure merge
+    /// ([`merge_same_pressure`], recorded in the provenance as
+    /// `same_pressure_merged`), the profile rules and the physical
+    /// plausibility checks ([`super::plausible`]).
+    ///
+    /// # Errors
+    /// The first rule broken, naming the level as given.
+    pub fn from_parsed(
+        height_kind: HeightKind,
+        levels: Vec<MeasuredLevel>,
+        origin: Vec<LevelOrigin>,
+        mut provenance: serde_json::Value,
+    ) -> Result<MeasuredProfile, MeasuredError> {
+        let (levels, origin, merged) = merge_same_pressure(levels, origin);
+        if let serde_json::Value::Object(m) = &mut provenance {
+            m.insert(
+                "same_pressure_merged".into(),
+                serde_json::Value::Array(
+                    merged
+                        .iter()
+                        .map(|p| serde_json::json!({"kept": p.kept, "folded": p.folded}))
+                        .collect(),
+                ),
+            );
+        }
+        let profile = MeasuredProfile {
+            height_kind,
+            levels,
+            provenance,
+            origin,
+        };
+        profile.validate()?;
+        Ok(profile)
+    }
 }
 
 #[cfg(test)]
@@ -421,6 +753,7 @@ mod tests {
             height_kind: HeightKind::Geopotential,
             levels,
             provenance: serde_json::Value::Null,
+            origin: vec![],
         }
     }
 
@@ -478,8 +811,9 @@ mod tests {
 
     #[test]
     fn a_valid_profile_passes() {
+        // (The rules only: these synthetic levels are not hydrostatic.)
         let p = profile(vec![complete(0.0, 1e5), complete(100.0, 0.99e5)]);
-        assert_eq!(p.validate(), Ok(()));
+        assert_eq!(validate_levels(&p.levels, &[]), Ok(()));
         assert_eq!(p.complete_level_count(), 2);
     }
 
@@ -541,7 +875,7 @@ mod tests {
             let mut levels = vec![complete(0.0, 1e5), complete(100.0, 0.99e5)];
             levels[1].wind_north_m_s = Some(n);
             levels[1].wind_east_m_s = Some(e);
-            assert_eq!(profile(levels).validate(), Ok(()), "dir {dir}");
+            assert_eq!(validate_levels(&levels, &[]), Ok(()), "dir {dir}");
         }
     }
 

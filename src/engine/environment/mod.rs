@@ -19,6 +19,7 @@
 
 pub mod json;
 pub mod measured;
+pub mod plausible;
 pub mod prepare;
 pub mod sounding;
 

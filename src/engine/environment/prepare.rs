@@ -60,7 +60,7 @@ use serde_json::json;
 use thiserror::Error;
 
 use super::measured::{
-    ellipsoidal_height_m, validate_levels, MeasuredError, MeasuredProfile, MIN_COMPLETE_LEVELS,
+    ellipsoidal_height_m, MeasuredError, MeasuredProfile, MIN_COMPLETE_LEVELS,
 };
 use crate::engine::constants::R_AIR_J_KG_K;
 use crate::engine::data::rra::{MeanProfileError, MAX_GEOID_UNDULATION_M};
@@ -437,7 +437,7 @@ pub fn prepare_environment(
             rule: format!("must be finite (got {pmbt_f})"),
         });
     }
-    validate_levels(&measured.levels, None)?;
+    measured.validate()?;
     let mean_eval = MeanEval::new(mean)?;
     let (mean_min_m, mean_max_m) = mean_eval.range_m();
 
@@ -739,6 +739,7 @@ mod tests {
                 level(30_000.0, 1_200.0, 230.0, -6.0, 12.0),
             ],
             provenance: json!({"test": "synthetic"}),
+            origin: vec![],
         }
     }
 
@@ -981,7 +982,7 @@ mod tests {
                 ..MeasuredLevel::default()
             },
         );
-        let mut top = level(31_100.0, 1_000.0, 231.0, 0.0, 0.0);
+        let mut top = level(31_200.0, 1_000.0, 231.0, 0.0, 0.0);
         top.wind_north_m_s = None;
         top.wind_east_m_s = None;
         p.levels.push(top);
@@ -996,9 +997,9 @@ mod tests {
         assert_eq!(prov["levels"]["temperature_interpolated_in_ln_p"], 1);
         assert_eq!(prov["measured"]["test"], "synthetic");
         assert!(!env.atmosphere.altitude_m.contains(&500.0));
-        // 31.1 km is off the 250 m grid above 30 km, so only the dropped
+        // 31.2 km is off the 250 m grid above 30 km, so only the dropped
         // level could have put it there.
-        assert!(!env.atmosphere.altitude_m.contains(&31_100.0));
+        assert!(!env.atmosphere.altitude_m.contains(&31_200.0));
     }
 
     #[test]

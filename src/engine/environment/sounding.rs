@@ -40,8 +40,9 @@
 use serde_json::{json, Map, Value};
 
 use super::measured::{
-    direction_rule, speed_rule, validate_levels, wind_components_m_s, HeightKind, MeasuredError,
-    MeasuredLevel, MeasuredProfile, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
+    direction_rule, speed_rule, wind_components_m_s, GivenUnits, HeightKind, HeightUnit,
+    LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile, PressureUnit, SpeedUnit,
+    TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
 };
 use crate::engine::constants::M_S_PER_KT;
 
@@ -429,17 +430,23 @@ pub fn parse_whitespace_columns_text(text: &str) -> Result<MeasuredProfile, Meas
 }
 
 /// Convert rows to levels (hPa x 100, deg C + 273.15, kt x 1852/3600,
-/// direction to components), drop repeated levels, apply the profile rules.
+/// direction to components); rows without a height are left out (recorded
+/// in the provenance); then the same-pressure merge, the profile rules and
+/// the plausibility checks ([`MeasuredProfile::from_parsed`]).
 fn rows_to_profile(
     rows: Vec<RawRow>,
     mut provenance: Map<String, Value>,
 ) -> Result<MeasuredProfile, MeasuredError> {
     let mut levels: Vec<MeasuredLevel> = Vec::with_capacity(rows.len());
-    let mut lines: Vec<usize> = Vec::with_capacity(rows.len());
-    let mut last_pressure_text: Option<String> = None;
-    let mut duplicates = Vec::new();
-    for row in &rows {
-        let index = levels.len();
+    let mut origin: Vec<LevelOrigin> = Vec::with_capacity(rows.len());
+    let mut without_height = Vec::new();
+    let units = GivenUnits {
+        height: HeightUnit::M,
+        pressure: PressureUnit::HPa,
+        temperature: TemperatureUnit::C,
+        speed: SpeedUnit::Kt,
+    };
+    for (index, row) in rows.iter().enumerate() {
         let err =
             |k: usize, rule: String| MeasuredError::level(index, Some(row.line), COLUMNS[k], rule);
         let mut value = [None; 5];
@@ -451,16 +458,10 @@ fn rows_to_profile(
                 value[k] = Some(v);
             }
         }
-        let height_m =
-            value[HGHT].ok_or_else(|| err(HGHT, "missing: every level needs a height".into()))?;
-        if let (Some(prev), Some(p_text), Some(prev_text)) =
-            (levels.last(), &row.fields[PRES], &last_pressure_text)
-        {
-            if p_text == prev_text && height_m <= prev.height_m {
-                duplicates.push(row.line);
-                continue;
-            }
-        }
+        let Some(height_m) = value[HGHT] else {
+            without_height.push(row.line);
+            continue;
+        };
         let (wind_north_m_s, wind_east_m_s) = match (value[DRCT], value[SKNT]) {
             (Some(dir), Some(speed_kt)) => {
                 let speed_m_s = speed_kt * M_S_PER_KT;
@@ -485,10 +486,12 @@ fn rows_to_profile(
             wind_north_m_s,
             wind_east_m_s,
         });
-        lines.push(row.line);
-        last_pressure_text = row.fields[PRES].clone();
+        origin.push(LevelOrigin {
+            index,
+            line: Some(row.line),
+            units,
+        });
     }
-    validate_levels(&levels, Some(&lines))?;
     provenance.insert(
         "heights".into(),
         "geopotential metres above mean sea level (radiosonde)".into(),
@@ -497,12 +500,13 @@ fn rows_to_profile(
     if let (Some(first), Some(last)) = (rows.first(), rows.last()) {
         provenance.insert("data_lines".into(), json!([first.line, last.line]));
     }
-    provenance.insert("duplicate_lines_dropped".into(), json!(duplicates));
-    Ok(MeasuredProfile {
-        height_kind: HeightKind::Geopotential,
+    provenance.insert("lines_without_height".into(), json!(without_height));
+    MeasuredProfile::from_parsed(
+        HeightKind::Geopotential,
         levels,
-        provenance: Value::Object(provenance),
-    })
+        origin,
+        Value::Object(provenance),
+    )
 }
 
 #[cfg(test)]
@@ -556,10 +560,17 @@ mod tests {
         let p = parse_sounding_text(BOISE).unwrap();
         assert_eq!(p.height_kind, HeightKind::Geopotential);
         // Data rows are lines 7..=140 (134 rows); lines 77 (115.0 hPa at
-        // 15237 m, under line 76's 115.0 hPa at 15240 m) and 123 (20.0 hPa
-        // at 26210 m, under 26213 m) repeat a level and are dropped.
+        // 15237 m, under line 76's 115.0 hPa at 15240 m = 50 000 ft) and 123
+        // (20.0 hPa at 26210 m, under 26213 m = 86 000 ft) repeat a level:
+        // each pair is one level at the lower report's height (rows 70 and
+        // 116, 0-based), the round-feet wind report folded in.
         assert_eq!(p.levels.len(), 132);
-        assert_eq!(p.provenance["duplicate_lines_dropped"], json!([77, 123]));
+        assert_eq!(
+            p.provenance["same_pressure_merged"],
+            json!([{"kept": 70, "folded": 69}, {"kept": 116, "folded": 115}])
+        );
+        assert!(p.levels.iter().any(|l| l.height_m == 15_237.0));
+        assert!(!p.levels.iter().any(|l| l.height_m == 15_240.0));
         assert_eq!(p.provenance["rows_read"], 134);
         // Lines 7-8 (1000 and 925 hPa, below the 874 m station) carry only
         // PRES and HGHT; line 140 has no wind; every other row is complete.
@@ -607,7 +618,7 @@ mod tests {
         let p = parse_sounding_text(TAMPA).unwrap();
         // Data rows are lines 4..=179.
         assert_eq!(p.levels.len(), 176);
-        assert_eq!(p.provenance["duplicate_lines_dropped"], json!([]));
+        assert_eq!(p.provenance["same_pressure_merged"], json!([]));
         // 97 rows have TEMP NaN (e.g. line 6: "981.3 286 NaN NaN 293 14");
         // line 179 has DRCT, SKNT NaN; 176 - 97 - 1 = 78 complete.
         assert_eq!(p.complete_level_count(), 78);
@@ -637,7 +648,7 @@ mod tests {
    PRES   HGHT   TEMP   DWPT   RELH   MIXR   DRCT   SKNT   THTA   THTE   THTV
     hPa     m      C      C      %    g/kg    deg   knot     K      K      K
 -----------------------------------------------------------------------------
- 1000.0    100   10.0    5.0     70   5.00    180     10  283.2  297.0  284.0
+ 1000.0     34   10.0    5.0     70   5.00    180     10  283.2  297.0  284.0
   900.0    900    5.0    1.0     70   4.00    270     20  288.0  300.0  289.0
 ";
 
@@ -650,8 +661,8 @@ mod tests {
     }
 
     #[rstest]
-    // Heights out of order: the second row's 900 m becomes 50 m.
-    #[case::unsorted(("  900.0    900", "  900.0     50"), 6, "HGHT", "strictly increasing")]
+    // Heights out of order: the second row's 900 m becomes 20 m.
+    #[case::unsorted(("  900.0    900", "  900.0     20"), 6, "HGHT", "strictly increasing")]
     #[case::garbage(("900    5.0", "900    x.0"), 6, "TEMP", "not a number")]
     #[case::fast_wind(("    270     20", "    270    400"), 6, "SKNT", "at most 150")]
     #[case::bad_direction(("    270     20", "    370     20"), 6, "DRCT", "[0, 360]")]
@@ -719,7 +730,6 @@ mod tests {
     }
 
     #[rstest]
-    #[case::nan_height(("     900     NaN", "     NaN     NaN"), "HGHT", "missing")]
     #[case::unsorted(("   800.0    1900", "   800.0     800"), "height_m", "strictly increasing")]
     #[case::infinite(("     0.0    -5.0", "     inf    -5.0"), "temperature_k", "finite")]
     #[case::fast_wind(("     270      20\n   800", "     270     400\n   800"), "SKNT", "at most 150")]
@@ -735,6 +745,17 @@ mod tests {
         assert!(s.starts_with("line "), "{s}");
         assert!(s.contains(&format!(") {field}: ")), "{s}");
         assert!(s.contains(rule), "{s}");
+    }
+
+    #[test]
+    fn a_row_without_a_height_is_left_out_and_recorded() {
+        let text = MINI_COLUMNS.replacen("     900     NaN", "     NaN     NaN", 1);
+        let p = parse_sounding_text(&text).unwrap();
+        assert_eq!(p.levels.len(), 2);
+        assert_eq!(p.provenance["lines_without_height"], json!([5]));
+        // The levels keep their rows' indices as given.
+        assert_eq!(p.origin[1].index, 2);
+        assert_eq!(p.origin[1].line, Some(6));
     }
 
     #[test]
