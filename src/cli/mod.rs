@@ -30,11 +30,18 @@ pub struct CaseSource {
     /// PMBT \[deg F\] (default: the case's, or the reference month's).
     #[arg(long)]
     pmbt: Option<f64>,
-    /// A balloon sounding (University of Wyoming TEXT:LIST, whitespace
-    /// columns with a header, or JSON levels) prepared onto the reference
-    /// mission's month (MODEL.md §11). Not with a case file.
+    /// A balloon sounding prepared onto the reference mission's month
+    /// (MODEL.md §11), its format told from its content: JSON levels, IEM
+    /// RAOB JSON, a Wyoming TEXT:LIST page (HTML or text), IGRA2 station
+    /// data, CSV with `name_unit` headers, or whitespace columns. Not with
+    /// a case file.
     #[arg(long)]
     sounding: Option<PathBuf>,
+    /// Which sounding of a multi-sounding file: the station of an IEM
+    /// document (`KTBW`), the date and hour of an IGRA2 header
+    /// (`2010 06 01 12`).
+    #[arg(long, requires = "sounding")]
+    pick: Option<String>,
 }
 
 impl CaseSource {
@@ -45,11 +52,8 @@ impl CaseSource {
             (Some(p), None) => read_case(p)?,
             (None, Some(s)) => {
                 let text = std::fs::read_to_string(s).with_context(|| format!("reading {}", s.display()))?;
-                let mut measured = if text.trim_start().starts_with('{') {
-                    environment::parse_measured_json(&text)?
-                } else {
-                    environment::parse_sounding_text(&text)?
-                };
+                let mut measured = environment::parse_profile_text(&text, self.pick.as_deref())
+                    .with_context(|| format!("sounding {}", s.display()))?;
                 if let serde_json::Value::Object(p) = &mut measured.provenance {
                     p.insert("file".into(), serde_json::json!(s.display().to_string()));
                 }

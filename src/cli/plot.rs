@@ -76,11 +76,8 @@ pub enum PlotCommand {
 
 fn read_sounding(s: &Path) -> Result<environment::MeasuredProfile> {
     let text = std::fs::read_to_string(s).with_context(|| format!("reading {}", s.display()))?;
-    Ok(if text.trim_start().starts_with('{') {
-        environment::parse_measured_json(&text)?
-    } else {
-        environment::parse_sounding_text(&text)?
-    })
+    environment::parse_profile_text(&text, None)
+        .with_context(|| format!("sounding {}", s.display()))
 }
 
 fn write_svg(out: &Path, svg: &str) -> Result<()> {

@@ -8,7 +8,7 @@ use serde_json::{json, Value};
 
 use super::error::AppError;
 use crate::engine::environment::{
-    parse_sounding_text, prepare_environment, MeanSource, MeasuredError, MeasuredProfile,
+    parse_profile_text, prepare_environment, MeanSource, MeasuredError, MeasuredProfile,
     MeasuredProfileJson, PrepareError, PrepareParams,
 };
 use crate::engine::models::case::{EnvironmentCase, MissionCase};
@@ -67,16 +67,25 @@ fn measured_error(kind: ProfileKind, e: &MeasuredError) -> AppError {
 
 impl ProfileInput {
     /// Exactly one of a post's `profile` and `sounding`, parsed and
-    /// checked, with at least `min_levels` complete levels.
+    /// checked (the sounding's format told from its content; `pick` names
+    /// one sounding of a multi-sounding document), with at least
+    /// `min_levels` complete levels.
     pub fn of(
         profile: Option<&MeasuredProfileJson>,
         sounding: Option<&str>,
+        pick: Option<&str>,
         min_levels: usize,
     ) -> Result<ProfileInput, AppError> {
+        if pick.is_some() && sounding.is_none() {
+            return Err(AppError::invalid(
+                "sounding_pick",
+                "only with `sounding` (it names one sounding of a multi-sounding document)",
+            ));
+        }
         let (kind, parsed) =
             match (profile, sounding) {
                 (Some(p), None) => (ProfileKind::Levels, p.to_profile()),
-                (None, Some(s)) => (ProfileKind::Sounding, parse_sounding_text(s)),
+                (None, Some(s)) => (ProfileKind::Sounding, parse_profile_text(s, pick)),
                 (Some(_), Some(_)) => {
                     return Err(AppError::invalid(
                         "sounding",

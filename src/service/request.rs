@@ -12,6 +12,7 @@ use super::ids::check_id;
 use super::missions::{LoadedMission, Missions};
 use super::profile::ProfileInput;
 use super::time::{format_utc, parse_rfc3339};
+use crate::engine::environment::measured::short_number;
 use crate::engine::environment::MeasuredProfileJson;
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
@@ -60,9 +61,14 @@ pub struct DesignRequest {
     /// The measured profile as JSON levels.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub profile: Option<MeasuredProfileJson>,
-    /// The measured profile as sounding text.
+    /// The measured profile as sounding text (any format of
+    /// `engine::environment::formats`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sounding: Option<String>,
+    /// Which sounding of a multi-sounding document: an IEM station id, an
+    /// IGRA2 header's `YYYY MM DD HH`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sounding_pick: Option<String>,
     /// Launch month 1-12 (default: the release time's month, UTC).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub month: Option<u8>,
@@ -95,9 +101,19 @@ fn finite_in(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, A
         ));
     }
     if v < lo || v > hi {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
         return Err(AppError::invalid(
             field,
-            format!("must be within {lo}..{hi} {unit} (got {v})"),
+            format!(
+                "must be within {}..{}{unit} (got {})",
+                short_number(lo),
+                short_number(hi),
+                short_number(v)
+            ),
         ));
     }
     Ok(v)
@@ -169,8 +185,12 @@ impl DesignRequest {
                 mission_case.solver.max_iterations = v;
             }
         }
-        let profile =
-            ProfileInput::of(self.profile.as_ref(), self.sounding.as_deref(), min_levels)?;
+        let profile = ProfileInput::of(
+            self.profile.as_ref(),
+            self.sounding.as_deref(),
+            self.sounding_pick.as_deref(),
+            min_levels,
+        )?;
         let release_utc = format_utc(release);
         let environment = profile.prepare(&mission_case, pmbt_f, &self.balloon.id, &release_utc)?;
         let case = Case {

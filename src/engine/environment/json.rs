@@ -215,7 +215,11 @@ fn convert_level(
     i: usize,
     l: &MeasuredLevelJson,
 ) -> Result<(MeasuredLevel, UsedFields), MeasuredError> {
-    let (height, h) = one_of(i, ("altitude_m", l.altitude_m), ("altitude_ft", l.altitude_ft))?;
+    let (height, h) = one_of(
+        i,
+        ("altitude_m", l.altitude_m),
+        ("altitude_ft", l.altitude_ft),
+    )?;
     let height_m = if height == "altitude_ft" {
         h * M_PER_FT
     } else {
@@ -226,7 +230,13 @@ fn convert_level(
         ("pressure_pa", l.pressure_pa),
         ("pressure_hpa", l.pressure_hpa),
     )?;
-    let pressure_pa = pressure.map(|(f, p)| if f == "pressure_hpa" { p * PA_PER_HPA } else { p });
+    let pressure_pa = pressure.map(|(f, p)| {
+        if f == "pressure_hpa" {
+            p * PA_PER_HPA
+        } else {
+            p
+        }
+    });
     let temperature = at_most_one(
         i,
         ("temperature_k", l.temperature_k),
@@ -329,8 +339,19 @@ fn rename_fields(e: MeasuredError, used: &[UsedFields]) -> MeasuredError {
             let field = match (field.as_str(), u) {
                 ("height_m", Some(u)) => u.height.to_string(),
                 ("height_m", None) => "altitude_m".to_string(),
-                ("pressure_pa", Some(UsedFields { pressure: Some(p), .. })) => p.to_string(),
-                ("temperature_k", Some(UsedFields { temperature: Some(t), .. })) => t.to_string(),
+                (
+                    "pressure_pa",
+                    Some(UsedFields {
+                        pressure: Some(p), ..
+                    }),
+                ) => p.to_string(),
+                (
+                    "temperature_k",
+                    Some(UsedFields {
+                        temperature: Some(t),
+                        ..
+                    }),
+                ) => t.to_string(),
                 (
                     "wind_north_m_s" | "wind_east_m_s",
                     Some(UsedFields {

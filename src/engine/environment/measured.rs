@@ -212,7 +212,7 @@ pub struct GivenUnits {
 }
 
 /// Short decimal form of a value for messages: at most 6 significant
-/// digits, trailing zeros dropped, exponent form outside [1e-4, 1e7).
+/// digits, trailing zeros dropped, exponent form outside [1e-4, 1e6).
 pub fn short_number(v: f64) -> String {
     if !v.is_finite() {
         return format!("{v}");
@@ -221,7 +221,7 @@ pub fn short_number(v: f64) -> String {
         return "0".into();
     }
     let a = v.abs();
-    if !(1e-4..1e7).contains(&a) {
+    if !(1e-4..1e6).contains(&a) {
         let s = format!("{v:.5e}");
         let (mant, exp) = s.split_once('e').unwrap_or((&s, "0"));
         let mant = if mant.contains('.') {
@@ -629,6 +629,9 @@ pub struct MergedPair {
 /// level too, the lower report's height and quantities kept and the
 /// other's filling what it lacks. Other pairs are left alone; the profile
 /// rules then require strictly increasing heights.
+// Same pressure means the same printed number, which converts to the same
+// f64 bit for bit: exact comparison is the rule, not an approximation.
+#[allow(clippy::float_cmp)]
 pub fn merge_same_pressure(
     levels: Vec<MeasuredLevel>,
     origin: Vec<LevelOrigin>,

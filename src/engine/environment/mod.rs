@@ -17,12 +17,14 @@
 //! Every height leaving this module is an ellipsoidal height h (MODEL.md
 //! §3); every wind is the direction the air moves toward.
 
+pub mod formats;
 pub mod json;
 pub mod measured;
 pub mod plausible;
 pub mod prepare;
 pub mod sounding;
 
+pub use formats::{detect_format, parse_profile_text, ProfileFormat};
 pub use json::{parse_measured_json, MeasuredLevelJson, MeasuredProfileJson};
 pub use measured::{
     ellipsoidal_height_m, geopotential_to_geometric_m, wind_components_m_s, HeightKind,

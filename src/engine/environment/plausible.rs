@@ -103,7 +103,8 @@ pub fn pressure_rounding_pa(pressure_pa: f64) -> f64 {
 /// (9.76 K/km): the steepest cooling with height that a layer can keep
 /// without overturning; steeper (superadiabatic) layers last only in the
 /// sun-heated surface layer.
-pub const DRY_ADIABATIC_LAPSE_K_PER_M: f64 = G0_M_S2 * (GAMMA_AIR - 1.0) / (GAMMA_AIR * R_AIR_J_KG_K);
+pub const DRY_ADIABATIC_LAPSE_K_PER_M: f64 =
+    G0_M_S2 * (GAMMA_AIR - 1.0) / (GAMMA_AIR * R_AIR_J_KG_K);
 
 /// Autoconvective lapse rate g0 / R, K/m (34.2 K/km): beyond it density
 /// increases with height. Bounds the cooling in the near-ground layer,
@@ -182,7 +183,10 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
     let at = |i: usize| -> (GivenUnits, String) {
         let o = origin_of(origin, i);
         let u = o.units;
-        (u, format!("levels[{}] at {}", o.index, u.height(levels[i].height_m)))
+        (
+            u,
+            format!("levels[{}] at {}", o.index, u.height(levels[i].height_m)),
+        )
     };
     let fail = |i: usize, field: &str, rule: String| {
         let o = origin_of(origin, i);
@@ -190,7 +194,8 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
         MeasuredError::level(o.index, o.line, field, format!("at {here}: {rule}"))
     };
 
-    // 1, 2, 5: one level at a time.
+    // 1: the temperature envelope (first, so that one wild temperature is
+    // named as such rather than as a hydrostatic mismatch).
     for (i, l) in levels.iter().enumerate() {
         let (u, _) = at(i);
         if let Some(t) = l.temperature_k {
@@ -208,6 +213,54 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
                 ));
             }
         }
+    }
+
+    // 3: consecutive levels with p and T.
+    let thermo: Vec<usize> = (0..levels.len())
+        .filter(|&i| levels[i].has_thermodynamics())
+        .collect();
+    for w in thermo.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (la, lb) = (&levels[a], &levels[b]);
+        let (Some(pa), Some(pb), Some(ta), Some(tb)) = (
+            la.pressure_pa,
+            lb.pressure_pa,
+            la.temperature_k,
+            lb.temperature_k,
+        ) else {
+            continue;
+        };
+        let scale_m = R_AIR_J_KG_K * 0.5 * (ta + tb) / G0_M_S2;
+        let hyp_m = scale_m * (pa / pb).ln();
+        let reported_m = geopotential_m(kind, lb.height_m) - geopotential_m(kind, la.height_m);
+        let tol_m = HYPSOMETRIC_RELATIVE_TOLERANCE * hyp_m.abs()
+            + scale_m * (pressure_rounding_pa(pa) / pa + pressure_rounding_pa(pb) / pb)
+            + 2.0 * HEIGHT_ROUNDING_M;
+        if (reported_m - hyp_m).abs() > tol_m {
+            let (u, _) = at(b);
+            let (ua, from) = at(a);
+            return Err(fail(
+                b,
+                "height_m",
+                format!(
+                    "hydrostatic consistency: from {from} ({}, {}) to here ({}, {}) the hypsometric thickness \
+                     (R T_mean / g) ln(p1/p2) is {}, but the heights differ by {} (tolerance {}); \
+                     heights in another unit (ft, km) or pressures misread?",
+                    ua.pressure(pa),
+                    ua.temperature(ta),
+                    u.pressure(pb),
+                    u.temperature(tb),
+                    u.length(hyp_m),
+                    u.length(reported_m),
+                    u.length(tol_m)
+                ),
+            ));
+        }
+    }
+
+    // 2, 5: pressure envelope and density, one level at a time.
+    for (i, l) in levels.iter().enumerate() {
+        let (u, _) = at(i);
         if let Some(p) = l.pressure_pa {
             if let Ok(std) = ussa76(geometric_m(kind, l.height_m)) {
                 let ratio = p / std.pressure_pa;
@@ -240,46 +293,6 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
                     ),
                 ));
             }
-        }
-    }
-
-    // 3: consecutive levels with p and T.
-    let thermo: Vec<usize> = (0..levels.len())
-        .filter(|&i| levels[i].has_thermodynamics())
-        .collect();
-    for w in thermo.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        let (la, lb) = (&levels[a], &levels[b]);
-        let (Some(pa), Some(pb), Some(ta), Some(tb)) =
-            (la.pressure_pa, lb.pressure_pa, la.temperature_k, lb.temperature_k)
-        else {
-            continue;
-        };
-        let scale_m = R_AIR_J_KG_K * 0.5 * (ta + tb) / G0_M_S2;
-        let hyp_m = scale_m * (pa / pb).ln();
-        let reported_m = geopotential_m(kind, lb.height_m) - geopotential_m(kind, la.height_m);
-        let tol_m = HYPSOMETRIC_RELATIVE_TOLERANCE * hyp_m.abs()
-            + scale_m * (pressure_rounding_pa(pa) / pa + pressure_rounding_pa(pb) / pb)
-            + 2.0 * HEIGHT_ROUNDING_M;
-        if (reported_m - hyp_m).abs() > tol_m {
-            let (u, _) = at(b);
-            let (ua, from) = at(a);
-            return Err(fail(
-                b,
-                "height_m",
-                format!(
-                    "hydrostatic consistency: from {from} ({}, {}) to here ({}, {}) the hypsometric thickness \
-                     (R T_mean / g) ln(p1/p2) is {}, but the heights differ by {} (tolerance {}); \
-                     heights in another unit (ft, km) or pressures misread?",
-                    ua.pressure(pa),
-                    ua.temperature(ta),
-                    u.pressure(pb),
-                    u.temperature(tb),
-                    u.length(hyp_m),
-                    u.length(reported_m),
-                    u.length(tol_m)
-                ),
-            ));
         }
     }
 
@@ -335,13 +348,18 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
     }
 
     // 6: consecutive levels with wind.
-    let with_wind: Vec<usize> = (0..levels.len()).filter(|&i| levels[i].has_wind()).collect();
+    let with_wind: Vec<usize> = (0..levels.len())
+        .filter(|&i| levels[i].has_wind())
+        .collect();
     for w in with_wind.windows(2) {
         let (a, b) = (w[0], w[1]);
         let (la, lb) = (&levels[a], &levels[b]);
-        let (Some(na), Some(ea), Some(nb), Some(eb)) =
-            (la.wind_north_m_s, la.wind_east_m_s, lb.wind_north_m_s, lb.wind_east_m_s)
-        else {
+        let (Some(na), Some(ea), Some(nb), Some(eb)) = (
+            la.wind_north_m_s,
+            la.wind_east_m_s,
+            lb.wind_north_m_s,
+            lb.wind_east_m_s,
+        ) else {
             continue;
         };
         let dw = (nb - na).hypot(eb - ea);

@@ -59,9 +59,7 @@
 use serde_json::json;
 use thiserror::Error;
 
-use super::measured::{
-    ellipsoidal_height_m, MeasuredError, MeasuredProfile, MIN_COMPLETE_LEVELS,
-};
+use super::measured::{ellipsoidal_height_m, MeasuredError, MeasuredProfile, MIN_COMPLETE_LEVELS};
 use crate::engine::constants::R_AIR_J_KG_K;
 use crate::engine::data::rra::{MeanProfileError, MAX_GEOID_UNDULATION_M};
 use crate::engine::data::ussa76::{ussa76, MAX_ALTITUDE_M, MIN_ALTITUDE_M};

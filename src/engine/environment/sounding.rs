@@ -569,8 +569,14 @@ mod tests {
             p.provenance["same_pressure_merged"],
             json!([{"kept": 70, "folded": 69}, {"kept": 116, "folded": 115}])
         );
-        assert!(p.levels.iter().any(|l| l.height_m == 15_237.0));
-        assert!(!p.levels.iter().any(|l| l.height_m == 15_240.0));
+        assert!(p
+            .levels
+            .iter()
+            .any(|l| (l.height_m - 15_237.0).abs() < 1e-9));
+        assert!(!p
+            .levels
+            .iter()
+            .any(|l| (l.height_m - 15_240.0).abs() < 1e-9));
         assert_eq!(p.provenance["rows_read"], 134);
         // Lines 7-8 (1000 and 925 hPa, below the 874 m station) carry only
         // PRES and HGHT; line 140 has no wind; every other row is complete.

@@ -189,9 +189,15 @@ pub async fn winds_plot(
         // The post was checked when it was accepted; parsing it again
         // cannot fail short of a corrupted store, and then the measured
         // series is simply left out.
-        if let Some(m) =
-            req.and_then(|r| ProfileInput::of(r.profile.as_ref(), r.sounding.as_deref(), 0).ok())
-        {
+        if let Some(m) = req.and_then(|r| {
+            ProfileInput::of(
+                r.profile.as_ref(),
+                r.sounding.as_deref(),
+                r.sounding_pick.as_deref(),
+                0,
+            )
+            .ok()
+        }) {
             let n_g = PrepareParams::from_mission(&case.mission).geoid_undulation_m;
             profiles.push(WindProfile::measured(
                 "measured (balloon)",
