@@ -380,3 +380,70 @@ fn montecarlo_writes_cases_summary_and_reruns_a_case() {
     assert!(!d.join("bad/cases.jsonl").exists());
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `chango case --sounding` takes every real format (told from the
+/// content), with `--pick` for multi-sounding files.
+#[test]
+fn case_takes_every_sounding_format() {
+    for (file, pick, format) in [
+        (
+            "tests/data/soundings/wyoming_html_SBSN_82244_2012010100Z.html",
+            None,
+            "wyoming_text_list_html",
+        ),
+        (
+            "tests/data/soundings/wyoming_csv_OUN_72357_2023052212Z.csv",
+            None,
+            "csv",
+        ),
+        (
+            "tests/data/soundings/iem_raob_19990504_00Z_six_stations.json",
+            Some("KJAN"),
+            "iem_raob_json",
+        ),
+        (
+            "tests/data/soundings/igra2_USM00070026-data_2010060100Z_3soundings.txt",
+            Some("2010 06 01 12"),
+            "igra2",
+        ),
+    ] {
+        let mut args = vec!["case", "--month", "5", "--sounding", file];
+        if let Some(p) = pick {
+            args.extend(["--pick", p]);
+        }
+        let v: serde_json::Value = serde_json::from_str(&run_ok(&args)).unwrap();
+        assert_eq!(
+            v["environment"]["provenance"]["measured"]["detected_format"], format,
+            "{file}"
+        );
+    }
+}
+
+/// A unit mix-up in a sounding file is refused naming the level and rule,
+/// in the file's units, and nothing is written.
+#[test]
+fn case_refuses_a_sounding_in_the_wrong_units() {
+    let dir = tempdir("units");
+    // The Norman CSV with its metres labelled as feet: every height shrinks
+    // by 0.3048, so the hypsometric thickness no longer matches.
+    let text =
+        std::fs::read_to_string("tests/data/soundings/wyoming_csv_OUN_72357_2023052212Z.csv")
+            .unwrap()
+            .replacen("geopotential height_m", "geopotential height_ft", 1);
+    let file = dir.join("oun_ft.csv");
+    std::fs::write(&file, text).unwrap();
+    let out = chango()
+        .args(["case", "--month", "5", "--sounding"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("hydrostatic consistency") && err.contains(" ft"),
+        "{err}"
+    );
+    assert!(err.contains("line 3 (levels[1])"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
