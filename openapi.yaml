@@ -745,9 +745,25 @@ components:
         sounding:
           type: string
           description: |
-            Sounding text: the University of Wyoming TEXT:LIST layout or
-            whitespace columns with a header naming them (PRES HGHT TEMP
-            DWPT DRCT SKNT); the layout is detected.
+            Sounding text in any of these formats, told from the content:
+            a University of Wyoming TEXT:LIST page (HTML as the browser saves
+            it, or its text), Iowa Environmental Mesonet RAOB JSON
+            (`profiles[].profile[]`), NOAA IGRA v2 station data, CSV with a
+            header naming each column and unit (`pressure_hPa`,
+            `geopotential height_m`, `temperature_C`,
+            `wind direction_degree`, `wind speed_m/s`; unit words hPa/mb/Pa,
+            m/km/ft, C/K/F, m/s/kt/knot are honoured, others refused by
+            name), whitespace columns with a header (PRES HGHT TEMP DWPT
+            DRCT SKNT), or the JSON levels body as text. Checked like
+            `profile` (plausibility: hydrostatic consistency, temperature
+            and pressure envelopes, lapse rate, density, wind shear); a
+            failure is a 422 naming the line, level and rule.
+        sounding_pick:
+          type: string
+          description: |
+            Which sounding of a multi-sounding `sounding`: an IEM document's
+            station (`KTBW`), an IGRA2 header's date and hour
+            (`2010 06 01 12`). Required when the document holds several.
         month: { type: integer, minimum: 1, maximum: 12, description: "Default: the release time's month (UTC)." }
         blend_fraction: { type: number, minimum: 0, maximum: 1, description: "Wind blend fraction b toward the monthly mean (MODEL.md §11)." }
         solver:
@@ -837,17 +853,26 @@ components:
         levels:
           type: array
           description: |
-            Lowest first, strictly increasing altitude. Each level: altitude_m;
-            pressure_pa or pressure_hpa; temperature_k or temperature_c; a wind
-            speed (wind_speed_m_s or wind_speed_kt, at most 150 m/s) with
-            wind_direction_deg (from, clockwise from north), or wind_north_m_s
-            with wind_east_m_s (toward); optional density_kg_m3.
+            Lowest first, strictly increasing altitude. Each level: altitude_m
+            or altitude_ft; at most one of pressure_pa / pressure_hpa, of
+            temperature_k / temperature_c, and of a wind speed
+            (wind_speed_m_s or wind_speed_kt, at most 150 m/s) with
+            wind_direction_deg (from, clockwise from north) / wind_north_m_s
+            with wind_east_m_s (toward); optional density_kg_m3; at least one
+            quantity besides the height. Levels may lack a quantity (MODEL.md
+            §11); two consecutive reports at the same pressure are merged by
+            §11's rule. At least two complete levels. The profile must pass
+            the plausibility checks (hydrostatic consistency, temperature
+            100-340 K, pressure 0.4-2.5 x USSA-76 at its height, lapse rate,
+            density within 5 % of p/(R T), wind shear); a failure is a 422
+            naming `profile.levels[i].<field as posted>` and the rule, in the
+            units posted.
           items:
             type: object
             additionalProperties: false
-            required: [altitude_m]
             properties:
               altitude_m: { type: number }
+              altitude_ft: { type: number }
               pressure_pa: { type: number, exclusiveMinimum: 0 }
               pressure_hpa: { type: number, exclusiveMinimum: 0 }
               temperature_k: { type: number, exclusiveMinimum: 0 }

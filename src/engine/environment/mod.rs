@@ -10,6 +10,12 @@
 //! - [`sounding`]: the two radiosonde text layouts shipped under
 //!   `data/soundings/` (University of Wyoming TEXT:LIST and whitespace
 //!   columns) and [`parse_sounding_text`], which tells them apart;
+//! - [`formats`]: every format real soundings come in (IEM RAOB JSON,
+//!   Wyoming HTML, IGRA2, CSV with unit headers, and the above), told from
+//!   the content by [`parse_profile_text`];
+//! - [`plausible`]: the physical plausibility checks every measured
+//!   profile passes (hydrostatic consistency, envelopes, lapse rate,
+//!   density, wind shear), each limit a documented constant;
 //! - [`prepare`]: [`prepare_environment`], the blend of the measured profile
 //!   with the mission's mean profile into the prepared atmosphere and wind
 //!   tables.

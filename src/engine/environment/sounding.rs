@@ -26,16 +26,16 @@
 //! are ignored.
 //!
 //! Choices where MODEL.md is silent:
-//! - A row whose printed pressure equals the previous row's and whose height
-//!   does not exceed it is a second report of the same level, and is
-//!   dropped (its line goes into the provenance as
-//!   `duplicate_lines_dropped`). Wyoming lists do this where a wind level
-//!   reported at a round height in feet (15 240 m = 50 000 ft) coincides
-//!   with a temperature or mandatory level (15 237 m at 115.0 hPa). Any
-//!   other height that fails to increase is refused.
+//! - Two reports at the same pressure are merged by MODEL.md §11's rule
+//!   (and chango's extension of it, [`super::measured::merge_same_pressure`]):
+//!   Wyoming lists repeat a level where a wind level reported at a round
+//!   height in feet (15 240 m = 50 000 ft) coincides with a temperature or
+//!   mandatory level (15 237 m at 115.0 hPa). Any other height that fails
+//!   to increase is refused.
 //! - A row with a direction but no speed, or a speed but no direction, is
 //!   refused (naming the line and the missing column), as the JSON body is.
-//! - A row without a height is refused.
+//! - A row without a height is left out (it cannot be placed on the
+//!   altitude axis) and its line recorded as `lines_without_height`.
 
 use serde_json::{json, Map, Value};
 
