@@ -765,6 +765,7 @@ components:
             station (`KTBW`), an IGRA2 header's date and hour
             (`2010 06 01 12`). Required when the document holds several.
         month: { type: integer, minimum: 1, maximum: 12, description: "Default: the release time's month (UTC)." }
+        planned_launch_time: { type: string, format: date-time, description: "The launch's planned time: a release more than 6 h from it is warned about (warning `release_time_far_from_planned`)." }
         blend_fraction: { type: number, minimum: 0, maximum: 1, description: "Wind blend fraction b toward the monthly mean (MODEL.md §11)." }
         solver:
           type: object
@@ -893,6 +894,23 @@ components:
         balloon_id: { type: string }
         state: { type: string, enum: [queued, running, succeeded, failed, cancelled] }
         attempt: { type: integer, description: Times a worker started it (a restart re-runs unfinished jobs). }
+        warnings:
+          type: array
+          description: |
+            Warnings about the profile, stored with the job and its version
+            (and in the version listing's `warnings`): `wind_gap` (more than
+            1500 m between levels with wind), `balloon_top_below_max_q` (top
+            complete level below the reference flight's max-q altitude,
+            13 682 m above the lowest level), `release_time_far_from_planned`
+            (more than 6 h from `planned_launch_time`),
+            `wind_change_from_previous_version` (r.m.s. wind change from the
+            launch's latest version over 5-20 km above 10 m/s; the value is
+            in the version's provenance `wind_change_from_previous`).
+          items:
+            type: object
+            properties:
+              code: { type: string }
+              message: { type: string }
         created_at: { type: string, format: date-time }
         started_at: { type: string, format: date-time }
         finished_at: { type: string, format: date-time }

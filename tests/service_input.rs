@@ -17,6 +17,10 @@ fn field(v: &Value) -> &str {
     v["error"]["field"].as_str().unwrap_or("")
 }
 
+fn message_of(w: &Value) -> &str {
+    w["message"].as_str().unwrap_or("")
+}
+
 fn message(v: &Value) -> &str {
     v["error"]["message"].as_str().unwrap_or("")
 }
@@ -182,5 +186,72 @@ async fn bounds_print_short_and_real_formats_are_taken() {
         .wait_job(job["id"].as_str().unwrap(), DESIGN_LIMIT)
         .await;
     assert_eq!(job["state"], "succeeded", "{job}");
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn warnings_are_stored_and_shown_in_the_job_and_the_listing() {
+    let app = TestApp::spawn().await;
+    let launch = "warned";
+    let path = format!("/v1/launches/{launch}/designs");
+    // Version 1: Tampa's complete levels, released on time. Only wind
+    // gaps: those levels have no wind from 7457 to 9484 m.
+    let mut b = design_body("W1");
+    b["planned_launch_time"] = json!("1999-05-04T01:00:00Z");
+    let (s, job) = app.post_json(&path, &b).await;
+    assert_eq!(s, 202, "{job}");
+    let warnings = job["warnings"].as_array().unwrap();
+    assert!(warnings.iter().all(|w| w["code"] == "wind_gap"), "{job}");
+    assert!(
+        message_of(&warnings[0]).contains("levels[26] at 7457 m and levels[27] at 9484 m"),
+        "{job}"
+    );
+    let job = app
+        .wait_job(job["id"].as_str().unwrap(), DESIGN_LIMIT)
+        .await;
+    assert_eq!(job["state"], "succeeded", "{job}");
+    // Version 2: the same levels up to 12 km only (the top below the
+    // reference max-q at 13.7 km), released 12 h before the planned time:
+    // warnings, not refusals.
+    let mut b = design_body("W2");
+    b["planned_launch_time"] = json!("1999-05-04T12:00:00Z");
+    let levels = b["profile"]["levels"].as_array_mut().unwrap();
+    levels.retain(|l| l["altitude_m"].as_f64().unwrap() < 12_000.0);
+    let (s, job) = app.post_json(&path, &b).await;
+    assert_eq!(s, 202, "{job}");
+    let codes: Vec<&str> = job["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w["code"].as_str().unwrap())
+        .collect();
+    assert!(codes.contains(&"balloon_top_below_max_q"), "{job}");
+    assert!(codes.contains(&"release_time_far_from_planned"), "{job}");
+    let id = job["id"].as_str().unwrap().to_string();
+    let done = app.wait_job(&id, DESIGN_LIMIT).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    assert_eq!(done["warnings"], job["warnings"]);
+    // The listing and the version carry them too, with the r.m.s. change
+    // from version 1 over 5-20 km recorded.
+    let (_, list) = app
+        .get_json(&format!("/v1/launches/{launch}/chi-tables"))
+        .await;
+    let v2 = list["versions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|v| v["version"] == 2)
+        .unwrap()
+        .clone();
+    assert_eq!(v2["warnings"], job["warnings"], "{list}");
+    let (_, version) = app
+        .get_json(&format!("/v1/launches/{launch}/chi-tables/2"))
+        .await;
+    let change = &version["provenance"]["wind_change_from_previous"];
+    assert_eq!(change["version"], 1, "{version}");
+    assert!(
+        change["rms_m_s_5_20_km"].as_f64().unwrap() > 0.0,
+        "{version}"
+    );
     app.stop().await;
 }

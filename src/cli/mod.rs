@@ -54,6 +54,9 @@ impl CaseSource {
                 let text = std::fs::read_to_string(s).with_context(|| format!("reading {}", s.display()))?;
                 let mut measured = environment::parse_profile_text(&text, self.pick.as_deref())
                     .with_context(|| format!("sounding {}", s.display()))?;
+                for w in environment::warnings::profile_warnings(&measured) {
+                    eprintln!("warning ({}): {}", w.code, w.message);
+                }
                 if let serde_json::Value::Object(p) = &mut measured.provenance {
                     p.insert("file".into(), serde_json::json!(s.display().to_string()));
                 }

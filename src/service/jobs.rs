@@ -607,6 +607,10 @@ fn version_of(
         "cost_evaluations": r.cost_evaluations,
         "cost": r.cost,
         "separation_errors": r.separation_errors,
+        "warnings": serde_json::from_str::<serde_json::Value>(&rec.provenance)
+            .ok()
+            .and_then(|p| p.get("warnings").cloned())
+            .unwrap_or_else(|| json!([])),
     });
     Ok(NewVersion {
         environment: serde_json::to_string(&case.environment)?,

@@ -13,6 +13,7 @@ use super::missions::{LoadedMission, Missions};
 use super::profile::ProfileInput;
 use super::time::{format_utc, parse_rfc3339};
 use crate::engine::environment::measured::short_number;
+use crate::engine::environment::warnings::{profile_warnings, ProfileWarning};
 use crate::engine::environment::MeasuredProfileJson;
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
@@ -78,7 +79,19 @@ pub struct DesignRequest {
     /// Solver settings.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solver: Option<SolverRequest>,
+    /// The launch's planned time, RFC 3339: a release more than
+    /// [`MAX_RELEASE_OFFSET_H`] from it is warned about.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planned_launch_time: Option<String>,
 }
+
+/// Largest offset of a balloon release from the planned launch time before
+/// a warning, hours. Day-of-launch balloons are released in the last hours
+/// before the window (the last about an hour before); winds decorrelate
+/// over hours (MODEL.md §13.2's 3 h wind change already moves them several
+/// m/s), so a release 6 h or more away is stale for that launch or carries
+/// the wrong date.
+pub const MAX_RELEASE_OFFSET_H: f64 = 6.0;
 
 /// A checked request and the case it became.
 #[derive(Debug, Clone)]
@@ -192,6 +205,23 @@ impl DesignRequest {
             min_levels,
         )?;
         let release_utc = format_utc(release);
+        let mut warnings = profile_warnings(&profile.measured);
+        if let Some(planned) = &self.planned_launch_time {
+            let planned =
+                parse_rfc3339(planned).map_err(|e| AppError::invalid("planned_launch_time", e))?;
+            let offset_h = (release - planned).as_seconds_f64() / 3600.0;
+            if offset_h.abs() > MAX_RELEASE_OFFSET_H {
+                warnings.push(ProfileWarning {
+                    code: "release_time_far_from_planned".into(),
+                    message: format!(
+                        "the balloon was released {} h {} the planned launch time {} (more than {MAX_RELEASE_OFFSET_H} h)",
+                        short_number(offset_h.abs()),
+                        if offset_h < 0.0 { "before" } else { "after" },
+                        format_utc(planned)
+                    ),
+                });
+            }
+        }
         let environment = profile.prepare(&mission_case, pmbt_f, &self.balloon.id, &release_utc)?;
         let case = Case {
             vehicle: mission.data.vehicle.clone(),
@@ -209,6 +239,7 @@ impl DesignRequest {
             "balloon_id": self.balloon.id,
             "release_time": release_utc,
             "profile": profile.kind.name(),
+            "warnings": warnings,
             "service": concat!("chango ", env!("CARGO_PKG_VERSION")),
         });
         Ok(PreparedCase {

@@ -29,6 +29,7 @@ pub mod measured;
 pub mod plausible;
 pub mod prepare;
 pub mod sounding;
+pub mod warnings;
 
 pub use formats::{detect_format, parse_profile_text, ProfileFormat};
 pub use json::{parse_measured_json, MeasuredLevelJson, MeasuredProfileJson};

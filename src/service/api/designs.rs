@@ -8,11 +8,13 @@ use uuid::Uuid;
 
 use super::jobs::job_response;
 use super::AppState;
+use crate::engine::environment::warnings::{rms_wind_change_m_s, wind_change_warning};
+use crate::engine::models::case::EnvironmentCase;
 use crate::service::error::{ApiJson, ApiPath, AppError};
 use crate::service::ids::check_id;
 use crate::service::jobs::run_cpu;
 use crate::service::request::DesignRequest;
-use crate::service::store::{Created, NewJob};
+use crate::service::store::{Created, NewJob, VersionSelector};
 use crate::service::time::now_rfc3339;
 use crate::service::worker::{NoPlace, QueuedJob};
 
@@ -35,7 +37,29 @@ pub async fn post_design(
     let min_levels = st.settings.min_profile_levels;
     let balloon_id = req.balloon.id.clone();
     // Preparing the environment and checking the model is CPU work.
-    let prepared = run_cpu(&st.cpu, move || req.prepare(&missions, min_levels)).await??;
+    let mut prepared = run_cpu(&st.cpu, move || req.prepare(&missions, min_levels)).await??;
+    // The r.m.s. wind change from the launch's latest version (5-20 km).
+    if let Some(previous) = st
+        .store
+        .get_version(&launch, VersionSelector::Latest)
+        .await?
+    {
+        if let Ok(env) = serde_json::from_str::<EnvironmentCase>(&previous.environment) {
+            if let Some(rms) = rms_wind_change_m_s(&env.wind, &prepared.case.environment.wind) {
+                if let Some(p) = prepared.provenance.as_object_mut() {
+                    p.insert(
+                        "wind_change_from_previous".into(),
+                        serde_json::json!({ "version": previous.head.version, "rms_m_s_5_20_km": rms }),
+                    );
+                    if let Some(w) = wind_change_warning(rms, previous.head.version) {
+                        if let Some(list) = p.get_mut("warnings").and_then(|v| v.as_array_mut()) {
+                            list.push(serde_json::to_value(w).map_err(AppError::internal)?);
+                        }
+                    }
+                }
+            }
+        }
+    }
     let place = match st.pool.queue().reserve() {
         Ok(p) => p,
         Err(NoPlace::Full) => {

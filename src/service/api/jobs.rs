@@ -39,6 +39,17 @@ pub struct JobView {
     replica: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     chi_table_url: Option<String>,
+    /// Warnings about the profile (stored in the job's provenance).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    warnings: Vec<serde_json::Value>,
+}
+
+/// The `warnings` of a stored provenance (empty when absent).
+pub fn warnings_of(provenance: &str) -> Vec<serde_json::Value> {
+    serde_json::from_str::<serde_json::Value>(provenance)
+        .ok()
+        .and_then(|p| p.get("warnings").and_then(|w| w.as_array()).cloned())
+        .unwrap_or_default()
 }
 
 /// The URL of a job.
@@ -54,6 +65,7 @@ pub fn view(st: &AppState, rec: JobRecord) -> JobView {
         rec.progress
     };
     JobView {
+        warnings: warnings_of(&rec.provenance),
         id: rec.id,
         url: job_url(rec.id),
         chi_table_url: rec
