@@ -12,6 +12,8 @@ use super::ids::check_id;
 use super::missions::{LoadedMission, Missions};
 use super::profile::ProfileInput;
 use super::time::{format_utc, parse_rfc3339};
+use crate::engine::environment::measured::short_number;
+use crate::engine::environment::warnings::{profile_warnings, ProfileWarning};
 use crate::engine::environment::MeasuredProfileJson;
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
@@ -60,9 +62,14 @@ pub struct DesignRequest {
     /// The measured profile as JSON levels.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub profile: Option<MeasuredProfileJson>,
-    /// The measured profile as sounding text.
+    /// The measured profile as sounding text (any format of
+    /// `engine::environment::formats`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sounding: Option<String>,
+    /// Which sounding of a multi-sounding document: an IEM station id, an
+    /// IGRA2 header's `YYYY MM DD HH`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sounding_pick: Option<String>,
     /// Launch month 1-12 (default: the release time's month, UTC).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub month: Option<u8>,
@@ -72,7 +79,19 @@ pub struct DesignRequest {
     /// Solver settings.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solver: Option<SolverRequest>,
+    /// The launch's planned time, RFC 3339: a release more than
+    /// [`MAX_RELEASE_OFFSET_H`] from it is warned about.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planned_launch_time: Option<String>,
 }
+
+/// Largest offset of a balloon release from the planned launch time before
+/// a warning, hours. Day-of-launch balloons are released in the last hours
+/// before the window (the last about an hour before); winds decorrelate
+/// over hours (MODEL.md §13.2's 3 h wind change already moves them several
+/// m/s), so a release 6 h or more away is stale for that launch or carries
+/// the wrong date.
+pub const MAX_RELEASE_OFFSET_H: f64 = 6.0;
 
 /// A checked request and the case it became.
 #[derive(Debug, Clone)]
@@ -95,9 +114,19 @@ fn finite_in(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, A
         ));
     }
     if v < lo || v > hi {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
         return Err(AppError::invalid(
             field,
-            format!("must be within {lo}..{hi} {unit} (got {v})"),
+            format!(
+                "must be within {}..{}{unit} (got {})",
+                short_number(lo),
+                short_number(hi),
+                short_number(v)
+            ),
         ));
     }
     Ok(v)
@@ -169,9 +198,30 @@ impl DesignRequest {
                 mission_case.solver.max_iterations = v;
             }
         }
-        let profile =
-            ProfileInput::of(self.profile.as_ref(), self.sounding.as_deref(), min_levels)?;
+        let profile = ProfileInput::of(
+            self.profile.as_ref(),
+            self.sounding.as_deref(),
+            self.sounding_pick.as_deref(),
+            min_levels,
+        )?;
         let release_utc = format_utc(release);
+        let mut warnings = profile_warnings(&profile.measured);
+        if let Some(planned) = &self.planned_launch_time {
+            let planned =
+                parse_rfc3339(planned).map_err(|e| AppError::invalid("planned_launch_time", e))?;
+            let offset_h = (release - planned).as_seconds_f64() / 3600.0;
+            if offset_h.abs() > MAX_RELEASE_OFFSET_H {
+                warnings.push(ProfileWarning {
+                    code: "release_time_far_from_planned".into(),
+                    message: format!(
+                        "the balloon was released {} h {} the planned launch time {} (more than {MAX_RELEASE_OFFSET_H} h)",
+                        short_number(offset_h.abs()),
+                        if offset_h < 0.0 { "before" } else { "after" },
+                        format_utc(planned)
+                    ),
+                });
+            }
+        }
         let environment = profile.prepare(&mission_case, pmbt_f, &self.balloon.id, &release_utc)?;
         let case = Case {
             vehicle: mission.data.vehicle.clone(),
@@ -189,6 +239,7 @@ impl DesignRequest {
             "balloon_id": self.balloon.id,
             "release_time": release_utc,
             "profile": profile.kind.name(),
+            "warnings": warnings,
             "service": concat!("chango ", env!("CARGO_PKG_VERSION")),
         });
         Ok(PreparedCase {
