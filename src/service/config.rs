@@ -74,6 +74,14 @@ pub struct Settings {
     /// request each (`CHANGO_CONNECTION_RESERVE`, default 16). Past both,
     /// a connection is closed as soon as it is accepted.
     pub connection_reserve: usize,
+    /// Jobs one launch may have queued at once (`CHANGO_MAX_QUEUED_PER_LAUNCH`,
+    /// default 16); a post past it is refused with 429 and stores nothing.
+    pub max_queued_per_launch: usize,
+    /// Hours the request and case of a failed or cancelled job are kept
+    /// after it finished (`CHANGO_FAILED_REQUEST_RETENTION_H`, default 168,
+    /// a week); then they are dropped, the job's state and error kept.
+    /// Versions and succeeded jobs are never pruned.
+    pub failed_request_retention_h: f64,
 }
 
 /// The default replica id: the host name and the process id.
@@ -132,6 +140,8 @@ impl Default for Settings {
             idle_timeout_s: 75.0,
             max_connections: 512,
             connection_reserve: 16,
+            max_queued_per_launch: 16,
+            failed_request_retention_h: 168.0,
         }
     }
 }
@@ -195,6 +205,8 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CHANGO_IDLE_TIMEOUT_S", "idle_timeout_s"),
     ("CHANGO_MAX_CONNECTIONS", "max_connections"),
     ("CHANGO_CONNECTION_RESERVE", "connection_reserve"),
+    ("CHANGO_MAX_QUEUED_PER_LAUNCH", "max_queued_per_launch"),
+    ("CHANGO_FAILED_REQUEST_RETENTION_H", "failed_request_retention_h"),
 ];
 
 fn parse_env<T: std::str::FromStr>(name: &str, value: &str) -> Result<T, ConfigError>
@@ -258,6 +270,12 @@ impl Settings {
                 "CHANGO_IDLE_TIMEOUT_S" => self.idle_timeout_s = parse_env(name, &value)?,
                 "CHANGO_MAX_CONNECTIONS" => self.max_connections = parse_env(name, &value)?,
                 "CHANGO_CONNECTION_RESERVE" => self.connection_reserve = parse_env(name, &value)?,
+                "CHANGO_MAX_QUEUED_PER_LAUNCH" => {
+                    self.max_queued_per_launch = parse_env(name, &value)?
+                }
+                "CHANGO_FAILED_REQUEST_RETENTION_H" => {
+                    self.failed_request_retention_h = parse_env(name, &value)?
+                }
                 "CHANGO_LOG_FORMAT" => {
                     self.log_format = match value.trim() {
                         "text" => LogFormat::Text,
@@ -298,6 +316,23 @@ impl Settings {
             return Err(invalid(
                 "workers",
                 format!("must be 1..=1024 (got {})", self.workers),
+            ));
+        }
+        if !(1..=100_000).contains(&self.max_queued_per_launch) {
+            return Err(invalid(
+                "max_queued_per_launch",
+                format!("must be 1..=100000 (got {})", self.max_queued_per_launch),
+            ));
+        }
+        if !(self.failed_request_retention_h.is_finite()
+            && (0.0..=87_600.0).contains(&self.failed_request_retention_h))
+        {
+            return Err(invalid(
+                "failed_request_retention_h",
+                format!(
+                    "must be 0..=87600 hours (got {})",
+                    self.failed_request_retention_h
+                ),
             ));
         }
         if !(1..=100_000).contains(&self.queue_bound) {

@@ -12,6 +12,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 use crate::engine::error::CaseError;
+use crate::service::store::StoreUnavailable;
 
 /// An error answered to a client.
 #[derive(Debug)]
@@ -146,7 +147,9 @@ impl IntoResponse for AppError {
     fn into_response(self) -> Response {
         if self.status.is_server_error() {
             match &self.source {
-                Some(src) => tracing::error!(code = self.code, error = ?src, "request failed"),
+                Some(src) if self.status == StatusCode::INTERNAL_SERVER_ERROR => {
+                    tracing::error!(code = self.code, error = ?src, "request failed")
+                }
                 None => {
                     tracing::warn!(code = self.code, message = %self.message, "request refused")
                 }
@@ -180,15 +183,44 @@ impl IntoResponse for AppError {
     }
 }
 
+/// Seconds a client waits before retrying after a store fault: the
+/// store repairs itself within a second of each fault, and readiness
+/// probes every two.
+pub const STORE_RETRY_AFTER_S: u64 = 5;
+
+impl AppError {
+    /// 503 `store_unavailable` naming the backend (a fault outside the
+    /// request; nothing was stored).
+    pub fn store_unavailable(u: &StoreUnavailable) -> Self {
+        AppError::unavailable(
+            "store_unavailable",
+            format!(
+                "the store ({}) is unavailable: {}; nothing was stored by this request, retry later",
+                u.backend.as_str(),
+                u.reason
+            ),
+            STORE_RETRY_AFTER_S,
+        )
+    }
+}
+
 impl From<sqlx::Error> for AppError {
     fn from(e: sqlx::Error) -> Self {
-        AppError::internal(e)
+        AppError::from(anyhow::Error::new(e))
     }
 }
 
 impl From<anyhow::Error> for AppError {
+    /// A store fault anywhere in the chain is a 503; anything else a 500.
     fn from(e: anyhow::Error) -> Self {
-        AppError::internal(e)
+        match e.chain().find_map(|c| c.downcast_ref::<StoreUnavailable>()) {
+            Some(u) => {
+                let mut out = AppError::store_unavailable(u);
+                out.source = Some(e);
+                out
+            }
+            None => AppError::internal(e),
+        }
     }
 }
 

@@ -436,45 +436,23 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
     let elapsed = started.elapsed().as_secs_f64();
     let now = now_rfc3339();
     let store = &ctx.worker.store;
-    let result = match outcome {
+    let step = match outcome {
         Outcome::Success(done) => {
             let (result, case) = *done;
-            let iterations = result.iterations;
-            let version = version_of(&rec, &result, &case, &now);
-            match version {
-                Ok(v) => match ctx.worker.runtime.block_on(store.succeed_job(id, v)) {
-                    Ok(Finish::Done(version)) => {
-                        if let Some(v) = version {
-                            ctx.versions.note_version(&rec.launch, v);
-                        }
-                        ctx.worker.metrics.design_duration_s.observe(elapsed);
-                        ctx.worker
-                            .metrics
-                            .design_iterations
-                            .observe(f64::from(iterations));
-                        ctx.worker.metrics.job_finished("succeeded");
-                        tracing::info!(version, iterations, elapsed_s = elapsed, "design stored");
-                        Ok(())
-                    }
-                    Ok(Finish::NotRunning(state)) => {
-                        tracing::info!(
-                            state = state.as_str(),
-                            "job left running before it finished; nothing stored"
-                        );
-                        Ok(())
-                    }
-                    Err(e) => Err(e),
-                },
-                Err(e) => Err(e),
+            match version_of(&rec, &result, &case, &now) {
+                Ok(v) => Some(Settle::Succeed {
+                    version: Box::new(v),
+                    iterations: result.iterations,
+                    elapsed,
+                }),
+                Err(e) => Some(Settle::Fail(format!(
+                    "internal error: the design result could not be written out ({e})"
+                ))),
             }
         }
         Outcome::Failed(reason) => {
             tracing::warn!(%reason, "design failed");
-            ctx.worker.metrics.job_finished("failed");
-            ctx.worker
-                .runtime
-                .block_on(store.fail_job(id, &reason, &now))
-                .map(|_| ())
+            Some(Settle::Fail(reason))
         }
         Outcome::Cancelled if lease_lost => {
             // Cancelled through another replica, or taken over after this
@@ -488,23 +466,184 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
                     "design stopped: this replica's lease ran out and another replica holds the job"
                 ),
             }
-            Ok(())
+            None
         }
         Outcome::Cancelled => {
             tracing::info!("design cancelled");
             ctx.worker.metrics.job_finished("cancelled");
-            Ok(())
+            None
         }
         Outcome::Interrupted => {
             tracing::info!("design interrupted by shutdown; left queued");
-            ctx.worker.runtime.block_on(store.requeue_job(id, &now))
+            Some(Settle::Requeue)
         }
     };
-    if let Err(e) = result {
-        tracing::error!(error = ?e, "could not store the job's outcome; the next start runs it again");
+    if let Some(step) = step {
+        if let Err((step, e)) = settle(ctx, id, &rec.launch, step, &now) {
+            // The store cannot take the outcome now: keep trying off this
+            // worker, and if it still cannot, put the job back in the queue.
+            tracing::error!(error = %e, "could not store the job's outcome; retrying in the background");
+            settle_later(ctx, &rec, step);
+        }
     }
     ctx.live.remove(id);
     ctx.worker.busy.fetch_sub(1, Ordering::SeqCst);
+}
+
+/// A job's outcome to write.
+enum Settle {
+    /// running -> succeeded with this version.
+    Succeed {
+        version: Box<NewVersion>,
+        iterations: u32,
+        elapsed: f64,
+    },
+    /// running -> failed.
+    Fail(String),
+    /// running -> queued.
+    Requeue,
+}
+
+/// How long a worker's outcome is retried before the job is put back in
+/// the queue instead (it is then designed again: designs are
+/// deterministic, so the version is the same table).
+const SETTLE_RETRY: Duration = Duration::from_secs(30);
+
+/// Write an outcome; on error it is handed back.
+fn settle(
+    ctx: &WorkerContext,
+    id: Uuid,
+    launch: &str,
+    step: Settle,
+    now: &str,
+) -> Result<(), (Settle, anyhow::Error)> {
+    let rt = &ctx.worker.runtime;
+    settle_with(
+        rt,
+        &ctx.worker.store,
+        &ctx.worker.metrics,
+        &ctx.versions,
+        id,
+        launch,
+        step,
+        now,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn settle_with(
+    rt: &Handle,
+    store: &Arc<dyn Store>,
+    metrics: &Metrics,
+    versions: &VersionCache,
+    id: Uuid,
+    launch: &str,
+    step: Settle,
+    now: &str,
+) -> Result<(), (Settle, anyhow::Error)> {
+    match step {
+        Settle::Succeed {
+            version,
+            iterations,
+            elapsed,
+        } => match rt.block_on(store.succeed_job(id, (*version).clone())) {
+            Ok(Finish::Done(v)) => {
+                if let Some(v) = v {
+                    versions.note_version(launch, v);
+                }
+                metrics.design_duration_s.observe(elapsed);
+                metrics.design_iterations.observe(f64::from(iterations));
+                metrics.job_finished("succeeded");
+                tracing::info!(version = v, iterations, elapsed_s = elapsed, "design stored");
+                Ok(())
+            }
+            Ok(Finish::NotRunning(state)) => {
+                tracing::info!(
+                    state = state.as_str(),
+                    "job left running before it finished; nothing stored"
+                );
+                Ok(())
+            }
+            Err(e) => Err((
+                Settle::Succeed {
+                    version,
+                    iterations,
+                    elapsed,
+                },
+                e,
+            )),
+        },
+        Settle::Fail(reason) => match rt.block_on(store.fail_job(id, &reason, now)) {
+            Ok(_) => {
+                metrics.job_finished("failed");
+                Ok(())
+            }
+            Err(e) => Err((Settle::Fail(reason), e)),
+        },
+        Settle::Requeue => rt
+            .block_on(store.requeue_job(id, now))
+            .map_err(|e| (Settle::Requeue, e)),
+    }
+}
+
+/// Retry an outcome the store refused, on a thread of its own (the worker
+/// goes on): every second for [`SETTLE_RETRY`]; then the job goes back to
+/// queued (retried every 2 s until the store takes it) and into this
+/// process's queue, so it is never left running and never lost. A job
+/// another replica took over meanwhile is fenced by the store (nothing
+/// written).
+fn settle_later(ctx: &WorkerContext, rec: &JobRecord, step: Settle) {
+    let rt = ctx.worker.runtime.clone();
+    let store = ctx.worker.store.clone();
+    let metrics = ctx.worker.metrics.clone();
+    let versions = ctx.versions.clone();
+    let queue = ctx.worker.queue.clone();
+    let rec = rec.clone();
+    let span = Span::current();
+    let spawned = std::thread::Builder::new()
+        .name("chango-settle".into())
+        .spawn(move || {
+            let _in = span.enter();
+            let id = rec.id;
+            let started = Instant::now();
+            let mut step = step;
+            while started.elapsed() < SETTLE_RETRY {
+                std::thread::sleep(Duration::from_secs(1));
+                match settle_with(
+                    &rt,
+                    &store,
+                    &metrics,
+                    &versions,
+                    id,
+                    &rec.launch,
+                    step,
+                    &now_rfc3339(),
+                ) {
+                    Ok(()) => {
+                        tracing::info!(
+                            after_s = started.elapsed().as_secs_f64(),
+                            "the job's outcome was stored after a store fault"
+                        );
+                        return;
+                    }
+                    Err((s, _)) => step = s,
+                }
+            }
+            loop {
+                match rt.block_on(store.requeue_job(id, &now_rfc3339())) {
+                    Ok(()) => break,
+                    Err(_) => std::thread::sleep(Duration::from_secs(2)),
+                }
+            }
+            tracing::warn!(
+                after_s = started.elapsed().as_secs_f64(),
+                "the job's outcome could not be stored; the job is queued again"
+            );
+            queue.push_recovered(QueuedJob::of(&rec));
+        });
+    if let Err(e) = spawned {
+        tracing::error!(error = %e, "could not start the settling thread; the next start runs the job again");
+    }
 }
 
 /// Renew the lease every third of its length until stopped; when the store

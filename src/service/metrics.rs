@@ -189,6 +189,10 @@ pub struct Gauges {
     pub backend: &'static str,
     /// Monte Carlo sets by state in the store.
     pub montecarlo_sets_by_state: Vec<(&'static str, i64)>,
+    /// The database's size [bytes].
+    pub store_size_bytes: Option<i64>,
+    /// Rows per table.
+    pub store_rows: Vec<(&'static str, i64)>,
 }
 
 impl Metrics {
@@ -249,6 +253,16 @@ impl Metrics {
         out.push_str("# HELP chango_jobs Jobs in the store by state (the shared database: the same on every replica).\n# TYPE chango_jobs gauge\n");
         for (state, n) in &g.jobs_by_state {
             let _ = writeln!(out, "chango_jobs{{state=\"{state}\"}} {n}");
+        }
+        if let Some(n) = g.store_size_bytes {
+            out.push_str("# HELP chango_store_size_bytes The database's size (SQLite: its pages; PostgreSQL: pg_database_size).\n# TYPE chango_store_size_bytes gauge\n");
+            let _ = writeln!(out, "chango_store_size_bytes{{backend=\"{}\"}} {n}", g.backend);
+        }
+        if !g.store_rows.is_empty() {
+            out.push_str("# HELP chango_store_rows Rows per table of the store.\n# TYPE chango_store_rows gauge\n");
+            for (table, n) in &g.store_rows {
+                let _ = writeln!(out, "chango_store_rows{{table=\"{table}\"}} {n}");
+            }
         }
         out.push_str("# HELP chango_queue_depth Designs waiting for a worker of this replica.\n# TYPE chango_queue_depth gauge\n");
         let _ = writeln!(out, "chango_queue_depth{{{r}}} {}", g.queue_depth);

@@ -54,6 +54,7 @@ pub struct Application {
     metrics: Arc<Metrics>,
     limits: server::ConnLimits,
     grace: Duration,
+    retention: tokio::task::JoinHandle<()>,
 }
 
 /// With no tokens the service must not be reachable from elsewhere: keep
@@ -79,7 +80,7 @@ impl Application {
         };
         let missions = Arc::new(Missions::load(settings.mission_dir.as_deref())?);
         let replica = settings.replica();
-        let store = store::connect(
+        let guarded = store::connect_guarded(
             &settings.database_url,
             StoreOptions {
                 replica: replica.clone(),
@@ -87,6 +88,7 @@ impl Application {
             },
         )
         .await?;
+        let store: Arc<dyn Store> = guarded.clone();
         let metrics = Arc::new(Metrics::new(&replica));
         let versions = Arc::new(cache::VersionCache::new(
             cache::VERSIONS_KEPT,
@@ -147,8 +149,13 @@ impl Application {
             .with_context(|| format!("binding {addr}"))?;
         let addr = listener.local_addr()?;
         let settings = Arc::new(settings);
+        let retention = tokio::spawn(prune_requests(
+            store.clone(),
+            Duration::from_secs_f64(settings.failed_request_retention_h * 3600.0),
+        ));
         let state = AppState {
             store: store.clone(),
+            store_health: guarded,
             missions,
             pool: pool.clone(),
             montecarlo: mc,
@@ -176,6 +183,7 @@ impl Application {
             metrics,
             limits: server::ConnLimits::of(&settings),
             grace: Duration::from_secs(settings.shutdown_grace_s),
+            retention,
         })
     }
 
@@ -223,9 +231,34 @@ impl Application {
         );
         let (served, ()) = tokio::join!(serving, self.pool.shutdown(self.grace));
         served.context("serving HTTP")?;
+        self.retention.abort();
         self.store.close().await;
         tracing::info!("chango stopped");
         Ok(())
+    }
+}
+
+/// Drop the requests of failed and cancelled jobs older than `keep`
+/// (`failed_request_retention_h`), at start and then every quarter of
+/// `keep` (between 1 s and 1 h). A sweep the store refuses is tried at the
+/// next one.
+async fn prune_requests(store: Arc<dyn Store>, keep: Duration) {
+    let every = (keep / 4).clamp(Duration::from_secs(1), Duration::from_secs(3600));
+    loop {
+        let cutoff = ::time::OffsetDateTime::now_utc()
+            - ::time::Duration::try_from(keep).unwrap_or(::time::Duration::MAX);
+        match store
+            .prune_requests(&time::format_utc(cutoff), &time::now_rfc3339())
+            .await
+        {
+            Ok(0) => {}
+            Ok(n) => tracing::info!(
+                jobs = n,
+                "dropped the requests of failed and cancelled jobs past their retention"
+            ),
+            Err(e) => tracing::warn!(error = %e, "could not prune old requests; tried again later"),
+        }
+        tokio::time::sleep(every).await;
     }
 }
 

@@ -18,7 +18,9 @@ use crate::service::worker::{NoPlace, QueuedJob};
 
 /// Accept a design: 202 with the new job, 200 with the existing job when
 /// the (launch, balloon id) was posted before, 503 + Retry-After when the
-/// queue is full. Nothing is stored for a refused post.
+/// queue is full or the store cannot write, 429 + Retry-After when the
+/// launch has `max_queued_per_launch` designs queued. Nothing is stored for
+/// a refused post.
 pub async fn post_design(
     State(st): State<AppState>,
     ApiPath(launch): ApiPath<String>,
@@ -66,7 +68,27 @@ pub async fn post_design(
         provenance: serde_json::to_string(&prepared.provenance).map_err(AppError::internal)?,
         created_at: now_rfc3339(),
     };
-    match st.store.create_job(job).await? {
+    let cap = st.settings.max_queued_per_launch;
+    let created = st
+        .store
+        .create_job_capped(job, i64::try_from(cap).unwrap_or(i64::MAX))
+        .await?;
+    let Some(created) = created else {
+        // This launch's own backlog, not the service's health: 429, and
+        // the job was not stored.
+        let retry = retry_after_s(&st);
+        let mut e = AppError::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            "launch_queue_full",
+            format!(
+                "launch {launch} has {cap} designs queued already (max_queued_per_launch); \
+                 retry in about {retry} s"
+            ),
+        );
+        e.retry_after_s = Some(retry);
+        return Err(e);
+    };
+    match created {
         Created::New(rec) => {
             let queued = QueuedJob::of(&rec);
             queued

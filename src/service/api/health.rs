@@ -15,28 +15,20 @@ pub async fn healthz() -> Json<serde_json::Value> {
     Json(json!({ "status": "ok" }))
 }
 
-/// `GET /readyz`: the database answers (within 5 s), every worker alive,
-/// missions loaded; 503 naming what is not. The body names the backend,
-/// the database's answer time and this replica.
+/// `GET /readyz`: the store takes a write (an upsert of this replica's
+/// probe row, at most every 2 s; a fresher call gets the last answer) and
+/// its schema is at this binary's migration, every worker is alive, the
+/// missions are loaded; 503 naming what is not. The body names the
+/// backend, the probe's time and age, and this replica.
 pub async fn readyz(State(st): State<AppState>) -> Response {
     let mut problems = Vec::new();
-    let backend = st.store.backend().as_str();
-    let started = std::time::Instant::now();
-    let ping = tokio::time::timeout(std::time::Duration::from_secs(5), st.store.ping()).await;
-    let ping_ms = started.elapsed().as_secs_f64() * 1e3;
-    let database_ok = match ping {
-        Ok(Ok(())) => true,
-        Ok(Err(e)) => {
-            tracing::warn!(error = ?e, backend, "readiness: database unreachable");
-            problems.push(format!("database ({backend}) unreachable"));
-            false
-        }
-        Err(_) => {
-            tracing::warn!(backend, "readiness: database did not answer within 5 s");
-            problems.push(format!("database ({backend}) did not answer within 5 s"));
-            false
-        }
-    };
+    let backend = st.store.backend();
+    let store = st.store_health.readiness().await;
+    let store_problems = store.problems(backend);
+    if !store_problems.is_empty() {
+        tracing::warn!(backend = backend.as_str(), problems = ?store_problems, "readiness: store");
+    }
+    problems.extend(store_problems);
     let alive = st.pool.alive();
     let workers = st.pool.workers();
     if alive < workers {
@@ -45,36 +37,59 @@ pub async fn readyz(State(st): State<AppState>) -> Response {
     if st.missions.is_empty() {
         problems.push("no mission loaded".to_string());
     }
+    let round = |x: f64| (x * 1000.0).round() / 1000.0;
+    let database = json!({
+        "backend": backend.as_str(),
+        "ok": store.ok(),
+        "writes": store.write.is_ok(),
+        "schema_version": store.schema,
+        "schema_expected": store.schema_expected,
+        "probe_ms": round(store.probe_ms),
+        "probe_age_s": round(store.age_s),
+    });
     if problems.is_empty() {
         Json(json!({
             "status": "ready",
             "replica": st.store.replica(),
-            "database": {
-                "backend": backend,
-                "ok": database_ok,
-                "ping_ms": (ping_ms * 1000.0).round() / 1000.0,
-            },
+            "database": database,
             "workers": workers,
+            "workers_alive": alive,
             "missions": st.missions.len(),
             "queue_depth": st.pool.queue().depth(),
         }))
         .into_response()
     } else {
-        let mut e = AppError::new(
+        let body = json!({
+            "error": {
+                "code": "not_ready",
+                "message": problems.join("; "),
+            },
+            "status": "not_ready",
+            "problems": problems,
+            "replica": st.store.replica(),
+            "database": database,
+            "workers": workers,
+            "workers_alive": alive,
+        });
+        (
             StatusCode::SERVICE_UNAVAILABLE,
-            "not_ready",
-            problems.join("; "),
-        );
-        e.retry_after_s = Some(5);
-        e.into_response()
+            [(header::RETRY_AFTER, "5")],
+            Json(body),
+        )
+            .into_response()
     }
 }
 
 /// `GET /metrics`: Prometheus text.
 pub async fn metrics(State(st): State<AppState>) -> Result<Response, AppError> {
-    let counts = st.store.job_counts().await?;
-    let sets = st.store.mc_set_counts().await?;
+    // The process's own metrics are served while the store is down; the
+    // store's gauges are left out then.
+    let counts = st.store.job_counts().await.unwrap_or_default();
+    let sets = st.store.mc_set_counts().await.unwrap_or_default();
+    let stats = st.store.stats().await.unwrap_or_default();
     let g = Gauges {
+        store_size_bytes: (!stats.rows.is_empty()).then_some(stats.size_bytes),
+        store_rows: stats.rows,
         montecarlo_sets_by_state: sets.into_iter().map(|(s, n)| (s.as_str(), n)).collect(),
         jobs_by_state: counts.into_iter().map(|(s, n)| (s.as_str(), n)).collect(),
         queue_depth: st.pool.queue().depth(),

@@ -42,6 +42,8 @@ use super::store::Store;
 pub struct AppState {
     /// Jobs and versions.
     pub store: Arc<dyn Store>,
+    /// The same store's guard: readiness probes and fault state.
+    pub store_health: Arc<super::store::guard::Guarded>,
     /// Configured missions.
     pub missions: Arc<Missions>,
     /// Design workers and their queue.

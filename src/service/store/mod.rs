@@ -13,6 +13,7 @@
 //! holding the job, so a replica whose lease ran out (and whose job another
 //! replica took over) cannot write a second version.
 
+pub mod guard;
 pub mod postgres;
 pub mod sql;
 pub mod sqlite;
@@ -87,17 +88,24 @@ pub fn normalize_url(url: &str) -> String {
     }
 }
 
-/// Open the store a database URL names, running its migrations.
+/// Open the store a database URL names, running its migrations; its
+/// calls pass through a [`guard::Guarded`].
 pub async fn connect(url: &str, options: StoreOptions) -> StoreResult<Arc<dyn Store>> {
-    match Backend::of_url(url) {
-        Some(Backend::Postgres) => Ok(Arc::new(PgStore::connect(url, options).await?)),
-        Some(Backend::Sqlite) => Ok(Arc::new(
-            SqliteStore::connect_with(&normalize_url(url), options).await?,
-        )),
+    Ok(connect_guarded(url, options).await?)
+}
+
+/// [`connect`], keeping the guard's own methods (readiness).
+pub async fn connect_guarded(url: &str, options: StoreOptions) -> StoreResult<Arc<guard::Guarded>> {
+    let inner: Arc<dyn Store> = match Backend::of_url(url) {
+        Some(Backend::Postgres) => Arc::new(PgStore::connect(url, options).await?),
+        Some(Backend::Sqlite) => {
+            Arc::new(SqliteStore::connect_with(&normalize_url(url), options).await?)
+        }
         None => {
             anyhow::bail!("database_url {url:?}: must be postgres://…, sqlite://… or a file path")
         }
-    }
+    };
+    Ok(Arc::new(guard::Guarded::new(inner)))
 }
 
 /// A job's life.
@@ -432,8 +440,125 @@ pub enum Recorded {
     NotHeld,
 }
 
-/// Store errors are internal: the caller maps them to 500.
+/// Store errors: a [`StoreUnavailable`] in the chain is a fault of the
+/// store (503 + Retry-After); anything else is a bug (500).
 pub type StoreResult<T> = Result<T, anyhow::Error>;
+
+/// The store cannot do what was asked now, for a reason outside the
+/// request: its files cannot be written, its server is gone or its schema
+/// is missing. Answered 503 + Retry-After naming the backend.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("the {} store is unavailable: {reason}", backend.as_str())]
+pub struct StoreUnavailable {
+    /// Which backend.
+    pub backend: Backend,
+    /// What the driver said, shortened (for the client and the log).
+    pub reason: String,
+    /// The schema is missing or behind (migrations should run again).
+    pub schema: bool,
+}
+
+/// SQLite primary result codes that are faults of the file or the
+/// machine, not of the statement: BUSY, LOCKED, NOMEM, READONLY,
+/// INTERRUPT, IOERR, CORRUPT, FULL, CANTOPEN, PROTOCOL, NOTADB.
+const SQLITE_FAULTS: &[i64] = &[5, 6, 7, 8, 9, 10, 11, 13, 14, 15, 26];
+
+/// PostgreSQL SQLSTATE classes that are faults of the server or the link:
+/// 08 connection, 53 resources, 57 operator intervention (shutdown, the
+/// database dropped), 58 system (I/O), XX internal; and single states:
+/// 3D000 the database does not exist, 25006 read-only transaction, 40001
+/// and 40P01 (serialization, deadlock: retry).
+const PG_FAULT_CLASSES: &[&str] = &["08", "53", "57", "58", "XX"];
+const PG_FAULT_STATES: &[&str] = &["3D000", "25006", "40001", "40P01"];
+
+/// Whether a driver error is a store fault, and why; `None` for a bug
+/// (a statement the schema refuses, a row that does not decode).
+pub fn classify(backend: Backend, e: &sqlx::Error) -> Option<StoreUnavailable> {
+    let fault = |reason: String, schema: bool| {
+        let mut reason = reason;
+        if reason.len() > 200 {
+            let mut cut = 200;
+            while !reason.is_char_boundary(cut) {
+                cut -= 1;
+            }
+            reason.truncate(cut);
+        }
+        Some(StoreUnavailable {
+            backend,
+            reason,
+            schema,
+        })
+    };
+    match e {
+        sqlx::Error::Io(io) => fault(format!("I/O error: {io}"), false),
+        sqlx::Error::PoolTimedOut => fault("no connection within the pool timeout".into(), false),
+        sqlx::Error::PoolClosed => fault("the connection pool is closed".into(), false),
+        sqlx::Error::WorkerCrashed => fault("the database worker stopped".into(), false),
+        sqlx::Error::Tls(t) => fault(format!("TLS: {t}"), false),
+        sqlx::Error::Protocol(p) => fault(format!("protocol: {p}"), false),
+        sqlx::Error::Database(db) => {
+            let code = db.code().map(|c| c.to_string()).unwrap_or_default();
+            let message = db.message();
+            match backend {
+                Backend::Sqlite => {
+                    let primary = code.parse::<i64>().map(|c| c & 0xff).unwrap_or(-1);
+                    if SQLITE_FAULTS.contains(&primary) {
+                        fault(format!("{message} (code {code})"), false)
+                    } else if message.contains("no such table") {
+                        // The file was replaced by one without the schema.
+                        fault(message.to_string(), true)
+                    } else {
+                        None
+                    }
+                }
+                Backend::Postgres => {
+                    if code == "42P01" {
+                        // undefined_table: the database came back empty.
+                        fault(format!("{message} ({code})"), true)
+                    } else if PG_FAULT_STATES.contains(&code.as_str())
+                        || PG_FAULT_CLASSES.iter().any(|c| code.starts_with(c))
+                    {
+                        fault(format!("{message} ({code})"), false)
+                    } else {
+                        None
+                    }
+                }
+            }
+        }
+        sqlx::Error::Migrate(m) => match &**m {
+            sqlx::migrate::MigrateError::Execute(inner) => classify(backend, inner),
+            _ => None,
+        },
+        _ => None,
+    }
+}
+
+/// The [`StoreUnavailable`] in an error's chain: one raised already, or a
+/// driver error that is a fault.
+pub fn fault_of(backend: Backend, e: &anyhow::Error) -> Option<StoreUnavailable> {
+    for cause in e.chain() {
+        if let Some(u) = cause.downcast_ref::<StoreUnavailable>() {
+            return Some(u.clone());
+        }
+        if let Some(s) = cause.downcast_ref::<sqlx::Error>() {
+            return classify(backend, s);
+        }
+    }
+    None
+}
+
+/// Size and row counts of the store (`/metrics`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StoreStats {
+    /// Bytes the database takes (SQLite: pages in use and free, plus the
+    /// WAL file; PostgreSQL: `pg_database_size`).
+    pub size_bytes: i64,
+    /// Rows per table.
+    pub rows: Vec<(&'static str, i64)>,
+}
+
+/// The tables counted in [`StoreStats`].
+pub const COUNTED_TABLES: &[&str] = &["jobs", "versions", "mc_sets", "mc_chunks", "mc_cases"];
 
 /// Jobs and versions. Every method is one atomic step.
 #[async_trait]
@@ -456,7 +581,38 @@ pub trait Store: Send + Sync + 'static {
     fn shared(&self) -> bool;
 
     /// Store a queued job, or return the job that (launch, balloon id) already has.
-    async fn create_job(&self, job: NewJob) -> StoreResult<Created>;
+    async fn create_job(&self, job: NewJob) -> StoreResult<Created> {
+        self.create_job_capped(job, i64::MAX)
+            .await?
+            .ok_or_else(|| anyhow::anyhow!("an uncapped insert was refused"))
+    }
+
+    /// [`Store::create_job`] in one statement, refused (`None`, nothing
+    /// stored) when the launch has `max_queued` jobs queued already.
+    async fn create_job_capped(&self, job: NewJob, max_queued: i64)
+        -> StoreResult<Option<Created>>;
+
+    /// Upsert this replica's row of the readiness probe table: the store
+    /// takes a write.
+    async fn probe_write(&self, now: &str) -> StoreResult<()>;
+
+    /// The highest migration applied (`None`: none, an empty database).
+    async fn schema_version(&self) -> StoreResult<Option<i64>>;
+
+    /// The migration version this binary expects.
+    fn schema_expected(&self) -> i64;
+
+    /// After a fault: close the idle connections (a stuck one is replaced
+    /// by a fresh one) and run the migrations not applied (a database that
+    /// came back empty gets its schema again).
+    async fn repair(&self) -> StoreResult<()>;
+
+    /// Size and row counts.
+    async fn stats(&self) -> StoreResult<StoreStats>;
+
+    /// Drop the request and case of failed and cancelled jobs finished
+    /// before `finished_before` (versions keep theirs); how many.
+    async fn prune_requests(&self, finished_before: &str, now: &str) -> StoreResult<u64>;
 
     /// A job by id.
     async fn get_job(&self, id: Uuid) -> StoreResult<Option<JobRecord>>;

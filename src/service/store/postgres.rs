@@ -39,6 +39,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "monte carlo",
         include_str!("../../../migrations/postgres/0002_montecarlo.sql"),
     ),
+    (
+        4,
+        "store faults",
+        include_str!("../../../migrations/postgres/0004_store_faults.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,
@@ -69,6 +74,9 @@ impl Dialect for PgDialect {
         "INSERT INTO launch_versions (launch, last_version) VALUES ($1, 1) \
          ON CONFLICT (launch) DO UPDATE SET last_version = launch_versions.last_version + 1 \
          RETURNING last_version AS version";
+
+    const SIZE_BYTES: &'static str = "SELECT pg_database_size(current_database()) AS n";
+    const MIGRATIONS: &'static [(i64, &'static str, &'static str)] = MIGRATIONS;
 
     fn lease_until(ms: i64) -> String {
         format!("(clock_timestamp() + interval '{ms} milliseconds')")

@@ -43,7 +43,7 @@ use uuid::Uuid;
 use super::{
     Backend, ChunkStep, Created, Finish, JobProgress, JobRecord, JobState, McCase, McChunk,
     McCreated, McSetRecord, McWork, NewJob, NewMcSet, NewVersion, Recorded, Store, StoreOptions,
-    StoreResult, VersionRecord, VersionSelector, VersionSummary,
+    StoreResult, StoreStats, VersionRecord, VersionSelector, VersionSummary, COUNTED_TABLES,
 };
 
 /// A backend's connection.
@@ -76,6 +76,10 @@ pub trait Dialect: std::fmt::Debug + Send + Sync + 'static {
     /// transaction: one row, column `version`. Number 1 for a launch
     /// without versions.
     const NEXT_VERSION: &'static str;
+    /// The database's size in bytes: one row, column `n`.
+    const SIZE_BYTES: &'static str;
+    /// The embedded migrations `(version, description, SQL)`, in order.
+    const MIGRATIONS: &'static [(i64, &'static str, &'static str)];
 
     /// `{lease_until}`: now plus `ms` milliseconds, on the lease clock.
     fn lease_until(ms: i64) -> String;
@@ -372,6 +376,7 @@ where
     for<'q> String: Encode<'q, D::DB> + Type<D::DB>,
     for<'q> Option<String>: Encode<'q, D::DB> + Type<D::DB>,
     for<'q> i64: Encode<'q, D::DB> + Type<D::DB>,
+    Conn<D>: sqlx::migrate::Migrate,
 {
     async fn ping(&self) -> StoreResult<()> {
         sqlx::query("SELECT 1").execute(&self.pool).await?;
@@ -394,13 +399,22 @@ where
         D::SHARED
     }
 
-    async fn create_job(&self, job: NewJob) -> StoreResult<Created> {
-        let inserted = sqlx::query(
+    async fn create_job_capped(
+        &self,
+        job: NewJob,
+        max_queued: i64,
+    ) -> StoreResult<Option<Created>> {
+        // One statement: the job is stored whole, with its cap checked, or
+        // not at all (an error after it would leave a job the client was
+        // told nothing of).
+        let row = sqlx::query(&self.sql(
             "INSERT INTO jobs (id, launch, balloon_id, state, request, case_json, provenance, attempt, \
                                created_at, updated_at) \
-             VALUES ($1, $2, $3, 'queued', $4, $5, $6, 0, $7, $7) \
-             ON CONFLICT (launch, balloon_id) DO NOTHING",
-        )
+             SELECT $1, $2, $3, 'queued', $4, $5, $6, 0, $7, $7 \
+             WHERE (SELECT COUNT(*) FROM jobs q WHERE q.launch = $2 AND q.state = 'queued') < $8 \
+             ON CONFLICT (launch, balloon_id) DO NOTHING \
+             RETURNING {job_columns}",
+        ))
         .bind(job.id.to_string())
         .bind(job.launch.as_str())
         .bind(job.balloon_id.as_str())
@@ -408,18 +422,95 @@ where
         .bind(job.case_json.as_str())
         .bind(job.provenance.as_str())
         .bind(job.created_at.as_str())
+        .bind(max_queued)
+        .fetch_optional(&self.pool)
+        .await?;
+        if let Some(row) = row {
+            return Ok(Some(Created::New(job_of(&row)?)));
+        }
+        Ok(self
+            .find_job(&job.launch, &job.balloon_id)
+            .await?
+            .map(Created::Existing))
+    }
+
+    async fn probe_write(&self, now: &str) -> StoreResult<()> {
+        sqlx::query(
+            "INSERT INTO store_probe (replica, written_at) VALUES ($1, $2) \
+             ON CONFLICT (replica) DO UPDATE SET written_at = excluded.written_at",
+        )
+        .bind(self.replica())
+        .bind(now)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    async fn schema_version(&self) -> StoreResult<Option<i64>> {
+        let row = sqlx::query(
+            "SELECT MAX(version) AS version FROM _sqlx_migrations WHERE success = true",
+        )
+        .fetch_one(&self.pool)
+        .await;
+        match row {
+            Ok(row) => row.int_opt("version"),
+            Err(e) => match super::classify(D::BACKEND, &e) {
+                // No migrations table: an empty database.
+                Some(f) if f.schema => Ok(None),
+                _ => Err(e.into()),
+            },
+        }
+    }
+
+    fn schema_expected(&self) -> i64 {
+        D::MIGRATIONS.iter().map(|m| m.0).max().unwrap_or(0)
+    }
+
+    async fn repair(&self) -> StoreResult<()> {
+        // Idle connections only: one in use is released (and checked by
+        // the pool) when its statement ends.
+        let mut closed = 0;
+        while let Some(conn) = self.pool.try_acquire() {
+            let _ = conn.close().await;
+            closed += 1;
+        }
+        migrator(D::MIGRATIONS).run(&self.pool).await?;
+        tracing::debug!(
+            closed,
+            backend = D::BACKEND.as_str(),
+            "store repaired: idle connections replaced, migrations current"
+        );
+        Ok(())
+    }
+
+    async fn stats(&self) -> StoreResult<StoreStats> {
+        let size_bytes = sqlx::query(D::SIZE_BYTES)
+            .fetch_one(&self.pool)
+            .await?
+            .int("n")?;
+        let mut rows = Vec::with_capacity(COUNTED_TABLES.len());
+        for table in COUNTED_TABLES {
+            let n = sqlx::query(&format!("SELECT COUNT(*) AS n FROM {table}"))
+                .fetch_one(&self.pool)
+                .await?
+                .int("n")?;
+            rows.push((*table, n));
+        }
+        Ok(StoreStats { size_bytes, rows })
+    }
+
+    async fn prune_requests(&self, finished_before: &str, now: &str) -> StoreResult<u64> {
+        let n = sqlx::query(
+            "UPDATE jobs SET request = '{}', case_json = '{}', request_pruned_at = $2 \
+             WHERE state IN ('failed', 'cancelled') AND finished_at < $1 \
+               AND request_pruned_at IS NULL",
+        )
+        .bind(finished_before)
+        .bind(now)
         .execute(&self.pool)
         .await?
         .rows_affected();
-        let rec = self
-            .find_job(&job.launch, &job.balloon_id)
-            .await?
-            .context("job vanished after insert")?;
-        Ok(if inserted == 1 {
-            Created::New(rec)
-        } else {
-            Created::Existing(rec)
-        })
+        Ok(n)
     }
 
     async fn get_job(&self, id: Uuid) -> StoreResult<Option<JobRecord>> {

@@ -2,6 +2,18 @@
 //! migrations embedded in the binary and run at start. The statements are
 //! [`SqlStore`]'s; what is SQLite's own:
 //!
+//! - Exclusive locking mode on one connection. In WAL mode SQLite keeps
+//!   the WAL index in the `-shm` file, mapped into memory; when that file
+//!   cannot grow (made immutable, a full or failing disk) the next touch of
+//!   the map is a SIGBUS that kills the process with nothing logged
+//!   (issue 13). With `locking_mode=EXCLUSIVE` the WAL index lives in the
+//!   heap and there is no `-shm` map at all, so a file fault is an error
+//!   (`SQLITE_IOERR`, `SQLITE_READONLY`), answered 503. The price: the
+//!   connection holds the file's lock for good, so the pool has one
+//!   connection and no other process may open the file while the service
+//!   runs (it gets `database is locked`); one process per file was already
+//!   the rule (PostgreSQL is for replicas). Statements are milliseconds and
+//!   version bodies are served from memory, so one connection is enough.
 //! - One writer at a time: every transaction begins `IMMEDIATE`, taking the
 //!   write lock before its first read, so what it reads (the state it
 //!   decides on, `max(version)`) stays true to its commit. A claim is one
@@ -19,8 +31,8 @@ use std::time::Duration;
 use anyhow::Context;
 use async_trait::async_trait;
 use sqlx::sqlite::{
-    SqliteConnectOptions, SqliteConnection, SqliteJournalMode, SqlitePoolOptions,
-    SqliteQueryResult, SqliteSynchronous,
+    SqliteConnectOptions, SqliteConnection, SqliteJournalMode, SqliteLockingMode,
+    SqlitePoolOptions, SqliteQueryResult, SqliteSynchronous,
 };
 use sqlx::Sqlite;
 
@@ -43,6 +55,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         3,
         "monte carlo",
         include_str!("../../../migrations/sqlite/0003_montecarlo.sql"),
+    ),
+    (
+        5,
+        "store faults",
+        include_str!("../../../migrations/sqlite/0005_store_faults.sql"),
     ),
 ];
 
@@ -69,6 +86,10 @@ impl Dialect for SqliteDialect {
     const SKIP_LOCKED: &'static str = "";
     const NEXT_VERSION: &'static str =
         "SELECT COALESCE(MAX(version), 0) + 1 AS version FROM versions WHERE launch = $1";
+
+    const SIZE_BYTES: &'static str =
+        "SELECT page_count * page_size AS n FROM pragma_page_count(), pragma_page_size()";
+    const MIGRATIONS: &'static [(i64, &'static str, &'static str)] = MIGRATIONS;
 
     fn lease_until(ms: i64) -> String {
         format!("(CAST(unixepoch('subsec') * 1000 AS INTEGER) + {ms})")
@@ -115,6 +136,8 @@ impl SqlStore<SqliteDialect> {
         let connect = SqliteConnectOptions::from_str(url)
             .with_context(|| format!("database_url {url:?}"))?
             .create_if_missing(true)
+            // Before the journal mode: the WAL index then never leaves the heap.
+            .locking_mode(SqliteLockingMode::Exclusive)
             .journal_mode(if memory {
                 SqliteJournalMode::Memory
             } else {
@@ -123,10 +146,13 @@ impl SqlStore<SqliteDialect> {
             // FULL: a version the service answered 'succeeded' for survives a power cut.
             .synchronous(SqliteSynchronous::Full)
             .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(10));
+            // Only another process can hold the lock (which the rule
+            // forbids): tell it soon.
+            .busy_timeout(Duration::from_secs(2));
         let pool = SqlitePoolOptions::new()
-            // An in-memory database exists once per connection.
-            .max_connections(if memory { 1 } else { 8 })
+            // Exclusive locking: one connection holds the file (and an
+            // in-memory database exists once per connection anyway).
+            .max_connections(1)
             .acquire_timeout(Duration::from_secs(10))
             .connect_with(connect)
             .await
