@@ -150,7 +150,7 @@ impl IntoResponse for AppError {
                 Some(src) if self.status == StatusCode::INTERNAL_SERVER_ERROR => {
                     tracing::error!(code = self.code, error = ?src, "request failed")
                 }
-                None => {
+                _ => {
                     tracing::warn!(code = self.code, message = %self.message, "request refused")
                 }
             }
