@@ -48,6 +48,10 @@ async fn open(url: &str, replica: &str, lease: Duration) -> Arc<dyn Store> {
         StoreOptions {
             replica: replica.to_string(),
             lease,
+            // Several claimants and raw statements on one SQLite file: the
+            // service's exclusive locking would refuse them (the statements
+            // under test are the same in both modes).
+            sqlite_exclusive: false,
         },
     )
     .await

@@ -85,6 +85,7 @@ impl Application {
             StoreOptions {
                 replica: replica.clone(),
                 lease: Duration::from_secs_f64(settings.lease_s),
+                sqlite_exclusive: true,
             },
         )
         .await?;

@@ -35,6 +35,12 @@ pub struct StoreOptions {
     pub replica: String,
     /// How long a claim holds without renewal.
     pub lease: Duration,
+    /// SQLite: hold the file in exclusive locking mode on one connection
+    /// (the service always does: no shared-memory map, so no SIGBUS on a
+    /// file fault; see `sqlite.rs`). `false` opens it shared, WAL index in
+    /// the `-shm` map and eight connections, so that a test can put several
+    /// claimants or a raw connection on one file.
+    pub sqlite_exclusive: bool,
 }
 
 impl Default for StoreOptions {
@@ -42,6 +48,7 @@ impl Default for StoreOptions {
         StoreOptions {
             replica: "local".to_string(),
             lease: Duration::from_secs(30),
+            sqlite_exclusive: true,
         }
     }
 }

@@ -133,11 +133,16 @@ impl SqlStore<SqliteDialect> {
     /// [`SqliteStore::connect`], claiming as `options` says.
     pub async fn connect_with(url: &str, options: StoreOptions) -> StoreResult<SqliteStore> {
         let memory = url.contains(":memory:") || url.contains("mode=memory");
+        let exclusive = options.sqlite_exclusive;
         let connect = SqliteConnectOptions::from_str(url)
             .with_context(|| format!("database_url {url:?}"))?
             .create_if_missing(true)
             // Before the journal mode: the WAL index then never leaves the heap.
-            .locking_mode(SqliteLockingMode::Exclusive)
+            .locking_mode(if exclusive {
+                SqliteLockingMode::Exclusive
+            } else {
+                SqliteLockingMode::Normal
+            })
             .journal_mode(if memory {
                 SqliteJournalMode::Memory
             } else {
@@ -146,13 +151,14 @@ impl SqlStore<SqliteDialect> {
             // FULL: a version the service answered 'succeeded' for survives a power cut.
             .synchronous(SqliteSynchronous::Full)
             .foreign_keys(true)
-            // Only another process can hold the lock (which the rule
-            // forbids): tell it soon.
-            .busy_timeout(Duration::from_secs(2));
+            // Exclusive: only another process can hold the lock (which the
+            // rule forbids): tell it soon. Shared: the pool's own writers
+            // take turns.
+            .busy_timeout(Duration::from_secs(if exclusive { 2 } else { 10 }));
         let pool = SqlitePoolOptions::new()
             // Exclusive locking: one connection holds the file (and an
             // in-memory database exists once per connection anyway).
-            .max_connections(1)
+            .max_connections(if exclusive || memory { 1 } else { 8 })
             .acquire_timeout(Duration::from_secs(10))
             .connect_with(connect)
             .await
