@@ -690,3 +690,594 @@ async fn versions_and_plots_answer_304_to_a_current_etag() {
     assert_versions_exact(&app.client, &app.base, launch, &["B-e1", "B-e2"]).await;
     app.stop().await;
 }
+
+// ------------------------------------------------------------ store faults
+//
+// The store made unusable under a running `chango serve` (a child process,
+// so that a signal would show as its exit status): every answer during the
+// fault is a documented 503 or a success, nothing a refused post sent is
+// stored, and once the fault clears the same process serves again within
+// the stated bound, with every version written once. Each test prints a
+// `FAULT` line: the fault, what was answered during it, and the times to
+// recover (the note's table).
+
+/// `chattr` attributes on `paths`, undone (in reverse) when dropped, so a
+/// failing test leaves no immutable file behind.
+struct Immutable {
+    paths: Vec<std::path::PathBuf>,
+}
+
+impl Immutable {
+    fn set(paths: Vec<std::path::PathBuf>) -> Immutable {
+        for p in &paths {
+            let out = std::process::Command::new("chattr")
+                .arg("+i")
+                .arg(p)
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "chattr +i {}: {}",
+                p.display(),
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        Immutable { paths }
+    }
+
+    fn clear(&mut self) {
+        for p in self.paths.iter().rev() {
+            let _ = std::process::Command::new("chattr")
+                .arg("-i")
+                .arg(p)
+                .status();
+        }
+        self.paths.clear();
+    }
+}
+
+impl Drop for Immutable {
+    fn drop(&mut self) {
+        self.clear();
+    }
+}
+
+/// Whether `chattr +i` works in `dir` (root on a filesystem with the
+/// immutable attribute). `Err` says why not; a missing tool fails under
+/// `CI=true`, where it must be there.
+fn immutable_attribute_works(dir: &std::path::Path) -> Result<(), String> {
+    let probe = dir.join("chattr-probe");
+    std::fs::write(&probe, b"x").unwrap();
+    let tried = std::process::Command::new("chattr")
+        .arg("+i")
+        .arg(&probe)
+        .output();
+    let out = match tried {
+        Ok(o) => o,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "chattr is missing (e2fsprogs): the unwritable-SQLite tests must run in CI"
+            );
+            return Err("chattr is not installed (e2fsprogs)".into());
+        }
+        Err(e) => return Err(format!("chattr could not run: {e}")),
+    };
+    if !out.status.success() {
+        return Err(format!(
+            "chattr +i is refused here: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    let _ = std::process::Command::new("chattr")
+        .arg("-i")
+        .arg(&probe)
+        .status();
+    let _ = std::fs::remove_file(&probe);
+    // The attribute must stop this process (root) from writing.
+    Ok(())
+}
+
+/// GET a JSON answer, recorded.
+async fn get_recorded(
+    client: &reqwest::Client,
+    ledger: &Ledger,
+    base: &str,
+    path: &str,
+) -> (u16, Value) {
+    let r = client.get(format!("{base}{path}")).send().await.unwrap();
+    let (status, _, body) = ledger.record(format!("GET {path}"), r).await;
+    (status, serde_json::from_slice(&body).unwrap_or(Value::Null))
+}
+
+async fn post_recorded(
+    client: &reqwest::Client,
+    ledger: &Ledger,
+    base: &str,
+    path: &str,
+    body: &Value,
+) -> (u16, Value, Option<String>) {
+    let r = client
+        .post(format!("{base}{path}"))
+        .json(body)
+        .send()
+        .await
+        .unwrap();
+    let (status, headers, bytes) = ledger.record(format!("POST {path}"), r).await;
+    let retry = headers
+        .get("retry-after")
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_string);
+    (
+        status,
+        serde_json::from_slice(&bytes).unwrap_or(Value::Null),
+        retry,
+    )
+}
+
+/// Poll a job until `done(state)`, recording every answer.
+async fn job_until(
+    client: &reqwest::Client,
+    ledger: &Ledger,
+    base: &str,
+    id: &str,
+    limit: Duration,
+    done: impl Fn(&str) -> bool,
+) -> Value {
+    let start = Instant::now();
+    loop {
+        let (status, job) = get_recorded(client, ledger, base, &format!("/v1/jobs/{id}")).await;
+        if status == 200 && done(job["state"].as_str().unwrap_or("")) {
+            return job;
+        }
+        assert!(
+            start.elapsed() < limit,
+            "job {id}: not done within {limit:?}: {status} {job}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+fn rfc3339_s(t: &str) -> f64 {
+    let t = time::OffsetDateTime::parse(t, &time::format_description::well_known::Rfc3339).unwrap();
+    t.unix_timestamp_nanos() as f64 / 1e9
+}
+
+fn sqlite_server(dir: &std::path::Path) -> child::Server {
+    child::Server::spawn(&[
+        (
+            "CHANGO_DATABASE_URL",
+            format!("sqlite://{}", dir.join("db").join("chango.db").display()),
+        ),
+        ("CHANGO_WORKERS", "1".to_string()),
+        (
+            "CHANGO_MISSION_DIR",
+            dir.join("missions").display().to_string(),
+        ),
+    ])
+}
+
+/// A slow design stored as version 1; the time a slow design takes [s].
+async fn first_version(client: &reqwest::Client, ledger: &Ledger, base: &str, launch: &str) -> f64 {
+    let (s, job, _) = post_recorded(
+        client,
+        ledger,
+        base,
+        &format!("/v1/launches/{launch}/designs"),
+        &slow_body("B1"),
+    )
+    .await;
+    assert_eq!(s, 202, "{job}");
+    let done = job_until(
+        client,
+        ledger,
+        base,
+        job["id"].as_str().unwrap(),
+        Duration::from_secs(180),
+        |s| s == "succeeded",
+    )
+    .await;
+    rfc3339_s(done["finished_at"].as_str().unwrap())
+        - rfc3339_s(done["started_at"].as_str().unwrap())
+}
+
+/// What the SQLite fault tests share: a service with version 1 stored and
+/// a second design (B2) running when every file of the store (database,
+/// WAL, any -shm, and their folder) is made immutable; the fault is held
+/// until well after B2's design is done, so its finish meets the fault.
+struct SqliteFault {
+    dir: tempfile::TempDir,
+    server: child::Server,
+    client: reqwest::Client,
+    ledger: Ledger,
+    attr: Immutable,
+    b2: String,
+    launch: &'static str,
+}
+
+async fn sqlite_fault(launch: &'static str) -> Option<SqliteFault> {
+    let dir = tempfile::tempdir().unwrap();
+    if let Err(why) = immutable_attribute_works(dir.path()) {
+        eprintln!("SKIPPED the unwritable-SQLite test: {why}");
+        return None;
+    }
+    std::fs::create_dir_all(dir.path().join("db")).unwrap();
+    write_slow_mission(&dir.path().join("missions"));
+    let server = sqlite_server(dir.path());
+    let base = server.base.clone();
+    let client = fresh_client();
+    let ledger = Ledger::default();
+    let design_s = first_version(&client, &ledger, &base, launch).await;
+
+    let (s, job, _) = post_recorded(
+        &client,
+        &ledger,
+        &base,
+        &format!("/v1/launches/{launch}/designs"),
+        &slow_body("B2"),
+    )
+    .await;
+    assert_eq!(s, 202, "{job}");
+    let b2 = job["id"].as_str().unwrap().to_string();
+    job_until(&client, &ledger, &base, &b2, Duration::from_secs(30), |s| {
+        s == "running"
+    })
+    .await;
+    // No -shm: exclusive locking keeps the WAL index in the heap.
+    let db = dir.path().join("db");
+    assert!(
+        !db.join("chango.db-shm").exists(),
+        "an -shm file exists: the WAL index is in a shared map"
+    );
+    let mut paths: Vec<_> = std::fs::read_dir(&db)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    paths.sort();
+    paths.push(db.clone());
+    let attr = Immutable::set(paths);
+    eprintln!("fault set; a slow design takes {design_s:.1} s");
+    let mut f = SqliteFault {
+        dir,
+        server,
+        client,
+        ledger,
+        attr,
+        b2,
+        launch,
+    };
+    f.during(design_s).await;
+    Some(f)
+}
+
+impl SqliteFault {
+    fn base(&self) -> String {
+        self.server.base.clone()
+    }
+
+    /// During the fault: readiness says the store cannot write (within
+    /// 5 s: a probe every 2 s), a post is 503 `store_unavailable` naming
+    /// the backend and stores nothing, reads answer 200 or that 503, and
+    /// the process lives through B2's finish (held 2 design times + 3 s).
+    async fn during(&mut self, design_s: f64) {
+        let base = self.base();
+        let started = Instant::now();
+        let (client, ledger) = (&self.client, &self.ledger);
+        let ready_503 = within(
+            Duration::from_secs(5),
+            "readyz 503 under the fault",
+            || async {
+                let (s, body) = get_recorded(client, ledger, &base, "/readyz").await;
+                if s == 503 {
+                    let msg = body["error"]["message"].as_str().unwrap_or("");
+                    assert!(
+                        msg.contains("sqlite") && msg.contains("cannot write"),
+                        "{body}"
+                    );
+                } else {
+                    assert_eq!(s, 200, "{body}");
+                }
+                s == 503
+            },
+        )
+        .await;
+        let (s, e, retry) = post_recorded(
+            client,
+            ledger,
+            &base,
+            &format!("/v1/launches/{}/designs", self.launch),
+            &slow_body("B-refused"),
+        )
+        .await;
+        assert_eq!(s, 503, "a post under the fault: {e}");
+        assert_eq!(e["error"]["code"], "store_unavailable", "{e}");
+        assert!(
+            e["error"]["message"].as_str().unwrap().contains("sqlite"),
+            "{e}"
+        );
+        assert!(retry.is_some());
+        let hold = Duration::from_secs_f64(2.0 * design_s + 3.0);
+        while started.elapsed() < hold {
+            for path in [
+                format!("/v1/launches/{}/chi-tables", self.launch),
+                format!("/v1/jobs/{}", self.b2),
+                "/metrics".to_string(),
+            ] {
+                let (s, body) = get_recorded(client, ledger, &base, &path).await;
+                assert!(s == 200 || s == 503, "{path}: {s} {body}");
+            }
+            assert!(
+                self.server.child.try_wait().unwrap().is_none(),
+                "the server died under the fault: {:?}",
+                self.server.child.try_wait()
+            );
+            tokio::time::sleep(Duration::from_millis(250)).await;
+        }
+        let (_, job) = get_recorded(client, ledger, &base, &format!("/v1/jobs/{}", self.b2)).await;
+        eprintln!(
+            "under the fault: readyz 503 after {ready_503:?}; POST 503 store_unavailable; B2 {}",
+            job["state"]
+        );
+    }
+}
+
+/// SQLite's files made immutable (`chattr +i`) while a design runs: no
+/// SIGBUS, readiness 503, posts 503 `store_unavailable` storing nothing,
+/// no 500; after `chattr -i` the same process is ready and takes posts
+/// within 10 s, the design whose finish met the fault is stored once, and
+/// versions are exactly 1..3.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn unwritable_sqlite_answers_503_and_recovers_without_a_restart() {
+    let Some(mut f) = sqlite_fault("immut").await else {
+        return;
+    };
+    let base = f.base();
+    f.attr.clear();
+    let cleared = Instant::now();
+    let (client, ledger) = (&f.client, &f.ledger);
+    let ready = within(
+        Duration::from_secs(10),
+        "readyz 200 after the fault",
+        || async { get_recorded(client, ledger, &base, "/readyz").await.0 == 200 },
+    )
+    .await;
+    let b3_id = std::sync::Mutex::new(None::<String>);
+    let write = within(
+        Duration::from_secs(10),
+        "a post accepted after the fault",
+        || async {
+            let (s, job, _) = post_recorded(
+                client,
+                ledger,
+                &base,
+                "/v1/launches/immut/designs",
+                &design_body("B3"),
+            )
+            .await;
+            assert!(s == 202 || s == 503, "{s} {job}");
+            if s == 202 {
+                *b3_id.lock().unwrap() = Some(job["id"].as_str().unwrap().to_string());
+            }
+            s == 202
+        },
+    )
+    .await;
+    let b2 = job_until(
+        client,
+        ledger,
+        &base,
+        &f.b2,
+        Duration::from_secs(120),
+        |s| s == "succeeded",
+    )
+    .await;
+    let b2_stored = cleared.elapsed();
+    job_until(
+        client,
+        ledger,
+        &base,
+        &b3_id.into_inner().unwrap().unwrap(),
+        Duration::from_secs(120),
+        |s| s == "succeeded",
+    )
+    .await;
+    assert!(
+        f.server.child.try_wait().unwrap().is_none(),
+        "the server exited"
+    );
+    eprintln!(
+        "FAULT sqlite files immutable | during: readyz 503 not_ready, POST 503 store_unavailable, reads 200 | after clearing: readyz 200 in {:.2} s, POST 202 in {:.2} s, B2 (finish met the fault, attempt {}) stored in {:.2} s",
+        ready.as_secs_f64(),
+        write.as_secs_f64(),
+        b2["attempt"],
+        b2_stored.as_secs_f64()
+    );
+    ledger.assert_no_undocumented_5xx();
+    assert_nothing_stored(client, &base, "immut", "B-refused").await;
+    assert_versions_exact(client, &base, "immut", &["B1", "B2", "B3"]).await;
+    let _ = &f.dir;
+}
+
+/// SIGKILL while a design's finish cannot be written (the SQLite files
+/// immutable): after the fault clears, a new process on the same file
+/// runs the job again and stores it once; versions are exactly 1..2 and
+/// the refused post stored nothing.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigkill_during_a_finish_the_store_refused_loses_nothing() {
+    let Some(mut f) = sqlite_fault("killed").await else {
+        return;
+    };
+    f.server.child.kill().unwrap();
+    let status = f.server.child.wait().unwrap();
+    {
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(status.signal(), Some(9), "{status:?}");
+    }
+    f.attr.clear();
+    let restarted = Instant::now();
+    let server = sqlite_server(f.dir.path());
+    let base = server.base.clone();
+    let (client, ledger) = (&f.client, &f.ledger);
+    let b2 = job_until(
+        client,
+        ledger,
+        &base,
+        &f.b2,
+        Duration::from_secs(120),
+        |s| s == "succeeded",
+    )
+    .await;
+    assert!(b2["attempt"].as_i64().unwrap() >= 2, "{b2}");
+    eprintln!(
+        "FAULT SIGKILL with a finish pending under immutable files | after clearing and restarting: B2 re-run (attempt {}) and stored in {:.2} s",
+        b2["attempt"],
+        restarted.elapsed().as_secs_f64()
+    );
+    ledger.assert_no_undocumented_5xx();
+    assert_nothing_stored(client, &base, "killed", "B-refused").await;
+    assert_versions_exact(client, &base, "killed", &["B1", "B2"]).await;
+}
+
+/// The PostgreSQL database dropped under a running service, then created
+/// again, empty: during it readiness is 503 and every route a documented
+/// 503 (never 500); once it is back the same process runs the migrations
+/// again and is ready and takes posts within 15 s. (The versions of the
+/// dropped database went with it; the new database numbers from 1.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dropped_postgres_database_answers_503_and_recovers_when_it_is_back() {
+    let Some(db) = common::pg::PgDb::create("faults::dropped_postgres_database").await else {
+        return;
+    };
+    let name = db
+        .url
+        .rsplit('/')
+        .next()
+        .unwrap()
+        .split('?')
+        .next()
+        .unwrap()
+        .to_string();
+    let server = child::Server::spawn(&[
+        ("CHANGO_DATABASE_URL", db.url.clone()),
+        ("CHANGO_WORKERS", "1".to_string()),
+    ]);
+    let base = server.base.clone();
+    let client = fresh_client();
+    let ledger = Ledger::default();
+    let (s, job, _) = post_recorded(
+        &client,
+        &ledger,
+        &base,
+        "/v1/launches/pg/designs",
+        &design_body("B1"),
+    )
+    .await;
+    assert_eq!(s, 202, "{job}");
+    job_until(
+        &client,
+        &ledger,
+        &base,
+        job["id"].as_str().unwrap(),
+        Duration::from_secs(120),
+        |s| s == "succeeded",
+    )
+    .await;
+
+    let admin = common::pg::admin_url();
+    let admin_exec = |sql: String| {
+        let admin = admin.clone();
+        async move {
+            use sqlx::Connection;
+            let mut c = sqlx::PgConnection::connect(&admin).await.unwrap();
+            sqlx::query(&sql).execute(&mut c).await.unwrap();
+            let _ = c.close().await;
+        }
+    };
+    admin_exec(format!("DROP DATABASE {name} WITH (FORCE)")).await;
+    let dropped = Instant::now();
+    let ready_503 = within(
+        Duration::from_secs(5),
+        "readyz 503 with the database gone",
+        || async { get_recorded(&client, &ledger, &base, "/readyz").await.0 == 503 },
+    )
+    .await;
+    for path in [
+        "/v1/launches/pg/chi-tables",
+        "/v1/launches/pg/chi-tables/latest",
+        "/v1/launches/pg/jobs",
+    ] {
+        let (s, e) = get_recorded(&client, &ledger, &base, path).await;
+        assert_eq!(s, 503, "{path} with the database gone: {e}");
+        assert_eq!(e["error"]["code"], "store_unavailable", "{e}");
+        assert!(
+            e["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("postgresql"),
+            "{e}"
+        );
+    }
+    let (s, e, _) = post_recorded(
+        &client,
+        &ledger,
+        &base,
+        "/v1/launches/pg/designs",
+        &design_body("B-refused"),
+    )
+    .await;
+    assert_eq!(s, 503, "{e}");
+    assert_eq!(e["error"]["code"], "store_unavailable", "{e}");
+    tokio::time::sleep(Duration::from_secs(2)).await;
+
+    admin_exec(format!("CREATE DATABASE {name}")).await;
+    let back = Instant::now();
+    let ready = within(
+        Duration::from_secs(15),
+        "readyz 200 once the database is back",
+        || async { get_recorded(&client, &ledger, &base, "/readyz").await.0 == 200 },
+    )
+    .await;
+    let b2_id = std::sync::Mutex::new(None::<String>);
+    let write = within(
+        Duration::from_secs(15),
+        "a post accepted once the database is back",
+        || async {
+            let (s, job, _) = post_recorded(
+                &client,
+                &ledger,
+                &base,
+                "/v1/launches/pg/designs",
+                &design_body("B2"),
+            )
+            .await;
+            assert!(s == 202 || s == 503, "{s} {job}");
+            if s == 202 {
+                *b2_id.lock().unwrap() = Some(job["id"].as_str().unwrap().to_string());
+            }
+            s == 202
+        },
+    )
+    .await;
+    job_until(
+        &client,
+        &ledger,
+        &base,
+        &b2_id.into_inner().unwrap().unwrap(),
+        Duration::from_secs(120),
+        |s| s == "succeeded",
+    )
+    .await;
+    eprintln!(
+        "FAULT postgresql database dropped (held {:.1} s), then created empty | during: readyz 503 after {:.2} s, reads and posts 503 store_unavailable | after: readyz 200 in {:.2} s, POST 202 in {:.2} s (migrations re-run)",
+        back.duration_since(dropped).as_secs_f64(),
+        ready_503.as_secs_f64(),
+        ready.as_secs_f64(),
+        write.as_secs_f64()
+    );
+    assert!(server.child.id() > 0);
+    ledger.assert_no_undocumented_5xx();
+    assert_nothing_stored(&client, &base, "pg", "B-refused").await;
+    assert_versions_exact(&client, &base, "pg", &["B2"]).await;
+    drop(server);
+    drop(db);
+}

@@ -206,7 +206,10 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CHANGO_MAX_CONNECTIONS", "max_connections"),
     ("CHANGO_CONNECTION_RESERVE", "connection_reserve"),
     ("CHANGO_MAX_QUEUED_PER_LAUNCH", "max_queued_per_launch"),
-    ("CHANGO_FAILED_REQUEST_RETENTION_H", "failed_request_retention_h"),
+    (
+        "CHANGO_FAILED_REQUEST_RETENTION_H",
+        "failed_request_retention_h",
+    ),
 ];
 
 fn parse_env<T: std::str::FromStr>(name: &str, value: &str) -> Result<T, ConfigError>

@@ -554,7 +554,12 @@ fn settle_with(
                 metrics.design_duration_s.observe(elapsed);
                 metrics.design_iterations.observe(f64::from(iterations));
                 metrics.job_finished("succeeded");
-                tracing::info!(version = v, iterations, elapsed_s = elapsed, "design stored");
+                tracing::info!(
+                    version = v,
+                    iterations,
+                    elapsed_s = elapsed,
+                    "design stored"
+                );
                 Ok(())
             }
             Ok(Finish::NotRunning(state)) => {

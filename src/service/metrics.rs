@@ -256,7 +256,11 @@ impl Metrics {
         }
         if let Some(n) = g.store_size_bytes {
             out.push_str("# HELP chango_store_size_bytes The database's size (SQLite: its pages; PostgreSQL: pg_database_size).\n# TYPE chango_store_size_bytes gauge\n");
-            let _ = writeln!(out, "chango_store_size_bytes{{backend=\"{}\"}} {n}", g.backend);
+            let _ = writeln!(
+                out,
+                "chango_store_size_bytes{{backend=\"{}\"}} {n}",
+                g.backend
+            );
         }
         if !g.store_rows.is_empty() {
             out.push_str("# HELP chango_store_rows Rows per table of the store.\n# TYPE chango_store_rows gauge\n");

@@ -23,6 +23,9 @@ pub const DOCUMENTED_503_CODES: &[&str] = &[
     "too_many_connections",
     // /readyz: something the service needs is missing.
     "not_ready",
+    // The store cannot do what was asked (files unwritable, database gone
+    // or without its schema); nothing was stored.
+    "store_unavailable",
 ];
 
 /// One answer a fault test received.

@@ -127,20 +127,14 @@ impl Guarded {
     }
 
     /// Pass a result on; a fault becomes a [`StoreUnavailable`] and starts
-    /// a repair. `wrote`: the call writes, so its success means the store
-    /// takes writes again.
-    fn watch<T>(&self, what: &'static str, r: StoreResult<T>, wrote: bool) -> StoreResult<T> {
+    /// a repair. `probe`: the call is the write probe, whose success means
+    /// the store takes writes again (an `UPDATE` that matched no row
+    /// succeeds on a read-only file too, so other calls do not say so).
+    fn watch<T>(&self, what: &'static str, r: StoreResult<T>, probe: bool) -> StoreResult<T> {
         match r {
             Ok(v) => {
-                if wrote {
-                    let since = self.health().faulty_since.take();
-                    if let Some(t) = since {
-                        tracing::info!(
-                            backend = self.backend.as_str(),
-                            faulty_s = t.elapsed().as_secs_f64(),
-                            "store recovered: writes go through again"
-                        );
-                    }
+                if probe {
+                    recovered(&self.health, self.backend);
                 }
                 Ok(v)
             }
@@ -184,10 +178,17 @@ impl Guarded {
         };
         let inner = self.inner.clone();
         let repairing = self.repairing.clone();
+        let health = self.health.clone();
+        let kind = self.backend;
         let backend = self.backend.as_str();
         rt.spawn(async move {
             match tokio::time::timeout(Duration::from_secs(30), inner.repair()).await {
-                Ok(Ok(())) => tracing::info!(backend, "store repair: connections renewed, migrations current"),
+                Ok(Ok(())) => {
+                    tracing::info!(backend, "store repair: connections renewed, migrations current");
+                    if inner.probe_write(&now_rfc3339()).await.is_ok() {
+                        recovered(&health, kind);
+                    }
+                }
                 Ok(Err(e)) => tracing::warn!(backend, error = %e, "store repair failed; tried again at the next fault"),
                 Err(_) => tracing::warn!(backend, "store repair did not finish within 30 s"),
             }
@@ -208,18 +209,18 @@ impl Guarded {
             }
         }
         let started = Instant::now();
-        let write = match tokio::time::timeout(PROBE_TIMEOUT, self.probe_write(&now_rfc3339())).await
-        {
-            Ok(Ok(())) => Ok(()),
-            Ok(Err(e)) => Err(match e.downcast_ref::<StoreUnavailable>() {
-                Some(u) => u.reason.clone(),
-                None => format!("{e:#}"),
-            }),
-            Err(_) => Err(format!(
-                "the probe write did not finish within {} s",
-                PROBE_TIMEOUT.as_secs()
-            )),
-        };
+        let write =
+            match tokio::time::timeout(PROBE_TIMEOUT, self.probe_write(&now_rfc3339())).await {
+                Ok(Ok(())) => Ok(()),
+                Ok(Err(e)) => Err(match e.downcast_ref::<StoreUnavailable>() {
+                    Some(u) => u.reason.clone(),
+                    None => format!("{e:#}"),
+                }),
+                Err(_) => Err(format!(
+                    "the probe write did not finish within {} s",
+                    PROBE_TIMEOUT.as_secs()
+                )),
+            };
         let probe_ms = started.elapsed().as_secs_f64() * 1e3;
         let schema = match tokio::time::timeout(PROBE_TIMEOUT, self.schema_version()).await {
             Ok(Ok(v)) => v,
@@ -237,6 +238,22 @@ impl Guarded {
         }
         self.health().probe = Some((Instant::now(), r.clone()));
         r
+    }
+}
+
+/// The store took a write: the end of a fault, if there was one.
+fn recovered(health: &Mutex<Health>, backend: Backend) {
+    let since = health
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .faulty_since
+        .take();
+    if let Some(t) = since {
+        tracing::info!(
+            backend = backend.as_str(),
+            faulty_s = t.elapsed().as_secs_f64(),
+            "store recovered: writes go through again"
+        );
     }
 }
 
@@ -268,7 +285,7 @@ impl Store for Guarded {
         max_queued: i64,
     ) -> StoreResult<Option<Created>> {
         let r = self.inner.create_job_capped(job, max_queued).await;
-        self.watch("create_job", r, true)
+        self.watch("create_job", r, false)
     }
 
     async fn probe_write(&self, now: &str) -> StoreResult<()> {
@@ -293,7 +310,7 @@ impl Store for Guarded {
 
     async fn prune_requests(&self, finished_before: &str, now: &str) -> StoreResult<u64> {
         let r = self.inner.prune_requests(finished_before, now).await;
-        self.watch("prune_requests", r, true)
+        self.watch("prune_requests", r, false)
     }
 
     async fn get_job(&self, id: Uuid) -> StoreResult<Option<JobRecord>> {
@@ -306,15 +323,15 @@ impl Store for Guarded {
     }
 
     async fn claim_job(&self, id: Uuid, now: &str) -> StoreResult<Option<JobRecord>> {
-        self.watch("claim_job", self.inner.claim_job(id, now).await, true)
+        self.watch("claim_job", self.inner.claim_job(id, now).await, false)
     }
 
     async fn claim_next(&self, now: &str) -> StoreResult<Option<JobRecord>> {
-        self.watch("claim_next", self.inner.claim_next(now).await, true)
+        self.watch("claim_next", self.inner.claim_next(now).await, false)
     }
 
     async fn renew_lease(&self, id: Uuid) -> StoreResult<bool> {
-        self.watch("renew_lease", self.inner.renew_lease(id).await, true)
+        self.watch("renew_lease", self.inner.renew_lease(id).await, false)
     }
 
     async fn latest_version(&self, launch: &str) -> StoreResult<Option<i64>> {
@@ -324,27 +341,31 @@ impl Store for Guarded {
 
     async fn set_progress(&self, id: Uuid, progress: JobProgress, now: &str) -> StoreResult<()> {
         let r = self.inner.set_progress(id, progress, now).await;
-        self.watch("set_progress", r, true)
+        self.watch("set_progress", r, false)
     }
 
     async fn succeed_job(&self, id: Uuid, version: NewVersion) -> StoreResult<Finish> {
-        self.watch("succeed_job", self.inner.succeed_job(id, version).await, true)
+        self.watch(
+            "succeed_job",
+            self.inner.succeed_job(id, version).await,
+            true,
+        )
     }
 
     async fn fail_job(&self, id: Uuid, error: &str, now: &str) -> StoreResult<Finish> {
-        self.watch("fail_job", self.inner.fail_job(id, error, now).await, true)
+        self.watch("fail_job", self.inner.fail_job(id, error, now).await, false)
     }
 
     async fn cancel_job(&self, id: Uuid, now: &str) -> StoreResult<Option<JobState>> {
-        self.watch("cancel_job", self.inner.cancel_job(id, now).await, true)
+        self.watch("cancel_job", self.inner.cancel_job(id, now).await, false)
     }
 
     async fn requeue_job(&self, id: Uuid, now: &str) -> StoreResult<()> {
-        self.watch("requeue_job", self.inner.requeue_job(id, now).await, true)
+        self.watch("requeue_job", self.inner.requeue_job(id, now).await, false)
     }
 
     async fn recover_jobs(&self, now: &str) -> StoreResult<Vec<JobRecord>> {
-        self.watch("recover_jobs", self.inner.recover_jobs(now).await, true)
+        self.watch("recover_jobs", self.inner.recover_jobs(now).await, false)
     }
 
     async fn job_counts(&self) -> StoreResult<Vec<(JobState, i64)>> {
@@ -379,7 +400,7 @@ impl Store for Guarded {
     }
 
     async fn create_mc_set(&self, set: NewMcSet) -> StoreResult<McCreated> {
-        self.watch("create_mc_set", self.inner.create_mc_set(set).await, true)
+        self.watch("create_mc_set", self.inner.create_mc_set(set).await, false)
     }
 
     async fn get_mc_set(&self, id: Uuid) -> StoreResult<Option<McSetRecord>> {
@@ -391,12 +412,12 @@ impl Store for Guarded {
     }
 
     async fn claim_mc_work(&self, now: &str) -> StoreResult<Option<McWork>> {
-        self.watch("claim_mc_work", self.inner.claim_mc_work(now).await, true)
+        self.watch("claim_mc_work", self.inner.claim_mc_work(now).await, false)
     }
 
     async fn renew_mc_chunk(&self, set: Uuid, chunk: u32) -> StoreResult<bool> {
         let r = self.inner.renew_mc_chunk(set, chunk).await;
-        self.watch("renew_mc_chunk", r, true)
+        self.watch("renew_mc_chunk", r, false)
     }
 
     async fn record_mc_cases(
@@ -412,26 +433,30 @@ impl Store for Guarded {
             .inner
             .record_mc_cases(set, chunk, cases, next_case, step, now)
             .await;
-        self.watch("record_mc_cases", r, true)
+        self.watch("record_mc_cases", r, false)
     }
 
     async fn renew_mc_finalize(&self, set: Uuid) -> StoreResult<bool> {
         let r = self.inner.renew_mc_finalize(set).await;
-        self.watch("renew_mc_finalize", r, true)
+        self.watch("renew_mc_finalize", r, false)
     }
 
     async fn complete_mc_set(&self, set: Uuid, summary: &str, now: &str) -> StoreResult<Finish> {
         let r = self.inner.complete_mc_set(set, summary, now).await;
-        self.watch("complete_mc_set", r, true)
+        self.watch("complete_mc_set", r, false)
     }
 
     async fn fail_mc_set(&self, set: Uuid, error: &str, now: &str) -> StoreResult<Finish> {
         let r = self.inner.fail_mc_set(set, error, now).await;
-        self.watch("fail_mc_set", r, true)
+        self.watch("fail_mc_set", r, false)
     }
 
     async fn cancel_mc_set(&self, set: Uuid, now: &str) -> StoreResult<Option<JobState>> {
-        self.watch("cancel_mc_set", self.inner.cancel_mc_set(set, now).await, true)
+        self.watch(
+            "cancel_mc_set",
+            self.inner.cancel_mc_set(set, now).await,
+            true,
+        )
     }
 
     async fn list_mc_cases(&self, set: Uuid, from: u32, limit: u32) -> StoreResult<Vec<McCase>> {
@@ -444,6 +469,6 @@ impl Store for Guarded {
     }
 
     async fn recover_mc(&self, now: &str) -> StoreResult<u64> {
-        self.watch("recover_mc", self.inner.recover_mc(now).await, true)
+        self.watch("recover_mc", self.inner.recover_mc(now).await, false)
     }
 }

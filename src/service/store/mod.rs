@@ -503,6 +503,11 @@ pub fn classify(backend: Backend, e: &sqlx::Error) -> Option<StoreUnavailable> {
         sqlx::Error::WorkerCrashed => fault("the database worker stopped".into(), false),
         sqlx::Error::Tls(t) => fault(format!("TLS: {t}"), false),
         sqlx::Error::Protocol(p) => fault(format!("protocol: {p}"), false),
+        // A connection a failed commit left counting a transaction.
+        sqlx::Error::InvalidSavePointStatement | sqlx::Error::BeginFailed => fault(
+            "a connection was left inside a failed transaction".into(),
+            false,
+        ),
         sqlx::Error::Database(db) => {
             let code = db.code().map(|c| c.to_string()).unwrap_or_default();
             let message = db.message();

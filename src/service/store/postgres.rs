@@ -127,6 +127,7 @@ impl SqlStore<PgDialect> {
         let shown = redacted(url);
         let pool = PgPoolOptions::new()
             .max_connections(POOL_SIZE)
+            .after_release(|conn, _| Box::pin(sql::reusable(conn)))
             .acquire_timeout(Duration::from_secs(10))
             .connect(url)
             .await

@@ -289,6 +289,13 @@ impl<D: Dialect> SqlStore<D> {
     }
 
     /// Begin a transaction (on SQLite holding the write lock from here).
+    ///
+    /// (A statement with `RETURNING` outside a transaction is read with
+    /// `fetch_all`, never `fetch_optional`: SQLite commits it when the
+    /// statement runs to its end, and a commit that fails there, a WAL
+    /// that cannot be written, is reported only to a caller that steps it
+    /// to the end; `fetch_optional` stops at the first row and would
+    /// report a write that was rolled back as done.)
     async fn begin(&self) -> sqlx::Result<Transaction<'static, D::DB>> {
         self.pool.begin_with(D::BEGIN).await
     }
@@ -423,8 +430,10 @@ where
         .bind(job.provenance.as_str())
         .bind(job.created_at.as_str())
         .bind(max_queued)
-        .fetch_optional(&self.pool)
-        .await?;
+        .fetch_all(&self.pool)
+        .await?
+        .into_iter()
+        .next();
         if let Some(row) = row {
             return Ok(Some(Created::New(job_of(&row)?)));
         }
@@ -543,8 +552,10 @@ where
         .bind(id.to_string())
         .bind(now)
         .bind(self.replica())
-        .fetch_optional(&self.pool)
-        .await?;
+        .fetch_all(&self.pool)
+        .await?
+        .into_iter()
+        .next();
         row.as_ref().map(job_of).transpose()
     }
 
@@ -560,8 +571,10 @@ where
         ))
         .bind(now)
         .bind(self.replica())
-        .fetch_optional(&self.pool)
-        .await?;
+        .fetch_all(&self.pool)
+        .await?
+        .into_iter()
+        .next();
         row.as_ref().map(job_of).transpose()
     }
 
@@ -882,8 +895,10 @@ where
         ))
         .bind(self.replica())
         .bind(now)
-        .fetch_optional(&self.pool)
-        .await?;
+        .fetch_all(&self.pool)
+        .await?
+        .into_iter()
+        .next();
         if let Some(row) = fin {
             return Ok(Some(McWork::Finalize(uuid_of(&row, "id", "set")?)));
         }
@@ -1123,6 +1138,22 @@ where
         tx.commit().await?;
         Ok(chunks.rows_affected() + sets.rows_affected())
     }
+}
+
+/// Whether a connection coming back to its pool may be used again: not
+/// when it is still inside a transaction once its queued statements have
+/// run. That is the state a failed `COMMIT` leaves (SQLite rolls the
+/// transaction back itself, sqlx's `ROLLBACK` then fails and its count of
+/// open transactions stays at one, so every later `BEGIN IMMEDIATE` is
+/// refused); such a connection is closed and the pool opens a fresh one.
+pub(super) async fn reusable<C: sqlx::Connection>(conn: &mut C) -> sqlx::Result<bool> {
+    // Runs whatever rollback a dropped transaction queued.
+    conn.ping().await?;
+    let ok = !conn.is_in_transaction();
+    if !ok {
+        tracing::warn!("a connection left inside a transaction is closed, not reused");
+    }
+    Ok(ok)
 }
 
 /// A migrator running a backend's embedded migrations `(version,

@@ -159,6 +159,7 @@ impl SqlStore<SqliteDialect> {
             // Exclusive locking: one connection holds the file (and an
             // in-memory database exists once per connection anyway).
             .max_connections(if exclusive || memory { 1 } else { 8 })
+            .after_release(|conn, _| Box::pin(sql::reusable(conn)))
             .acquire_timeout(Duration::from_secs(10))
             .connect_with(connect)
             .await
