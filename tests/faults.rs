@@ -1281,3 +1281,97 @@ async fn dropped_postgres_database_answers_503_and_recovers_when_it_is_back() {
     drop(server);
     drop(db);
 }
+
+/// Bounded disk: a launch with `max_queued_per_launch` (1) designs queued
+/// refuses the next post with 429 `launch_queue_full` + Retry-After and
+/// stores nothing, while another launch is served; the requests of
+/// cancelled jobs are dropped by the retention sweep (retention 0 h: the
+/// next sweep, within 1 s) and their state kept; `/metrics` carries the
+/// database size and the rows per table.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn launch_queue_cap_refuses_and_retention_drops_cancelled_requests() {
+    let app = TestApp::spawn_with(Options {
+        workers: 1,
+        slow_mission: true,
+        tweak: Some(|s| {
+            s.max_queued_per_launch = 1;
+            s.failed_request_retention_h = 0.0;
+        }),
+        ..Default::default()
+    })
+    .await;
+    let (client, base) = (app.client.clone(), app.base.clone());
+    let ledger = Ledger::default();
+    let post = |launch: &'static str, balloon: &'static str| {
+        let (client, base, ledger) = (&client, &base, &ledger);
+        async move {
+            post_recorded(
+                client,
+                ledger,
+                base,
+                &format!("/v1/launches/{launch}/designs"),
+                &slow_body(balloon),
+            )
+            .await
+        }
+    };
+    let (s, a, _) = post("capped", "A").await;
+    assert_eq!(s, 202, "{a}");
+    let a = a["id"].as_str().unwrap().to_string();
+    app.wait_running(&a, Duration::from_secs(30)).await;
+    let (s, b, _) = post("capped", "B").await;
+    assert_eq!(s, 202, "{b}");
+    let (s, e, retry) = post("capped", "C").await;
+    assert_eq!(s, 429, "{e}");
+    assert_eq!(e["error"]["code"], "launch_queue_full", "{e}");
+    assert!(retry.is_some(), "429 without Retry-After");
+    let (s, d, _) = post("other", "D").await;
+    assert_eq!(s, 202, "another launch is not capped by this one: {d}");
+    let ids = [
+        a,
+        b["id"].as_str().unwrap().to_string(),
+        d["id"].as_str().unwrap().to_string(),
+    ];
+    for id in &ids {
+        let (s, j) = app.delete(&format!("/v1/jobs/{id}")).await;
+        assert_eq!(s, 200, "{j}");
+    }
+    for id in &ids {
+        app.wait_job(id, Duration::from_secs(60)).await;
+    }
+    let text = metrics_text(&client, &base).await;
+    let gauge = |prefix: &str| -> f64 {
+        text.lines()
+            .find(|l| l.starts_with(prefix))
+            .and_then(|l| l.split_whitespace().last())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no {prefix} in\n{text}"))
+    };
+    assert_eq!(gauge("chango_store_rows{table=\"jobs\"}"), 3.0);
+    assert_eq!(gauge("chango_store_rows{table=\"versions\"}"), 0.0);
+    assert!(gauge("chango_store_size_bytes{") >= 4096.0);
+    // The sweep runs every second with a retention of 0 h.
+    tokio::time::sleep(Duration::from_millis(2500)).await;
+    ledger.assert_no_undocumented_5xx();
+    assert_nothing_stored(&client, &base, "capped", "C").await;
+    for id in &ids {
+        let (_, j) = app.get_json(&format!("/v1/jobs/{id}")).await;
+        assert_eq!(j["state"], "cancelled", "{j}");
+    }
+    let dir = app.stop().await;
+    use sqlx::Connection;
+    let url = format!("sqlite://{}", dir.path().join("chango.db").display());
+    let mut c = sqlx::SqliteConnection::connect(&url).await.unwrap();
+    let rows: Vec<(String, String, Option<String>)> = sqlx::query_as(
+        "SELECT balloon_id, request, request_pruned_at FROM jobs ORDER BY balloon_id",
+    )
+    .fetch_all(&mut c)
+    .await
+    .unwrap();
+    assert_eq!(rows.len(), 3, "{rows:?}");
+    for (balloon, request, pruned) in &rows {
+        assert_eq!(request, "{}", "{balloon}: request kept past its retention");
+        assert!(pruned.is_some(), "{balloon}");
+    }
+    let _ = c.close().await;
+}
