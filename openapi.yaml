@@ -28,6 +28,13 @@ info:
     connection with no request and no traffic for `idle_timeout_s` (75 s)
     is closed.
 
+    Store faults: when the store cannot do what a request needs (files
+    unwritable, disk full, PostgreSQL or the database gone, or back without
+    its tables) any route answers 503 `store_unavailable` with
+    `Retry-After: 5`, a message naming the backend, and nothing stored; a
+    500 is a bug. The service repairs its store connections and re-runs
+    migrations itself once the fault clears.
+
     Compression: every response is sent gzip- or br-encoded when
     `Accept-Encoding` allows (br on a tie), with `Vary: accept-encoding`.
     Responses with an ETag (versions, their views, plots) have one strong
@@ -65,7 +72,11 @@ paths:
   /readyz:
     get:
       tags: [health]
-      summary: Store reachable, every worker running, missions loaded.
+      summary: The store takes a write and has this binary's schema, every worker running, missions loaded.
+      description: |
+        The store check upserts this replica's probe row (at most every 2 s;
+        a fresher call gets the last answer, `probe_age_s` old) and compares
+        the applied migration with this binary's.
       security: []
       responses:
         "200":
@@ -82,8 +93,13 @@ paths:
                     properties:
                       backend: { type: string, enum: [sqlite, postgresql] }
                       ok: { type: boolean }
-                      ping_ms: { type: number, description: Time the database took to answer. }
+                      writes: { type: boolean, description: The probe write went through. }
+                      schema_version: { type: [integer, "null"], description: The highest migration applied. }
+                      schema_expected: { type: integer, description: The migration this binary needs. }
+                      probe_ms: { type: number, description: Time the probe took. }
+                      probe_age_s: { type: number, description: Age of this answer (probes are rate-limited). }
                   workers: { type: integer }
+                  workers_alive: { type: integer }
                   missions: { type: integer }
                   queue_depth: { type: integer }
         "503":
@@ -95,7 +111,7 @@ paths:
       description: |
         `chango_jobs{state}` (the shared database, the same on every
         replica); labelled `replica`: `chango_replica_info{backend}`,
-        `chango_queue_depth`, `chango_workers`, `chango_workers_busy`,
+        `chango_store_size_bytes{backend}`, `chango_store_rows{table}` (left out while the store is down); `chango_queue_depth`, `chango_workers`, `chango_workers_busy`,
         `chango_jobs_finished_total{outcome}`,
         `chango_design_duration_seconds` and `chango_design_iterations`
         (histograms), `chango_http_request_duration_seconds{method,route,status}`,
@@ -194,6 +210,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/LaunchQueueFull" }
         "503": { $ref: "#/components/responses/QueueFull" }
   /v1/launches/{launch}/jobs:
     get:
@@ -701,8 +718,13 @@ components:
     UnsupportedMediaType:
       description: The body is not `application/json`.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    LaunchQueueFull:
+      description: This launch has `max_queued_per_launch` designs queued (code `launch_queue_full`); nothing stored; retry after `Retry-After` seconds. Other launches are served.
+      headers:
+        Retry-After: { schema: { type: integer } }
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     QueueFull:
-      description: The design queue is full (code `queue_full`); retry after `Retry-After` seconds.
+      description: The design queue is full (code `queue_full`), or the store cannot write (code `store_unavailable`, naming the backend); nothing stored; retry after `Retry-After` seconds.
       headers:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
@@ -712,7 +734,7 @@ components:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     NotReady:
-      description: Not ready (code `not_ready`); the message names what is missing.
+      description: Not ready (code `not_ready`, `Retry-After: 5`); the message and a `problems` list name what is missing (the store cannot write, its schema is not this binary's, a worker died, no mission), with the `database` object of the 200.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
   schemas:
     Error:

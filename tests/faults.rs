@@ -1340,16 +1340,16 @@ async fn launch_queue_cap_refuses_and_retention_drops_cancelled_requests() {
         app.wait_job(id, Duration::from_secs(60)).await;
     }
     let text = metrics_text(&client, &base).await;
-    let gauge = |prefix: &str| -> f64 {
+    let gauge = |prefix: &str| -> i64 {
         text.lines()
             .find(|l| l.starts_with(prefix))
             .and_then(|l| l.split_whitespace().last())
             .and_then(|v| v.parse().ok())
             .unwrap_or_else(|| panic!("no {prefix} in\n{text}"))
     };
-    assert_eq!(gauge("chango_store_rows{table=\"jobs\"}"), 3.0);
-    assert_eq!(gauge("chango_store_rows{table=\"versions\"}"), 0.0);
-    assert!(gauge("chango_store_size_bytes{") >= 4096.0);
+    assert_eq!(gauge("chango_store_rows{table=\"jobs\"}"), 3);
+    assert_eq!(gauge("chango_store_rows{table=\"versions\"}"), 0);
+    assert!(gauge("chango_store_size_bytes{") >= 4096);
     // The sweep runs every second with a retention of 0 h.
     tokio::time::sleep(Duration::from_millis(2500)).await;
     ledger.assert_no_undocumented_5xx();

@@ -758,3 +758,30 @@ pub trait Store: Send + Sync + 'static {
     /// others being claimable once their leases run out). How many.
     async fn recover_mc(&self, now: &str) -> StoreResult<u64>;
 }
+
+#[cfg(test)]
+mod fault_tests {
+    use super::*;
+
+    /// Faults of the link or the files are a 503; a missing row or a
+    /// decode error is a bug; the fault is found under added context.
+    #[test]
+    fn driver_errors_are_classified() {
+        let io = sqlx::Error::Io(std::io::Error::other("EPERM"));
+        let f = classify(Backend::Sqlite, &io).expect("I/O is a fault");
+        assert_eq!(f.backend, Backend::Sqlite);
+        assert!(!f.schema);
+        assert!(classify(Backend::Postgres, &sqlx::Error::PoolTimedOut).is_some());
+        assert!(classify(Backend::Postgres, &sqlx::Error::PoolClosed).is_some());
+        assert!(classify(Backend::Sqlite, &sqlx::Error::RowNotFound).is_none());
+        let wrapped = anyhow::Error::new(sqlx::Error::PoolTimedOut).context("claiming a job");
+        let u = fault_of(Backend::Postgres, &wrapped).expect("found under the context");
+        assert!(
+            u.to_string()
+                .starts_with("the postgresql store is unavailable"),
+            "{u}"
+        );
+        let bug = anyhow::anyhow!("stored job state \"odd\"");
+        assert!(fault_of(Backend::Sqlite, &bug).is_none());
+    }
+}

@@ -21,6 +21,13 @@
 //! - `{job_columns}`, `{set_columns}`: the columns [`job_of`] and
 //!   [`mc_set_of`] read.
 //!
+//! A statement with `RETURNING` outside a transaction is read with
+//! `fetch_all`, never `fetch_optional`: SQLite commits it when the
+//! statement runs to its end, and a commit that fails there (a WAL that
+//! cannot be written) is reported only to a caller that steps it to the
+//! end; `fetch_optional` stops at the first row and would report a write
+//! that was rolled back as done.
+//!
 //! How one finish at a time is made safe:
 //! - SQLite runs one writer at a time, and every transaction here begins
 //!   `IMMEDIATE` (takes the write lock first), so what it reads stays true
@@ -289,13 +296,7 @@ impl<D: Dialect> SqlStore<D> {
     }
 
     /// Begin a transaction (on SQLite holding the write lock from here).
-    ///
-    /// (A statement with `RETURNING` outside a transaction is read with
-    /// `fetch_all`, never `fetch_optional`: SQLite commits it when the
-    /// statement runs to its end, and a commit that fails there, a WAL
-    /// that cannot be written, is reported only to a caller that steps it
-    /// to the end; `fetch_optional` stops at the first row and would
-    /// report a write that was rolled back as done.)
+
     async fn begin(&self) -> sqlx::Result<Transaction<'static, D::DB>> {
         self.pool.begin_with(D::BEGIN).await
     }
