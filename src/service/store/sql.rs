@@ -296,7 +296,6 @@ impl<D: Dialect> SqlStore<D> {
     }
 
     /// Begin a transaction (on SQLite holding the write lock from here).
-
     async fn begin(&self) -> sqlx::Result<Transaction<'static, D::DB>> {
         self.pool.begin_with(D::BEGIN).await
     }
