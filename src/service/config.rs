@@ -75,7 +75,7 @@ pub struct Settings {
     /// a connection is closed as soon as it is accepted.
     pub connection_reserve: usize,
     /// Jobs one launch may have queued at once (`CHANGO_MAX_QUEUED_PER_LAUNCH`,
-    /// default 16); a post past it is refused with 429 and stores nothing.
+    /// default 64); a post past it is refused with 429 and stores nothing.
     pub max_queued_per_launch: usize,
     /// Hours the request and case of a failed or cancelled job are kept
     /// after it finished (`CHANGO_FAILED_REQUEST_RETENTION_H`, default 168,
@@ -140,7 +140,7 @@ impl Default for Settings {
             idle_timeout_s: 75.0,
             max_connections: 512,
             connection_reserve: 16,
-            max_queued_per_launch: 16,
+            max_queued_per_launch: 64,
             failed_request_retention_h: 168.0,
         }
     }
