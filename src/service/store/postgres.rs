@@ -44,6 +44,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "engine out fits",
         include_str!("../../../migrations/postgres/0003_engine_out_fits.sql"),
     ),
+    (
+        4,
+        "store faults",
+        include_str!("../../../migrations/postgres/0004_store_faults.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,
@@ -74,6 +79,9 @@ impl Dialect for PgDialect {
         "INSERT INTO launch_versions (launch, last_version) VALUES ($1, 1) \
          ON CONFLICT (launch) DO UPDATE SET last_version = launch_versions.last_version + 1 \
          RETURNING last_version AS version";
+
+    const SIZE_BYTES: &'static str = "SELECT pg_database_size(current_database()) AS n";
+    const MIGRATIONS: &'static [(i64, &'static str, &'static str)] = MIGRATIONS;
 
     fn lease_until(ms: i64) -> String {
         format!("(clock_timestamp() + interval '{ms} milliseconds')")
@@ -124,6 +132,7 @@ impl SqlStore<PgDialect> {
         let shown = redacted(url);
         let pool = PgPoolOptions::new()
             .max_connections(POOL_SIZE)
+            .after_release(|conn, _| Box::pin(sql::reusable(conn)))
             .acquire_timeout(Duration::from_secs(10))
             .connect(url)
             .await
