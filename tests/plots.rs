@@ -12,7 +12,7 @@ use chango::engine::montecarlo::{CaseDesign, CaseFlight, CaseOutcome, Draw, SetS
 use chango::plot::montecarlo::{
     alpha_peak_distribution_svg, iteration_histogram_svg, separation_error_scatter_svg,
 };
-use chango::plot::{self, DesignSpace, LabelledFlight, LabelledTable, WindProfile};
+use chango::plot::{self, DesignSpace, LabelledFlight, LabelledTable, WindProfile, WindSource};
 use roxmltree::{Document, Node};
 
 /// A synthetic, smooth table: no engine run, so the golden file depends on
@@ -24,7 +24,10 @@ fn synthetic_table(shift: f64) -> ChiTable {
             let s = i as f64 / (n - 1) as f64;
             let event = match i {
                 0 => "liftoff",
-                4 => "pitchover_start",
+                // Crowded as in a real table: four events in the first
+                // 7 kft, a few px apart on a 150 kft axis.
+                1 => "pitchover_start",
+                6 => "ramp_start",
                 9 => "gravity_turn_start",
                 39 => "srb_separation",
                 _ => "",
@@ -140,18 +143,21 @@ fn synthetic_winds() -> Vec<WindProfile> {
     vec![
         WindProfile {
             label: "measured".into(),
+            source: WindSource::Measured,
             altitude_m: alt[..30].to_vec(),
             north_m_s: f(5.0)[..30].to_vec(),
             east_m_s: f(30.0)[..30].to_vec(),
         },
         WindProfile {
             label: "monthly mean".into(),
+            source: WindSource::MonthlyMean,
             altitude_m: alt.clone(),
             north_m_s: f(3.0),
             east_m_s: f(20.0),
         },
         WindProfile {
             label: "prepared".into(),
+            source: WindSource::Prepared,
             altitude_m: alt.clone(),
             north_m_s: f(4.0),
             east_m_s: f(25.0),
@@ -308,11 +314,127 @@ fn chi_table_plot_has_four_panels_events_and_one_series_per_version() {
         .descendants()
         .filter(|n| has_class(n, "event"))
         .filter_map(|n| n.attribute("data-event"))
-        .filter(|e| !e.is_empty())
         .collect();
-    // Labelled in the two top panels.
-    assert_eq!(events.iter().filter(|e| **e == "srb_separation").count(), 2);
-    assert!(events.contains(&"pitchover_start"));
+    // A line in every panel, labelled in the two top panels.
+    assert_eq!(events.iter().filter(|e| **e == "srb_separation").count(), 4);
+    let labels = label_boxes(&doc);
+    for panel in ["roll", "pitch"] {
+        let names: Vec<&str> = labels
+            .iter()
+            .filter(|b| b.panel == panel)
+            .map(|b| b.text.as_str())
+            .collect();
+        assert_eq!(
+            names,
+            vec![
+                "liftoff",
+                "pitchover_start",
+                "ramp_start",
+                "gravity_turn_start",
+                "srb_separation"
+            ],
+            "{panel}"
+        );
+    }
+    assert!(labels
+        .iter()
+        .all(|b| b.panel == "roll" || b.panel == "pitch"));
+}
+
+/// A label's text and estimated box in the document.
+struct LabelBox {
+    panel: String,
+    text: String,
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+}
+
+/// The boxes of every event label (`<text class="event-label">` in a
+/// `<g class="event">`), estimated independently of the plotting code's
+/// own estimate: 0.6 em a character (DejaVu Sans, the renderer's usual
+/// sans-serif, averages about 0.55 em on these labels), ascent 0.8 em and
+/// descent 0.2 em about the baseline.
+fn label_boxes(doc: &Document<'_>) -> Vec<LabelBox> {
+    doc.descendants()
+        .filter(|n| n.has_tag_name("text") && has_class(n, "event-label"))
+        .map(|t| {
+            let g = t.parent().expect("in its event group");
+            assert!(has_class(&g, "event"));
+            let size = attr_f64(&t, "font-size");
+            let text = text_of(&t);
+            let w = 0.6 * size * text.chars().count() as f64;
+            let (x, y) = (attr_f64(&t, "x"), attr_f64(&t, "y"));
+            let (x0, x1) = match t.attribute("text-anchor") {
+                Some("end") => (x - w, x),
+                Some("middle") => (x - w / 2.0, x + w / 2.0),
+                _ => (x, x + w),
+            };
+            LabelBox {
+                panel: g.attribute("data-panel").unwrap_or("").to_string(),
+                text,
+                x0,
+                x1,
+                y0: y - 0.8 * size,
+                y1: y + 0.2 * size,
+            }
+        })
+        .collect()
+}
+
+/// No two labels of a panel overlap.
+fn assert_no_overlap(boxes: &[LabelBox]) {
+    for (i, a) in boxes.iter().enumerate() {
+        for b in &boxes[i + 1..] {
+            if a.panel != b.panel {
+                continue;
+            }
+            let apart = a.x1 <= b.x0 || b.x1 <= a.x0 || a.y1 <= b.y0 || b.y1 <= a.y0;
+            assert!(
+                apart,
+                "panel {}: {:?} [{:.1}, {:.1}] x [{:.1}, {:.1}] overlaps {:?} [{:.1}, {:.1}] x [{:.1}, {:.1}]",
+                a.panel, a.text, a.x0, a.x1, a.y0, a.y1, b.text, b.x0, b.x1, b.y0, b.y1
+            );
+        }
+    }
+}
+
+#[test]
+fn event_labels_do_not_overlap_even_when_the_events_crowd() {
+    // The synthetic table's first four events lie in its first 7 kft.
+    let svg = table_svg(true);
+    let doc = Document::parse(&svg).expect("xml");
+    let boxes = label_boxes(&doc);
+    assert_eq!(boxes.len(), 10);
+    assert_no_overlap(&boxes);
+    // Four events within a few px at the left need several rows; every
+    // label stays inside its panel's frame.
+    let rows: std::collections::BTreeSet<i64> = boxes.iter().map(|b| b.y1.round() as i64).collect();
+    assert!(rows.len() >= 3, "{rows:?}");
+    for b in &boxes {
+        assert!(
+            b.x0 >= 90.0 && b.x1 <= 930.0,
+            "{} at {}..{}",
+            b.text,
+            b.x0,
+            b.x1
+        );
+    }
+    // Ten events at the same altitude: ten rows, still no overlap.
+    let mut crowded = synthetic_table(0.0);
+    for (i, r) in crowded.rows.iter_mut().enumerate().take(10) {
+        r.delta_altitude_ft = 10.0 * i as f64;
+        r.event = format!("event_{i}");
+    }
+    let t = LabelledTable {
+        label: "crowded".into(),
+        table: &crowded,
+    };
+    let svg = plot::chi_table_svg("crowded", &t, None);
+    let boxes = label_boxes(&Document::parse(&svg).expect("xml"));
+    assert_eq!(boxes.len(), 2 * 11);
+    assert_no_overlap(&boxes);
 }
 
 #[test]
@@ -347,6 +469,56 @@ fn assessment_plot_has_two_panels_two_flights_and_their_peaks() {
         .and_then(|v| v.parse().ok())
         .expect("peak time");
     assert!((t - 60.0).abs() < 1e-9);
+    // Max q and separation of each flight, as lines in both panels at their
+    // times, labelled in the top panel without overlap.
+    for (report, label) in [(&a, "design environment"), (&b, "newer balloon")] {
+        for (event, time) in [
+            (
+                "max_q",
+                report.peaks.dynamic_pressure_pa.time_since_liftoff_s,
+            ),
+            ("separation", report.separation.time_since_liftoff_s),
+        ] {
+            let marks: Vec<Node<'_, '_>> = doc
+                .descendants()
+                .filter(|n| {
+                    has_class(n, "event")
+                        && n.attribute("data-event") == Some(event)
+                        && n.attribute("data-series") == Some(label)
+                })
+                .collect();
+            let panels: Vec<&str> = marks
+                .iter()
+                .filter_map(|n| n.attribute("data-panel"))
+                .collect();
+            assert_eq!(panels, vec!["alpha_t", "q_alpha_t"], "{event} of {label}");
+            for m in &marks {
+                assert!((attr_f64(m, "data-time-s") - time).abs() < 0.006);
+                let line = m
+                    .children()
+                    .find(|n| n.has_tag_name("line"))
+                    .expect("a line");
+                // x = 90 + 830 * t / 150 (125 s of flight: the axis has
+                // nice ticks, 0..150 s).
+                let x = 90.0 + 830.0 * time / 150.0;
+                assert!((attr_f64(&line, "x1") - x).abs() < 0.01, "{event}: {x}");
+            }
+        }
+    }
+    let boxes = label_boxes(&doc);
+    let texts: Vec<&str> = boxes.iter().map(|b| b.text.as_str()).collect();
+    // q = 30 kPa at t = 62.5 s in both synthetic flights.
+    assert_eq!(
+        texts,
+        vec![
+            "max q 30.0 kPa",
+            "max q 30.0 kPa",
+            "separation",
+            "separation"
+        ]
+    );
+    assert!(boxes.iter().all(|b| b.panel == "alpha_t"));
+    assert_no_overlap(&boxes);
 }
 
 #[test]
@@ -367,6 +539,119 @@ fn winds_plot_has_north_and_east_panels_with_every_profile() {
         .any(|l| l == "altitude above the ellipsoid [km]"));
     assert_eq!(c.series.len(), 6);
     assert_eq!(c.legend, vec!["measured", "monthly mean", "prepared"]);
+}
+
+/// (series name, stroke colour, width, dash) of each plotted line of a
+/// panel, in drawing order.
+fn line_styles(svg: &str, panel: &str) -> Vec<(String, String, f64, String)> {
+    let doc = Document::parse(svg).expect("xml");
+    doc.descendants()
+        .filter(|n| has_class(n, "series") && n.attribute("data-panel") == Some(panel))
+        .map(|g| {
+            let l = g
+                .descendants()
+                .find(|n| n.has_tag_name("polyline"))
+                .expect("a line");
+            (
+                g.attribute("data-series").unwrap_or("").to_string(),
+                l.attribute("stroke").unwrap_or("").to_string(),
+                attr_f64(&l, "stroke-width"),
+                l.attribute("stroke-dasharray").unwrap_or("").to_string(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn winds_keep_one_style_per_series_and_the_prepared_line_shows() {
+    let all = synthetic_winds();
+    let full = plot::winds_svg("Winds", &all, 50_000.0);
+    for panel in ["north", "east"] {
+        let styles = line_styles(&full, panel);
+        let names: Vec<&str> = styles.iter().map(|s| s.0.as_str()).collect();
+        // The prepared wind (the blend, lying on the other two) underneath,
+        // wider than both, so it shows on either side of them.
+        assert_eq!(
+            names,
+            vec!["prepared", "monthly mean", "measured"],
+            "{panel}"
+        );
+        assert!(
+            styles[0].2 >= 2.5 * styles[1].2.max(styles[2].2),
+            "{styles:?}"
+        );
+        // Three colours, three looks.
+        let colours: std::collections::BTreeSet<&str> =
+            styles.iter().map(|s| s.1.as_str()).collect();
+        assert_eq!(colours.len(), 3, "{styles:?}");
+        assert_ne!(
+            styles[1].3, styles[2].3,
+            "mean and measured dashed differently"
+        );
+    }
+    // Whichever profiles are present, each keeps its style.
+    let reference = line_styles(&full, "north");
+    let style_of = |name: &str| reference.iter().find(|s| s.0 == name).cloned();
+    for keep in [vec![1, 2], vec![0, 2], vec![2], vec![2, 1, 0]] {
+        let some: Vec<WindProfile> = keep.iter().map(|i| all[*i].clone()).collect();
+        let svg = plot::winds_svg("Winds", &some, 50_000.0);
+        for s in line_styles(&svg, "north") {
+            assert_eq!(Some(s.clone()), style_of(&s.0), "with {keep:?}");
+        }
+        // The legend's keys match the lines.
+        let doc = Document::parse(&svg).expect("xml");
+        for e in doc.descendants().filter(|n| has_class(n, "legend-entry")) {
+            let name = e.attribute("data-label").expect("label");
+            let key = e
+                .children()
+                .find(|n| n.has_tag_name("line"))
+                .expect("a key");
+            assert_eq!(
+                key.attribute("stroke"),
+                style_of(name).as_ref().map(|s| s.1.as_str()),
+                "{name}"
+            );
+        }
+    }
+}
+
+#[test]
+fn every_q_alpha_axis_is_in_kpa_deg() {
+    let a = synthetic_flight(1.0);
+    let assessment = plot::assessment_svg(
+        "A",
+        &[LabelledFlight {
+            label: "design".into(),
+            report: &a,
+        }],
+    );
+    let peaks = alpha_peak_distribution_svg("P", &mc_set());
+    for svg in [&assessment, &peaks] {
+        let labels: Vec<String> = check_with(svg, &["polyline", "rect"])
+            .axis_labels
+            .into_iter()
+            .filter(|l| l.contains("q·alpha_t"))
+            .collect();
+        assert_eq!(labels.len(), 1, "{labels:?}");
+        assert!(labels[0].ends_with("[kPa·deg]"), "{labels:?}");
+    }
+    // The percentile labels are in kPa·deg too (30 000 + 1500 i Pa·deg).
+    let doc = Document::parse(&peaks).expect("xml");
+    let texts: Vec<String> = doc
+        .descendants()
+        .filter(|n| has_class(n, "percentile") && n.attribute("data-panel") == Some("q_alpha_t"))
+        .map(|g| text_of(&g))
+        .collect();
+    assert_eq!(texts.len(), 3);
+    for t in &texts {
+        assert!(t.ends_with(" kPa·deg") && !t.contains("Pa·deg "), "{t}");
+        let v: f64 = t
+            .split_whitespace()
+            .nth(1)
+            .and_then(|v| v.parse().ok())
+            .expect("value");
+        assert!((30.0..=60.0).contains(&v), "{t}");
+    }
 }
 
 #[test]
@@ -794,7 +1079,7 @@ fn peak_distribution_marks_the_percentiles_where_they_are() {
     assert_eq!((c.x_axes, c.y_axes), (2, 2));
     for l in [
         "peak alpha_t [deg]",
-        "peak q·alpha_t [Pa·deg]",
+        "peak q·alpha_t [kPa·deg]",
         "flights [count]",
     ] {
         assert!(c.axis_labels.iter().any(|a| a == l), "missing {l}");
@@ -939,4 +1224,34 @@ fn monte_carlo_plots_of_empty_sets_say_no_data() {
         no_data_notes(&Document::parse(&svg).expect("xml")),
         vec!["alpha_t", "q_alpha_t"]
     );
+}
+
+#[test]
+fn histogram_subtitle_never_rounds_up_to_all_converged() {
+    let note = |n: u32, not_converged: u32| -> String {
+        let outcomes: Vec<CaseOutcome> = (0..n)
+            .map(|i| mc_case(i, 4, i >= not_converged, (0.0, 0.0), false))
+            .collect();
+        let svg = iteration_histogram_svg("t", &mc_summary(&outcomes));
+        let doc = Document::parse(&svg).expect("xml");
+        let note = doc
+            .descendants()
+            .find(|n| n.has_tag_name("text") && has_class(n, "note"))
+            .map(|n| text_of(&n))
+            .expect("a note");
+        note
+    };
+    assert!(
+        note(2000, 1).contains("1999 converged (99.9%)"),
+        "{}",
+        note(2000, 1)
+    );
+    assert!(note(2000, 0).contains("2000 converged (100.0%)"));
+    assert!(note(3, 1).contains("2 converged (66.6%)"));
+    assert!(note(0, 0).contains("0 converged (0.0%)"));
+    assert_eq!(
+        chango::plot::montecarlo::percent_floor(19_999, 20_000),
+        "99.9%"
+    );
+    assert_eq!(chango::plot::montecarlo::percent_floor(1, 2000), "0.0%");
 }

@@ -104,18 +104,6 @@ pub fn chi_table_svg(
             id: name.to_lowercase(),
         };
         panel.frame(&mut svg, name);
-        for (row, r) in table
-            .table
-            .rows
-            .iter()
-            .filter(|r| !r.event.is_empty())
-            .enumerate()
-        {
-            // Labels only in the top panels; three rows so neighbours
-            // (pitchover start, ramp start) do not overprint.
-            let label = if k < 2 { r.event.as_str() } else { "" };
-            panel.vmark(&mut svg, r.delta_altitude_ft / FT_PER_KFT, label, row % 3);
-        }
         for (i, t) in tables.iter().enumerate() {
             let pts: Vec<(f64, f64)> = t
                 .table
@@ -125,6 +113,15 @@ pub fn chi_table_svg(
                 .collect();
             panel.series(&mut svg, &t.label, Style::nth(i, &SOLID_THEN_DASHED), &pts);
         }
+        // Over the data, labelled in the top panels only.
+        let events: Vec<(f64, &str)> = table
+            .table
+            .rows
+            .iter()
+            .filter(|r| !r.event.is_empty())
+            .map(|r| (r.delta_altitude_ft / FT_PER_KFT, r.event.as_str()))
+            .collect();
+        panel.vmarks(&mut svg, &events, k < 2);
     }
     svg.finish()
 }
@@ -139,7 +136,10 @@ pub struct LabelledFlight<'a> {
 
 /// The assessment plot: alpha_t \[deg\] and q·alpha_t \[kPa·deg\] against
 /// time since liftoff for each flight (the design environment first, then
-/// the newer balloons), each peak marked with its value and time.
+/// the newer balloons), each peak marked with its value and time, and each
+/// flight's max q and separation as dotted lines in both panels
+/// (`<g class="event" data-event="max_q|separation" data-panel="…"
+/// data-series="…" data-time-s="…">`, in the flight's colour), labelled in the top one.
 pub fn assessment_svg(title: &str, flights: &[LabelledFlight<'_>]) -> String {
     let mut svg = Svg::page(960.0, 720.0, title, "");
     series_legend(
@@ -193,7 +193,8 @@ pub fn assessment_svg(title: &str, flights: &[LabelledFlight<'_>]) -> String {
             w: 830.0,
             h: 240.0,
             xa: xa.clone(),
-            ya: Axis::linear(ylabel, 0.0, yhi * 1.1),
+            // Headroom for the marker labels above the curves.
+            ya: Axis::linear(ylabel, 0.0, yhi * 1.3),
             id: (*id).to_string(),
         };
         panel.frame(
@@ -246,8 +247,121 @@ pub fn assessment_svg(title: &str, flights: &[LabelledFlight<'_>]) -> String {
             );
             svg.close_g();
         }
+        flight_markers(&mut svg, &panel, flights, k == 0);
     }
     svg.finish()
+}
+
+/// The max-q and separation lines of each flight in an assessment panel,
+/// labelled (`labelled`) in rows that do not overprint.
+fn flight_markers(svg: &mut Svg, panel: &Panel, flights: &[LabelledFlight<'_>], labelled: bool) {
+    struct Mark {
+        time_s: f64,
+        event: &'static str,
+        label: String,
+        series: usize,
+    }
+    let mut marks: Vec<Mark> = Vec::new();
+    for (i, f) in flights.iter().enumerate() {
+        let q = &f.report.peaks.dynamic_pressure_pa;
+        marks.push(Mark {
+            time_s: q.time_since_liftoff_s,
+            event: "max_q",
+            label: format!("max q {:.1} kPa", q.value / 1000.0),
+            series: i,
+        });
+        marks.push(Mark {
+            time_s: f.report.separation.time_since_liftoff_s,
+            event: "separation",
+            label: "separation".to_string(),
+            series: i,
+        });
+    }
+    marks.retain(|m| m.time_s >= panel.xa.min && m.time_s <= panel.xa.max);
+    marks.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+    let at: Vec<(f64, f64)> = marks
+        .iter()
+        .map(|m| {
+            (
+                panel.map(m.time_s, panel.ya.min).0,
+                svg::text_width(&m.label, svg::EVENT_FONT),
+            )
+        })
+        .collect();
+    let rows = panel.label_rows(&at, 3.0);
+    for ((m, (x, _)), row) in marks.iter().zip(&at).zip(rows) {
+        let color = Style::nth(m.series, &SOLID_THEN_DASHED).color;
+        svg.open_g(
+            "event",
+            &format!(
+                r#" data-event="{}" data-panel="{}" data-series="{}" data-time-s="{}""#,
+                m.event,
+                esc(&panel.id),
+                esc(&flights[m.series].label),
+                px(m.time_s)
+            ),
+        );
+        let attrs = format!(
+            r##" class="event-label" font-size="10" fill="{color}" stroke="#ffffff" stroke-width="3" paint-order="stroke""##
+        );
+        let label = svg::LineLabel {
+            text: &m.label,
+            attrs: &attrs,
+            gap: 3.0,
+            first_row: 12.0,
+            row_height: 11.0,
+            row,
+        };
+        panel.vline(
+            svg,
+            *x,
+            &format!(r#"stroke="{color}" stroke-width="1" stroke-dasharray="2,3""#),
+            labelled.then_some(&label),
+        );
+        svg.close_g();
+    }
+}
+
+/// Where a wind profile comes from; each has its own fixed style, so a
+/// series looks the same whichever others are present.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WindSource {
+    /// The balloon's measured levels.
+    Measured,
+    /// The month's mean profile.
+    MonthlyMean,
+    /// The prepared wind the design flew (MODEL.md §11's blend of the two).
+    Prepared,
+}
+
+impl WindSource {
+    /// The style of the source's series. The prepared wind is the blend of
+    /// the other two, so it lies on one or the other almost everywhere: it
+    /// is drawn first (underneath), wide and translucent, and the measured
+    /// (solid) and mean (dashed) profiles run thin along it.
+    pub fn style(self) -> Style {
+        match self {
+            WindSource::Measured => Style::solid(svg::COLORS[0]),
+            WindSource::MonthlyMean => Style {
+                dash: "6,4",
+                ..Style::solid(svg::COLORS[1])
+            },
+            WindSource::Prepared => Style {
+                width: 6.0,
+                opacity: 0.45,
+                ..Style::solid(svg::COLORS[2])
+            },
+        }
+    }
+
+    /// Drawing order: the prepared wind first, the measured levels last.
+    fn layer(self) -> u8 {
+        match self {
+            WindSource::Prepared => 0,
+            WindSource::MonthlyMean => 1,
+            WindSource::Measured => 2,
+        }
+    }
 }
 
 /// A wind profile to plot: north and east components against height above
@@ -256,6 +370,8 @@ pub fn assessment_svg(title: &str, flights: &[LabelledFlight<'_>]) -> String {
 pub struct WindProfile {
     /// Legend label.
     pub label: String,
+    /// Where it comes from (its style).
+    pub source: WindSource,
     /// Height above the ellipsoid \[m\].
     pub altitude_m: Vec<f64>,
     /// Wind toward north \[m/s\].
@@ -269,6 +385,7 @@ impl WindProfile {
     pub fn prepared(label: &str, w: &WindCase) -> WindProfile {
         WindProfile {
             label: label.to_string(),
+            source: WindSource::Prepared,
             altitude_m: w.altitude_m.clone(),
             north_m_s: w.north_m_s.clone(),
             east_m_s: w.east_m_s.clone(),
@@ -279,6 +396,7 @@ impl WindProfile {
     pub fn mean(label: &str, m: &MonthlyMeanCase) -> WindProfile {
         WindProfile {
             label: label.to_string(),
+            source: WindSource::MonthlyMean,
             altitude_m: m.altitude_m.clone(),
             north_m_s: m.wind_north_m_s.clone(),
             east_m_s: m.wind_east_m_s.clone(),
@@ -290,6 +408,7 @@ impl WindProfile {
     pub fn measured(label: &str, m: &MeasuredProfile, geoid_undulation_m: f64) -> WindProfile {
         let mut p = WindProfile {
             label: label.to_string(),
+            source: WindSource::Measured,
             altitude_m: vec![],
             north_m_s: vec![],
             east_m_s: vec![],
@@ -310,12 +429,19 @@ impl WindProfile {
 }
 
 /// The winds plot: north and east wind \[m/s\] against altitude \[km\]
-/// (altitude upward), one series per profile, up to `top_altitude_m`.
+/// (altitude upward), one series per profile in its source's fixed style
+/// ([`WindSource::style`], drawn in [`WindSource`]'s layer order so the
+/// prepared wind shows under the others), up to `top_altitude_m`; the
+/// legend lists the profiles in the order given.
 pub fn winds_svg(title: &str, profiles: &[WindProfile], top_altitude_m: f64) -> String {
     let mut svg = Svg::page(960.0, 720.0, title, "");
-    // Solid, dashed, dotted (the profiles are few: measured, mean, prepared).
-    let dashes = ["", "6,4", "2,3"];
-    series_legend(&mut svg, profiles.iter().map(|p| p.label.as_str()), &dashes);
+    let entries: Vec<LegendEntry<'_>> = profiles
+        .iter()
+        .map(|p| LegendEntry::line(&p.label, p.source.style()))
+        .collect();
+    legend(&mut svg, svg::LEGEND_X, svg::LEGEND_Y, &entries);
+    let mut drawn: Vec<&WindProfile> = profiles.iter().collect();
+    drawn.sort_by_key(|p| p.source.layer());
     let top_km = top_altitude_m / 1000.0;
     let ya = Axis::linear("altitude above the ellipsoid [km]", 0.0, top_km);
     type Comp = fn(&WindProfile) -> &Vec<f64>;
@@ -341,14 +467,14 @@ pub fn winds_svg(title: &str, profiles: &[WindProfile], top_altitude_m: f64) -> 
             id: (*id).to_string(),
         };
         panel.frame(&mut svg, name);
-        for (i, p) in profiles.iter().enumerate() {
+        for p in &drawn {
             let pts: Vec<(f64, f64)> = p
                 .altitude_m
                 .iter()
                 .zip(comp(p))
                 .map(|(a, v)| (*v, a / 1000.0))
                 .collect();
-            panel.series(&mut svg, &p.label, Style::nth(i, &dashes), &pts);
+            panel.series(&mut svg, &p.label, p.source.style(), &pts);
         }
     }
     svg.finish()
@@ -610,10 +736,17 @@ pub fn design_space_svg(title: &str, ds: &DesignSpace) -> String {
         bx - 10.0,
         by + bh / 2.0,
         "middle",
-        r#" class="axis-label""#,
-        "cost J (log scale) [-]",
+        r#" class="axis-label" font-size="11""#,
+        "J = squared relative miss of the hdot and heading targets at separation, log scale [-]",
     );
     svg.close_g();
+    svg.text(
+        panel.x,
+        svg.height() - 16.0,
+        "start",
+        r##" class="note" font-size="11" fill="#555555""##,
+        "J = w_h ((hdot - hdot_d)/hdot_d)² + w_psi (heading error/psi_d)² at separation (docs/MODEL.md §6); 1e30 where the run fails",
+    );
     // The Powell path, in order, then its start and the solution.
     let pts: Vec<(f64, f64)> = ds.path.iter().map(|(p, _)| (p[0], p[1])).collect();
     panel.series(&mut svg, "Powell path", Style::solid("#ffffff"), &pts);

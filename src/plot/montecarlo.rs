@@ -185,6 +185,18 @@ fn stacked_bars(svg: &mut Svg, panel: &Panel, bars: &[Bar], label_counts: bool) 
     svg.close_g();
 }
 
+/// `part` of `whole` as a percentage with one decimal, rounded down, so
+/// that only all of them reads "100.0%" (1999 of 2000 is "99.9%", not the
+/// "100.0%" that rounding to nearest gives); "0.0%" when `whole` is 0.
+pub fn percent_floor(part: u32, whole: u32) -> String {
+    let tenths = if whole == 0 {
+        0
+    } else {
+        u64::from(part) * 1000 / u64::from(whole)
+    };
+    format!("{}.{}%", tenths / 10, tenths % 10)
+}
+
 /// The iteration-count histogram (the CHANGO paper's Figure 6): one bar
 /// per iteration count in `summary.iteration_histogram` (Powell iterations
 /// or Newton steps, designed cases only), its converged and not-converged
@@ -197,11 +209,11 @@ pub fn iteration_histogram_svg(title: &str, summary: &Summary) -> String {
         560.0,
         title,
         &format!(
-            "{} cases recorded, {} designed, {} converged ({:.1}%), {} solver",
+            "{} cases recorded, {} designed, {} converged ({}), {} solver",
             summary.recorded,
             summary.designed,
             summary.converged,
-            100.0 * summary.convergence_rate,
+            percent_floor(summary.converged, summary.recorded),
             summary.spec.solver.as_str()
         ),
     );
@@ -502,13 +514,16 @@ fn bins(v: &[f64]) -> (f64, f64, usize) {
     (lo, (hi - lo) / k as f64, k)
 }
 
-/// One histogram panel of a peak, with its p50/p90/p99 marked.
+/// One histogram panel of a peak, with its p50/p90/p99 marked: the values
+/// are binned and kept in `data-` attributes in their own unit, and drawn
+/// and labelled divided by `scale` (Pa·deg shown as kPa·deg, the unit of
+/// every q·alpha_t axis).
 fn peak_panel(
     svg: &mut Svg,
     y: f64,
     id: &str,
     title: &str,
-    (label, unit, decimals): (&str, &str, usize),
+    (label, unit, decimals, scale): (&str, &str, usize, f64),
     values: &[(f64, bool)],
 ) {
     let mut v: Vec<(f64, bool)> = values
@@ -525,8 +540,8 @@ fn peak_panel(
             .map(|i| {
                 let (a, b) = (lo + width * i as f64, lo + width * (i + 1) as f64);
                 Bar {
-                    x0: a,
-                    x1: b,
+                    x0: a / scale,
+                    x1: b / scale,
                     converged: 0,
                     not_converged: 0,
                     attrs: format!(r#" data-lo="{}" data-hi="{}""#, num(a), num(b)),
@@ -575,7 +590,7 @@ fn peak_panel(
         .into_iter()
         .enumerate()
     {
-        let (x, _) = panel.map(value, panel.ya.min);
+        let (x, _) = panel.map(value / scale, panel.ya.min);
         svg.open_g(
             "percentile",
             &format!(
@@ -586,7 +601,7 @@ fn peak_panel(
         );
         // A white halo keeps the labels legible across the other markers'
         // lines.
-        let text = format!("{name} {value:.decimals$} {unit}");
+        let text = format!("{name} {:.decimals$} {unit}", value / scale);
         panel.vline(
             svg,
             x,
@@ -609,7 +624,8 @@ fn peak_panel(
 /// the phase the table flies at zero angle of attack on its own wind, so
 /// the figure of the wind change; the whole flight's peak is set in the
 /// first seconds at low speed and is in the outcomes) and, below it, of the peak
-/// q·alpha_t \[Pa·deg\] (panel `q_alpha_t`), flights of converged and
+/// q·alpha_t, drawn in kPa·deg as in the assessment plot (panel
+/// `q_alpha_t`; its `data-` values stay in Pa·deg, as in the summary), flights of converged and
 /// not-converged designs stacked, the nearest-rank p50, p90 and p99 of all
 /// flights (as in [`Summary`]) marked as dashed lines with their values.
 ///
@@ -653,7 +669,7 @@ pub fn alpha_peak_distribution_svg(title: &str, outcomes: &[CaseOutcome]) -> Str
         100.0,
         "alpha_t",
         "Peak total angle of attack from the gravity turn on",
-        ("peak alpha_t [deg]", "deg", 2),
+        ("peak alpha_t [deg]", "deg", 2, 1.0),
         &alpha,
     );
     peak_panel(
@@ -661,7 +677,7 @@ pub fn alpha_peak_distribution_svg(title: &str, outcomes: &[CaseOutcome]) -> Str
         460.0,
         "q_alpha_t",
         "Peak load indicator q·alpha_t",
-        ("peak q·alpha_t [Pa·deg]", "Pa·deg", 0),
+        ("peak q·alpha_t [kPa·deg]", "kPa·deg", 2, 1000.0),
         &q_alpha,
     );
     svg.finish()

@@ -3,7 +3,8 @@
 //! ([`Svg::page`]), panels with their frame, linear or log axes, "nice"
 //! ticks and grid lines ([`Panel::frame`]), clipped series
 //! ([`Panel::series`]) in the colour and dash of their index ([`Style`]),
-//! vertical marker lines with their labels ([`Panel::vline`]), point
+//! vertical marker lines with their labels laid out so that they do not
+//! overprint ([`Panel::vline`], [`Panel::vmarks`]), point
 //! markers ([`Svg::square`], [`Svg::cross`]), the legend with a key for
 //! each kind of mark ([`legend`], [`Key`]), and a colour map.
 //!
@@ -465,7 +466,6 @@ impl Panel {
     /// A data series as a polyline clipped to the panel; NaN points break
     /// the line. One `<g class="series">` per call.
     pub fn series(&self, svg: &mut Svg, name: &str, style: Style, pts: &[(f64, f64)]) {
-        let Style { color, dash } = style;
         svg.open_g(
             "series",
             &format!(
@@ -475,11 +475,7 @@ impl Panel {
                 esc(&self.id)
             ),
         );
-        let style = if dash.is_empty() {
-            format!(r#"stroke="{color}" stroke-width="1.8""#)
-        } else {
-            format!(r#"stroke="{color}" stroke-width="1.8" stroke-dasharray="{dash}""#)
-        };
+        let style = style.stroke_attrs(0.0);
         let mut run: Vec<(f64, f64)> = Vec::new();
         for &(x, y) in pts {
             if x.is_finite() && y.is_finite() {
@@ -513,31 +509,114 @@ impl Panel {
         }
     }
 
-    /// An event's marker (`<g class="event">`): a dotted vertical line at
-    /// data x, labelled at the top in row `label_row` (so that neighbouring
-    /// events do not overprint); nothing outside the x axis.
-    pub fn vmark(&self, svg: &mut Svg, x: f64, label: &str, label_row: usize) {
-        if !(x >= self.xa.min && x <= self.xa.max) {
-            return;
-        }
-        let (px_, _) = self.map(x, self.ya.min);
-        svg.open_g("event", &format!(r#" data-event="{}""#, esc(label)));
-        let text = LineLabel {
-            text: label,
-            attrs: r##" font-size="10" fill="#555555""##,
-            gap: 3.0,
-            first_row: 12.0,
-            row_height: 11.0,
-            row: label_row,
-        };
-        self.vline(
-            svg,
-            px_,
-            r##"stroke="#888888" stroke-width="1" stroke-dasharray="2,3""##,
-            (!label.is_empty()).then_some(&text),
-        );
-        svg.close_g();
+    /// Whether a label beside the vertical line at document x `x` goes on
+    /// its left, anchored at its end ([`Panel::vline`]'s rule: in the
+    /// panel's right quarter, so that it stays inside).
+    pub fn label_on_left(&self, x: f64) -> bool {
+        x > self.x + 0.75 * self.w
     }
+
+    /// Rows for labels beside vertical lines, so that no two overprint:
+    /// `items` are (document x of the line, estimated text width
+    /// ([`text_width`])), placed as [`Panel::vline`] does at `gap` px from
+    /// the line; each label takes the first row (from 0) where its box,
+    /// widened by [`LABEL_MARGIN`] either side, meets no box already there
+    /// (items taken in the order given).
+    pub fn label_rows(&self, items: &[(f64, f64)], gap: f64) -> Vec<usize> {
+        let mut rows: Vec<Vec<(f64, f64)>> = Vec::new();
+        items
+            .iter()
+            .map(|&(x, w)| {
+                let (a, b) = if self.label_on_left(x) {
+                    (x - gap - w, x - gap)
+                } else {
+                    (x + gap, x + gap + w)
+                };
+                let (a, b) = (a - LABEL_MARGIN, b + LABEL_MARGIN);
+                let free = |row: &Vec<(f64, f64)>| row.iter().all(|&(c, d)| b <= c || d <= a);
+                let r = rows.iter().position(free).unwrap_or(rows.len());
+                if r == rows.len() {
+                    rows.push(Vec::new());
+                }
+                rows[r].push((a, b));
+                r
+            })
+            .collect()
+    }
+
+    /// Markers at data x (`<g class="event">`, one per item, the data name
+    /// in `data-event`, the panel in `data-panel`): dotted vertical lines, each labelled at the top
+    /// unless `labelled` is false, in rows from [`Panel::label_rows`] so
+    /// that neighbouring labels do not overprint; the labels have a white
+    /// halo so they read over the data. Items outside the x axis are left
+    /// out. Returns the rows used.
+    pub fn vmarks(&self, svg: &mut Svg, items: &[(f64, &str)], labelled: bool) -> usize {
+        let inside: Vec<(f64, &str)> = items
+            .iter()
+            .copied()
+            .filter(|(x, _)| *x >= self.xa.min && *x <= self.xa.max)
+            .collect();
+        let at: Vec<(f64, f64)> = inside
+            .iter()
+            .map(|(x, l)| (self.map(*x, self.ya.min).0, text_width(l, EVENT_FONT)))
+            .collect();
+        let rows = self.label_rows(&at, EVENT_GAP);
+        for ((_, label), (x, _), row) in inside
+            .iter()
+            .zip(&at)
+            .zip(&rows)
+            .map(|((a, b), c)| (a, b, c))
+        {
+            svg.open_g(
+                "event",
+                &format!(
+                    r#" data-event="{}" data-panel="{}""#,
+                    esc(label),
+                    esc(&self.id)
+                ),
+            );
+            let text = LineLabel {
+                text: label,
+                attrs: EVENT_LABEL,
+                gap: EVENT_GAP,
+                first_row: 12.0,
+                row_height: 11.0,
+                row: *row,
+            };
+            self.vline(
+                svg,
+                *x,
+                r##"stroke="#888888" stroke-width="1" stroke-dasharray="2,3""##,
+                labelled.then_some(&text),
+            );
+            svg.close_g();
+        }
+        if labelled {
+            rows.iter().max().map_or(0, |r| r + 1)
+        } else {
+            0
+        }
+    }
+}
+
+/// Font size of an event label \[px\].
+pub const EVENT_FONT: f64 = 10.0;
+/// Gap between an event's line and its label \[px\].
+const EVENT_GAP: f64 = 3.0;
+/// Attributes of an event label: grey, with a white halo.
+const EVENT_LABEL: &str = r##" class="event-label" font-size="10" fill="#444444" stroke="#ffffff" stroke-width="3" paint-order="stroke""##;
+
+/// Clear space kept either side of a label by [`Panel::label_rows`] \[px\].
+pub const LABEL_MARGIN: f64 = 3.0;
+
+/// Estimated width of `s` in a sans-serif font of `font_size` px: 0.62 em
+/// a character, more than the average advance of lowercase words, digits
+/// and `_` in the usual sans-serif fonts (about 0.55 em in DejaVu Sans,
+/// less in Liberation Sans and Arial), so that labels laid out with it do
+/// not touch (no font metrics: the bytes stay a pure function of the
+/// data).
+pub fn text_width(s: &str, font_size: f64) -> f64 {
+    0.62 * font_size * s.chars().count() as f64
 }
 
 /// The label of a [`Panel::vline`].
@@ -557,20 +636,28 @@ pub struct LineLabel<'a> {
 }
 
 /// How the `i`-th series of a plot is drawn: colour `COLORS[i]` (cycling)
-/// and dash `dashes[i]` (the last repeating; `""` is solid). With
-/// [`SOLID_THEN_DASHED`] the first series is solid and every later one
-/// dashed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// and dash `dashes[i]` (the last repeating; `""` is solid), 1.8 px wide
+/// and opaque. With [`SOLID_THEN_DASHED`] the first series is solid and
+/// every later one dashed. A plot whose series are known by name (the
+/// winds) gives each its own fixed style instead.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Style {
     /// Stroke colour.
     pub color: &'static str,
     /// Dash pattern, `""` for solid.
     pub dash: &'static str,
+    /// Stroke width \[px\].
+    pub width: f64,
+    /// Stroke opacity (1 opaque).
+    pub opacity: f64,
 }
 
 /// The first series solid, every other dashed: a version over an older
 /// one, a later balloon over the design environment.
 pub const SOLID_THEN_DASHED: [&str; 2] = ["", "6,4"];
+
+/// Width of a plotted line unless its style says otherwise \[px\].
+pub const LINE_WIDTH: f64 = 1.8;
 
 impl Style {
     /// The style of series `i` (see [`Style`]).
@@ -581,12 +668,36 @@ impl Style {
                 .get(i.min(dashes.len().saturating_sub(1)))
                 .copied()
                 .unwrap_or(""),
+            width: LINE_WIDTH,
+            opacity: 1.0,
         }
     }
 
     /// A solid line in `color`.
     pub fn solid(color: &'static str) -> Style {
-        Style { color, dash: "" }
+        Style {
+            color,
+            dash: "",
+            width: LINE_WIDTH,
+            opacity: 1.0,
+        }
+    }
+
+    /// The SVG stroke attributes of a line `extra` px wider than the style
+    /// (the legend's keys are drawn a little wider than the data).
+    pub fn stroke_attrs(&self, extra: f64) -> String {
+        let mut s = format!(
+            r#"stroke="{}" stroke-width="{}""#,
+            self.color,
+            px(self.width + extra)
+        );
+        if !self.dash.is_empty() {
+            let _ = write!(s, r#" stroke-dasharray="{}""#, self.dash);
+        }
+        if self.opacity < 1.0 {
+            let _ = write!(s, r#" stroke-opacity="{}""#, px(self.opacity));
+        }
+        s
     }
 }
 
@@ -666,14 +777,7 @@ pub fn legend(svg: &mut Svg, x: f64, y: f64, entries: &[LegendEntry<'_>]) {
         let (mid_x, mid_y) = (cx + 12.0, y - 4.0);
         match e.key {
             Key::Line(s) => {
-                let style = if s.dash.is_empty() {
-                    format!(r#"stroke="{}" stroke-width="2.5""#, s.color)
-                } else {
-                    format!(
-                        r#"stroke="{}" stroke-width="2.5" stroke-dasharray="{}""#,
-                        s.color, s.dash
-                    )
-                };
+                let style = s.stroke_attrs((2.5 - s.width).max(0.0));
                 svg.line(cx, mid_y, cx + 24.0, mid_y, &style);
             }
             Key::Points { style } => {
