@@ -603,7 +603,9 @@ paths:
       tags: [plots]
       summary: The read-only operations page (HTML, no external assets, refreshes itself every 10 s).
       description: |
-        Health, jobs in flight with their progress, every launch's versions
+        Health (workers busy, and whether designing or on Monte Carlo
+        chunks), jobs in flight with their progress (design jobs and this
+        replica's running Monte Carlo chunks), every launch's versions
         newest first (balloon id, PMBT, convergence, separation errors,
         SHA-256) and the latest version's Chi Table plot inline. A reader
         token is enough.

@@ -358,6 +358,28 @@ async fn cancel_stops_a_set() {
         assert!(Instant::now() < until, "{v}");
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
+    // The operations page counts the running chunk as work in flight: the
+    // busy worker and the jobs list agree. The one worker may be between
+    // two chunks, and a chunk starting or ending is counted busy a moment
+    // apart from being listed, so look until a page shows the chunk and
+    // fail on a disagreement that lasts three pages running.
+    let until = Instant::now() + LIMIT;
+    let mut disagreeing = 0;
+    loop {
+        let html = app.get("/").await.text().await.unwrap();
+        let jobs = &html[html.find("id=\"jobs\"").expect("jobs section")..];
+        let jobs = &jobs[..jobs.find("</section>").expect("end of jobs")];
+        let busy = html.contains("1 busy on Monte Carlo chunks");
+        let listed = jobs.contains("class=\"mc-chunk\"") && jobs.contains(&id);
+        if busy && listed {
+            assert!(!jobs.contains("<p>none</p>"), "{jobs}");
+            break;
+        }
+        disagreeing = if busy == listed { 0 } else { disagreeing + 1 };
+        assert!(disagreeing < 3, "busy worker vs jobs in flight:\n{html}");
+        assert!(Instant::now() < until, "the chunk never showed: {html}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     let (s, cancelled) = app.delete(&format!("/v1/montecarlo/{id}")).await;
     assert_eq!(
         (s, cancelled["state"].as_str()),

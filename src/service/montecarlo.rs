@@ -239,6 +239,17 @@ impl McRuntime {
         }
     }
 
+    /// The sets with chunks running in this process and how many of each,
+    /// by set id.
+    pub fn running_chunks(&self) -> Vec<(Uuid, usize)> {
+        let mut v: Vec<(Uuid, usize)> = lock(&self.running)
+            .iter()
+            .map(|(id, flags)| (*id, flags.len()))
+            .collect();
+        v.sort();
+        v
+    }
+
     /// Stop this process's chunks of a set after their current case;
     /// how many were running.
     pub fn cancel(&self, id: Uuid) -> usize {

@@ -1,4 +1,5 @@
-//! The read-only operations page at `/`: health, jobs in flight with their
+//! The read-only operations page at `/`: health, jobs in flight (designs
+//! and this process's running Monte Carlo chunks) with their
 //! progress, every launch's versions newest first, and the latest
 //! version's plots inline. Server-rendered HTML with no external assets
 //! (the plots are embedded as `data:` URIs, so they show with a reader
@@ -61,6 +62,19 @@ th{background:#f3f3f3}td.sha{font-family:monospace;font-size:.8em}\
 .ok{color:#087f23}.bad{color:#b00020}img{max-width:100%;border:1px solid #ddd}\
 section{margin-bottom:2em}";
 
+/// The workers' "busy" cell: how many, and on what, so that it agrees
+/// with the jobs in flight below it (a Monte Carlo chunk is work in flight
+/// too). `chunks` may briefly exceed `busy` as a chunk starts or ends.
+fn busy_text(busy: usize, chunks: usize) -> String {
+    let chunks = chunks.min(busy);
+    match (busy - chunks, chunks) {
+        (0, 0) => "none busy".to_string(),
+        (d, 0) => format!("{d} busy designing"),
+        (0, c) => format!("{c} busy on Monte Carlo chunks"),
+        (d, c) => format!("{} busy: {d} designing, {c} on Monte Carlo chunks", d + c),
+    }
+}
+
 /// `GET /`: the operations page.
 pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
     let mut h = String::new();
@@ -71,6 +85,10 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
          <title>chango operations</title><style>{STYLE}</style></head><body>\n\
          <h1>chango operations</h1>"
     );
+    // Work in flight: design jobs (below) and this process's Monte Carlo
+    // chunks, which keep workers busy too.
+    let chunks = st.montecarlo.running_chunks();
+    let chunk_workers: usize = chunks.iter().map(|c| c.1).sum();
     // Health.
     let store_ok = st.store.ping().await.is_ok();
     let (alive, workers) = (st.pool.alive(), st.pool.workers());
@@ -79,13 +97,13 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
         h,
         "<section id=\"health\"><h2>Health</h2><p class=\"{}\" id=\"ready\">{}</p>\
          <table><tr><th>store</th><td>{}</td></tr>\
-         <tr><th>design workers</th><td>{alive} of {workers} alive, {} busy</td></tr>\
+         <tr><th>design workers</th><td>{alive} of {workers} alive, {}</td></tr>\
          <tr><th>queue depth</th><td>{}</td></tr>\
          <tr><th>missions</th><td>{}</td></tr></table></section>",
         if ready { "ok" } else { "bad" },
         if ready { "ready" } else { "NOT ready" },
         if store_ok { "reachable" } else { "UNREACHABLE" },
-        st.pool.busy(),
+        busy_text(st.pool.busy(), chunk_workers),
         st.pool.queue().depth(),
         st.missions.len(),
     );
@@ -119,6 +137,23 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
                 esc(&j.created_at)
             );
         }
+    }
+    for (set, n) in &chunks {
+        in_flight += 1;
+        let progress = match st.store.get_mc_set(*set).await? {
+            Some(r) => format!(
+                "{} of {} cases, {} of {} chunks",
+                r.cases_done, r.cases_total, r.chunks_done, r.chunks_total
+            ),
+            None => "—".to_string(),
+        };
+        let _ = writeln!(
+            rows,
+            "<tr class=\"mc-chunk\"><td>—</td><td>Monte Carlo set</td><td>{set}</td>\
+             <td>running ({n} chunk{} here)</td><td>{}</td><td>—</td></tr>",
+            if *n == 1 { "" } else { "s" },
+            esc(&progress)
+        );
     }
     if in_flight == 0 {
         h.push_str("<p>none</p>\n");
@@ -219,4 +254,22 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
     r.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::busy_text;
+
+    #[test]
+    fn busy_workers_say_what_they_run() {
+        assert_eq!(busy_text(0, 0), "none busy");
+        assert_eq!(busy_text(1, 0), "1 busy designing");
+        assert_eq!(busy_text(2, 2), "2 busy on Monte Carlo chunks");
+        assert_eq!(
+            busy_text(2, 1),
+            "2 busy: 1 designing, 1 on Monte Carlo chunks"
+        );
+        // A chunk registered a moment before the worker counts as busy.
+        assert_eq!(busy_text(1, 2), "1 busy on Monte Carlo chunks");
+    }
 }
