@@ -5,10 +5,10 @@ info:
   summary: Day-of-launch Chi Table design for the SLS boost stage.
   description: |
     The DOLILU service. The day-of-launch console posts each balloon
-    release as a design; a worker pool designs the Chi Table (MODEL.md
+    release as a design; a worker pool designs the Chi Table (docs/MODEL.md
     §6–7) on the prepared environment (§11) and stores it as the launch's
     next version. Versions are numbered 1, 2, 3, … per launch in the order
-    designs finish and are never changed. Monte Carlo sets (issue 6) run on
+    designs finish and are never changed. Monte Carlo sets (docs/MODEL.md §13.2) run on
     the same workers in chunks of cases, always after the designs waiting.
 
     Errors are always `{"error": {"code", "message", "field"?}}`; `field`
@@ -154,7 +154,7 @@ paths:
                 properties:
                   id: { type: string }
                   source: { type: string }
-                  data: { type: object, description: "id, description, default_pmbt_f_by_month, vehicle, mission (MODEL.md §12)" }
+                  data: { type: object, description: "id, description, default_pmbt_f_by_month, vehicle, mission (docs/MODEL.md §12)" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
 
@@ -269,7 +269,7 @@ paths:
       tags: [chi-tables]
       summary: One version in full or light, or its flight table CSV.
       description: |
-        JSON, `?view=full` (the default): the design result (MODEL.md §12),
+        JSON, `?view=full` (the default): the design result (docs/MODEL.md §12),
         the prepared environment it was designed on, the request (with the
         measured profile as posted) and the provenance. `?view=light` (for
         6-DOF and other downstream consumers): the same without `request`
@@ -335,7 +335,7 @@ paths:
   /v1/launches/{launch}/chi-tables/{version}/adjusted:
     get:
       tags: [chi-tables]
-      summary: The table with the launch-slip yaw bias and/or the engine-out I-Loads applied (MODEL.md §8–9).
+      summary: The table with the launch-slip yaw bias and/or the engine-out I-Loads applied (docs/MODEL.md §8–9).
       description: Computed on request; the stored version is never changed.
       parameters:
         - $ref: "#/components/parameters/Launch"
@@ -372,7 +372,7 @@ paths:
   /v1/launches/{launch}/chi-tables/{version}/assessments:
     post:
       tags: [chi-tables]
-      summary: Fly a version against a newer balloon profile (MODEL.md §10).
+      summary: Fly a version against a newer balloon profile (docs/MODEL.md §10).
       description: |
         Same body as a design. Answers the peaks of alpha, beta, alpha_t, q
         and q·alpha_t with their times, the separation state and its errors
@@ -469,7 +469,7 @@ paths:
   /v1/montecarlo:
     post:
       tags: [montecarlo]
-      summary: Start a Monte Carlo set (issue 6) as a job whose cases run on the design workers of every replica.
+      summary: Start a Monte Carlo set (docs/MODEL.md §13.2) as a job whose cases run on the design workers of every replica.
       description: |
         Checks the body (the engine's `SetSpec` rules, the mission), prepares
         the set (its nominal Powell design: a mission that cannot be designed
@@ -751,7 +751,7 @@ components:
             whitespace columns with a header naming them (PRES HGHT TEMP
             DWPT DRCT SKNT); the layout is detected.
         month: { type: integer, minimum: 1, maximum: 12, description: "Default: the release time's month (UTC)." }
-        blend_fraction: { type: number, minimum: 0, maximum: 1, description: "Wind blend fraction b toward the monthly mean (MODEL.md §11)." }
+        blend_fraction: { type: number, minimum: 0, maximum: 1, description: "Wind blend fraction b toward the monthly mean (docs/MODEL.md §11)." }
         solver:
           type: object
           additionalProperties: false
@@ -763,7 +763,7 @@ components:
       type: object
       additionalProperties: false
       required: [cases, seed, month]
-      description: The engine's `SetSpec` (MODEL.md, issue 6) plus the mission and an optional idempotency key.
+      description: The engine's `SetSpec` (docs/MODEL.md §13.2) plus the mission and an optional idempotency key.
       properties:
         mission: { type: string, description: "Mission id (GET /v1/missions); default sls-block1-reference." }
         key: { type: string, description: "Idempotency key, 1-64 of A-Z a-z 0-9 . _ -: the same key returns its set." }
@@ -922,7 +922,7 @@ components:
         provenance: { type: object, description: "mission, month, PMBT and its source, balloon, profile form, service version" }
         environment_url: { type: string, description: "`…/environment`: the request and environment alone." }
         request: { $ref: "#/components/schemas/DesignRequest" }
-        environment: { type: object, description: "The prepared environment (MODEL.md §12 `environment`)." }
+        environment: { type: object, description: "The prepared environment (docs/MODEL.md §12 `environment`)." }
         result: { $ref: "#/components/schemas/DesignResult" }
     VersionLight:
       type: object
@@ -953,10 +953,10 @@ components:
         created_at: { type: string, format: date-time }
         chi_table_sha256: { type: string }
         request: { $ref: "#/components/schemas/DesignRequest" }
-        environment: { type: object, description: "The prepared environment (MODEL.md §12 `environment`)." }
+        environment: { type: object, description: "The prepared environment (docs/MODEL.md §12 `environment`)." }
     DesignResult:
       type: object
-      description: MODEL.md §12's design result.
+      description: docs/MODEL.md §12's design result.
       properties:
         solution: { type: object }
         iterations: { type: integer }

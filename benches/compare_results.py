@@ -7,7 +7,7 @@ Walks both JSON documents in step (same keys, same list lengths, same
 strings) and compares every number: prints how many are bit-identical, the
 largest relative difference |a - b| / max(|a|, |b|) and where it is, and
 exits 1 if any number differs by more than --rel (default 1e-12, the bound
-issue 15 allows) or the structure differs. Used for the before/after check
+a speed-up must keep to) or the structure differs. Used for the before/after check
 of the January and July reference designs; a timing-free correctness check.
 """
 import json

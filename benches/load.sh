@@ -12,7 +12,7 @@
 #   3. heavy bodies (benches/heavy.sh): the sizes of each version resource,
 #      plain, gzip and br, and GET of a large-profile version's light and
 #      full views (plain, gzip, br) at the same connections.
-# Goals (issue 4): p99 < 10 ms for reads while designs run; POST-to-version
+# Goals (the service's brief): p99 < 10 ms for reads while designs run; POST-to-version
 # within 1.5x the bare design time.
 #
 # Usage: benches/load.sh [path/to/chango]   (default: builds target/release/chango)

@@ -32,7 +32,7 @@ enum Command {
     },
     /// Fly a Chi Table (result.json or CSV) under a case's environment,
     /// optionally slip-adjusted and with an engine out (the engine-out
-    /// flight of MODEL.md §9: the table up to t_eo, the modified table after).
+    /// flight of docs/MODEL.md §9: the table up to t_eo, the modified table after).
     Fly(cli::fly::FlyArgs),
     /// Apply the launch-slip yaw bias and/or engine-out I-Loads to a table
     /// (the table as the flight software holds it after the engine out).

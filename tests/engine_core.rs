@@ -73,7 +73,7 @@ fn every_phase_and_event_in_order_on_every_month() {
     }
 }
 
-/// The reference separation state resembles Artemis I's (issue 2: "a little
+/// The reference separation state resembles Artemis I's (the project brief: "a little
 /// over two minutes, about 43 km, about 1.8 km/s") at the January design
 /// point; the bands are wide because the vehicle is representative.
 #[test]

@@ -1,4 +1,4 @@
-//! The engine-out flight (MODEL.md §9, issue 11) and the fit of (c1, c2) on
+//! The engine-out flight (docs/MODEL.md §9) and the fit of (c1, c2) on
 //! the reference January design: the flight is the nominal table to t_eo
 //! and the §9-modified table after, one flight everywhere.
 // Exact comparisons are deliberate: the commands before t_eo must be the
@@ -57,7 +57,7 @@ fn modified_table(model: &Model, table: &ChiTable, dh_eo_ft: f64, c: &EngineOutC
 /// flight's dh, from t_eo on the modified table's. Both comparisons are
 /// exact (the simulation interpolates the same table at the same dh, so
 /// any blending of the modified table into the commands before t_eo —
-/// the bug of issue 11 — would show as a difference of the size of the
+/// the departure docs/MODEL.md §14 lists — would show as a difference of the size of the
 /// modification). The test is not vacuous: on the boundaries before t_eo
 /// that lie above the last table row below dh_eo, the modified table's
 /// commands differ from the nominal ones (the blending that must not be

@@ -1,4 +1,4 @@
-//! Monte Carlo sets (issue 6): reproducibility, switched-off dispersions,
+//! Monte Carlo sets (docs/MODEL.md §13.2): reproducibility, switched-off dispersions,
 //! the dispersed profiles' statistics against the RRA tables, and the
 //! Newton solver against Powell.
 

@@ -765,7 +765,7 @@ fn design_space_layout_matches_the_golden_file() {
     );
 }
 
-// ---- Monte Carlo sets (issue 6): outcomes built by hand, no simulation.
+// ---- Monte Carlo sets (docs/MODEL.md §13.2): outcomes built by hand, no simulation.
 
 fn mc_draw() -> Draw {
     Draw {

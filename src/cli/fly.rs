@@ -2,7 +2,7 @@
 //! Table, adjusting it for a launch slip or an engine out, and fitting the
 //! engine-out pitch coefficients.
 //!
-//! Every engine-out flight here is MODEL.md §9's: the table as given (after
+//! Every engine-out flight here is docs/MODEL.md §9's: the table as given (after
 //! any launch-slip bias) up to t_eo; at t_eo one core engine stops and the
 //! table modified at the flight's dh there is flown. `--unmodified-table`
 //! is the what-if that keeps the table unmodified after the engine out.
@@ -33,11 +33,11 @@ pub struct FlyArgs {
     /// Table: a design result JSON or a flight-table CSV.
     table: PathBuf,
     /// Apply the launch-slip yaw bias for this slip \[min\] first
-    /// (MODEL.md §8); the engine-out flight then starts from that table.
+    /// (docs/MODEL.md §8); the engine-out flight then starts from that table.
     #[arg(long = "slip-min")]
     slip_min: Option<f64>,
     /// One core engine lost at this time since liftoff \[s\]: flies the
-    /// engine-out flight of MODEL.md §9 — the table as given up to then;
+    /// engine-out flight of docs/MODEL.md §9 — the table as given up to then;
     /// from then on the table modified at the flight's delta altitude there
     /// (throttle n/(n-1) capped at the maximum, pitch + c1 x + c2 x^2 with
     /// the case's coefficients, or --fit's).

@@ -22,7 +22,7 @@ use chango::engine::reference::MissionData;
 /// on a month's mean environment.
 #[derive(Args, Clone)]
 pub struct CaseSource {
-    /// Case file (MODEL.md §12). Without it: the embedded reference mission.
+    /// Case file (docs/MODEL.md §12). Without it: the embedded reference mission.
     case: Option<PathBuf>,
     /// Month (1-12) of the reference mission's mean environment.
     #[arg(long, default_value_t = 1)]
@@ -32,7 +32,7 @@ pub struct CaseSource {
     pmbt: Option<f64>,
     /// A balloon sounding (University of Wyoming TEXT:LIST, whitespace
     /// columns with a header, or JSON levels) prepared onto the reference
-    /// mission's month (MODEL.md §11). Not with a case file.
+    /// mission's month (docs/MODEL.md §11). Not with a case file.
     #[arg(long)]
     sounding: Option<PathBuf>,
 }

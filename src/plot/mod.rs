@@ -1,9 +1,9 @@
-//! SVG plots of the engine's products (issue 7): a Chi Table (optionally
+//! SVG plots of the engine's products: a Chi Table (optionally
 //! over another version), an assessment (alpha_t and q·alpha_t against
 //! time for two environments), the design space (the MODEL.md §6 cost over
 //! launch azimuth and pitch rate as a filled log contour with the Powell
 //! path) and the wind profiles a design used; and, in [`montecarlo`], the
-//! plots of a Monte Carlo set (issue 6).
+//! plots of a Monte Carlo set.
 //!
 //! This module sits beside the engine, not inside it: it reads engine types
 //! and calls the cost function for the design-space grid, and the engine

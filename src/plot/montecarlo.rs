@@ -1,4 +1,4 @@
-//! SVG plots of a Monte Carlo set (issue 6): the iteration-count histogram
+//! SVG plots of a Monte Carlo set (docs/MODEL.md §13.2): the iteration-count histogram
 //! (the CHANGO paper's Figure 6), the separation errors of every case, and
 //! the distribution of the second-wind flights' peak loads.
 //!

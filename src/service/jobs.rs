@@ -281,7 +281,8 @@ impl WorkerPool {
 /// async runtime's threads answer reads in microseconds. Workers run at the
 /// lowest normal priority (nice 19, and the threads they start inherit it)
 /// so that the kernel gives a core to a runtime thread at once when both
-/// want one, and `GET …/latest` stays fast while designs run (issue 15).
+/// want one, and `GET …/latest` stays fast while designs run (the service's
+/// promise: reads stay fast while designing).
 /// Lowering one's own priority needs no privilege; if it fails anyway the
 /// worker runs at the normal priority, with a warning.
 fn lower_priority() {

@@ -40,7 +40,7 @@ impl LoadedMission {
         }
     }
 
-    /// The mission with the month's mean profile (MODEL.md §11), cached.
+    /// The mission with the month's mean profile (docs/MODEL.md §11), cached.
     pub fn for_month(&self, month: u8) -> Result<Arc<MissionCase>, CaseError> {
         crate::engine::reference::check_month(month)?;
         let i = month as usize - 1;

@@ -1,4 +1,4 @@
-//! Monte Carlo sets (issue 6) on the design workers.
+//! Monte Carlo sets (docs/MODEL.md §13.2) on the design workers.
 //!
 //! A set is stored with its spec and split into chunks of cases
 //! ([`crate::service::config::Settings::montecarlo_chunk_cases`], default

@@ -1,5 +1,5 @@
 //! The design (and assessment) post: its wire shape, its checks, and the
-//! engine case it becomes (MODEL.md §11–§12). Everything is checked before
+//! engine case it becomes (docs/MODEL.md §11–§12). Everything is checked before
 //! anything is stored; a refusal names the request field at fault.
 
 use std::sync::Arc;
@@ -30,7 +30,7 @@ pub struct BalloonRequest {
     pub release_time: String,
 }
 
-/// Solver overrides (MODEL.md §6 defaults otherwise).
+/// Solver overrides (docs/MODEL.md §6 defaults otherwise).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolverRequest {

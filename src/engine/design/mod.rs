@@ -164,7 +164,7 @@ pub enum NotConverged {
 
 /// Which minimiser designs: the heritage Powell (MODEL.md §6, the default
 /// for every day-of-launch design) or the Newton–Broyden root finder on
-/// the two targets (issue 6; [`crate::engine::solvers::newton`]).
+/// the two targets (docs/MODEL.md §13.1; [`crate::engine::solvers::newton`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolverKind {

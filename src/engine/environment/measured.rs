@@ -1,4 +1,4 @@
-//! The measured profile of one balloon release (MODEL.md §11), its
+//! The measured profile of one balloon release (docs/MODEL.md §11), its
 //! validation rules, and §11's conversions: heights (geopotential ->
 //! geometric -> ellipsoidal), units (hPa, deg C, knots) and wind direction
 //! to components.
@@ -40,7 +40,7 @@ pub const MAX_WIND_DIRECTION_DEG: f64 = 360.0;
 
 /// Fewest complete levels (height, pressure, temperature and both wind
 /// components) a profile must hold: two, so that the lowest and the highest
-/// complete levels h_0 < h_top of MODEL.md §11 exist.
+/// complete levels h_0 < h_top of docs/MODEL.md §11 exist.
 pub const MIN_COMPLETE_LEVELS: usize = 2;
 
 /// Lowest accepted level height, m (of any [`HeightKind`]): well below the
@@ -62,7 +62,7 @@ pub const KELVIN_AT_ZERO_CELSIUS_K: f64 = 273.15;
 /// that a speed of exactly the limit survives V cos(d), V sin(d) round-off.
 const SPEED_SLACK_REL: f64 = 1e-12;
 
-/// What a profile's heights are measured from (MODEL.md §11).
+/// What a profile's heights are measured from (docs/MODEL.md §11).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum HeightKind {
@@ -71,7 +71,7 @@ pub enum HeightKind {
     Geopotential,
     /// Geometric metres above mean sea level (the geoid).
     Geometric,
-    /// Metres above the WGS-84 ellipsoid (already MODEL.md §3's h).
+    /// Metres above the WGS-84 ellipsoid (already docs/MODEL.md §3's h).
     Ellipsoidal,
 }
 
@@ -89,10 +89,10 @@ impl HeightKind {
     pub fn conversion(self) -> &'static str {
         match self {
             HeightKind::Geopotential => {
-                "geopotential H -> geometric z = R_p H / (R_p - H), R_p = 6356766 m; h = z + N_g (MODEL.md §11)"
+                "geopotential H -> geometric z = R_p H / (R_p - H), R_p = 6356766 m; h = z + N_g (docs/MODEL.md §11)"
             }
-            HeightKind::Geometric => "geometric z: h = z + N_g (MODEL.md §11)",
-            HeightKind::Ellipsoidal => "ellipsoidal: h as given (MODEL.md §11)",
+            HeightKind::Geometric => "geometric z: h = z + N_g (docs/MODEL.md §11)",
+            HeightKind::Ellipsoidal => "ellipsoidal: h as given (docs/MODEL.md §11)",
         }
     }
 }
@@ -128,13 +128,13 @@ impl MeasuredLevel {
     }
 
     /// Height, pressure, temperature and both wind components are given:
-    /// the levels that may bound the profile (h_0 and h_top, MODEL.md §11).
+    /// the levels that may bound the profile (h_0 and h_top, docs/MODEL.md §11).
     pub fn is_complete(&self) -> bool {
         self.has_wind() && self.has_thermodynamics()
     }
 }
 
-/// A measured profile: one balloon release (MODEL.md §11).
+/// A measured profile: one balloon release (docs/MODEL.md §11).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeasuredProfile {
@@ -238,13 +238,13 @@ impl MeasuredError {
 }
 
 /// Geometric height above mean sea level of a geopotential height,
-/// z = R_p H / (R_p - H), R_p = 6 356 766 m (MODEL.md §11). Meaningful for
+/// z = R_p H / (R_p - H), R_p = 6 356 766 m (docs/MODEL.md §11). Meaningful for
 /// H well below R_p; the profile rules keep |H| <= 100 km.
 pub fn geopotential_to_geometric_m(geopotential_m: f64) -> f64 {
     GEOPOTENTIAL_EARTH_RADIUS_M * geopotential_m / (GEOPOTENTIAL_EARTH_RADIUS_M - geopotential_m)
 }
 
-/// Ellipsoidal height h of a measured height (MODEL.md §11): geopotential H
+/// Ellipsoidal height h of a measured height (docs/MODEL.md §11): geopotential H
 /// becomes z = R_p H / (R_p - H) then h = z + N_g; geometric z gives
 /// h = z + N_g; ellipsoidal heights are returned as given.
 pub fn ellipsoidal_height_m(kind: HeightKind, height_m: f64, geoid_undulation_m: f64) -> f64 {
@@ -257,7 +257,7 @@ pub fn ellipsoidal_height_m(kind: HeightKind, height_m: f64, geoid_undulation_m:
 
 /// Wind components (toward north, toward east), m/s, of a speed and a
 /// meteorological direction (FROM, clockwise from north):
-/// w_n = -V cos(dir), w_e = -V sin(dir) (MODEL.md §11).
+/// w_n = -V cos(dir), w_e = -V sin(dir) (docs/MODEL.md §11).
 pub fn wind_components_m_s(speed_m_s: f64, direction_from_deg: f64) -> (f64, f64) {
     let (sin_d, cos_d) = direction_from_deg.to_radians().sin_cos();
     (-speed_m_s * cos_d, -speed_m_s * sin_d)

@@ -1,6 +1,6 @@
-//! Preparing the day's environment (MODEL.md §11): a measured profile
+//! Preparing the day's environment (docs/MODEL.md §11): a measured profile
 //! blended with the mission's mean profile into the prepared atmosphere and
-//! wind tables of the case file (MODEL.md §12).
+//! wind tables of the case file (docs/MODEL.md §12).
 //!
 //! [`prepare_environment`] follows §11 formula by formula:
 //! - heights: h = z + N_g, z = R_p H / (R_p - H) for geopotential H;
@@ -72,16 +72,16 @@ use crate::engine::models::case::{
 };
 use crate::engine::table::{Table, TableError};
 
-/// Top of the grid laid above h_top, m (MODEL.md §11: 100 km).
+/// Top of the grid laid above h_top, m (docs/MODEL.md §11: 100 km).
 pub const GRID_TOP_M: f64 = 100_000.0;
 
-/// Largest spacing of the grid above h_top, m (MODEL.md §11: 250 m).
+/// Largest spacing of the grid above h_top, m (docs/MODEL.md §11: 250 m).
 pub const GRID_STEP_M: f64 = 250.0;
 
-/// Default band thickness H above h_top, m (MODEL.md §11 and §12).
+/// Default band thickness H above h_top, m (docs/MODEL.md §11 and §12).
 pub const DEFAULT_BLEND_BAND_M: f64 = 3_000.0;
 
-/// The mean profile the measured one is blended with (MODEL.md §11).
+/// The mean profile the measured one is blended with (docs/MODEL.md §11).
 #[derive(Debug, Clone, PartialEq)]
 pub enum MeanSource {
     /// The mission's monthly mean (the case file's `monthly_mean`),
@@ -106,7 +106,7 @@ pub struct MeanPoint {
 
 impl MeanSource {
     /// The mission's mean: its `monthly_mean` if given, else USSA-76 with
-    /// calm wind (MODEL.md §12's default).
+    /// calm wind (docs/MODEL.md §12's default).
     pub fn from_mission(mission: &MissionCase) -> MeanSource {
         match &mission.monthly_mean {
             Some(mm) => MeanSource::Profile(mm.clone()),
@@ -213,7 +213,7 @@ impl MeanEval {
     }
 }
 
-/// The mission's preparation settings (MODEL.md §11, §12).
+/// The mission's preparation settings (docs/MODEL.md §11, §12).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PrepareParams {
     /// Geoid undulation N_g at the site, m (h = z + N_g).
@@ -225,7 +225,7 @@ pub struct PrepareParams {
 }
 
 impl Default for PrepareParams {
-    /// MODEL.md §12's defaults: N_g = 0, b = 0, H = 3000 m.
+    /// docs/MODEL.md §12's defaults: N_g = 0, b = 0, H = 3000 m.
     fn default() -> Self {
         PrepareParams {
             geoid_undulation_m: 0.0,
@@ -313,13 +313,13 @@ pub enum PrepareError {
         /// Which formula needed it.
         purpose: &'static str,
     },
-    /// The prepared tables break the case rules (MODEL.md §4), e.g. a
+    /// The prepared tables break the case rules (docs/MODEL.md §4), e.g. a
     /// non-positive temperature from a large offset above h_top.
     #[error("prepared environment: {0}")]
     Output(#[from] CaseError),
 }
 
-/// s = min(1, (h - h_top)/H) for h > h_top, 1 when H = 0 (MODEL.md §11);
+/// s = min(1, (h - h_top)/H) for h > h_top, 1 when H = 0 (docs/MODEL.md §11);
 /// 0 at and below h_top.
 fn band_fraction(altitude_m: f64, h_top_m: f64, band_m: f64) -> f64 {
     if altitude_m <= h_top_m {
@@ -331,7 +331,7 @@ fn band_fraction(altitude_m: f64, h_top_m: f64, band_m: f64) -> f64 {
     }
 }
 
-/// The grid above h_top (MODEL.md §11): h_top + k d, d = (100 km - h_top)/n,
+/// The grid above h_top (docs/MODEL.md §11): h_top + k d, d = (100 km - h_top)/n,
 /// n = ceil((100 km - h_top)/250 m), k = 1..n, the last node exactly 100 km;
 /// when `top_m` is lower, the nodes at or below it and then `top_m` itself.
 /// Empty when h_top is at or above either top. Inputs are validated
@@ -373,7 +373,7 @@ struct Joint {
 }
 
 /// Wind (north, east) and air (p, T) above h_top at `altitude_m`, given the
-/// mean there (MODEL.md §11).
+/// mean there (docs/MODEL.md §11).
 fn above_top(j: &Joint, altitude_m: f64, mean: &MeanPoint) -> ((f64, f64), f64, f64) {
     let s = band_fraction(altitude_m, j.h_top_m, j.band_m);
     let wind = (
@@ -412,7 +412,7 @@ impl Rows {
     }
 }
 
-/// Prepare the day's environment (MODEL.md §11): see the module docs for
+/// Prepare the day's environment (docs/MODEL.md §11): see the module docs for
 /// the formulas and for the choices MODEL.md leaves open.
 ///
 /// `pmbt_f` is the PMBT to store with it (the balloon post's, or the
@@ -423,7 +423,7 @@ impl Rows {
 /// # Errors
 /// An invalid setting, PMBT, measured profile or mean profile; a mean that
 /// does not cover an altitude a formula needs; or prepared tables that break
-/// MODEL.md §4's rules.
+/// docs/MODEL.md §4's rules.
 pub fn prepare_environment(
     measured: &MeasuredProfile,
     mean: &MeanSource,
@@ -589,7 +589,7 @@ pub fn prepare_environment(
             ),
         )));
     }
-    // MODEL.md §4's table rules, checked exactly as the engine will.
+    // docs/MODEL.md §4's table rules, checked exactly as the engine will.
     Atmosphere::new(
         "environment.atmosphere",
         &rows.air_altitude_m,
@@ -607,7 +607,7 @@ pub fn prepare_environment(
 
     let in_range = i_top - i_0 + 1;
     let provenance = json!({
-        "rule": "MODEL.md §11",
+        "rule": "docs/MODEL.md §11",
         "measured": measured.provenance,
         "height_kind": kind.name(),
         "height_conversion": kind.conversion(),

@@ -1,4 +1,4 @@
-//! Monte Carlo sets (issue 6): thousands of designs on dispersed winds,
+//! Monte Carlo sets (docs/MODEL.md §13.2): thousands of designs on dispersed winds,
 //! atmospheres and propulsion, each designed table then flown against a
 //! second wind drawn as the change a few hours later.
 //!

@@ -343,10 +343,10 @@ fn finite_param(field: &str, v: Option<f64>) -> Result<Option<f64>, AppError> {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AdjustQuery {
-    /// Launch slip [min] after the reference launch time (MODEL.md §8).
+    /// Launch slip [min] after the reference launch time (docs/MODEL.md §8).
     #[serde(default)]
     pub launch_slip_min: Option<f64>,
-    /// Engine-out time since liftoff [s] (MODEL.md §9).
+    /// Engine-out time since liftoff [s] (docs/MODEL.md §9).
     #[serde(default)]
     pub engine_out_s: Option<f64>,
     /// `json` or `csv`.
