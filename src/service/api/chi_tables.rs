@@ -19,7 +19,7 @@ use crate::engine::design::Targets;
 use crate::engine::error::SimError;
 use crate::engine::flight::adjust::apply_slip;
 use crate::engine::flight::chi_table::ChiTable;
-use crate::engine::flight::fly::{engine_out_table, fly_table, FlyError};
+use crate::engine::flight::fly::{engine_out_table, fly_table, EngineOut, FlyError};
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
 use crate::service::cache::CachedVersion;
@@ -349,6 +349,10 @@ pub struct AdjustQuery {
     /// Engine-out time since liftoff [s] (docs/MODEL.md §9).
     #[serde(default)]
     pub engine_out_s: Option<f64>,
+    /// With `engine_out_s`: take (c1, c2) from this succeeded engine-out
+    /// fit of the launch instead of the mission's.
+    #[serde(default)]
+    pub fit: Option<String>,
     /// `json` or `csv`.
     #[serde(default)]
     pub format: Option<String>,
@@ -356,7 +360,9 @@ pub struct AdjustQuery {
 
 /// `GET /v1/launches/{launch}/chi-tables/{version}/adjusted`: the table
 /// with the launch-slip yaw bias and/or the engine-out I-Loads applied,
-/// computed on request and never stored.
+/// computed on request and never stored. The engine-out coefficients are
+/// the mission's, or those of a stored fit (`fit=ID`: 404 for an unknown
+/// fit, 422 for a fit of another launch or one not succeeded).
 pub async fn adjusted(
     State(st): State<AppState>,
     ApiPath((launch, version)): ApiPath<(String, String)>,
@@ -372,6 +378,12 @@ pub async fn adjusted(
     )?;
     let slip = finite_param("launch_slip_min", q.launch_slip_min)?;
     let t_eo = finite_param("engine_out_s", q.engine_out_s)?;
+    if q.fit.is_some() && t_eo.is_none() {
+        return Err(AppError::invalid(
+            "fit",
+            "a fit's coefficients apply to an engine out: give engine_out_s too",
+        ));
+    }
     if slip.is_none() && t_eo.is_none() {
         return Err(AppError::invalid(
             "launch_slip_min",
@@ -379,7 +391,14 @@ pub async fn adjusted(
         ));
     }
     let v = load_version(&st, &launch, &version).await?;
+    let fit = match &q.fit {
+        Some(id) => Some(super::fits::usable_fit(&st, &v.launch, id).await?),
+        None => None,
+    };
     let (table, case) = table_and_case(&st, &v).await?;
+    let coefficients = fit
+        .as_ref()
+        .map_or(case.mission.engine_out, |(_, f)| f.coefficients());
     let adjusted = run_cpu(&st.cpu, move || -> Result<_, AppError> {
         let mut t = table;
         if let Some(s) = slip {
@@ -389,19 +408,18 @@ pub async fn adjusted(
         let mut dh_eo_ft = None;
         if let Some(t_eo) = t_eo {
             let model = Model::from_case(&case).map_err(|e| AppError::from_case("case", &e))?;
-            let (eo, dh) = engine_out_table(&model, &t, t_eo, &case.mission.engine_out).map_err(
-                |e| match e {
+            let (eo, dh) =
+                engine_out_table(&model, &t, t_eo, &coefficients).map_err(|e| match e {
                     FlyError::Sim(SimError::Case(c)) => AppError::from_case("", &c),
                     other => AppError::invalid(
                         "engine_out_s",
                         format!("the flight to the engine out failed: {other}"),
                     ),
-                },
-            )?;
+                })?;
             t = eo;
             dh_eo_ft = Some(dh);
         }
-        Ok((t, dh_eo_ft, case.mission.engine_out))
+        Ok((t, dh_eo_ft, coefficients))
     })
     .await??;
     let (table, dh_eo_ft, coefficients) = adjusted;
@@ -429,6 +447,13 @@ pub async fn adjusted(
             "engine_out_s": t_eo,
             "engine_out_delta_altitude_ft": dh_eo_ft,
             "engine_out_coefficients": t_eo.map(|_| coefficients),
+            "engine_out_coefficients_source": t_eo.map(|_| if fit.is_some() { "fit" } else { "mission" }),
+            "engine_out_fit": fit.as_ref().map(|(rec, _)| json!({
+                "id": rec.id,
+                "url": super::fits::fit_url(rec.id),
+                "version": rec.version,
+                "chi_table_sha256": rec.chi_table_sha256,
+            })),
         },
         "chi_table_sha256": sha,
         "chi_table": table,
@@ -443,6 +468,15 @@ pub struct AssessQuery {
     /// Include the step-by-step histories.
     #[serde(default)]
     pub history: bool,
+    /// Fly the engine-out flight (MODEL.md §9) with one core engine lost at
+    /// this time since liftoff \[s\]: the table up to it, then the table
+    /// modified at the flight's dh there.
+    #[serde(default)]
+    pub engine_out_s: Option<f64>,
+    /// With `engine_out_s`: (c1, c2) of this succeeded fit of the launch
+    /// instead of the mission's.
+    #[serde(default)]
+    pub fit: Option<String>,
 }
 
 /// `POST /v1/launches/{launch}/chi-tables/{version}/assessments`: fly the
@@ -455,7 +489,18 @@ pub async fn assess(
     ApiQuery(q): ApiQuery<AssessQuery>,
     ApiJson(req): ApiJson<DesignRequest>,
 ) -> Result<Response, AppError> {
+    let t_eo = finite_param("engine_out_s", q.engine_out_s)?;
+    if q.fit.is_some() && t_eo.is_none() {
+        return Err(AppError::invalid(
+            "fit",
+            "a fit's coefficients apply to an engine out: give engine_out_s too",
+        ));
+    }
     let v = load_version(&st, &launch, &version).await?;
+    let fit = match &q.fit {
+        Some(id) => Some(super::fits::usable_fit(&st, &v.launch, id).await?),
+        None => None,
+    };
     let designed: Value = serde_json::from_str(&v.provenance).map_err(AppError::internal)?;
     if let Some(m) = designed["mission"].as_str() {
         if m != req.mission {
@@ -469,6 +514,21 @@ pub async fn assess(
         }
     }
     let (table, design_case) = table_and_case(&st, &v).await?;
+    let engine_out = t_eo.map(|t| {
+        EngineOut::modified(
+            t,
+            fit.as_ref()
+                .map_or(design_case.mission.engine_out, |(_, f)| f.coefficients()),
+        )
+    });
+    let fit_used = fit.as_ref().map(|(rec, _)| {
+        json!({
+            "id": rec.id,
+            "url": super::fits::fit_url(rec.id),
+            "version": rec.version,
+            "chi_table_sha256": rec.chi_table_sha256,
+        })
+    });
     let missions = st.missions.clone();
     let min_levels = st.settings.min_profile_levels;
     let balloon_id = req.balloon.id.clone();
@@ -488,11 +548,14 @@ pub async fn assess(
             let prepared = req.prepare(&missions, min_levels)?;
             let model =
                 Model::from_case(&prepared.case).map_err(|e| AppError::from_case("case", &e))?;
-            let report = fly_table(&model, &table, None).map_err(|e| match e {
+            let report = fly_table(&model, &table, engine_out.as_ref()).map_err(|e| match e {
                 FlyError::Sim(SimError::Run(r)) => AppError::invalid(
                     prepared_field(&req),
                     format!("the table cannot be flown in this environment: {r}"),
                 ),
+                FlyError::Sim(SimError::Case(c)) if engine_out.is_some() => {
+                    AppError::from_case("", &c)
+                }
                 other => AppError::internal(anyhow::anyhow!("flying a stored table: {other}")),
             })?;
             let targets = Targets::of(&model);
@@ -502,7 +565,7 @@ pub async fn assess(
             // plot: the two alpha_t histories side by side.
             let design_model =
                 Model::from_case(&design_case).map_err(|e| AppError::from_case("case", &e))?;
-            let designed = fly_table(&design_model, &table, None).map_err(|e| {
+            let designed = fly_table(&design_model, &table, engine_out.as_ref()).map_err(|e| {
                 AppError::internal(anyhow::anyhow!(
                     "flying a stored table on its design case: {e}"
                 ))
@@ -541,6 +604,8 @@ pub async fn assess(
         "separation_errors": errors,
         "cost": cost,
         "events": report.events,
+        "engine_out": report.engine_out,
+        "engine_out_fit": fit_used,
         "environment_provenance": env_provenance,
         "plot_url": format!(
             "{}/assessments/{plot_id}/plot.svg",
