@@ -5,10 +5,10 @@ info:
   summary: Day-of-launch Chi Table design for the SLS boost stage.
   description: |
     The DOLILU service. The day-of-launch console posts each balloon
-    release as a design; a worker pool designs the Chi Table (MODEL.md
+    release as a design; a worker pool designs the Chi Table (docs/MODEL.md
     §6–7) on the prepared environment (§11) and stores it as the launch's
     next version. Versions are numbered 1, 2, 3, … per launch in the order
-    designs finish and are never changed. Monte Carlo sets (issue 6) run on
+    designs finish and are never changed. Monte Carlo sets (docs/MODEL.md §13.2) run on
     the same workers in chunks of cases, always after the designs waiting.
 
     Errors are always `{"error": {"code", "message", "field"?}}`; `field`
@@ -170,7 +170,7 @@ paths:
                 properties:
                   id: { type: string }
                   source: { type: string }
-                  data: { type: object, description: "id, description, default_pmbt_f_by_month, vehicle, mission (MODEL.md §12)" }
+                  data: { type: object, description: "id, description, default_pmbt_f_by_month, vehicle, mission (docs/MODEL.md §12)" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
 
@@ -286,7 +286,7 @@ paths:
       tags: [chi-tables]
       summary: One version in full or light, or its flight table CSV.
       description: |
-        JSON, `?view=full` (the default): the design result (MODEL.md §12),
+        JSON, `?view=full` (the default): the design result (docs/MODEL.md §12),
         the prepared environment it was designed on, the request (with the
         measured profile as posted) and the provenance. `?view=light` (for
         6-DOF and other downstream consumers): the same without `request`
@@ -352,13 +352,13 @@ paths:
   /v1/launches/{launch}/chi-tables/{version}/adjusted:
     get:
       tags: [chi-tables]
-      summary: The table with the launch-slip yaw bias and/or the engine-out I-Loads applied (MODEL.md §8–9).
+      summary: The table with the launch-slip yaw bias and/or the engine-out I-Loads applied (docs/MODEL.md §8–9).
       description: Computed on request; the stored version is never changed.
       parameters:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
         - { name: launch_slip_min, in: query, required: false, schema: { type: number }, description: "Launch slip [min] after the reference time, inside the mission's yaw-bias table." }
-        - { name: engine_out_s, in: query, required: false, schema: { type: number }, description: "Engine-out time since liftoff [s]: the table as the flight software holds it after the engine out (modified at the dh of the flight of the — slip-adjusted — table at that time). Flying it from liftoff is not the engine-out flight (MODEL.md §9)." }
+        - { name: engine_out_s, in: query, required: false, schema: { type: number }, description: "Engine-out time since liftoff [s]: the table as the flight software holds it after the engine out (modified at the dh of the flight of the — slip-adjusted — table at that time). Flying it from liftoff is not the engine-out flight (docs/MODEL.md §9)." }
         - { name: fit, in: query, required: false, schema: { type: string, format: uuid }, description: "With engine_out_s: (c1, c2) from this succeeded engine-out fit of the same launch (any of its versions) instead of the mission's. 404 for an unknown fit; 422 (field `fit`) for a fit of another launch, one not succeeded, or without engine_out_s." }
         - { name: format, in: query, required: false, schema: { type: string, enum: [json, csv] } }
       responses:
@@ -392,7 +392,7 @@ paths:
   /v1/launches/{launch}/chi-tables/{version}/assessments:
     post:
       tags: [chi-tables]
-      summary: Fly a version against a newer balloon profile (MODEL.md §10).
+      summary: Fly a version against a newer balloon profile (docs/MODEL.md §10).
       description: |
         Same body as a design. Answers the peaks of alpha, beta, alpha_t, q
         and q·alpha_t with their times, the separation state and its errors
@@ -401,7 +401,7 @@ paths:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
         - { name: history, in: query, required: false, schema: { type: boolean, default: false }, description: Include the histories at every step boundary. }
-        - { name: engine_out_s, in: query, required: false, schema: { type: number }, description: "Fly the engine-out flight (MODEL.md §9): one core engine lost at this time since liftoff [s]; the table up to it, the table modified at the flight's dh there after it. The answer's `engine_out` says what was flown. Both flights of the plot have the engine out." }
+        - { name: engine_out_s, in: query, required: false, schema: { type: number }, description: "Fly the engine-out flight (docs/MODEL.md §9): one core engine lost at this time since liftoff [s]; the table up to it, the table modified at the flight's dh there after it. The answer's `engine_out` says what was flown. Both flights of the plot have the engine out." }
         - { name: fit, in: query, required: false, schema: { type: string, format: uuid }, description: "With engine_out_s: (c1, c2) of this succeeded engine-out fit of the launch instead of the mission's (404 unknown; 422 field `fit` for another launch's, an unfinished one, or without engine_out_s)." }
       requestBody:
         required: true
@@ -423,7 +423,7 @@ paths:
   /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
     post:
       tags: [chi-tables]
-      summary: Fit the engine-out pitch coefficients (c1, c2) on this version (MODEL.md §9), as a job on the workers.
+      summary: Fit the engine-out pitch coefficients (c1, c2) on this version (docs/MODEL.md §9), as a job on the workers.
       description: |
         Checks the body against the version's case (nothing is flown) and
         stores the fit queued with the version it fits on and that
@@ -544,7 +544,7 @@ paths:
   /v1/montecarlo:
     post:
       tags: [montecarlo]
-      summary: Start a Monte Carlo set (issue 6) as a job whose cases run on the design workers of every replica.
+      summary: Start a Monte Carlo set (docs/MODEL.md §13.2) as a job whose cases run on the design workers of every replica.
       description: |
         Checks the body (the engine's `SetSpec` rules, the mission), prepares
         the set (its nominal Powell design: a mission that cannot be designed
@@ -678,7 +678,9 @@ paths:
       tags: [plots]
       summary: The read-only operations page (HTML, no external assets, refreshes itself every 10 s).
       description: |
-        Health, jobs in flight with their progress, every launch's versions
+        Health (workers busy, and whether designing or on Monte Carlo
+        chunks), jobs in flight with their progress (design jobs and this
+        replica's running Monte Carlo chunks), every launch's versions
         newest first (balloon id, PMBT, convergence, separation errors,
         SHA-256) and the latest version's Chi Table plot inline. A reader
         token is enough.
@@ -846,7 +848,7 @@ components:
             (`2010 06 01 12`). Required when the document holds several.
         month: { type: integer, minimum: 1, maximum: 12, description: "Default: the release time's month (UTC)." }
         planned_launch_time: { type: string, format: date-time, description: "The launch's planned time: a release more than 6 h from it is warned about (warning `release_time_far_from_planned`)." }
-        blend_fraction: { type: number, minimum: 0, maximum: 1, description: "Wind blend fraction b toward the monthly mean (MODEL.md §11)." }
+        blend_fraction: { type: number, minimum: 0, maximum: 1, description: "Wind blend fraction b toward the monthly mean (docs/MODEL.md §11)." }
         solver:
           type: object
           additionalProperties: false
@@ -858,7 +860,7 @@ components:
       type: object
       additionalProperties: false
       required: [cases, seed, month]
-      description: The engine's `SetSpec` (MODEL.md, issue 6) plus the mission and an optional idempotency key.
+      description: The engine's `SetSpec` (docs/MODEL.md §13.2) plus the mission and an optional idempotency key.
       properties:
         mission: { type: string, description: "Mission id (GET /v1/missions); default sls-block1-reference." }
         key: { type: string, description: "Idempotency key, 1-64 of A-Z a-z 0-9 . _ -: the same key returns its set." }
@@ -907,7 +909,7 @@ components:
           properties:
             c1_deg_per_ft: { type: number }
             c2_deg_per_ft2: { type: number }
-        launch_slip_min: { type: number, description: "Fit on the table with this launch slip's yaw bias (MODEL.md §8); default the table as designed." }
+        launch_slip_min: { type: number, description: "Fit on the table with this launch slip's yaw bias (docs/MODEL.md §8); default the table as designed." }
     EngineOutFit:
       type: object
       required: [id, url, state, launch, version, version_url, chi_table_sha256, request, attempt, created_at]
@@ -1109,7 +1111,7 @@ components:
         provenance: { type: object, description: "mission, month, PMBT and its source, balloon, profile form, service version" }
         environment_url: { type: string, description: "`…/environment`: the request and environment alone." }
         request: { $ref: "#/components/schemas/DesignRequest" }
-        environment: { type: object, description: "The prepared environment (MODEL.md §12 `environment`)." }
+        environment: { type: object, description: "The prepared environment (docs/MODEL.md §12 `environment`)." }
         result: { $ref: "#/components/schemas/DesignResult" }
     VersionLight:
       type: object
@@ -1140,10 +1142,10 @@ components:
         created_at: { type: string, format: date-time }
         chi_table_sha256: { type: string }
         request: { $ref: "#/components/schemas/DesignRequest" }
-        environment: { type: object, description: "The prepared environment (MODEL.md §12 `environment`)." }
+        environment: { type: object, description: "The prepared environment (docs/MODEL.md §12 `environment`)." }
     DesignResult:
       type: object
-      description: MODEL.md §12's design result.
+      description: docs/MODEL.md §12's design result.
       properties:
         solution: { type: object }
         iterations: { type: integer }

@@ -1,4 +1,4 @@
-//! Launch-day input through the service (issue 14): the bodies that used to
+//! Launch-day input through the service: the bodies that used to
 //! be accepted (altitudes in km or ft, kelvin as °C, one level at 1e6 °C,
 //! a density of 1e6 kg/m³, pressures in Pa as hPa) are refused 422 naming
 //! the level and the rule, by designs and by assessments, and store

@@ -1,5 +1,5 @@
 //! Real soundings through every format reader and the plausibility checks
-//! (issue 14): no real sounding is refused; every format gives the same
+//!: no real sounding is refused; every format gives the same
 //! prepared environment as the same levels given as JSON; the §11
 //! same-pressure merge on real reports; unit mix-ups are refused naming the
 //! level and the rule.
@@ -427,7 +427,7 @@ fn boise_duplicates_merge_as_section_11_says() {
 
 #[test]
 fn ktlh_same_pressure_reports_merge_keeping_the_hypsometric_height() {
-    // KTLH 1999-05-04 00Z (issue 14): two reports at 6.0 hPa, a wind-only
+    // KTLH 1999-05-04 00Z, as the launch-day input work reported it: two reports at 6.0 hPa, a wind-only
     // level at 34 697 m and a complete one at 34 638 m, above a complete
     // level (values of the same sounding's kind; the 6.0 hPa pair as
     // reported). The merge keeps one level at the complete report's

@@ -22,7 +22,7 @@ use chango::engine::reference::MissionData;
 /// on a month's mean environment.
 #[derive(Args, Clone)]
 pub struct CaseSource {
-    /// Case file (MODEL.md §12). Without it: the embedded reference mission.
+    /// Case file (docs/MODEL.md §12). Without it: the embedded reference mission.
     case: Option<PathBuf>,
     /// Month (1-12) of the reference mission's mean environment.
     #[arg(long, default_value_t = 1)]
@@ -31,7 +31,7 @@ pub struct CaseSource {
     #[arg(long)]
     pmbt: Option<f64>,
     /// A balloon sounding prepared onto the reference mission's month
-    /// (MODEL.md §11), its format told from its content: JSON levels, IEM
+    /// (docs/MODEL.md §11), its format told from its content: JSON levels, IEM
     /// RAOB JSON, a Wyoming TEXT:LIST page (HTML or text), IGRA2 station
     /// data, CSV with `name_unit` headers, or whitespace columns. Not with
     /// a case file.

@@ -1,4 +1,4 @@
-//! Engine-out coefficient fits (issue 11) on the design workers.
+//! Engine-out coefficient fits (docs/MODEL.md §9) on the design workers.
 //!
 //! `POST …/chi-tables/{version}/engine-out-fit` checks the request against
 //! the version's case (every rule of [`checked_options`], nothing flown)

@@ -1,4 +1,4 @@
-//! Monte Carlo sets (issue 6) on the design workers.
+//! Monte Carlo sets (docs/MODEL.md §13.2) on the design workers.
 //!
 //! A set is stored with its spec and split into chunks of cases
 //! ([`crate::service::config::Settings::montecarlo_chunk_cases`], default
@@ -237,6 +237,17 @@ impl McRuntime {
                 r.remove(&id);
             }
         }
+    }
+
+    /// The sets with chunks running in this process and how many of each,
+    /// by set id.
+    pub fn running_chunks(&self) -> Vec<(Uuid, usize)> {
+        let mut v: Vec<(Uuid, usize)> = lock(&self.running)
+            .iter()
+            .map(|(id, flags)| (*id, flags.len()))
+            .collect();
+        v.sort();
+        v
     }
 
     /// Stop this process's chunks of a set after their current case;

@@ -447,7 +447,7 @@ pub enum Recorded {
     NotHeld,
 }
 
-/// An engine-out coefficient fit to store, queued (issue 11).
+/// An engine-out coefficient fit to store, queued (docs/MODEL.md §9).
 #[derive(Debug, Clone)]
 pub struct NewFit {
     /// Fit id.
@@ -813,7 +813,7 @@ pub trait Store: Send + Sync + 'static {
     /// others being claimable once their leases run out). How many.
     async fn recover_mc(&self, now: &str) -> StoreResult<u64>;
 
-    // Engine-out fits (issue 11): claimed, leased, renewed and fenced like
+    // Engine-out fits (docs/MODEL.md §9): claimed, leased, renewed and fenced like
     // jobs; a finished fit is never changed.
 
     /// Store a queued fit (its version must exist).

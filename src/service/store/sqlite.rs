@@ -6,7 +6,7 @@
 //!   the WAL index in the `-shm` file, mapped into memory; when that file
 //!   cannot grow (made immutable, a full or failing disk) the next touch of
 //!   the map is a SIGBUS that kills the process with nothing logged
-//!   (issue 13). With `locking_mode=EXCLUSIVE` the WAL index lives in the
+//!   (seen with `chattr +i` on the files during a design). With `locking_mode=EXCLUSIVE` the WAL index lives in the
 //!   heap and there is no `-shm` map at all, so a file fault is an error
 //!   (`SQLITE_IOERR`, `SQLITE_READONLY`), answered 503. The price: the
 //!   connection holds the file's lock for good, so the pool has one
