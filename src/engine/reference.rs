@@ -15,6 +15,7 @@ use super::environment::{
     prepare_environment, MeanSource, MeasuredProfile, PrepareError, PrepareParams,
 };
 use super::error::CaseError;
+use super::flight::verdict::LoadLimits;
 use crate::engine::data::rra;
 use crate::engine::models::case::{
     AtmosphereCase, Case, EnvironmentCase, MissionCase, MonthlyMeanCase, VehicleCase, WindCase,
@@ -39,6 +40,8 @@ pub struct MissionData {
     pub vehicle: VehicleCase,
     /// The mission (its `monthly_mean`, if any, is replaced per month).
     pub mission: MissionCase,
+    /// The load-indicator limits every flight is judged against (issue 16).
+    pub load_limits: LoadLimits,
 }
 
 /// Check a month number.
@@ -59,6 +62,12 @@ impl MissionData {
         // The file is part of the binary and checked by the tests; a parse
         // failure here is a build defect, not an input error.
         serde_json::from_str(REFERENCE_JSON).expect("embedded reference mission parses")
+    }
+
+    /// Check the fields a case does not carry (the load limits); the case's
+    /// own fields are checked by building its model.
+    pub fn check(&self) -> Result<(), CaseError> {
+        self.load_limits.check()
     }
 
     /// The month's mean profile: the mission's own `monthly_mean` if it has

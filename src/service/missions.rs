@@ -112,6 +112,7 @@ impl Missions {
                 prev.source
             );
         }
+        data.check().map_err(|e| anyhow::anyhow!("{source}: {e}"))?;
         let case = data
             .case_for_month(1, None)
             .map_err(|e| anyhow::anyhow!("{source}: {e}"))?;

@@ -6,3 +6,4 @@ pub mod adjust;
 pub mod chi_table;
 pub mod fly;
 pub mod sim;
+pub mod verdict;
