@@ -19,6 +19,7 @@ use chango::engine::design::engine_out_fit::{
 use chango::engine::design::{design, DesignOptions};
 use chango::engine::flight::adjust;
 use chango::engine::flight::fly::{engine_out_table, fly_table, EngineOut, EngineOutTable};
+use chango::engine::flight::verdict::{load_verdict, LoadVerdict, RangeQuantity, Verdict};
 use chango::engine::models::case::{Case, EngineOutCase};
 use chango::engine::models::model::Model;
 use chango::engine::reference::MissionData;
@@ -51,7 +52,11 @@ pub struct FlyArgs {
     /// --json` output instead of the case's mission.engine_out.
     #[arg(long, requires = "engine_out_s", conflicts_with = "unmodified_table")]
     fit: Option<PathBuf>,
-    /// Print the full report (with histories) as JSON.
+    /// Judge the flight against this mission data file's `load_limits`
+    /// (default: the embedded reference mission's).
+    #[arg(long = "limits-from")]
+    limits_from: Option<PathBuf>,
+    /// Print the full report (with histories and `load_verdict`) as JSON.
     #[arg(long)]
     json: bool,
 }
@@ -146,8 +151,22 @@ pub fn run_fly(args: FlyArgs) -> Result<()> {
     let t0 = Instant::now();
     let rep = fly_table(&model, &table, engine_out.as_ref())?;
     let wall = t0.elapsed().as_secs_f64();
+    let limits = match &args.limits_from {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+            let data: MissionData = chango::engine::models::case::parse_json(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            data.check()
+                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            data.load_limits
+        }
+        None => MissionData::reference().load_limits,
+    };
+    let verdict = load_verdict(&rep.history, &limits);
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&rep)?);
+        let mut v = serde_json::to_value(&rep)?;
+        v["load_verdict"] = serde_json::to_value(&verdict)?;
+        println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
     if let Some(s) = args.slip_min {
@@ -184,8 +203,32 @@ pub fn run_fly(args: FlyArgs) -> Result<()> {
         "separation: t {:.3} s, hdot {:.4} m/s, heading {:.6} deg, h {:.1} m",
         s.time_since_liftoff_s, s.altitude_rate_m_s, s.heading_deg, s.altitude_m
     );
+    print_verdict(&verdict);
     println!("wall time: {:.3} ms", wall * 1e3);
     Ok(())
+}
+
+fn print_verdict(v: &LoadVerdict) {
+    for i in &v.indicators {
+        let range = match i.range_quantity {
+            RangeQuantity::Mach => format!("Mach {}-{}", i.range[0], i.range[1]),
+            RangeQuantity::DeltaAltitudeM => format!("dh {}-{} m", i.range[0], i.range[1]),
+        };
+        match (i.peak, i.margin_pct) {
+            (Some(p), Some(m)) => println!(
+                "load {:<21} peak {:.4} at {:.2} s (dh {:.0} m, Mach {:.3}), limit {} in {range}: margin {:+.1} %",
+                i.indicator, p.value, p.time_since_liftoff_s, p.delta_altitude_m, p.mach, i.limit, m
+            ),
+            _ => println!(
+                "load {:<21} never in {range}: not checked (fails), limit {}",
+                i.indicator, i.limit
+            ),
+        }
+    }
+    match v.verdict {
+        Verdict::Go => println!("verdict: GO"),
+        Verdict::NoGo => println!("verdict: NO-GO (failed: {})", v.failed.join(", ")),
+    }
 }
 
 /// Apply the launch-slip yaw bias and/or the engine-out I-Loads to a table.

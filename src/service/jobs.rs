@@ -53,6 +53,8 @@ use super::store::{Finish, JobProgress, JobRecord, JobState, NewVersion, Store};
 use super::time::now_rfc3339;
 use super::worker::{keep_lease_with, JobQueue, LeaseKeeper, QueuedJob, Worker};
 use crate::engine::design::{design, DesignError, DesignOptions, DesignResult};
+use crate::engine::flight::fly::fly_table;
+use crate::engine::flight::verdict::{load_verdict, LoadVerdict};
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
 
@@ -389,7 +391,7 @@ fn claim_from_store(ctx: &WorkerContext) -> bool {
 
 /// How a design ended.
 enum Outcome {
-    Success(Box<(DesignResult, Case)>),
+    Success(Box<(DesignResult, Case, Option<LoadVerdict>)>),
     Failed(String),
     Cancelled,
     Interrupted,
@@ -461,9 +463,9 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
     let store = &ctx.worker.store;
     let result = match outcome {
         Outcome::Success(done) => {
-            let (result, case) = *done;
+            let (result, case, verdict) = *done;
             let iterations = result.iterations;
-            let version = version_of(&rec, &result, &case, &now);
+            let version = version_of(&rec, &result, &case, verdict.as_ref(), &now);
             match version {
                 Ok(v) => match ctx.worker.runtime.block_on(store.succeed_job(id, v)) {
                     Ok(Finish::Done(version)) => {
@@ -598,7 +600,12 @@ fn execute(ctx: &WorkerContext, rec: &JobRecord, cancel: &AtomicBool, started: I
         Ok(run) => {
             // A design that met its test at the iteration the timeout was
             // seen still counts: only a Break stops it.
-            Outcome::Success(Box::new((run.result, case)))
+            // The fly-back: the new table on its own environment, judged
+            // against the mission's load limits; stored with the version.
+            match fly_back_verdict(ctx, rec, &model, &run.result) {
+                Ok(verdict) => Outcome::Success(Box::new((run.result, case, verdict))),
+                Err(reason) => Outcome::Failed(reason),
+            }
         }
         Err(DesignError::Cancelled { iteration }) => match stop {
             Some(Stop::Shutdown) => Outcome::Interrupted,
@@ -612,10 +619,39 @@ fn execute(ctx: &WorkerContext, rec: &JobRecord, cancel: &AtomicBool, started: I
     }
 }
 
+/// The load verdict of the designed table flown on its own environment,
+/// against the limits of the job's mission (`None` when the mission is no
+/// longer configured: the version is stored without a verdict).
+fn fly_back_verdict(
+    ctx: &WorkerContext,
+    rec: &JobRecord,
+    model: &Model,
+    r: &DesignResult,
+) -> Result<Option<LoadVerdict>, String> {
+    let provenance: serde_json::Value = serde_json::from_str(&rec.provenance).unwrap_or_default();
+    let Some(mission) = provenance["mission"]
+        .as_str()
+        .and_then(|id| ctx.worker.missions.get(id))
+    else {
+        tracing::warn!(
+            "the job's mission is not configured; version stored without a load verdict"
+        );
+        return Ok(None);
+    };
+    let report = fly_table(model, &r.chi_table, None).map_err(|e| {
+        format!("the designed table could not be flown back on its environment: {e}")
+    })?;
+    Ok(Some(load_verdict(
+        &report.history,
+        &mission.data.load_limits,
+    )))
+}
+
 fn version_of(
     rec: &JobRecord,
     r: &DesignResult,
     case: &Case,
+    verdict: Option<&LoadVerdict>,
     now: &str,
 ) -> anyhow::Result<NewVersion> {
     let csv = r.chi_table.to_csv();
@@ -630,6 +666,7 @@ fn version_of(
         "cost_evaluations": r.cost_evaluations,
         "cost": r.cost,
         "separation_errors": r.separation_errors,
+        "load_verdict": verdict,
     });
     Ok(NewVersion {
         environment: serde_json::to_string(&case.environment)?,

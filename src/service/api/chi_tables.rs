@@ -20,6 +20,7 @@ use crate::engine::error::SimError;
 use crate::engine::flight::adjust::apply_slip;
 use crate::engine::flight::chi_table::ChiTable;
 use crate::engine::flight::fly::{engine_out_table, fly_table, EngineOut, FlyError};
+use crate::engine::flight::verdict::load_verdict;
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
 use crate::service::cache::CachedVersion;
@@ -155,6 +156,10 @@ struct VersionView<'a> {
     environment: Option<&'a RawValue>,
     #[serde(skip_serializing_if = "Option::is_none")]
     result: Option<&'a RawValue>,
+    /// The fly-back's load verdict as stored with the version (`null` for
+    /// a version stored before verdicts, or whose mission had gone).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    load_verdict: Option<&'a Value>,
 }
 
 fn raw(s: &str) -> Result<&RawValue, AppError> {
@@ -272,6 +277,8 @@ fn version_headers(cv: &CachedVersion) -> Extra<'_> {
 /// whenever it names another version.
 fn build_bodies(v: &VersionRecord) -> Result<CachedVersion, AppError> {
     let url = version_url(&v.launch, v.head.version);
+    let summary: Value = serde_json::from_str(&v.head.summary).map_err(AppError::internal)?;
+    let verdict = summary.get("load_verdict").unwrap_or(&Value::Null);
     let view = |light: bool, env_only: bool| -> Result<Bytes, AppError> {
         let view = VersionView {
             launch: &v.launch,
@@ -287,6 +294,7 @@ fn build_bodies(v: &VersionRecord) -> Result<CachedVersion, AppError> {
             request: (!light).then(|| raw(&v.request)).transpose()?,
             environment: (!light).then(|| raw(&v.environment)).transpose()?,
             result: (!env_only).then(|| raw(&v.result)).transpose()?,
+            load_verdict: (!env_only).then_some(verdict),
         };
         Ok(Bytes::from(
             serde_json::to_vec(&view).map_err(AppError::internal)?,
@@ -532,6 +540,8 @@ pub async fn assess(
     let missions = st.missions.clone();
     let min_levels = st.settings.min_profile_levels;
     let balloon_id = req.balloon.id.clone();
+    // The limits of the request's mission (the version's own, checked above).
+    let limits = st.missions.get(&req.mission).map(|m| m.data.load_limits);
     let labels = (
         format!(
             "design environment (v{}, {})",
@@ -543,7 +553,7 @@ pub async fn assess(
             v.launch, v.head.version
         ),
     );
-    let (report, errors, cost, env_provenance, svg) =
+    let (report, errors, cost, env_provenance, svg, verdict) =
         run_cpu(&st.cpu, move || -> Result<_, AppError> {
             let prepared = req.prepare(&missions, min_levels)?;
             let model =
@@ -558,6 +568,7 @@ pub async fn assess(
                 }
                 other => AppError::internal(anyhow::anyhow!("flying a stored table: {other}")),
             })?;
+            let verdict = limits.map(|l| load_verdict(&report.history, &l));
             let targets = Targets::of(&model);
             let errors = targets.errors(&report.separation);
             let cost = targets.cost(&report.separation);
@@ -589,6 +600,7 @@ pub async fn assess(
                 cost,
                 prepared.case.environment.provenance,
                 svg,
+                verdict,
             ))
         })
         .await??;
@@ -600,6 +612,7 @@ pub async fn assess(
         "designed_on_balloon_id": v.head.balloon_id,
         "balloon_id": balloon_id,
         "peaks": report.peaks,
+        "load_verdict": verdict,
         "separation": report.separation,
         "separation_errors": errors,
         "cost": cost,
