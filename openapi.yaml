@@ -379,7 +379,8 @@ paths:
       description: |
         Same body as a design. Answers the peaks of alpha, beta, alpha_t, q
         and q·alpha_t with their times, the separation state and its errors
-        against the targets. Nothing is stored.
+        against the targets, and the flight's `load_verdict` against the
+        mission's load limits (GO / NO-GO). Nothing is stored.
       parameters:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
@@ -1029,6 +1030,7 @@ components:
           properties:
             altitude_rate_m_s: { type: number }
             heading_deg: { type: number }
+        load_verdict: { $ref: "#/components/schemas/LoadVerdict" }
         chi_table_sha256: { type: string }
     Version:
       type: object
@@ -1046,6 +1048,7 @@ components:
         request: { $ref: "#/components/schemas/DesignRequest" }
         environment: { type: object, description: "The prepared environment (MODEL.md §12 `environment`)." }
         result: { $ref: "#/components/schemas/DesignResult" }
+        load_verdict: { $ref: "#/components/schemas/LoadVerdict" }
     VersionLight:
       type: object
       description: "`?view=light`: the version without `request` and `environment`."
@@ -1061,6 +1064,7 @@ components:
         chi_table_sha256: { type: string }
         provenance: { type: object }
         result: { $ref: "#/components/schemas/DesignResult" }
+        load_verdict: { $ref: "#/components/schemas/LoadVerdict" }
     VersionEnvironment:
       type: object
       description: "`…/environment`: what the version was designed on."
@@ -1105,6 +1109,41 @@ components:
         dynamic_pressure_pa: { type: number }
         alpha_deg: { type: number }
         beta_deg: { type: number }
+    LoadVerdict:
+      type: [object, "null"]
+      description: >
+        The flight judged against its mission's `load_limits`: per indicator the
+        peak inside the indicator's Mach or delta-altitude range, the limit, the
+        margin (limit − peak) / limit × 100 % and where the peak occurs; GO when
+        every indicator was reached and every margin is ≥ 0, else NO-GO with the
+        failed indicators. On a version it is the fly-back of the new table on
+        its own environment, computed once and stored with the version (null
+        for a version stored before verdicts or whose mission is no longer
+        configured); on an assessment, the flight of that assessment (the
+        engine-out flight with engine_out_s).
+      properties:
+        verdict: { type: string, enum: [GO, NO-GO] }
+        failed: { type: array, items: { type: string, enum: [q_alpha_total_pa_deg, q_beta_pa_deg, alpha_total_deg] } }
+        indicators:
+          type: array
+          description: q·alpha_t [Pa·deg], q·|beta| [Pa·deg], alpha_t [deg], in that order.
+          items:
+            type: object
+            properties:
+              indicator: { type: string, enum: [q_alpha_total_pa_deg, q_beta_pa_deg, alpha_total_deg] }
+              limit: { type: number }
+              range_quantity: { type: string, enum: [mach, delta_altitude_m] }
+              range: { type: array, items: { type: number }, minItems: 2, maxItems: 2 }
+              peak:
+                type: [object, "null"]
+                description: null when the flight never entered the range (the indicator then fails).
+                properties:
+                  value: { type: number }
+                  time_since_liftoff_s: { type: number }
+                  delta_altitude_m: { type: number }
+                  mach: { type: number }
+              margin_pct: { type: [number, "null"] }
+              within_limit: { type: boolean }
     Peak:
       type: object
       properties:
@@ -1127,6 +1166,7 @@ components:
             alpha_total_deg: { $ref: "#/components/schemas/Peak" }
             dynamic_pressure_pa: { $ref: "#/components/schemas/Peak" }
             q_alpha_total_pa_deg: { $ref: "#/components/schemas/Peak" }
+        load_verdict: { $ref: "#/components/schemas/LoadVerdict" }
         separation: { type: object }
         separation_errors: { type: object }
         cost: { type: number }

@@ -104,6 +104,8 @@ async fn design(app: &TestApp, launch: &str, body: &Value) -> Value {
     v
 }
 
+// The peak compared exactly: copied from the same sample, not computed.
+#[allow(clippy::float_cmp)]
 #[tokio::test]
 async fn versions_and_assessments_carry_the_load_verdict() {
     let dir = tempfile::tempdir().unwrap();

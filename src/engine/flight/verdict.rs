@@ -243,7 +243,9 @@ pub fn load_verdict(samples: &[FlightSample], limits: &LoadLimits) -> LoadVerdic
     }
 }
 
+// Exact comparisons where a value is copied from a sample, not computed.
 #[cfg(test)]
+#[allow(clippy::float_cmp)]
 mod tests {
     use super::*;
 
