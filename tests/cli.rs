@@ -127,6 +127,34 @@ fn case_file_reproduces_the_design() {
         String::from_utf8_lossy(&fly.stderr)
     );
     assert!(String::from_utf8_lossy(&fly.stdout).contains("separation:"));
+    // The table on the environment it was designed on is inside the
+    // reference limits; with q·alpha_t limited to 1 Pa·deg it is not, and
+    // the verdict names that indicator alone.
+    assert!(
+        String::from_utf8_lossy(&fly.stdout).contains("verdict: GO"),
+        "{}",
+        String::from_utf8_lossy(&fly.stdout)
+    );
+    let mut tight =
+        serde_json::to_value(chango::engine::reference::MissionData::reference()).unwrap();
+    tight["load_limits"]["q_alpha_total_pa_deg"]["limit"] = serde_json::json!(1.0);
+    let tight_path = dir.join("tight.json");
+    std::fs::write(&tight_path, tight.to_string()).unwrap();
+    let fly = chango()
+        .arg("fly")
+        .arg(&case_path)
+        .arg(a.join("chi_table.csv"))
+        .arg("--limits-from")
+        .arg(&tight_path)
+        .output()
+        .unwrap();
+    assert!(fly.status.success());
+    assert!(
+        String::from_utf8_lossy(&fly.stdout)
+            .contains("verdict: NO-GO (failed: q_alpha_total_pa_deg)\n"),
+        "{}",
+        String::from_utf8_lossy(&fly.stdout)
+    );
     // adjust with a slip inside the reference table, as CSV.
     let adj = chango()
         .arg("adjust")
