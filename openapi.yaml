@@ -28,6 +28,13 @@ info:
     connection with no request and no traffic for `idle_timeout_s` (75 s)
     is closed.
 
+    Store faults: when the store cannot do what a request needs (files
+    unwritable, disk full, PostgreSQL or the database gone, or back without
+    its tables) any route answers 503 `store_unavailable` with
+    `Retry-After: 5`, a message naming the backend, and nothing stored; a
+    500 is a bug. The service repairs its store connections and re-runs
+    migrations itself once the fault clears.
+
     Compression: every response is sent gzip- or br-encoded when
     `Accept-Encoding` allows (br on a tie), with `Vary: accept-encoding`.
     Responses with an ETag (versions, their views, plots) have one strong
@@ -65,7 +72,11 @@ paths:
   /readyz:
     get:
       tags: [health]
-      summary: Store reachable, every worker running, missions loaded.
+      summary: The store takes a write and has this binary's schema, every worker running, missions loaded.
+      description: |
+        The store check upserts this replica's probe row (at most every 2 s;
+        a fresher call gets the last answer, `probe_age_s` old) and compares
+        the applied migration with this binary's.
       security: []
       responses:
         "200":
@@ -82,8 +93,13 @@ paths:
                     properties:
                       backend: { type: string, enum: [sqlite, postgresql] }
                       ok: { type: boolean }
-                      ping_ms: { type: number, description: Time the database took to answer. }
+                      writes: { type: boolean, description: The probe write went through. }
+                      schema_version: { type: [integer, "null"], description: The highest migration applied. }
+                      schema_expected: { type: integer, description: The migration this binary needs. }
+                      probe_ms: { type: number, description: Time the probe took. }
+                      probe_age_s: { type: number, description: Age of this answer (probes are rate-limited). }
                   workers: { type: integer }
+                  workers_alive: { type: integer }
                   missions: { type: integer }
                   queue_depth: { type: integer }
         "503":
@@ -95,7 +111,7 @@ paths:
       description: |
         `chango_jobs{state}` (the shared database, the same on every
         replica); labelled `replica`: `chango_replica_info{backend}`,
-        `chango_queue_depth`, `chango_workers`, `chango_workers_busy`,
+        `chango_store_size_bytes{backend}`, `chango_store_rows{table}` (left out while the store is down); `chango_queue_depth`, `chango_workers`, `chango_workers_busy`,
         `chango_jobs_finished_total{outcome}`,
         `chango_design_duration_seconds` and `chango_design_iterations`
         (histograms), `chango_http_request_duration_seconds{method,route,status}`,
@@ -194,6 +210,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/LaunchQueueFull" }
         "503": { $ref: "#/components/responses/QueueFull" }
   /v1/launches/{launch}/jobs:
     get:
@@ -760,8 +777,13 @@ components:
     UnsupportedMediaType:
       description: The body is not `application/json`.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    LaunchQueueFull:
+      description: This launch has `max_queued_per_launch` designs queued (code `launch_queue_full`); nothing stored; retry after `Retry-After` seconds. Other launches are served.
+      headers:
+        Retry-After: { schema: { type: integer } }
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     QueueFull:
-      description: The design queue is full (code `queue_full`); retry after `Retry-After` seconds.
+      description: The design queue is full (code `queue_full`), or the store cannot write (code `store_unavailable`, naming the backend); nothing stored; retry after `Retry-After` seconds.
       headers:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
@@ -771,7 +793,7 @@ components:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     NotReady:
-      description: Not ready (code `not_ready`); the message names what is missing.
+      description: Not ready (code `not_ready`, `Retry-After: 5`); the message and a `problems` list name what is missing (the store cannot write, its schema is not this binary's, a worker died, no mission), with the `database` object of the 200.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
   schemas:
     Error:
@@ -804,10 +826,27 @@ components:
         sounding:
           type: string
           description: |
-            Sounding text: the University of Wyoming TEXT:LIST layout or
-            whitespace columns with a header naming them (PRES HGHT TEMP
-            DWPT DRCT SKNT); the layout is detected.
+            Sounding text in any of these formats, told from the content:
+            a University of Wyoming TEXT:LIST page (HTML as the browser saves
+            it, or its text), Iowa Environmental Mesonet RAOB JSON
+            (`profiles[].profile[]`), NOAA IGRA v2 station data, CSV with a
+            header naming each column and unit (`pressure_hPa`,
+            `geopotential height_m`, `temperature_C`,
+            `wind direction_degree`, `wind speed_m/s`; unit words hPa/mb/Pa,
+            m/km/ft, C/K/F, m/s/kt/knot are honoured, others refused by
+            name), whitespace columns with a header (PRES HGHT TEMP DWPT
+            DRCT SKNT), or the JSON levels body as text. Checked like
+            `profile` (plausibility: hydrostatic consistency, temperature
+            and pressure envelopes, lapse rate, density, wind shear); a
+            failure is a 422 naming the line, level and rule.
+        sounding_pick:
+          type: string
+          description: |
+            Which sounding of a multi-sounding `sounding`: an IEM document's
+            station (`KTBW`), an IGRA2 header's date and hour
+            (`2010 06 01 12`). Required when the document holds several.
         month: { type: integer, minimum: 1, maximum: 12, description: "Default: the release time's month (UTC)." }
+        planned_launch_time: { type: string, format: date-time, description: "The launch's planned time: a release more than 6 h from it is warned about (warning `release_time_far_from_planned`)." }
         blend_fraction: { type: number, minimum: 0, maximum: 1, description: "Wind blend fraction b toward the monthly mean (MODEL.md §11)." }
         solver:
           type: object
@@ -962,17 +1001,26 @@ components:
         levels:
           type: array
           description: |
-            Lowest first, strictly increasing altitude. Each level: altitude_m;
-            pressure_pa or pressure_hpa; temperature_k or temperature_c; a wind
-            speed (wind_speed_m_s or wind_speed_kt, at most 150 m/s) with
-            wind_direction_deg (from, clockwise from north), or wind_north_m_s
-            with wind_east_m_s (toward); optional density_kg_m3.
+            Lowest first, strictly increasing altitude. Each level: altitude_m
+            or altitude_ft; at most one of pressure_pa / pressure_hpa, of
+            temperature_k / temperature_c, and of a wind speed
+            (wind_speed_m_s or wind_speed_kt, at most 150 m/s) with
+            wind_direction_deg (from, clockwise from north) / wind_north_m_s
+            with wind_east_m_s (toward); optional density_kg_m3; at least one
+            quantity besides the height. Levels may lack a quantity (MODEL.md
+            §11); two consecutive reports at the same pressure are merged by
+            §11's rule. At least two complete levels. The profile must pass
+            the plausibility checks (hydrostatic consistency, temperature
+            100-340 K, pressure 0.4-2.5 x USSA-76 at its height, lapse rate,
+            density within 5 % of p/(R T), wind shear); a failure is a 422
+            naming `profile.levels[i].<field as posted>` and the rule, in the
+            units posted.
           items:
             type: object
             additionalProperties: false
-            required: [altitude_m]
             properties:
               altitude_m: { type: number }
+              altitude_ft: { type: number }
               pressure_pa: { type: number, exclusiveMinimum: 0 }
               pressure_hpa: { type: number, exclusiveMinimum: 0 }
               temperature_k: { type: number, exclusiveMinimum: 0 }
@@ -993,6 +1041,23 @@ components:
         balloon_id: { type: string }
         state: { type: string, enum: [queued, running, succeeded, failed, cancelled] }
         attempt: { type: integer, description: Times a worker started it (a restart re-runs unfinished jobs). }
+        warnings:
+          type: array
+          description: |
+            Warnings about the profile, stored with the job and its version
+            (and in the version listing's `warnings`): `wind_gap` (more than
+            1500 m between levels with wind), `balloon_top_below_max_q` (top
+            complete level below the reference flight's max-q altitude,
+            13 682 m above the lowest level), `release_time_far_from_planned`
+            (more than 6 h from `planned_launch_time`),
+            `wind_change_from_previous_version` (r.m.s. wind change from the
+            launch's latest version over 5-20 km above 10 m/s; the value is
+            in the version's provenance `wind_change_from_previous`).
+          items:
+            type: object
+            properties:
+              code: { type: string }
+              message: { type: string }
         created_at: { type: string, format: date-time }
         started_at: { type: string, format: date-time }
         finished_at: { type: string, format: date-time }

@@ -10,6 +10,12 @@
 //! - [`sounding`]: the two radiosonde text layouts shipped under
 //!   `data/soundings/` (University of Wyoming TEXT:LIST and whitespace
 //!   columns) and [`parse_sounding_text`], which tells them apart;
+//! - [`formats`]: every format real soundings come in (IEM RAOB JSON,
+//!   Wyoming HTML, IGRA2, CSV with unit headers, and the above), told from
+//!   the content by [`parse_profile_text`];
+//! - [`plausible`]: the physical plausibility checks every measured
+//!   profile passes (hydrostatic consistency, envelopes, lapse rate,
+//!   density, wind shear), each limit a documented constant;
 //! - [`prepare`]: [`prepare_environment`], the blend of the measured profile
 //!   with the mission's mean profile into the prepared atmosphere and wind
 //!   tables.
@@ -17,11 +23,15 @@
 //! Every height leaving this module is an ellipsoidal height h (MODEL.md
 //! §3); every wind is the direction the air moves toward.
 
+pub mod formats;
 pub mod json;
 pub mod measured;
+pub mod plausible;
 pub mod prepare;
 pub mod sounding;
+pub mod warnings;
 
+pub use formats::{detect_format, parse_profile_text, ProfileFormat};
 pub use json::{parse_measured_json, MeasuredLevelJson, MeasuredProfileJson};
 pub use measured::{
     ellipsoidal_height_m, geopotential_to_geometric_m, wind_components_m_s, HeightKind,

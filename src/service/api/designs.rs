@@ -8,17 +8,21 @@ use uuid::Uuid;
 
 use super::jobs::job_response;
 use super::AppState;
+use crate::engine::environment::warnings::{rms_wind_change_m_s, wind_change_warning};
+use crate::engine::models::case::EnvironmentCase;
 use crate::service::error::{ApiJson, ApiPath, AppError};
 use crate::service::ids::check_id;
 use crate::service::jobs::run_cpu;
 use crate::service::request::DesignRequest;
-use crate::service::store::{Created, NewJob};
+use crate::service::store::{Created, NewJob, VersionSelector};
 use crate::service::time::now_rfc3339;
 use crate::service::worker::{NoPlace, QueuedJob};
 
 /// Accept a design: 202 with the new job, 200 with the existing job when
 /// the (launch, balloon id) was posted before, 503 + Retry-After when the
-/// queue is full. Nothing is stored for a refused post.
+/// queue is full or the store cannot write, 429 + Retry-After when the
+/// launch has `max_queued_per_launch` designs queued. Nothing is stored for
+/// a refused post.
 pub async fn post_design(
     State(st): State<AppState>,
     ApiPath(launch): ApiPath<String>,
@@ -35,7 +39,29 @@ pub async fn post_design(
     let min_levels = st.settings.min_profile_levels;
     let balloon_id = req.balloon.id.clone();
     // Preparing the environment and checking the model is CPU work.
-    let prepared = run_cpu(&st.cpu, move || req.prepare(&missions, min_levels)).await??;
+    let mut prepared = run_cpu(&st.cpu, move || req.prepare(&missions, min_levels)).await??;
+    // The r.m.s. wind change from the launch's latest version (5-20 km).
+    if let Some(previous) = st
+        .store
+        .get_version(&launch, VersionSelector::Latest)
+        .await?
+    {
+        if let Ok(env) = serde_json::from_str::<EnvironmentCase>(&previous.environment) {
+            if let Some(rms) = rms_wind_change_m_s(&env.wind, &prepared.case.environment.wind) {
+                if let Some(p) = prepared.provenance.as_object_mut() {
+                    p.insert(
+                        "wind_change_from_previous".into(),
+                        serde_json::json!({ "version": previous.head.version, "rms_m_s_5_20_km": rms }),
+                    );
+                    if let Some(w) = wind_change_warning(rms, previous.head.version) {
+                        if let Some(list) = p.get_mut("warnings").and_then(|v| v.as_array_mut()) {
+                            list.push(serde_json::to_value(w).map_err(AppError::internal)?);
+                        }
+                    }
+                }
+            }
+        }
+    }
     let place = match st.pool.queue().reserve() {
         Ok(p) => p,
         Err(NoPlace::Full) => {
@@ -66,7 +92,27 @@ pub async fn post_design(
         provenance: serde_json::to_string(&prepared.provenance).map_err(AppError::internal)?,
         created_at: now_rfc3339(),
     };
-    match st.store.create_job(job).await? {
+    let cap = st.settings.max_queued_per_launch;
+    let created = st
+        .store
+        .create_job_capped(job, i64::try_from(cap).unwrap_or(i64::MAX))
+        .await?;
+    let Some(created) = created else {
+        // This launch's own backlog, not the service's health: 429, and
+        // the job was not stored.
+        let retry = retry_after_s(&st);
+        let mut e = AppError::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            "launch_queue_full",
+            format!(
+                "launch {launch} has {cap} designs queued already (max_queued_per_launch); \
+                 retry in about {retry} s"
+            ),
+        );
+        e.retry_after_s = Some(retry);
+        return Err(e);
+    };
+    match created {
         Created::New(rec) => {
             let queued = QueuedJob::of(&rec);
             queued
