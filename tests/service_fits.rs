@@ -62,16 +62,16 @@ async fn wait_fit(app: &TestApp, id: &str) -> Value {
     }
 }
 
-/// Rows in the fits table, straight from the database file.
+/// Rows in the fits table, as the store counts them on `/metrics` (the
+/// service holds its SQLite file in exclusive locking mode, so no second
+/// connection can read it while it runs).
 async fn stored_fits(app: &TestApp) -> i64 {
-    let url = format!("sqlite://{}", app.dir.path().join("chango.db").display());
-    let mut c = sqlx::SqliteConnection::connect(&url).await.unwrap();
-    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM engine_out_fits")
-        .fetch_one(&mut c)
-        .await
-        .unwrap();
-    c.close().await.unwrap();
-    n
+    let text = app.get("/metrics").await.text().await.unwrap();
+    text.lines()
+        .find(|l| l.starts_with("chango_store_rows{table=\"engine_out_fits\"}"))
+        .and_then(|l| l.split_whitespace().last())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no engine_out_fits row count on /metrics:\n{text}"))
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
