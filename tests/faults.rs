@@ -815,6 +815,30 @@ async fn post_recorded(
     )
 }
 
+/// Post `body` until the store takes it again (202), allowing only the
+/// documented 503 meanwhile; the accepted job's id and how long it took.
+async fn post_until_accepted(
+    client: &reqwest::Client,
+    ledger: &Ledger,
+    base: &str,
+    path: &str,
+    body: &Value,
+    limit: Duration,
+    what: &str,
+) -> (String, Duration) {
+    let id = std::sync::Mutex::new(None::<String>);
+    let took = within(limit, what, || async {
+        let (s, job, _) = post_recorded(client, ledger, base, path, body).await;
+        assert!(s == 202 || s == 503, "{s} {job}");
+        if s == 202 {
+            *id.lock().unwrap() = Some(job["id"].as_str().unwrap().to_string());
+        }
+        s == 202
+    })
+    .await;
+    (id.into_inner().unwrap().expect("accepted"), took)
+}
+
 /// Poll a job until `done(state)`, recording every answer.
 async fn job_until(
     client: &reqwest::Client,
@@ -1041,25 +1065,14 @@ async fn unwritable_sqlite_answers_503_and_recovers_without_a_restart() {
         || async { get_recorded(client, ledger, &base, "/readyz").await.0 == 200 },
     )
     .await;
-    let b3_id = std::sync::Mutex::new(None::<String>);
-    let write = within(
+    let (b3_id, write) = post_until_accepted(
+        client,
+        ledger,
+        &base,
+        "/v1/launches/immut/designs",
+        &design_body("B3"),
         Duration::from_secs(10),
         "a post accepted after the fault",
-        || async {
-            let (s, job, _) = post_recorded(
-                client,
-                ledger,
-                &base,
-                "/v1/launches/immut/designs",
-                &design_body("B3"),
-            )
-            .await;
-            assert!(s == 202 || s == 503, "{s} {job}");
-            if s == 202 {
-                *b3_id.lock().unwrap() = Some(job["id"].as_str().unwrap().to_string());
-            }
-            s == 202
-        },
     )
     .await;
     let b2 = job_until(
@@ -1076,7 +1089,7 @@ async fn unwritable_sqlite_answers_503_and_recovers_without_a_restart() {
         client,
         ledger,
         &base,
-        &b3_id.into_inner().unwrap().unwrap(),
+        &b3_id,
         Duration::from_secs(120),
         |s| s == "succeeded",
     )
@@ -1237,32 +1250,21 @@ async fn dropped_postgres_database_answers_503_and_recovers_when_it_is_back() {
         || async { get_recorded(&client, &ledger, &base, "/readyz").await.0 == 200 },
     )
     .await;
-    let b2_id = std::sync::Mutex::new(None::<String>);
-    let write = within(
+    let (b2_id, write) = post_until_accepted(
+        &client,
+        &ledger,
+        &base,
+        "/v1/launches/pg/designs",
+        &design_body("B2"),
         Duration::from_secs(15),
         "a post accepted once the database is back",
-        || async {
-            let (s, job, _) = post_recorded(
-                &client,
-                &ledger,
-                &base,
-                "/v1/launches/pg/designs",
-                &design_body("B2"),
-            )
-            .await;
-            assert!(s == 202 || s == 503, "{s} {job}");
-            if s == 202 {
-                *b2_id.lock().unwrap() = Some(job["id"].as_str().unwrap().to_string());
-            }
-            s == 202
-        },
     )
     .await;
     job_until(
         &client,
         &ledger,
         &base,
-        &b2_id.into_inner().unwrap().unwrap(),
+        &b2_id,
         Duration::from_secs(120),
         |s| s == "succeeded",
     )

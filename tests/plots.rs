@@ -493,6 +493,8 @@ fn assessment_plot_has_two_panels_two_flights_and_their_peaks() {
                 .collect();
             assert_eq!(panels, vec!["alpha_t", "q_alpha_t"], "{event} of {label}");
             for m in &marks {
+                // Attributes are written rounded to 0.01 (`svg::px`): the
+                // time is within half of that, plus float slack.
                 assert!((attr_f64(m, "data-time-s") - time).abs() < 0.006);
                 let line = m
                     .children()
@@ -501,6 +503,7 @@ fn assessment_plot_has_two_panels_two_flights_and_their_peaks() {
                 // x = 90 + 830 * t / 150 (125 s of flight: the axis has
                 // nice ticks, 0..150 s).
                 let x = 90.0 + 830.0 * time / 150.0;
+                // The same 0.01 rounding of written coordinates.
                 assert!((attr_f64(&line, "x1") - x).abs() < 0.01, "{event}: {x}");
             }
         }

@@ -326,7 +326,8 @@ impl<D: Dialect> SqlStore<D> {
     }
 }
 
-/// Steps jobs and sets share (`table`: `jobs` or `mc_sets`).
+/// Steps jobs, sets and fits share (`table`: `jobs`, `mc_sets` or
+/// `engine_out_fits`).
 impl<D: Dialect> SqlStore<D>
 where
     for<'c> &'c mut Conn<D>: Executor<'c, Database = D::DB>,
@@ -360,6 +361,65 @@ where
         }
         let state = self.state(table, id).await?.context(unknown)?;
         Ok(Finish::NotRunning(state))
+    }
+
+    /// Extend this replica's lease (`{lease}`) on running row `id` of
+    /// `table` (`jobs` or `engine_out_fits`); `false` when it is no longer
+    /// running here.
+    async fn renew(&self, table: &str, id: &str) -> StoreResult<bool> {
+        let sql = self.sql(&format!(
+            "UPDATE {table} SET {{lease}} = {{lease_until}} \
+             WHERE id = $1 AND state = 'running' AND claimed_by = $2"
+        ));
+        let n = sqlx::query(&sql)
+            .bind(id)
+            .bind(self.options.replica.as_str())
+            .execute(&self.pool)
+            .await?
+            .rows_affected();
+        Ok(n == 1)
+    }
+
+    /// Running here -> queued, the claim cleared (`jobs` or
+    /// `engine_out_fits`).
+    async fn requeue(&self, table: &str, id: &str, now: &str) -> StoreResult<()> {
+        let sql = self.sql(&format!(
+            "UPDATE {table} SET state = 'queued', updated_at = $2, claimed_by = NULL, {{lease}} = NULL \
+             WHERE id = $1 AND state = 'running' AND claimed_by = $3"
+        ));
+        sqlx::query(&sql)
+            .bind(id)
+            .bind(now)
+            .bind(self.options.replica.as_str())
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Queued, or running here -> failed with `error` (`jobs` or
+    /// `engine_out_fits`; `unknown`: the error for no row).
+    async fn fail(
+        &self,
+        table: &str,
+        id: &str,
+        error: &str,
+        now: &str,
+        unknown: &'static str,
+    ) -> StoreResult<Finish> {
+        let sql = self.sql(&format!(
+            "UPDATE {table} SET state = 'failed', error = $2, finished_at = $3, updated_at = $3, \
+                                {{lease}} = NULL \
+             WHERE id = $1 AND (state = 'queued' OR (state = 'running' AND claimed_by = $4))"
+        ));
+        let n = sqlx::query(&sql)
+            .bind(id)
+            .bind(error)
+            .bind(now)
+            .bind(self.options.replica.as_str())
+            .execute(&self.pool)
+            .await?
+            .rows_affected();
+        self.finished(n, table, id, unknown).await
     }
 
     /// Queued or running -> cancelled, clearing the claim column `lease`
@@ -604,16 +664,7 @@ where
     }
 
     async fn renew_lease(&self, id: Uuid) -> StoreResult<bool> {
-        let n = sqlx::query(&self.sql(
-            "UPDATE jobs SET {lease} = {lease_until} \
-             WHERE id = $1 AND state = 'running' AND claimed_by = $2",
-        ))
-        .bind(id.to_string())
-        .bind(self.replica())
-        .execute(&self.pool)
-        .await?
-        .rows_affected();
-        Ok(n == 1)
+        self.renew("jobs", &id.to_string()).await
     }
 
     async fn latest_version(&self, launch: &str) -> StoreResult<Option<i64>> {
@@ -702,20 +753,14 @@ where
     }
 
     async fn fail_job(&self, id: Uuid, error: &str, now: &str) -> StoreResult<Finish> {
-        let id_s = id.to_string();
-        let n = sqlx::query(&self.sql(
-            "UPDATE jobs SET state = 'failed', error = $2, finished_at = $3, updated_at = $3, {lease} = NULL \
-             WHERE id = $1 AND (state = 'queued' OR (state = 'running' AND claimed_by = $4))",
-        ))
-        .bind(id_s.as_str())
-        .bind(error)
-        .bind(now)
-        .bind(self.replica())
-        .execute(&self.pool)
-        .await?
-        .rows_affected();
-        self.finished(n, "jobs", &id_s, "failing an unknown job")
-            .await
+        self.fail(
+            "jobs",
+            &id.to_string(),
+            error,
+            now,
+            "failing an unknown job",
+        )
+        .await
     }
 
     async fn cancel_job(&self, id: Uuid, now: &str) -> StoreResult<Option<JobState>> {
@@ -723,16 +768,7 @@ where
     }
 
     async fn requeue_job(&self, id: Uuid, now: &str) -> StoreResult<()> {
-        sqlx::query(&self.sql(
-            "UPDATE jobs SET state = 'queued', updated_at = $2, claimed_by = NULL, {lease} = NULL \
-             WHERE id = $1 AND state = 'running' AND claimed_by = $3",
-        ))
-        .bind(id.to_string())
-        .bind(now)
-        .bind(self.replica())
-        .execute(&self.pool)
-        .await?;
-        Ok(())
+        self.requeue("jobs", &id.to_string(), now).await
     }
 
     async fn recover_jobs(&self, now: &str) -> StoreResult<Vec<JobRecord>> {
@@ -1203,22 +1239,15 @@ where
         ))
         .bind(now)
         .bind(self.replica())
-        .fetch_optional(&self.pool)
-        .await?;
+        .fetch_all(&self.pool)
+        .await?
+        .into_iter()
+        .next();
         row.as_ref().map(fit_of).transpose()
     }
 
     async fn renew_fit(&self, id: Uuid) -> StoreResult<bool> {
-        let n = sqlx::query(&self.sql(
-            "UPDATE engine_out_fits SET {lease} = {lease_until} \
-             WHERE id = $1 AND state = 'running' AND claimed_by = $2",
-        ))
-        .bind(id.to_string())
-        .bind(self.replica())
-        .execute(&self.pool)
-        .await?
-        .rows_affected();
-        Ok(n == 1)
+        self.renew("engine_out_fits", &id.to_string()).await
     }
 
     async fn complete_fit(&self, id: Uuid, result: &str, now: &str) -> StoreResult<Finish> {
@@ -1240,34 +1269,18 @@ where
     }
 
     async fn fail_fit(&self, id: Uuid, error: &str, now: &str) -> StoreResult<Finish> {
-        let id_s = id.to_string();
-        let n = sqlx::query(&self.sql(
-            "UPDATE engine_out_fits SET state = 'failed', error = $2, finished_at = $3, updated_at = $3, \
-                                        {lease} = NULL \
-             WHERE id = $1 AND (state = 'queued' OR (state = 'running' AND claimed_by = $4))",
-        ))
-        .bind(id_s.as_str())
-        .bind(error)
-        .bind(now)
-        .bind(self.replica())
-        .execute(&self.pool)
-        .await?
-        .rows_affected();
-        self.finished(n, "engine_out_fits", &id_s, "failing an unknown fit")
-            .await
+        self.fail(
+            "engine_out_fits",
+            &id.to_string(),
+            error,
+            now,
+            "failing an unknown fit",
+        )
+        .await
     }
 
     async fn release_fit(&self, id: Uuid, now: &str) -> StoreResult<()> {
-        sqlx::query(&self.sql(
-            "UPDATE engine_out_fits SET state = 'queued', updated_at = $2, claimed_by = NULL, {lease} = NULL \
-             WHERE id = $1 AND state = 'running' AND claimed_by = $3",
-        ))
-        .bind(id.to_string())
-        .bind(now)
-        .bind(self.replica())
-        .execute(&self.pool)
-        .await?;
-        Ok(())
+        self.requeue("engine_out_fits", &id.to_string(), now).await
     }
 
     async fn recover_fits(&self, now: &str) -> StoreResult<u64> {
