@@ -508,6 +508,53 @@ async fn concurrent_claims_hand_each_job_to_one_replica() {
     }
 }
 
+/// The per-launch queue cap holds when many posts arrive at the same
+/// instant through two replicas: exactly `cap` are stored, the rest are
+/// refused (None) and stored nothing, and another launch is unaffected.
+/// Without the launch lock, PostgreSQL's concurrent INSERT … SELECT COUNT
+/// statements each count the queue before the others commit and overshoot.
+#[tokio::test]
+async fn concurrent_capped_creates_never_exceed_the_launch_cap() {
+    const TEST: &str = "concurrent_capped_creates_never_exceed_the_launch_cap";
+    const CAP: i64 = 5;
+    for b in backends(TEST).await {
+        let other = b.replica("b", Duration::from_secs(30)).await;
+        for round in 0..3 {
+            let launch = format!("L{round}");
+            let tasks: Vec<_> = (0..24)
+                .map(|k| {
+                    let s = if k % 2 == 0 {
+                        b.store.clone()
+                    } else {
+                        other.clone()
+                    };
+                    let launch = launch.clone();
+                    tokio::spawn(async move {
+                        s.create_job_capped(job(&launch, &format!("B{k}")), CAP)
+                            .await
+                            .unwrap()
+                    })
+                })
+                .collect();
+            let mut stored = 0;
+            for t in tasks {
+                match t.await.unwrap() {
+                    Some(Created::New(_)) => stored += 1,
+                    Some(Created::Existing(j)) => panic!("{}: balloon existed: {j:?}", b.name),
+                    None => {}
+                }
+            }
+            assert_eq!(stored, CAP, "{} round {round}: stored", b.name);
+            assert_eq!(
+                b.store.list_jobs(&launch).await.unwrap().len() as i64,
+                CAP,
+                "{} round {round}: a refused post stored a job",
+                b.name
+            );
+        }
+    }
+}
+
 // ---- Monte Carlo sets -------------------------------------------------
 
 fn mc_set(key: Option<&str>, cases: u32, chunk_cases: u32) -> NewMcSet {

@@ -81,6 +81,10 @@ impl Dialect for PgDialect {
          RETURNING last_version AS version";
 
     const SIZE_BYTES: &'static str = "SELECT pg_database_size(current_database()) AS n";
+    // An advisory lock keyed by the launch (its 64-bit text hash, in a
+    // key space of its own), held to the end of the transaction.
+    const LOCK_LAUNCH_QUEUE: Option<&'static str> =
+        Some("SELECT pg_advisory_xact_lock(hashtextextended('chango.launch-queue:' || $1, 0))");
     const MIGRATIONS: &'static [(i64, &'static str, &'static str)] = MIGRATIONS;
 
     fn lease_until(ms: i64) -> String {

@@ -86,6 +86,10 @@ pub trait Dialect: std::fmt::Debug + Send + Sync + 'static {
     const NEXT_VERSION: &'static str;
     /// The database's size in bytes: one row, column `n`.
     const SIZE_BYTES: &'static str;
+    /// A statement that serialises job creation for launch `$1` until the
+    /// transaction ends, where other processes may create jobs at the same
+    /// time; `None` where one writer at a time is the backend's own rule.
+    const LOCK_LAUNCH_QUEUE: Option<&'static str>;
     /// The embedded migrations `(version, description, SQL)`, in order.
     const MIGRATIONS: &'static [(i64, &'static str, &'static str)];
 
@@ -498,28 +502,41 @@ where
     ) -> StoreResult<Option<Created>> {
         // One statement: the job is stored whole, with its cap checked, or
         // not at all (an error after it would leave a job the client was
-        // told nothing of).
-        let row = sqlx::query(&self.sql(
+        // told nothing of). Where replicas share the database, a
+        // transaction-scoped lock on the launch comes first, so two posts
+        // at the same instant cannot both count the same queue and
+        // overshoot the cap; it is released at commit or rollback.
+        let insert = self.sql(
             "INSERT INTO jobs (id, launch, balloon_id, state, request, case_json, provenance, attempt, \
                                created_at, updated_at) \
              SELECT $1, $2, $3, 'queued', $4, $5, $6, 0, $7, $7 \
              WHERE (SELECT COUNT(*) FROM jobs q WHERE q.launch = $2 AND q.state = 'queued') < $8 \
              ON CONFLICT (launch, balloon_id) DO NOTHING \
              RETURNING {job_columns}",
-        ))
-        .bind(job.id.to_string())
-        .bind(job.launch.as_str())
-        .bind(job.balloon_id.as_str())
-        .bind(job.request.as_str())
-        .bind(job.case_json.as_str())
-        .bind(job.provenance.as_str())
-        .bind(job.created_at.as_str())
-        .bind(max_queued)
-        .fetch_all(&self.pool)
-        .await?
-        .into_iter()
-        .next();
-        if let Some(row) = row {
+        );
+        let query = sqlx::query(&insert)
+            .bind(job.id.to_string())
+            .bind(job.launch.as_str())
+            .bind(job.balloon_id.as_str())
+            .bind(job.request.as_str())
+            .bind(job.case_json.as_str())
+            .bind(job.provenance.as_str())
+            .bind(job.created_at.as_str())
+            .bind(max_queued);
+        let rows = match D::LOCK_LAUNCH_QUEUE {
+            None => query.fetch_all(&self.pool).await?,
+            Some(lock) => {
+                let mut tx = self.begin().await?;
+                sqlx::query(lock)
+                    .bind(job.launch.as_str())
+                    .execute(&mut *tx)
+                    .await?;
+                let rows = query.fetch_all(&mut *tx).await?;
+                tx.commit().await?;
+                rows
+            }
+        };
+        if let Some(row) = rows.into_iter().next() {
             return Ok(Some(Created::New(job_of(&row)?)));
         }
         Ok(self

@@ -94,6 +94,8 @@ impl Dialect for SqliteDialect {
 
     const SIZE_BYTES: &'static str =
         "SELECT page_count * page_size AS n FROM pragma_page_count(), pragma_page_size()";
+    // One writer at a time: the single INSERT is serialised already.
+    const LOCK_LAUNCH_QUEUE: Option<&'static str> = None;
     const MIGRATIONS: &'static [(i64, &'static str, &'static str)] = MIGRATIONS;
 
     fn lease_until(ms: i64) -> String {
