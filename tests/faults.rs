@@ -2,7 +2,11 @@
 //! slow and idle clients against the header-read and idle timeouts and the
 //! connection cap (the probes still answer at the cap), SIGTERM with idle
 //! connections open, and heavy bodies (negotiated gzip and br, 304s on
-//! versions and plots, the light version view).
+//! versions and plots, the light version view), and store faults: an
+//! unwritable SQLite store during a design's and during an engine-out
+//! fit's finish, SIGKILL while a finish is pending, a dropped and
+//! re-created PostgreSQL database, and the per-launch queue cap with the
+//! retention of refused work.
 //!
 //! Every test records its answers in a `Ledger` and ends with the checks of
 //! `common::invariants` (no 5xx but the documented 503s, no version lost or
@@ -1149,6 +1153,145 @@ async fn sigkill_during_a_finish_the_store_refused_loses_nothing() {
     ledger.assert_no_undocumented_5xx();
     assert_nothing_stored(client, &base, "killed", "B-refused").await;
     assert_versions_exact(client, &base, "killed", &["B1", "B2"]).await;
+}
+
+/// Poll an engine-out fit until `done(state)`, recording every answer.
+async fn fit_until(
+    client: &reqwest::Client,
+    ledger: &Ledger,
+    base: &str,
+    id: &str,
+    limit: Duration,
+    done: impl Fn(&str) -> bool,
+) -> Value {
+    let start = Instant::now();
+    loop {
+        let (status, fit) =
+            get_recorded(client, ledger, base, &format!("/v1/engine-out-fits/{id}")).await;
+        if status == 200 && done(fit["state"].as_str().unwrap_or("")) {
+            return fit;
+        }
+        assert!(
+            start.elapsed() < limit,
+            "fit {id}: not done within {limit:?}: {status} {fit}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// An engine-out fit whose finish meets the fault (the SQLite files made
+/// immutable while it runs, held for twice a fit's run time + 3 s, well
+/// inside the 30 s the outcome is retried): the same run's outcome is
+/// stored once after the fault clears (attempt 1, not run again), within
+/// 10 s, and equals a fit of the same table made without a fault; no 500.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fit_whose_finish_meets_the_fault_is_stored_once_after_it_clears() {
+    let dir = tempfile::tempdir().unwrap();
+    if let Err(why) = immutable_attribute_works(dir.path()) {
+        eprintln!("SKIPPED the unwritable-SQLite fit test: {why}");
+        return;
+    }
+    std::fs::create_dir_all(dir.path().join("db")).unwrap();
+    write_slow_mission(&dir.path().join("missions"));
+    let server = sqlite_server(dir.path());
+    let base = server.base.clone();
+    let client = fresh_client();
+    let ledger = Ledger::default();
+    let (client, ledger) = (&client, &ledger);
+    let (s, job, _) = post_recorded(
+        client,
+        ledger,
+        &base,
+        "/v1/launches/fitfault/designs",
+        // The slow mission: a fit on its table runs long enough to set the
+        // fault while it runs.
+        &slow_body("B1"),
+    )
+    .await;
+    assert_eq!(s, 202, "{job}");
+    job_until(
+        client,
+        ledger,
+        &base,
+        job["id"].as_str().unwrap(),
+        Duration::from_secs(120),
+        |s| s == "succeeded",
+    )
+    .await;
+    let post = "/v1/launches/fitfault/chi-tables/1/engine-out-fit";
+    let body = serde_json::json!({ "engine_out_times_s": [40.0, 80.0], "solver": "lm" });
+    // A fit without a fault: its run time, and the result to compare.
+    let (s, first, _) = post_recorded(client, ledger, &base, post, &body).await;
+    assert_eq!(s, 202, "{first}");
+    let first = fit_until(
+        client,
+        ledger,
+        &base,
+        first["id"].as_str().unwrap(),
+        Duration::from_secs(180),
+        |s| s == "succeeded",
+    )
+    .await;
+    let fit_s = rfc3339_s(first["finished_at"].as_str().unwrap())
+        - rfc3339_s(first["started_at"].as_str().unwrap());
+
+    let (s, second, _) = post_recorded(client, ledger, &base, post, &body).await;
+    assert_eq!(s, 202, "{second}");
+    let id = second["id"].as_str().unwrap().to_string();
+    fit_until(client, ledger, &base, &id, Duration::from_secs(30), |s| {
+        s == "running"
+    })
+    .await;
+    let db = dir.path().join("db");
+    let mut paths: Vec<_> = std::fs::read_dir(&db)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    paths.sort();
+    paths.push(db.clone());
+    let mut attr = Immutable::set(paths);
+    let hold = Duration::from_secs_f64(2.0 * fit_s + 3.0);
+    assert!(
+        hold < Duration::from_secs(25),
+        "a fit takes {fit_s:.1} s: the fault would outlast the outcome's retry"
+    );
+    let started = Instant::now();
+    let mut server = server;
+    while started.elapsed() < hold {
+        let (s, body) =
+            get_recorded(client, ledger, &base, &format!("/v1/engine-out-fits/{id}")).await;
+        assert!(s == 200 || s == 503, "{s} {body}");
+        if s == 200 {
+            assert_eq!(body["state"], "running", "stored under the fault: {body}");
+        }
+        assert!(
+            server.child.try_wait().unwrap().is_none(),
+            "the server died under the fault"
+        );
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+    attr.clear();
+    let cleared = Instant::now();
+    let stored = fit_until(client, ledger, &base, &id, Duration::from_secs(10), |s| {
+        s == "succeeded"
+    })
+    .await;
+    let took = cleared.elapsed();
+    assert_eq!(stored["attempt"], 1, "the fit ran again: {stored}");
+    assert_eq!(
+        stored["result"]["c1_deg_per_ft"], first["result"]["c1_deg_per_ft"],
+        "the same table and request fit to the same coefficients"
+    );
+    assert_eq!(
+        stored["result"]["c2_deg_per_ft2"],
+        first["result"]["c2_deg_per_ft2"]
+    );
+    eprintln!(
+        "FAULT sqlite files immutable at a fit's finish | during: fit reads 200 running or 503 | after clearing: the same run's fit stored in {:.2} s (attempt {})",
+        took.as_secs_f64(),
+        stored["attempt"]
+    );
+    ledger.assert_no_undocumented_5xx();
 }
 
 /// The PostgreSQL database dropped under a running service, then created

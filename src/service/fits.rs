@@ -29,9 +29,9 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
 
-use super::store::{Finish, FitRecord, VersionSelector};
+use super::store::{Finish, FitRecord, Store, VersionSelector};
 use super::time::now_rfc3339;
-use super::worker::{keep_lease_with, Worker};
+use super::worker::{keep_lease_with, settle_later, Worker};
 use crate::engine::design::engine_out_fit::{
     checked_options, fit_engine_out, EngineOutFit, FitError, FitOptions, FitSolver,
 };
@@ -198,12 +198,80 @@ fn run_fit(ctx: &Worker, rec: FitRecord, timeout: Duration, run_designs: &dyn Fn
     }))
     .unwrap_or_else(|_| Outcome::Failed("internal error: the fit panicked".to_string()));
     let lease_lost = lease.stop();
-    let now = now_rfc3339();
-    let store = &ctx.store;
-    let written = match outcome {
+    let step = match outcome {
         Outcome::Done(fit) => match serde_json::to_string(&*fit) {
-            Ok(json) => match ctx.runtime.block_on(store.complete_fit(id, &json, &now)) {
-                Ok(Finish::Done(_)) => {
+            Ok(json) => Some(FitSettle::Complete { json, fit }),
+            Err(e) => Some(FitSettle::Fail(format!("internal error: {e}"))),
+        },
+        Outcome::Failed(reason) => {
+            tracing::warn!(%reason, "engine-out fit failed");
+            Some(FitSettle::Fail(reason))
+        }
+        Outcome::Release(reason) => {
+            tracing::info!(%reason, "engine-out fit given back, queued");
+            Some(FitSettle::Release)
+        }
+        Outcome::Lost => {
+            tracing::warn!(
+                lease_lost,
+                "fit stopped: its lease ran out and another replica holds it"
+            );
+            None
+        }
+    };
+    if let Some(step) = step {
+        if let Err(e) = settle_fit(ctx, id, &step) {
+            // As a design's: keep trying off this worker, then give the fit
+            // back to the queue (any worker's claim takes it from there).
+            tracing::error!(error = ?e, "could not store the fit's outcome; retrying in the background");
+            let (store, rt) = (ctx.store.clone(), ctx.runtime.clone());
+            let (back_store, back_rt) = (store.clone(), rt.clone());
+            let queue = ctx.queue.clone();
+            settle_later(
+                "engine-out fit",
+                move || settle_fit_with(&rt, &store, id, &step).is_ok(),
+                move || {
+                    back_rt
+                        .block_on(back_store.release_fit(id, &now_rfc3339()))
+                        .is_ok()
+                },
+                move || queue.notify_work(),
+            );
+        }
+    }
+    ctx.busy.fetch_sub(1, Ordering::SeqCst);
+}
+
+/// A fit's outcome, as the store is to take it.
+enum FitSettle {
+    /// running -> succeeded with this result.
+    Complete {
+        json: String,
+        fit: Box<EngineOutFit>,
+    },
+    /// running -> failed.
+    Fail(String),
+    /// running -> queued.
+    Release,
+}
+
+fn settle_fit(ctx: &Worker, id: Uuid, step: &FitSettle) -> anyhow::Result<()> {
+    settle_fit_with(&ctx.runtime, &ctx.store, id, step)
+}
+
+/// Write a fit's outcome; an outcome the lease no longer covers is
+/// dropped (another replica holds the fit).
+fn settle_fit_with(
+    rt: &tokio::runtime::Handle,
+    store: &Arc<dyn Store>,
+    id: Uuid,
+    step: &FitSettle,
+) -> anyhow::Result<()> {
+    let now = now_rfc3339();
+    match step {
+        FitSettle::Complete { json, fit } => {
+            match rt.block_on(store.complete_fit(id, json, &now))? {
+                Finish::Done(_) => {
                     tracing::info!(
                         c1_deg_per_ft = fit.c1_deg_per_ft,
                         c2_deg_per_ft2 = fit.c2_deg_per_ft2,
@@ -214,45 +282,21 @@ fn run_fit(ctx: &Worker, rec: FitRecord, timeout: Duration, run_designs: &dyn Fn
                         fit_wall_s = fit.wall_s,
                         "engine-out fit stored"
                     );
-                    Ok(())
                 }
-                Ok(Finish::NotRunning(state)) => {
+                Finish::NotRunning(state) => {
                     tracing::warn!(
                         state = state.as_str(),
                         "fit no longer held here (lease ran out); nothing stored"
                     );
-                    Ok(())
                 }
-                Err(e) => Err(e),
-            },
-            Err(e) => ctx
-                .runtime
-                .block_on(store.fail_fit(id, &format!("internal error: {e}"), &now))
-                .map(|_| ()),
-        },
-        Outcome::Failed(reason) => {
-            tracing::warn!(%reason, "engine-out fit failed");
-            ctx.runtime
-                .block_on(store.fail_fit(id, &reason, &now))
-                .map(|_| ())
+            }
         }
-        Outcome::Release(reason) => {
-            tracing::info!(%reason, "engine-out fit given back, queued");
-            ctx.runtime.block_on(store.release_fit(id, &now))
+        FitSettle::Fail(reason) => {
+            rt.block_on(store.fail_fit(id, reason, &now))?;
         }
-        Outcome::Lost => {
-            tracing::warn!(
-                lease_lost,
-                "fit stopped: its lease ran out and another replica holds it"
-            );
-            Ok(())
-        }
-    };
-    if let Err(e) = written {
-        // Its lease runs out and a worker (or the next start) runs it again.
-        tracing::error!(error = ?e, "could not store the fit's outcome");
+        FitSettle::Release => rt.block_on(store.release_fit(id, &now))?,
     }
-    ctx.busy.fetch_sub(1, Ordering::SeqCst);
+    Ok(())
 }
 
 /// The version's table and case, from the store.

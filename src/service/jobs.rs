@@ -51,7 +51,7 @@ use super::missions::Missions;
 use super::montecarlo::{self, McRuntime};
 use super::store::{Finish, JobProgress, JobRecord, JobState, NewVersion, Store};
 use super::time::now_rfc3339;
-use super::worker::{keep_lease_with, JobQueue, LeaseKeeper, QueuedJob, Worker};
+use super::worker::{keep_lease_with, settle_later, JobQueue, LeaseKeeper, QueuedJob, Worker};
 use crate::engine::design::{design, DesignError, DesignOptions, DesignResult};
 use crate::engine::flight::fly::fly_table;
 use crate::engine::flight::verdict::{load_verdict, LoadVerdict};
@@ -509,7 +509,7 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
             // The store cannot take the outcome now: keep trying off this
             // worker, and if it still cannot, put the job back in the queue.
             tracing::error!(error = %e, "could not store the job's outcome; retrying in the background");
-            settle_later(ctx, &rec, step);
+            settle_job_later(ctx, &rec, step);
         }
     }
     ctx.live.remove(id);
@@ -529,11 +529,6 @@ enum Settle {
     /// running -> queued.
     Requeue,
 }
-
-/// How long a worker's outcome is retried before the job is put back in
-/// the queue instead (it is then designed again: designs are
-/// deterministic, so the version is the same table).
-const SETTLE_RETRY: Duration = Duration::from_secs(30);
 
 /// Write an outcome; on error it is handed back.
 fn settle(
@@ -617,64 +612,47 @@ fn settle_with(
     }
 }
 
-/// Retry an outcome the store refused, on a thread of its own (the worker
-/// goes on): every second for [`SETTLE_RETRY`]; then the job goes back to
-/// queued (retried every 2 s until the store takes it) and into this
-/// process's queue, so it is never left running and never lost. A job
-/// another replica took over meanwhile is fenced by the store (nothing
-/// written).
-fn settle_later(ctx: &WorkerContext, rec: &JobRecord, step: Settle) {
+/// Retry an outcome the store refused (see [`settle_later`]); a job given
+/// back also goes into this process's queue.
+fn settle_job_later(ctx: &WorkerContext, rec: &JobRecord, step: Settle) {
     let rt = ctx.worker.runtime.clone();
     let store = ctx.worker.store.clone();
     let metrics = ctx.worker.metrics.clone();
     let versions = ctx.versions.clone();
     let queue = ctx.worker.queue.clone();
-    let rec = rec.clone();
-    let span = Span::current();
-    let spawned = std::thread::Builder::new()
-        .name("chango-settle".into())
-        .spawn(move || {
-            let _in = span.enter();
-            let id = rec.id;
-            let started = Instant::now();
-            let mut step = step;
-            while started.elapsed() < SETTLE_RETRY {
-                std::thread::sleep(Duration::from_secs(1));
-                match settle_with(
-                    &rt,
-                    &store,
-                    &metrics,
-                    &versions,
-                    id,
-                    &rec.launch,
-                    step,
-                    &now_rfc3339(),
-                ) {
-                    Ok(()) => {
-                        tracing::info!(
-                            after_s = started.elapsed().as_secs_f64(),
-                            "the job's outcome was stored after a store fault"
-                        );
-                        return;
-                    }
-                    Err((s, _)) => step = s,
+    let id = rec.id;
+    let launch = rec.launch.clone();
+    let queued = QueuedJob::of(rec);
+    let (back_rt, back_store) = (rt.clone(), store.clone());
+    let mut step = Some(step);
+    settle_later(
+        "job",
+        move || {
+            let Some(s) = step.take() else { return true };
+            match settle_with(
+                &rt,
+                &store,
+                &metrics,
+                &versions,
+                id,
+                &launch,
+                s,
+                &now_rfc3339(),
+            ) {
+                Ok(()) => true,
+                Err((s, _)) => {
+                    step = Some(s);
+                    false
                 }
             }
-            loop {
-                match rt.block_on(store.requeue_job(id, &now_rfc3339())) {
-                    Ok(()) => break,
-                    Err(_) => std::thread::sleep(Duration::from_secs(2)),
-                }
-            }
-            tracing::warn!(
-                after_s = started.elapsed().as_secs_f64(),
-                "the job's outcome could not be stored; the job is queued again"
-            );
-            queue.push_recovered(QueuedJob::of(&rec));
-        });
-    if let Err(e) = spawned {
-        tracing::error!(error = %e, "could not start the settling thread; the next start runs the job again");
-    }
+        },
+        move || {
+            back_rt
+                .block_on(back_store.requeue_job(id, &now_rfc3339()))
+                .is_ok()
+        },
+        move || queue.push_recovered(queued),
+    );
 }
 
 /// Renew the lease every third of its length until stopped; when the store

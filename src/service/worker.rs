@@ -1,7 +1,8 @@
 //! What the design jobs ([`super::jobs`]) and the Monte Carlo chunks
 //! ([`super::montecarlo`]) share on the worker threads: the bounded queue
-//! the workers wait on, what every worker holds ([`Worker`]), and the
-//! renewal of a running claim's lease. Both depend on this module; it
+//! the workers wait on, what every worker holds ([`Worker`]), the
+//! renewal of a running claim's lease, and the retry of an outcome the
+//! store refused ([`settle_later`]). Both depend on this module; it
 //! depends on neither.
 
 use std::collections::VecDeque;
@@ -268,5 +269,57 @@ where
     LeaseKeeper {
         done: Some(tx),
         lost,
+    }
+}
+
+/// How long a worker's outcome is retried, once a second, before the work
+/// is put back in the queue instead (it then runs again: designs and fits
+/// are deterministic, so the stored result is the same).
+pub(super) const SETTLE_RETRY: Duration = Duration::from_secs(30);
+
+/// How often giving the work back is retried once [`SETTLE_RETRY`] has
+/// passed, until the store takes it.
+const GIVE_BACK_EVERY: Duration = Duration::from_secs(2);
+
+/// Store an outcome the store refused, on a thread of its own (the worker
+/// goes on): `write` every second for [`SETTLE_RETRY`] until it answers
+/// `true`; then `give_back` (the work goes back to queued) every
+/// [`GIVE_BACK_EVERY`] until it answers `true`, then `given_back`. So a
+/// claim is never left running and its work is never lost. Work another
+/// replica took over meanwhile is fenced by the store (nothing written).
+/// Runs in the caller's span, so its lines carry the job's ids.
+pub(super) fn settle_later(
+    what: &'static str,
+    mut write: impl FnMut() -> bool + Send + 'static,
+    mut give_back: impl FnMut() -> bool + Send + 'static,
+    given_back: impl FnOnce() + Send + 'static,
+) {
+    let span = Span::current();
+    let spawned = std::thread::Builder::new()
+        .name("chango-settle".into())
+        .spawn(move || {
+            let _in = span.enter();
+            let started = Instant::now();
+            while started.elapsed() < SETTLE_RETRY {
+                std::thread::sleep(Duration::from_secs(1));
+                if write() {
+                    tracing::info!(
+                        after_s = started.elapsed().as_secs_f64(),
+                        "the {what}'s outcome was stored after a store fault"
+                    );
+                    return;
+                }
+            }
+            while !give_back() {
+                std::thread::sleep(GIVE_BACK_EVERY);
+            }
+            tracing::warn!(
+                after_s = started.elapsed().as_secs_f64(),
+                "the {what}'s outcome could not be stored; it is queued again"
+            );
+            given_back();
+        });
+    if let Err(e) = spawned {
+        tracing::error!(error = %e, "could not start the settling thread; the next start runs the {what} again");
     }
 }
