@@ -30,6 +30,13 @@ pub fn required() -> bool {
         || std::env::var("CHANGO_REQUIRE_POSTGRES").is_ok_and(|v| v == "1")
 }
 
+/// Whether the server at `admin` answers (within 5 s).
+pub async fn reachable(admin: &str) -> Result<(), String> {
+    let c = connect_admin(admin).await?;
+    let _ = c.close().await;
+    Ok(())
+}
+
 /// `url` with its database name replaced by `db`.
 pub fn with_database(url: &str, db: &str) -> String {
     let scheme_end = url.find("://").map(|i| i + 3).unwrap_or(0);
