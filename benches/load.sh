@@ -105,23 +105,20 @@ count = m["chango_design_duration_seconds_count"]
 mean = m["chango_design_duration_seconds_sum"] / count
 print(f"worker design time (claim to stored, mean of {int(count)}): {mean:.3f} s")
 PY
-# The bare design: the same case (read back from the job), by the CLI.
-if [ -n "${BENCH_DATABASE_URL:-}" ]; then
-    psql "$BENCH_DATABASE_URL" -tAc "SELECT case_json FROM jobs WHERE balloon_id = 'B-ptv-1'" > "$work/case.json"
-else
-python3 - "$work/chango.db" "$work/case.json" << 'PY'
-import sqlite3, sys
-row = sqlite3.connect(sys.argv[1]).execute(
-    "SELECT case_json FROM jobs WHERE balloon_id = 'B-ptv-1'").fetchone()
-open(sys.argv[2], "w").write(row[0])
-PY
-fi
+# The bare design: the same case by the CLI (`chango case` on the same
+# sounding and month; the service holds its SQLite file exclusively, so
+# the job's stored case cannot be read from the file while it runs). The
+# table SHA-256s printed below show it is the same design.
+"$bin" case --month 5 --sounding data/soundings/iem_raob_KTBW_1999050400Z.txt > "$work/case.json"
+echo "service version 1 table sha256: $(curl -fs "$base/v1/launches/bench/chi-tables/1?view=light" \
+    | python3 -c 'import json,sys; print(json.load(sys.stdin)["chi_table_sha256"])')"
 for i in 1 2 3; do
     start="$(now)"
-    "$bin" design "$work/case.json" --out "$work/bare" > /dev/null
+    "$bin" design "$work/case.json" --out "$work/bare" --force > "$work/bare.txt"
     end="$(now)"
     python3 -c "print(f'bare chango design of the same case, run $i: {($end - $start):.3f} s wall, process start included')"
 done
+echo "bare design table $(grep -o 'sha256 [0-9a-f]*' "$work/bare.txt")"
 
 echo "== GET latest at $connections connections for $duration s, designs running"
 ( for i in $(seq 1 200); do post "B-load-$i" > /dev/null || exit 0; sleep 0.2; done ) &
