@@ -571,6 +571,88 @@ fn parse_file<R>(
     layout: &Layout,
     parse_row: fn(&RowText<'_>) -> RowResult<R>,
 ) -> Result<RraFile<R>, RraError> {
+    let mut sections = parse_sections(file, text, 0, 1, layout, parse_row)?;
+    if sections.len() < 12 {
+        return Err(RraError::File {
+            file: file.to_owned(),
+            rule: format!(
+                "has {} sections, expected 12 months (January..December)",
+                sections.len()
+            ),
+        });
+    }
+    let annual = if sections.len() == 13 {
+        sections.pop()
+    } else {
+        None
+    };
+    Ok(RraFile {
+        file: file.to_owned(),
+        monthly: sections,
+        annual,
+    })
+}
+
+/// The text of section `number` (1 = January .. 13 = Annual): from its
+/// `T A B L E` header line up to the next header or the end, with the
+/// number of lines before it. Only header lines are looked at, so this
+/// costs a small part of a parse.
+fn section_text(text: &str, number: usize) -> Option<(usize, &str)> {
+    let mut start = None;
+    let mut offset = 0usize;
+    for (index, raw) in text.split_inclusive('\n').enumerate() {
+        if let Some((_, n)) = table_header(raw) {
+            let n = n.parse::<usize>().ok();
+            match start {
+                None if n == Some(number) => start = Some((index, offset)),
+                Some((line, from)) => return Some((line, &text[from..offset])),
+                None => {}
+            }
+        }
+        offset += raw.len();
+    }
+    start.map(|(line, from)| (line, &text[from..]))
+}
+
+/// Parse one month's section of an RRA file, with the same rules (and the
+/// same line numbers in errors) as [`parse_file`]. Checking the whole
+/// file's layout is the whole-file parse's job (tested on the embedded
+/// files); this is what a single month's mean profile needs at start-up.
+fn parse_month<R>(
+    file: &str,
+    text: &str,
+    layout: &Layout,
+    parse_row: fn(&RowText<'_>) -> RowResult<R>,
+    month: u8,
+) -> Result<RraTable<R>, RraError> {
+    if !(1..=12).contains(&month) {
+        return Err(RraError::Month { month });
+    }
+    let number = usize::from(month);
+    let (before, section) = section_text(text, number).ok_or_else(|| RraError::File {
+        file: file.to_owned(),
+        rule: format!("has no section {number} ({})", MONTH_NAMES[number - 1]),
+    })?;
+    let mut sections = parse_sections(file, section, before, number, layout, parse_row)?;
+    match (sections.pop(), sections.is_empty()) {
+        (Some(table), true) => Ok(table),
+        _ => Err(RraError::File {
+            file: file.to_owned(),
+            rule: format!("section {number} did not parse as one section"),
+        }),
+    }
+}
+
+/// Parse consecutive sections numbered from `first_number`, the text's
+/// first line being line `lines_before + 1` of the file.
+fn parse_sections<R>(
+    file: &str,
+    text: &str,
+    lines_before: usize,
+    first_number: usize,
+    layout: &Layout,
+    parse_row: fn(&RowText<'_>) -> RowResult<R>,
+) -> Result<Vec<RraTable<R>>, RraError> {
     let layout_error = |line: usize, rule: String| RraError::Layout {
         file: file.to_owned(),
         line,
@@ -583,7 +665,7 @@ fn parse_file<R>(
     let mut last_altitude_m = f64::NEG_INFINITY;
 
     for (index, raw) in text.lines().enumerate() {
-        let line = index + 1;
+        let line = lines_before + index + 1;
         let fields: Vec<&str> = raw.split_whitespace().collect();
         if fields.is_empty() || is_station_line(&fields) {
             continue;
@@ -595,7 +677,7 @@ fn parse_file<R>(
                     format!("table is `{roman}`, expected Table {}", layout.roman),
                 ));
             }
-            let expected = sections.len() + usize::from(current.is_some()) + 1;
+            let expected = first_number + sections.len() + usize::from(current.is_some());
             if number.parse::<usize>().ok() != Some(expected) {
                 return Err(layout_error(
                     line,
@@ -701,25 +783,7 @@ fn parse_file<R>(
         }
         sections.push(finish_section(file, done)?);
     }
-    if sections.len() < 12 {
-        return Err(RraError::File {
-            file: file.to_owned(),
-            rule: format!(
-                "has {} sections, expected 12 months (January..December)",
-                sections.len()
-            ),
-        });
-    }
-    let annual = if sections.len() == 13 {
-        sections.pop()
-    } else {
-        None
-    };
-    Ok(RraFile {
-        file: file.to_owned(),
-        monthly: sections,
-        annual,
-    })
+    Ok(sections)
 }
 
 /// Close a section: it must hold at least two observed rows.
@@ -988,9 +1052,65 @@ pub fn cape_canaveral_monthly_mean(
     month: u8,
     geoid_undulation_m: f64,
 ) -> Result<MeanProfile, RraError> {
-    let winds = cape_canaveral_winds_2006()?.month(month)?;
-    let thermo = cape_canaveral_thermo_2019()?.month(month)?;
+    let winds = cape_canaveral_winds_2006_month(month)?;
+    let thermo = cape_canaveral_thermo_2019_month(month)?;
     monthly_mean_profile(winds, thermo, geoid_undulation_m, RRA_JOINT_BAND_M)
+}
+
+/// Parse one month of an embedded file once; later calls share it.
+fn cached_month<R: Clone>(
+    cells: &'static [OnceLock<Result<RraTable<R>, RraError>>; 12],
+    month: u8,
+    parse: impl FnOnce() -> Result<RraTable<R>, RraError>,
+) -> Result<&'static RraTable<R>, RraError> {
+    let cell = month
+        .checked_sub(1)
+        .and_then(|i| cells.get(usize::from(i)))
+        .ok_or(RraError::Month { month })?;
+    match cell.get_or_init(parse) {
+        Ok(table) => Ok(table),
+        Err(err) => Err(err.clone()),
+    }
+}
+
+/// One month of [`cape_canaveral_winds_2006`], parsed alone (a command
+/// that needs one month's mean does not parse the other twelve sections:
+/// most of a `chango simulate`'s start-up time was that parse). Equal to
+/// the whole file's section (tested).
+///
+/// # Errors
+/// [`RraError::Month`] unless 1 <= month <= 12; otherwise only if the
+/// embedded text fails to parse (a build defect; tested).
+pub fn cape_canaveral_winds_2006_month(month: u8) -> Result<&'static RraWindTable, RraError> {
+    static CELLS: [OnceLock<Result<RraWindTable, RraError>>; 12] = [const { OnceLock::new() }; 12];
+    cached_month(&CELLS, month, || {
+        parse_month(
+            CAPE_WINDS_2006_FILE,
+            CAPE_WINDS_2006_TEXT,
+            &WIND_LAYOUT,
+            parse_wind_row,
+            month,
+        )
+    })
+}
+
+/// One month of [`cape_canaveral_thermo_2019`], parsed alone (see
+/// [`cape_canaveral_winds_2006_month`]).
+///
+/// # Errors
+/// As [`cape_canaveral_winds_2006_month`].
+pub fn cape_canaveral_thermo_2019_month(month: u8) -> Result<&'static RraThermoTable, RraError> {
+    static CELLS: [OnceLock<Result<RraThermoTable, RraError>>; 12] =
+        [const { OnceLock::new() }; 12];
+    cached_month(&CELLS, month, || {
+        parse_month(
+            CAPE_THERMO_2019_FILE,
+            CAPE_THERMO_2019_TEXT,
+            &THERMO_LAYOUT,
+            parse_thermo_row,
+            month,
+        )
+    })
 }
 
 #[cfg(test)]
@@ -1040,6 +1160,67 @@ mod tests {
             assert!(same(heights[0], first_m) && same(heights[rows - 1], last_m));
             assert!(heights.windows(2).all(|w| w[1] > w[0]));
         }
+    }
+
+    /// A month parsed alone (the start-up path) is the whole file's
+    /// section, field for field and line for line, in all three files;
+    /// months outside 1..=12 are refused.
+    #[test]
+    fn a_month_parsed_alone_equals_the_whole_files_section() {
+        for m in 1..=12u8 {
+            assert_eq!(
+                cape_canaveral_winds_2006_month(m).unwrap(),
+                winds_2006().month(m).unwrap(),
+                "2006 winds, month {m}"
+            );
+            assert_eq!(
+                cape_canaveral_thermo_2019_month(m).unwrap(),
+                thermo_2019().month(m).unwrap(),
+                "2019 thermo, month {m}"
+            );
+            let alone = parse_month(
+                CAPE_WINDS_2019_FILE,
+                CAPE_WINDS_2019_TEXT,
+                &WIND_LAYOUT,
+                parse_wind_row,
+                m,
+            )
+            .unwrap();
+            assert_eq!(
+                &alone,
+                winds_2019().month(m).unwrap(),
+                "2019 winds, month {m}"
+            );
+        }
+        for m in [0u8, 13] {
+            assert_eq!(
+                cape_canaveral_winds_2006_month(m).unwrap_err(),
+                RraError::Month { month: m }
+            );
+        }
+        // A section's errors carry the file's line numbers: a bad row in
+        // March gives the same error (file, line, field, rule) either way.
+        let (before, _) = section_text(CAPE_WINDS_2006_TEXT, 3).unwrap();
+        assert_eq!(winds_2006().month(3).unwrap().header_line(), before + 1);
+        let bad_line = before + 8; // a data row: the header takes five lines
+        let broken: String = CAPE_WINDS_2006_TEXT
+            .lines()
+            .enumerate()
+            .map(|(i, l)| {
+                if i + 1 == bad_line {
+                    format!("x{}\n", l.trim_start())
+                } else {
+                    format!("{l}\n")
+                }
+            })
+            .collect();
+        let whole = parse_wind_file("f", &broken).unwrap_err();
+        let alone = parse_month("f", &broken, &WIND_LAYOUT, parse_wind_row, 3).unwrap_err();
+        assert_eq!(alone, whole);
+        assert!(
+            matches!(&whole, RraError::Field { line, .. } if *line == bad_line),
+            "{whole}"
+        );
     }
 
     #[test]
