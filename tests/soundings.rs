@@ -5,8 +5,11 @@
 //! level and the rule.
 //!
 //! Data: `data/soundings/` (Tampa, Boise) and `tests/data/soundings/` (the
-//! IEM six-station JSON, IGRA2 Utqiagvik, Wyoming CSV Norman, Wyoming HTML
-//! Santarém); provenance in the READMEs beside them.
+//! IEM six-station JSON, IGRA2 Utqiagvik, Wyoming CSV Norman 2023 and 1999,
+//! Wyoming HTML Santarém and Norman 2018, Wyoming text Norman 2011, the
+//! GEMPAK dump of Palu); provenance in the READMEs beside them. The
+//! false-refusal measurement over every real sounding gathered from public
+//! test fixtures (these and 126 more) is in `tests/data/soundings/README.md`.
 
 use chango::engine::environment::{
     detect_format, parse_measured_json, parse_profile_text, MeasuredError, MeasuredProfile,
@@ -27,6 +30,10 @@ const IEM: &str = "tests/data/soundings/iem_raob_19990504_00Z_six_stations.json"
 const IGRA: &str = "tests/data/soundings/igra2_USM00070026-data_2010060100Z_3soundings.txt";
 const CSV: &str = "tests/data/soundings/wyoming_csv_OUN_72357_2023052212Z.csv";
 const HTML: &str = "tests/data/soundings/wyoming_html_SBSN_82244_2012010100Z.html";
+const HTML_OUN: &str = "tests/data/soundings/wyoming_html_OUN_72357_2018122212Z.html";
+const TEXT_OUN: &str = "tests/data/soundings/wyoming_text_OUN_72357_2011052212Z.txt";
+const CSV_OUN_1999: &str = "tests/data/soundings/wyoming_csv_OUN_72357_1999050400Z.csv";
+const GEMPAK_WAML: &str = "tests/data/soundings/gempak_WAML_97072_sigw_pres_unmrg.csv";
 
 /// Every real sounding shipped: (name, file, pick).
 fn every_real_sounding() -> Vec<(String, &'static str, Option<&'static str>)> {
@@ -35,6 +42,21 @@ fn every_real_sounding() -> Vec<(String, &'static str, Option<&'static str>)> {
         ("Boise BOI (TEXT:LIST)".to_string(), BOISE, None),
         ("Norman OUN (CSV)".to_string(), CSV, None),
         ("Santarem SBSN (HTML)".to_string(), HTML, None),
+        (
+            "Norman OUN 2018 (HTML, SHARPpy)".to_string(),
+            HTML_OUN,
+            None,
+        ),
+        (
+            "Norman OUN 2011 (TEXT:LIST, MetPy)".to_string(),
+            TEXT_OUN,
+            None,
+        ),
+        (
+            "Norman OUN 1999 (CSV, siphon)".to_string(),
+            CSV_OUN_1999,
+            None,
+        ),
     ];
     for s in ["CYCB", "CYSA", "KBRO", "KCHS", "KJAN", "KTBW"] {
         out.push((format!("IEM {s}"), IEM, Some(s)));
@@ -55,8 +77,9 @@ fn prepared(p: &MeasuredProfile) -> Result<EnvironmentCase, String> {
 
 #[test]
 fn no_real_sounding_is_refused() {
-    // The false-refusal count over every real sounding shipped (12
-    // soundings in 6 files, 5 formats); it must be zero. CYCB has a single
+    // The false-refusal count over every real sounding shipped that is
+    // accepted (15 soundings in 9 files, 5 formats; Palu, the one true
+    // refusal, has its own test below); it must be zero. CYCB has a single
     // complete level, so it is a usable profile (it parses and passes every
     // plausibility check) but cannot be prepared (two complete levels are
     // needed); it is counted as parsed, not as prepared.
@@ -77,7 +100,7 @@ fn no_real_sounding_is_refused() {
         }
     }
     assert!(refused.is_empty(), "false refusals: {refused:#?}");
-    assert_eq!(prepared_count, 11);
+    assert_eq!(prepared_count, 14);
 }
 
 #[test]
@@ -88,6 +111,9 @@ fn formats_are_detected_from_content() {
     assert_eq!(detect_format(&read(IGRA)), ProfileFormat::Igra2);
     assert_eq!(detect_format(&read(CSV)), ProfileFormat::Csv);
     assert_eq!(detect_format(&read(HTML)), ProfileFormat::WyomingHtml);
+    assert_eq!(detect_format(&read(HTML_OUN)), ProfileFormat::WyomingHtml);
+    assert_eq!(detect_format(&read(TEXT_OUN)), ProfileFormat::SoundingText);
+    assert_eq!(detect_format(&read(CSV_OUN_1999)), ProfileFormat::Csv);
     assert_eq!(
         detect_format(r#"{"levels": []}"#),
         ProfileFormat::JsonLevels
@@ -237,11 +263,11 @@ fn iem_json_equals_the_same_levels_as_json() {
     assert_eq!(kjan.provenance["sorted_by_height"], json!(true));
 }
 
-#[test]
-fn wyoming_html_equals_the_same_levels_as_json() {
-    // Independent reading: the page's data rows by Wyoming's fixed 7-wide
-    // columns (PRES, HGHT, TEMP, DWPT, RELH, MIXR, DRCT, SKNT, ...).
-    let page = read(HTML);
+/// Independent reading of a Wyoming TEXT:LIST table (text or the saved
+/// HTML page): the data rows after the second rule line, up to `</PRE>` or
+/// the end, by Wyoming's fixed 7-wide columns (PRES, HGHT, TEMP, DWPT,
+/// RELH, MIXR, DRCT, SKNT, ...), as JSON levels.
+fn wyoming_rows_as_json(page: &str) -> Vec<Value> {
     let mut levels = Vec::new();
     let mut in_table = false;
     let mut rules = 0;
@@ -269,6 +295,13 @@ fn wyoming_html_equals_the_same_levels_as_json() {
             levels.push(l);
         }
     }
+    levels
+}
+
+#[test]
+fn wyoming_html_equals_the_same_levels_as_json() {
+    let page = read(HTML);
+    let levels = wyoming_rows_as_json(&page);
     assert_eq!(levels.len(), 68, "69 rows, the first without a height");
     let from_format = parse_profile_text(&page, None).unwrap();
     // Line 10 of the page (the surface row) has no height.
@@ -281,6 +314,51 @@ fn wyoming_html_equals_the_same_levels_as_json() {
         &prepared(&from_format).unwrap(),
         &prepared(&from_json_levels(levels)).unwrap(),
         "SBSN",
+    );
+}
+
+#[test]
+fn wyoming_html_with_its_station_block_equals_the_same_levels_as_json() {
+    // Norman 2018-12-22 12Z as SHARPpy ships it: the page with its station
+    // block, a 128 kt jet near 11 km, and two reports at 44.0 hPa (21 336 m,
+    // the 70 000 ft wind report, and 21 330 m) that §11 merges.
+    let page = read(HTML_OUN);
+    let levels = wyoming_rows_as_json(&page);
+    assert_eq!(levels.len(), 105, "105 rows, every one with a height");
+    let from_format = parse_profile_text(&page, None).unwrap();
+    assert_eq!(from_format.levels.len(), 104);
+    assert_eq!(
+        from_format.provenance["same_pressure_merged"],
+        json!([{"kept": 73, "folded": 72}])
+    );
+    assert_eq!(from_format.provenance["station"]["identifier"], "OUN");
+    assert_eq!(
+        from_format.provenance["station"]["elevation_m"],
+        json!(345.0)
+    );
+    assert_same_environment(
+        &prepared(&from_format).unwrap(),
+        &prepared(&from_json_levels(levels)).unwrap(),
+        "OUN 2018 HTML",
+    );
+}
+
+#[test]
+fn wyoming_text_equals_the_same_levels_as_json() {
+    // Norman 2011-05-22 12Z as MetPy ships it: the title line, no station
+    // block, and the 1000 hPa row below the ground (36 m, the surface being
+    // 966 hPa at 345 m) with a height only.
+    let text = read(TEXT_OUN);
+    let levels = wyoming_rows_as_json(&text);
+    assert_eq!(levels.len(), 71);
+    let from_format = parse_profile_text(&text, None).unwrap();
+    assert_eq!(from_format.levels.len(), 71);
+    assert!((from_format.levels[0].height_m - 36.0).abs() < 1e-9);
+    assert_eq!(from_format.levels[0].temperature_k, None);
+    assert_same_environment(
+        &prepared(&from_format).unwrap(),
+        &prepared(&from_json_levels(levels)).unwrap(),
+        "OUN 2011 text",
     );
 }
 
@@ -334,29 +412,96 @@ fn igra2_equals_the_same_levels_as_json() {
 
 #[test]
 fn csv_equals_the_same_levels_as_json() {
-    let text = read(CSV);
-    let mut levels = Vec::new();
-    for line in text.lines().skip(1) {
-        let v: Vec<Option<f64>> = line
-            .split(',')
-            .map(|s| s.trim().parse::<f64>().ok().and_then(nan_free))
-            .collect();
-        // pressure_hPa 3, geopotential height_m 4, temperature_C 5,
-        // wind direction_degree 11, wind speed_m/s 12.
-        let w = match (v[12], v[11]) {
-            (Some(s), Some(d)) => Some(("wind_speed_m_s", s, d)),
-            _ => None,
-        };
-        if let Some(j) = json_level(v[4], v[3].map(|p| ("pressure_hpa", p)), v[5], w) {
-            levels.push(j);
+    // Norman 2023 and 1999 (the 3 May 1999 tornado outbreak's evening
+    // sounding, ending at 251 hPa with its wind fields blank), both in the
+    // Wyoming TEXT:CSV layout.
+    for (file, rows) in [(CSV, None), (CSV_OUN_1999, Some(31))] {
+        let text = read(file);
+        let mut levels = Vec::new();
+        for line in text.lines().skip(1) {
+            let v: Vec<Option<f64>> = line
+                .split(',')
+                .map(|s| s.trim().parse::<f64>().ok().and_then(nan_free))
+                .collect();
+            // pressure_hPa 3, geopotential height_m 4, temperature_C 5,
+            // wind direction_degree 11, wind speed_m/s 12.
+            let w = match (v[12], v[11]) {
+                (Some(s), Some(d)) => Some(("wind_speed_m_s", s, d)),
+                _ => None,
+            };
+            if let Some(j) = json_level(v[4], v[3].map(|p| ("pressure_hpa", p)), v[5], w) {
+                levels.push(j);
+            }
         }
+        if let Some(n) = rows {
+            assert_eq!(levels.len(), n, "{file}");
+        }
+        let from_format = parse_profile_text(&text, None).unwrap();
+        assert_same_environment(
+            &prepared(&from_format).unwrap(),
+            &prepared(&from_json_levels(levels)).unwrap(),
+            file,
+        );
     }
-    let from_format = parse_profile_text(&text, None).unwrap();
-    assert_same_environment(
-        &prepared(&from_format).unwrap(),
-        &prepared(&from_json_levels(levels)).unwrap(),
-        "OUN CSV",
+}
+
+/// MetPy's GEMPAK dump of Palu (WAML, WMO 97072) with its header given the
+/// GEMPAK units (PRES hPa, TEMP and DWPT °C, DRCT deg, SPED m/s, HGHT
+/// geopotential m) and the -9999 sentinel made an empty (missing) field,
+/// the data rows from `skip` on.
+fn waml_csv(skip: usize) -> String {
+    let text = read(GEMPAK_WAML);
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("PRES,TEMP,DWPT,DRCT,SPED,HGHT"));
+    let mut out = vec!["pressure_hPa,temperature_C,dew point temperature_C,\
+         wind direction_degree,wind speed_m/s,geopotential height_m"
+        .to_string()];
+    for line in lines.skip(skip) {
+        let fields: Vec<&str> = line
+            .split(',')
+            .map(|f| if f == "-9999.0" { "" } else { f })
+            .collect();
+        out.push(fields.join(","));
+    }
+    out.join("\n")
+}
+
+#[test]
+fn a_real_sounding_with_a_wrong_station_elevation_is_refused() {
+    // The one real sounding gathered that chango refuses, rightly: Palu's
+    // surface report (1004 hPa, 28.0 °C) sits at the station table's 6 m,
+    // while its 1000 hPa level (26.2 °C) is at 120 m. Hydrostatically the
+    // surface is at 120 - (R T_mean / g0) ln(1004/1000) = 85 m (station
+    // lists give 79 m), so the 1003 hPa level MetPy placed at 34.53 m, in
+    // ln p between the two, is 28.53 m above the surface where 1 hPa is
+    // 8.76 m thick.
+    let scale = |t1_c: f64, t2_c: f64| 287.05287 * (0.5 * (t1_c + t2_c) + 273.15) / 9.80665;
+    let surface_m = 120.0 - scale(28.0, 26.2) * (1004.0_f64 / 1000.0).ln();
+    assert!((surface_m - 85.0).abs() < 1.0, "{surface_m}");
+    let e = parse_profile_text(&waml_csv(0), None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("line 3 (levels[1]) height_m: at 34.53 m: hydrostatic consistency"),
+        "{e}"
     );
+    // The thickness printed (6 significant digits) is the hand value.
+    let thickness = scale(28.0, 26.2) * (1004.0_f64 / 1003.0).ln();
+    let printed: f64 = e
+        .split("ln(p1/p2) is ")
+        .nth(1)
+        .and_then(|r| r.split(" m").next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{e}"));
+    assert!(
+        (printed - thickness).abs() < 1e-4,
+        "{printed} vs {thickness}"
+    );
+    // Without the surface row and the level interpolated from it, the
+    // rest (1000 hPa to 29 hPa) is accepted and prepared.
+    let rest = parse_profile_text(&waml_csv(2), None).unwrap();
+    assert!((rest.levels[0].height_m - 120.0).abs() < 1e-9);
+    prepared(&rest).unwrap();
 }
 
 #[test]
