@@ -9,7 +9,10 @@
 //! density of 1e6 kg/m³. Each limit is a constant below with the physics it
 //! comes from; every tolerance was checked against the real soundings
 //! shipped with the tests (`tests/data/soundings/`, and all of
-//! `../shared/data/soundings/`: none is refused).
+//! `../shared/data/soundings/`: none is refused) and against 125 real
+//! soundings gathered from the MetPy, siphon and SHARPpy test fixtures
+//! (no false refusal; the one refusal is a surface report at a wrong
+//! station elevation; the table is in `tests/data/soundings/README.md`).
 //!
 //! Rules (a failure names the level as given, its height in the unit given,
 //! and the rule):
@@ -75,9 +78,10 @@ pub const MAX_PRESSURE_RATIO: f64 = 2.5;
 /// precision. What the arithmetic mean of two temperatures and the
 /// neglected humidity (virtual temperature, at most about 2.5 % in tropical
 /// surface air) leave: the real soundings in the tests depart by at most
-/// 1.7 % beyond the rounding allowance (Santarém 60.1 → 50.0 hPa); 5 % is
-/// about three times that. Heights in ft (x 3.28) or km (/ 1000) depart by
-/// 70 % or more.
+/// 1.7 % beyond the rounding allowance (Santarém 60.1 → 50.0 hPa), the
+/// 125 gathered from public fixtures by at most 1.25 % (Huntington 500 →
+/// 300 hPa, MetPy's `UPA_obs.csv`); 5 % is about three times that. Heights
+/// in ft (x 3.28) or km (/ 1000) depart by 70 % or more.
 pub const HYPSOMETRIC_RELATIVE_TOLERANCE: f64 = 0.05;
 
 /// Pressure at and above which reports round pressure to whole hPa, Pa:
