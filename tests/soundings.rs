@@ -471,10 +471,10 @@ fn a_real_sounding_with_a_wrong_station_elevation_is_refused() {
     // The one real sounding gathered that chango refuses, rightly: Palu's
     // surface report (1004 hPa, 28.0 °C) sits at the station table's 6 m,
     // while its 1000 hPa level (26.2 °C) is at 120 m. Hydrostatically the
-    // surface is at 120 - (R T_mean / g0) ln(1004/1000) = 85 m (station
-    // lists give 79 m), so the 1003 hPa level MetPy placed at 34.53 m, in
-    // ln p between the two, is 28.53 m above the surface where 1 hPa is
-    // 8.76 m thick.
+    // surface is at 120 - (R T_mean / g0) ln(1004/1000) = 85 m (other
+    // station lists give about 79 m), so the 1003 hPa level MetPy placed at
+    // 34.53 m, in ln p between the two, is 28.53 m above the surface where
+    // 1 hPa is 8.76 m thick.
     let scale = |t1_c: f64, t2_c: f64| 287.05287 * (0.5 * (t1_c + t2_c) + 273.15) / 9.80665;
     let surface_m = 120.0 - scale(28.0, 26.2) * (1004.0_f64 / 1000.0).ln();
     assert!((surface_m - 85.0).abs() < 1.0, "{surface_m}");
