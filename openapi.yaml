@@ -177,13 +177,33 @@ paths:
   /v1/launches/{launch}/designs:
     post:
       tags: [designs]
-      summary: Design a Chi Table for a balloon release.
+      summary: Design a Chi Table for a balloon release or a wind profiler scan.
       description: |
         Checks the body, prepares the environment and the case, stores a
         queued job and answers 202. Posting the same (launch, balloon id)
         again answers 200 with the existing job, whatever its state, so a
         console retry never makes a second version. Nothing is stored for
         a refused post.
+
+        A wind profiler's scan (KSC's Doppler radar wind profiler: winds to
+        about 18 km every 5 minutes, no pressure or temperature) is posted
+        the same way, with a profile that gives winds only and
+        `balloon.id` / `balloon.release_time` set to the scan's id and
+        time (each scan its own id, so each becomes its own version). Its
+        atmosphere comes from the balloon version `atmosphere_from` names,
+        by default the launch's latest (a profiler version stands for the
+        balloon version it used); the environment is that version's
+        atmosphere, the profiler's winds over its range and the balloon's
+        outside it, joined over the mission's band (docs/MODEL.md §11,
+        chango's choices: the wind profiler). The job's and version's
+        provenance record both sources (`winds_from`, `atmosphere_from`:
+        version, balloon id, release time, Chi Table and environment
+        SHA-256). Refused 422: a winds-only profile on a launch with no
+        version (field `atmosphere_from`), `atmosphere_from` naming a
+        version the launch does not have (`atmosphere_from.version`) or one
+        of another mission, `atmosphere_from` with a profile that gives
+        pressure or temperature, and profiler winds that fail the shear
+        check, by themselves or where they join the balloon's.
       parameters:
         - $ref: "#/components/parameters/Launch"
       requestBody:
@@ -394,10 +414,12 @@ paths:
       tags: [chi-tables]
       summary: Fly a version against a newer balloon profile (docs/MODEL.md §10).
       description: |
-        Same body as a design. Answers the peaks of alpha, beta, alpha_t, q
-        and q·alpha_t with their times, the separation state and its errors
-        against the targets, and the flight's `load_verdict` against the
-        mission's load limits (GO / NO-GO). Nothing is stored.
+        Same body as a design (a wind profiler's winds too, on the
+        atmosphere of the balloon version `atmosphere_from` names, by
+        default the launch's latest). Answers the peaks of alpha, beta,
+        alpha_t, q and q·alpha_t with their times, the separation state and
+        its errors against the targets, and the flight's `load_verdict`
+        against the mission's load limits (GO / NO-GO). Nothing is stored.
       parameters:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
@@ -850,6 +872,17 @@ components:
         month: { type: integer, minimum: 1, maximum: 12, description: "Default: the release time's month (UTC)." }
         planned_launch_time: { type: string, format: date-time, description: "The launch's planned time: a release more than 6 h from it is warned about (warning `release_time_far_from_planned`)." }
         blend_fraction: { type: number, minimum: 0, maximum: 1, description: "Wind blend fraction b toward the monthly mean (docs/MODEL.md §11)." }
+        atmosphere_from:
+          type: object
+          additionalProperties: false
+          required: [version]
+          description: |
+            Only with a profile that gives winds only (a wind profiler's):
+            the launch's balloon version whose atmosphere (and winds outside
+            the profiler's range) it uses. Default: the launch's latest
+            version. PMBT, when the post gives none, is that version's.
+          properties:
+            version: { type: integer, minimum: 1 }
         solver:
           type: object
           additionalProperties: false
@@ -1011,7 +1044,10 @@ components:
             with wind_east_m_s (toward); optional density_kg_m3; at least one
             quantity besides the height. Levels may lack a quantity (MODEL.md
             §11); two consecutive reports at the same pressure are merged by
-            §11's rule. At least two complete levels. The profile must pass
+            §11's rule. At least two complete levels, or, for a wind
+            profiler's profile (no level gives a pressure, temperature or
+            density), at least two levels with wind (and `min_profile_levels`
+            of them) on a balloon version's atmosphere (`atmosphere_from`). The profile must pass
             the plausibility checks (hydrostatic consistency, temperature
             100-340 K, pressure 0.4-2.5 x USSA-76 at its height, lapse rate,
             density within 5 % of p/(R T), wind shear); a failure is a 422
@@ -1054,7 +1090,9 @@ components:
             (more than 6 h from `planned_launch_time`),
             `wind_change_from_previous_version` (r.m.s. wind change from the
             launch's latest version over 5-20 km above 10 m/s; the value is
-            in the version's provenance `wind_change_from_previous`).
+            in the version's provenance `wind_change_from_previous`),
+            `atmosphere_far_from_winds` (a wind profiler's scan more than 6 h
+            from the release of the balloon whose atmosphere it uses).
           items:
             type: object
             properties:
@@ -1099,6 +1137,7 @@ components:
             heading_deg: { type: number }
         load_verdict: { $ref: "#/components/schemas/LoadVerdict" }
         chi_table_sha256: { type: string }
+        atmosphere_from_version: { type: integer, description: "A wind profiler's version only: the balloon version whose atmosphere it was designed on." }
     Version:
       type: object
       properties:

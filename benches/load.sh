@@ -6,7 +6,10 @@
 #   1. POST-to-version: wall time from posting the reference design (the
 #      Tampa sounding on sls-block1-reference) to its stored version, against
 #      the worker's own design time (chango_design_duration_seconds) and a
-#      bare `chango design` of the month's mean case;
+#      bare `chango design` of the month's mean case; and the same for a wind
+#      profiler scan (Tampa's own winds below 18.5 km as a profiler gives
+#      them: geometric heights, no p or T) on version 1's atmosphere,
+#      balloon and scan posts alternating, with the median of each;
 #   2. GET .../chi-tables/latest at 200 concurrent connections with wrk,
 #      while designs keep running: p50, p99, requests/s;
 #   3. heavy bodies (benches/heavy.sh): the sizes of each version resource,
@@ -17,7 +20,8 @@
 #
 # Usage: benches/load.sh [path/to/chango]   (default: builds target/release/chango)
 # Needs: wrk, curl, python3 (apt-get install -y wrk curl).
-# Env: DURATION_S (each wrk run, default 15), CONNECTIONS (default 200), DESIGNS (default 3),
+# Env: DURATION_S (each wrk run, default 15), CONNECTIONS (default 200), DESIGNS (default 5:
+#      balloon posts, and as many profiler scans), POST_TO_VERSION_ONLY=1 (stop after part 1),
 #      HEAVY_LEVELS (levels of the large profile, default 16000),
 #      BENCH_DATABASE_URL (default: a scratch SQLite file; give an empty PostgreSQL
 #      database, e.g. postgres://postgres@127.0.0.1:5432/chango_bench, for the PG figures).
@@ -28,12 +32,14 @@ bin="${1:-$target/release/chango}"
 if [ -z "${1:-}" ]; then
     cargo build --release --bin chango
 fi
-for tool in wrk curl python3; do
+tools="curl python3"
+[ "${POST_TO_VERSION_ONLY:-0}" = 1 ] || tools="wrk $tools"
+for tool in $tools; do
     command -v "$tool" > /dev/null || { echo "load.sh needs $tool (apt-get install -y wrk curl)" >&2; exit 2; }
 done
 duration="${DURATION_S:-15}"
 connections="${CONNECTIONS:-200}"
-designs="${DESIGNS:-3}"
+designs="${DESIGNS:-5}"
 
 work="$(mktemp -d)"
 port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')"
@@ -71,22 +77,32 @@ post() { # post BALLOON_ID -> job id
 }
 now() { python3 -c 'import time; print(time.monotonic())'; }
 
-echo "== POST-to-version (reference design, Tampa sounding, 1 worker)"
+echo "== POST-to-version (reference design, Tampa sounding; profiler scans on version 1; 1 worker)"
 python3 - "$base" "$designs" << 'PY'
-import json, sys, time, urllib.request
+import json, statistics, sys, time, urllib.request
 base, n = sys.argv[1], int(sys.argv[2])
 text = open("data/soundings/iem_raob_KTBW_1999050400Z.txt").read()
+# The scan: Tampa's levels with wind below the profiler's reach (18.5 km),
+# geopotential H to geometric z = R_p H / (R_p - H), speed and direction.
+R_P = 6356766.0
+levels = []
+for line in text.splitlines():
+    if line.lstrip().startswith("#") or not line.strip():
+        continue
+    pres, hght, temp, dwpt, drct, sknt = (float(x) for x in line.split())
+    if any(v != v for v in (hght, drct, sknt)):
+        continue
+    z = R_P * hght / (R_P - hght)
+    if z < 18500.0:
+        levels.append({"altitude_m": z, "wind_speed_kt": sknt, "wind_direction_deg": drct})
 def call(method, path, body=None):
     req = urllib.request.Request(base + path, method=method, data=body,
                                  headers={"content-type": "application/json"})
     with urllib.request.urlopen(req) as r:
         return r.read()
-for i in range(1, n + 1):
-    body = json.dumps({"mission": "sls-block1-reference",
-                       "balloon": {"id": f"B-ptv-{i}", "release_time": "1999-05-04T00:00:00Z"},
-                       "sounding": text}).encode()
+def post_to_version(body):
     t0 = time.monotonic()
-    job = json.loads(call("POST", "/v1/launches/bench/designs", body))
+    job = json.loads(call("POST", "/v1/launches/bench/designs", json.dumps(body).encode()))
     while True:
         j = json.loads(call("GET", job["url"]))
         if j["state"] == "succeeded":
@@ -94,7 +110,21 @@ for i in range(1, n + 1):
         if j["state"] not in ("queued", "running"):
             sys.exit(f"design failed: {j}")
         time.sleep(0.002)
-    print(f"design {i}: POST to stored version {time.monotonic() - t0:.3f} s (version {j['version']})")
+    return time.monotonic() - t0, j["version"], (j.get("progress") or {}).get("iteration")
+balloon, scan = [], []
+for i in range(1, n + 1):
+    s, v, it = post_to_version({"mission": "sls-block1-reference",
+                            "balloon": {"id": f"B-ptv-{i}", "release_time": "1999-05-04T00:00:00Z"},
+                            "sounding": text})
+    balloon.append(s)
+    print(f"balloon {i}: POST to stored version {s:.3f} s (version {v}, {it} Powell iterations)")
+    s, v, it = post_to_version({"mission": "sls-block1-reference",
+                            "balloon": {"id": f"DRWP-ptv-{i}", "release_time": "1999-05-04T00:05:00Z"},
+                            "atmosphere_from": {"version": 1},
+                            "profile": {"height_kind": "geometric", "levels": levels}})
+    scan.append(s)
+    print(f"profiler scan {i} ({len(levels)} gates on version 1): POST to stored version {s:.3f} s (version {v}, {it} Powell iterations)")
+print(f"median of {n}: balloon {statistics.median(balloon):.3f} s, profiler scan {statistics.median(scan):.3f} s")
 m = {}
 for line in call("GET", "/metrics").decode().splitlines():
     parts = line.split()
@@ -105,6 +135,9 @@ count = m["chango_design_duration_seconds_count"]
 mean = m["chango_design_duration_seconds_sum"] / count
 print(f"worker design time (claim to stored, mean of {int(count)}): {mean:.3f} s")
 PY
+if [ "${POST_TO_VERSION_ONLY:-0}" = 1 ]; then
+    exit 0
+fi
 # The bare design: the same case by the CLI (`chango case` on the same
 # sounding and month; the service holds its SQLite file exclusively, so
 # the job's stored case cannot be read from the file while it runs). The

@@ -42,6 +42,13 @@ pub struct CaseSource {
     /// (`2010 06 01 12`).
     #[arg(long, requires = "sounding")]
     pick: Option<String>,
+    /// A wind profiler's winds (a profile that gives winds only, in any
+    /// format --sounding takes) put on the --sounding balloon's prepared
+    /// environment (docs/MODEL.md §11, chango's choices: the wind
+    /// profiler): the balloon's atmosphere, the profiler's winds over its
+    /// range, the balloon's outside it, joined over the mission's band.
+    #[arg(long, requires = "sounding")]
+    profiler: Option<PathBuf>,
 }
 
 impl CaseSource {
@@ -60,7 +67,11 @@ impl CaseSource {
                 if let serde_json::Value::Object(p) = &mut measured.provenance {
                     p.insert("file".into(), serde_json::json!(s.display().to_string()));
                 }
-                MissionData::reference().case_for_profile(self.month, &measured, self.pmbt, None)?
+                let mut case = MissionData::reference().case_for_profile(self.month, &measured, self.pmbt, None)?;
+                if let Some(pf) = &self.profiler {
+                    case.environment = profiler_environment(pf, &case)?;
+                }
+                case
             }
             (None, None) => MissionData::reference().case_for_month(self.month, None)?,
         };
@@ -69,6 +80,37 @@ impl CaseSource {
         }
         Ok(case)
     }
+}
+
+/// The environment of the wind profiler file `path` on `case`'s balloon
+/// environment, with the case mission's N_g, blend fraction and band.
+fn profiler_environment(path: &Path, case: &Case) -> Result<chango::engine::models::case::EnvironmentCase> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut winds = environment::parse_profile_text(&text, None)
+        .with_context(|| format!("profiler {}", path.display()))?;
+    if !winds.is_wind_only() {
+        bail!(
+            "profiler {}: the profile gives pressure or temperature, so it is a balloon's; \
+             a wind profiler's gives winds only",
+            path.display()
+        );
+    }
+    for w in environment::warnings::profile_warnings(&winds) {
+        eprintln!("warning (profiler, {}): {}", w.code, w.message);
+    }
+    if let serde_json::Value::Object(p) = &mut winds.provenance {
+        p.insert("file".into(), serde_json::json!(path.display().to_string()));
+    }
+    let env = environment::prepare_profiler_environment(
+        &winds,
+        &case.environment,
+        &environment::MeanSource::from_mission(&case.mission),
+        &environment::PrepareParams::from_mission(&case.mission),
+        case.environment.pmbt_f,
+    )
+    .with_context(|| format!("profiler {}", path.display()))?;
+    Ok(env)
 }
 
 /// A case file.

@@ -779,6 +779,8 @@ fn version_of(
 ) -> anyhow::Result<NewVersion> {
     let csv = r.chi_table.to_csv();
     let sha256 = crate::engine::flight::chi_table::sha256_hex(csv.as_bytes());
+    let provenance: serde_json::Value =
+        serde_json::from_str(&rec.provenance).unwrap_or_default();
     let summary = json!({
         "balloon_id": rec.balloon_id,
         "pmbt_f": case.environment.pmbt_f,
@@ -790,11 +792,20 @@ fn version_of(
         "cost": r.cost,
         "separation_errors": r.separation_errors,
         "load_verdict": verdict,
-        "warnings": serde_json::from_str::<serde_json::Value>(&rec.provenance)
-            .ok()
-            .and_then(|p| p.get("warnings").cloned())
+        "warnings": provenance
+            .get("warnings")
+            .cloned()
             .unwrap_or_else(|| json!([])),
     });
+    let mut summary = summary;
+    // A wind profiler's version: the balloon version whose atmosphere it
+    // was designed on.
+    if let (Some(v), Some(m)) = (
+        provenance["atmosphere_from"]["version"].as_i64(),
+        summary.as_object_mut(),
+    ) {
+        m.insert("atmosphere_from_version".into(), json!(v));
+    }
     Ok(NewVersion {
         environment: serde_json::to_string(&case.environment)?,
         result: serde_json::to_string(r)?,

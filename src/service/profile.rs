@@ -2,16 +2,60 @@
 //! text (`sounding`) — and the prepared environment it becomes, by the
 //! engine's environment module (MODEL.md §11). This module only maps the
 //! engine's errors to request fields. It takes the post's two fields, not
-//! the post: [`super::request`] depends on it, never the reverse.
+//! the post: [`super::request`] depends on it, never the reverse. A wind
+//! profiler's winds are put on the environment of an [`AtmosphereSource`],
+//! the balloon version the handler looked up.
 
 use serde_json::{json, Value};
 
 use super::error::AppError;
 use crate::engine::environment::{
-    parse_profile_text, prepare_environment, MeanSource, MeasuredError, MeasuredProfile,
-    MeasuredProfileJson, PrepareError, PrepareParams,
+    parse_profile_text, prepare_environment, prepare_profiler_environment, MeanSource,
+    MeasuredError, MeasuredProfile, MeasuredProfileJson, PrepareError, PrepareParams,
 };
 use crate::engine::models::case::{EnvironmentCase, MissionCase};
+
+/// The balloon version a wind profiler's post takes its atmosphere from,
+/// as the handler found it in the store.
+#[derive(Debug, Clone)]
+pub struct AtmosphereSource {
+    /// The balloon version whose environment is used.
+    pub version: i64,
+    /// The version the post named (`None`: the launch's latest).
+    pub requested: Option<i64>,
+    /// The profiler version the named (or latest) version was, when it was
+    /// one: its atmosphere is `version`'s, which is used instead (so that
+    /// the winds outside the profiler's range are a balloon's, not an older
+    /// profiler's).
+    pub via_version: Option<i64>,
+    /// The balloon's id.
+    pub balloon_id: String,
+    /// The balloon's release time (UTC), from the version's provenance.
+    pub release_time: Option<String>,
+    /// The mission the version was designed for.
+    pub mission: Option<String>,
+    /// The version's prepared environment.
+    pub environment: EnvironmentCase,
+    /// SHA-256 of the version's stored environment (its JSON text).
+    pub environment_sha256: String,
+    /// SHA-256 of the version's Chi Table CSV.
+    pub chi_table_sha256: String,
+}
+
+impl AtmosphereSource {
+    /// What the provenance records of it.
+    pub fn provenance(&self) -> Value {
+        json!({
+            "version": self.version,
+            "requested": self.requested.map_or(json!("latest"), |v| json!(v)),
+            "via_version": self.via_version,
+            "balloon_id": self.balloon_id,
+            "release_time": self.release_time,
+            "chi_table_sha256": self.chi_table_sha256,
+            "environment_sha256": self.environment_sha256,
+        })
+    }
+}
 
 /// Which form the profile came in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,7 +101,10 @@ fn measured_error(kind: ProfileKind, e: &MeasuredError) -> AppError {
         (ProfileKind::Levels, MeasuredError::Level { level, field, .. }) => {
             format!("{root}.levels[{level}].{field}")
         }
-        (ProfileKind::Levels, MeasuredError::TooFewCompleteLevels { .. }) => {
+        (
+            ProfileKind::Levels,
+            MeasuredError::TooFewCompleteLevels { .. } | MeasuredError::TooFewWindLevels { .. },
+        ) => {
             format!("{root}.levels")
         }
         _ => root.to_string(),
@@ -69,7 +116,8 @@ impl ProfileInput {
     /// Exactly one of a post's `profile` and `sounding`, parsed and
     /// checked (the sounding's format told from its content; `pick` names
     /// one sounding of a multi-sounding document), with at least
-    /// `min_levels` complete levels.
+    /// `min_levels` complete levels, or, for a profile that gives winds
+    /// only (a wind profiler's), `min_levels` levels with wind.
     pub fn of(
         profile: Option<&MeasuredProfileJson>,
         sounding: Option<&str>,
@@ -98,12 +146,25 @@ impl ProfileInput {
                 )),
             };
         let measured = parsed.map_err(|e| measured_error(kind, &e))?;
+        let field = match kind {
+            ProfileKind::Levels => "profile.levels",
+            ProfileKind::Sounding => "sounding",
+        };
+        if measured.is_wind_only() {
+            let winds = measured.wind_level_count();
+            if winds < min_levels {
+                return Err(AppError::invalid(
+                    field,
+                    format!(
+                        "{winds} level(s) with wind in a profile that gives winds only (a wind \
+                         profiler's); at least {min_levels} required"
+                    ),
+                ));
+            }
+            return Ok(ProfileInput { kind, measured });
+        }
         let complete = measured.complete_level_count();
         if complete < min_levels {
-            let field = match kind {
-                ProfileKind::Levels => "profile.levels",
-                ProfileKind::Sounding => "sounding",
-            };
             return Err(AppError::invalid(
                 field,
                 format!(
@@ -144,8 +205,44 @@ impl ProfileInput {
         Ok(env)
     }
 
+    /// The environment of a wind profiler's winds (this profile, which
+    /// gives winds only) on the environment of `source`'s balloon version
+    /// (`engine::environment::profiler`), with the mission's N_g, blend
+    /// fraction and band; its provenance records the profiler's id and
+    /// time and the version.
+    pub fn prepare_profiler(
+        &self,
+        mission: &MissionCase,
+        pmbt_f: f64,
+        profiler_id: &str,
+        scan_time_utc: &str,
+        source: &AtmosphereSource,
+    ) -> Result<EnvironmentCase, AppError> {
+        let mean = MeanSource::from_mission(mission);
+        let params = PrepareParams::from_mission(mission);
+        let mut env =
+            prepare_profiler_environment(&self.measured, &source.environment, &mean, &params, pmbt_f)
+                .map_err(|e| self.prepare_error(&e))?;
+        if let Some(Value::Object(prov)) = &mut env.provenance {
+            prov.insert("profiler_id".into(), json!(profiler_id));
+            prov.insert("scan_time".into(), json!(scan_time_utc));
+            prov.insert("profile_field".into(), json!(self.kind.field()));
+            prov.insert("atmosphere_from".into(), source.provenance());
+        }
+        Ok(env)
+    }
+
     fn prepare_error(&self, e: &PrepareError) -> AppError {
         match e {
+            PrepareError::WindOnly => AppError::invalid(
+                "atmosphere_from",
+                format!("missing: {e}; name its version with atmosphere_from {{\"version\": N}}"),
+            ),
+            PrepareError::Merged(_) => AppError::invalid(self.kind.field(), e.to_string()),
+            // The stored version's environment is unusable: a store defect.
+            PrepareError::BalloonEnvironment(_) => {
+                AppError::internal(anyhow::anyhow!("stored environment unusable: {e}"))
+            }
             PrepareError::Measured(m) => measured_error(self.kind, m),
             PrepareError::Param { field, rule } => {
                 let field = match *field {

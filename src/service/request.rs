@@ -1,6 +1,13 @@
 //! The design (and assessment) post: its wire shape, its checks, and the
 //! engine case it becomes (docs/MODEL.md §11–§12). Everything is checked before
 //! anything is stored; a refusal names the request field at fault.
+//!
+//! A post whose profile gives winds only (a wind profiler's report) takes
+//! its atmosphere from a balloon version of the launch (`atmosphere_from`,
+//! default the latest): the handler looks that version up in the store
+//! ([`AtmosphereLookup`]) and [`DesignRequest::prepare_with`] puts the
+//! profiler's winds on its environment
+//! (`engine::environment::profiler`).
 
 use std::sync::Arc;
 
@@ -10,6 +17,7 @@ use serde_json::{json, Value};
 use super::error::AppError;
 use super::ids::check_id;
 use super::missions::{LoadedMission, Missions};
+pub use super::profile::AtmosphereSource;
 use super::profile::ProfileInput;
 use super::time::{format_utc, parse_rfc3339};
 use crate::engine::environment::measured::short_number;
@@ -30,6 +38,29 @@ pub struct BalloonRequest {
     pub id: String,
     /// Release time, RFC 3339.
     pub release_time: String,
+}
+
+/// The balloon version whose atmosphere a wind profiler's post uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AtmosphereFrom {
+    /// The version number (1 or more) of the post's launch.
+    pub version: i64,
+}
+
+/// What the handler found for a post's atmosphere source.
+#[derive(Debug, Clone)]
+pub enum AtmosphereLookup {
+    /// Not looked up: the post's JSON levels give thermodynamics, so it is
+    /// a balloon's.
+    NotNeeded,
+    /// The post named no version and the launch has none.
+    NoVersion {
+        /// The launch.
+        launch: String,
+    },
+    /// The balloon version to use.
+    Found(Box<AtmosphereSource>),
 }
 
 /// Solver overrides (docs/MODEL.md §6 defaults otherwise).
@@ -83,6 +114,11 @@ pub struct DesignRequest {
     /// [`MAX_RELEASE_OFFSET_H`] from it is warned about.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub planned_launch_time: Option<String>,
+    /// For a profile that gives winds only (a wind profiler's): the
+    /// launch's version whose atmosphere it uses (default: the latest).
+    /// Refused with a profile that gives thermodynamics.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub atmosphere_from: Option<AtmosphereFrom>,
 }
 
 /// Largest offset of a balloon release from the planned launch time before
@@ -92,6 +128,15 @@ pub struct DesignRequest {
 /// m/s), so a release 6 h or more away is stale for that launch or carries
 /// the wrong date.
 pub const MAX_RELEASE_OFFSET_H: f64 = 6.0;
+
+/// Largest offset of a wind profiler's scan from the release of the balloon
+/// whose atmosphere it uses before a warning, hours. Pressure and
+/// temperature aloft change more slowly than the wind (synoptic systems
+/// move them over half a day), but the boundary layer's diurnal cycle and a
+/// passing front change them within hours, and a balloon more than the
+/// [`MAX_RELEASE_OFFSET_H`] that makes a balloon stale for a launch is as
+/// stale for the profiler's atmosphere (or is another day's).
+pub const MAX_ATMOSPHERE_AGE_H: f64 = MAX_RELEASE_OFFSET_H;
 
 /// A checked request and the case it became.
 #[derive(Debug, Clone)]
@@ -133,12 +178,50 @@ fn finite_in(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, A
 }
 
 impl DesignRequest {
+    /// Whether the post can be a wind profiler's (a profile that gives winds
+    /// only), so that the handler must look up the atmosphere's version:
+    /// with `atmosphere_from`, with sounding text (its content decides), or
+    /// with JSON levels none of which gives a pressure, temperature or
+    /// density.
+    pub fn may_be_wind_only(&self) -> bool {
+        if self.atmosphere_from.is_some() {
+            return true;
+        }
+        match (&self.profile, &self.sounding) {
+            (Some(p), None) => p.levels.iter().all(|l| {
+                l.pressure_pa.is_none()
+                    && l.pressure_hpa.is_none()
+                    && l.temperature_k.is_none()
+                    && l.temperature_c.is_none()
+                    && l.density_kg_m3.is_none()
+            }),
+            (None, Some(_)) => true,
+            _ => false,
+        }
+    }
+
     /// Check everything and build the engine case; `min_levels` is the
-    /// fewest complete profile levels accepted.
+    /// fewest complete profile levels accepted. A post whose profile gives
+    /// winds only is refused: see [`DesignRequest::prepare_with`].
     pub fn prepare(
         &self,
         missions: &Missions,
         min_levels: usize,
+    ) -> Result<PreparedCase, AppError> {
+        self.prepare_with(missions, min_levels, &AtmosphereLookup::NotNeeded)
+    }
+
+    /// Check everything and build the engine case; `min_levels` is the
+    /// fewest complete levels (or, for a wind profiler's profile, levels
+    /// with wind) accepted. A profile that gives winds only is put on the
+    /// environment of `atmosphere`'s version (and refused, naming
+    /// `atmosphere_from`, without one); `atmosphere_from` with a profile
+    /// that gives thermodynamics is refused.
+    pub fn prepare_with(
+        &self,
+        missions: &Missions,
+        min_levels: usize,
+        atmosphere: &AtmosphereLookup,
     ) -> Result<PreparedCase, AppError> {
         check_id("mission", &self.mission)?;
         let mission = missions.get(&self.mission).ok_or_else(|| {
@@ -162,12 +245,9 @@ impl DesignRequest {
             }
             None => release.to_offset(time::UtcOffset::UTC).month() as u8,
         };
-        let pmbt_f = match self.pmbt_f {
-            Some(p) => finite_in("pmbt_f", p, MIN_PMBT_F, MAX_PMBT_F, "deg F")?,
-            None => mission
-                .data
-                .default_pmbt_f(month)
-                .map_err(|e| AppError::from_case("", &e))?,
+        let pmbt_given = match self.pmbt_f {
+            Some(p) => Some(finite_in("pmbt_f", p, MIN_PMBT_F, MAX_PMBT_F, "deg F")?),
+            None => None,
         };
         let blend = match self.blend_fraction {
             Some(b) => Some(finite_in("blend_fraction", b, 0.0, 1.0, "")?),
@@ -204,6 +284,23 @@ impl DesignRequest {
             self.sounding_pick.as_deref(),
             min_levels,
         )?;
+        let source = self.atmosphere_source(&profile, atmosphere)?;
+        let (pmbt_f, pmbt_source) = match (pmbt_given, source) {
+            (Some(p), _) => (p, "request".to_string()),
+            // The PMBT measured with the balloon (or the default it got) is
+            // newer than the month's default.
+            (None, Some(s)) => (
+                s.environment.pmbt_f,
+                format!("the atmosphere's version {}", s.version),
+            ),
+            (None, None) => (
+                mission
+                    .data
+                    .default_pmbt_f(month)
+                    .map_err(|e| AppError::from_case("", &e))?,
+                "mission default for the month".to_string(),
+            ),
+        };
         let release_utc = format_utc(release);
         let mut warnings = profile_warnings(&profile.measured);
         if let Some(planned) = &self.planned_launch_time {
@@ -222,7 +319,21 @@ impl DesignRequest {
                 });
             }
         }
-        let environment = profile.prepare(&mission_case, pmbt_f, &self.balloon.id, &release_utc)?;
+        if let Some(s) = source {
+            if let Some(w) = atmosphere_age_warning(release, s) {
+                warnings.push(w);
+            }
+        }
+        let environment = match source {
+            None => profile.prepare(&mission_case, pmbt_f, &self.balloon.id, &release_utc)?,
+            Some(s) => profile.prepare_profiler(
+                &mission_case,
+                pmbt_f,
+                &self.balloon.id,
+                &release_utc,
+                s,
+            )?,
+        };
         let case = Case {
             vehicle: mission.data.vehicle.clone(),
             mission: mission_case,
@@ -235,10 +346,17 @@ impl DesignRequest {
             "mission_source": mission.source,
             "month": month,
             "pmbt_f": pmbt_f,
-            "pmbt_source": if self.pmbt_f.is_some() { "request" } else { "mission default for the month" },
+            "pmbt_source": pmbt_source,
             "balloon_id": self.balloon.id,
             "release_time": release_utc,
             "profile": profile.kind.name(),
+            "profile_kind": if source.is_some() { "wind_profiler" } else { "balloon" },
+            "winds_from": source.map(|_| json!({
+                "kind": "wind_profiler",
+                "id": self.balloon.id,
+                "time": release_utc,
+            })),
+            "atmosphere_from": source.map(|s| s.provenance()),
             "warnings": warnings,
             "service": concat!("chango ", env!("CARGO_PKG_VERSION")),
         });
@@ -249,4 +367,92 @@ impl DesignRequest {
             provenance,
         })
     }
+
+    /// The atmosphere's source for `profile`: none for a balloon's profile
+    /// (refusing `atmosphere_from` with it), the looked-up version for a
+    /// profile that gives winds only (refusing one without it, or one
+    /// designed for another mission).
+    fn atmosphere_source<'a>(
+        &self,
+        profile: &ProfileInput,
+        atmosphere: &'a AtmosphereLookup,
+    ) -> Result<Option<&'a AtmosphereSource>, AppError> {
+        if !profile.measured.is_wind_only() {
+            if self.atmosphere_from.is_some() {
+                let at = profile
+                    .measured
+                    .first_thermodynamic_level()
+                    .map(|(i, field)| {
+                        let o = profile.measured.origin.get(i).map_or(i, |o| o.index);
+                        format!(" (levels[{o}] gives {field})")
+                    })
+                    .unwrap_or_default();
+                return Err(AppError::invalid(
+                    "atmosphere_from",
+                    format!(
+                        "only with a profile that gives winds only (a wind profiler's): this profile \
+                         gives pressure or temperature{at}, so it is a balloon's and brings its own \
+                         atmosphere"
+                    ),
+                ));
+            }
+            return Ok(None);
+        }
+        let source = match atmosphere {
+            AtmosphereLookup::Found(s) => s,
+            AtmosphereLookup::NoVersion { launch } => {
+                return Err(AppError::invalid(
+                    "atmosphere_from",
+                    format!(
+                        "missing: the profile gives winds only (no level has a pressure or \
+                         temperature: a wind profiler's report), so its atmosphere comes from a \
+                         balloon version of the launch, by default the latest, and launch {launch} \
+                         has no version yet: post a balloon first"
+                    ),
+                ))
+            }
+            AtmosphereLookup::NotNeeded => {
+                return Err(AppError::invalid(
+                    "atmosphere_from",
+                    "missing: the profile gives winds only (no level has a pressure or \
+                     temperature: a wind profiler's report); name the balloon version whose \
+                     atmosphere it uses with {\"version\": N}",
+                ))
+            }
+        };
+        if let Some(m) = &source.mission {
+            if *m != self.mission {
+                return Err(AppError::invalid(
+                    "atmosphere_from.version",
+                    format!(
+                        "version {} was designed for mission {m:?}, not {:?}: a profiler's winds \
+                         take the atmosphere of a balloon of the same mission",
+                        source.version, self.mission
+                    ),
+                ));
+            }
+        }
+        Ok(Some(source))
+    }
+}
+
+/// The warning for a profiler scan more than [`MAX_ATMOSPHERE_AGE_H`] from
+/// the release of the balloon whose atmosphere it uses.
+fn atmosphere_age_warning(
+    scan: time::OffsetDateTime,
+    source: &AtmosphereSource,
+) -> Option<ProfileWarning> {
+    let released = parse_rfc3339(source.release_time.as_deref()?).ok()?;
+    let offset_h = (scan - released).as_seconds_f64() / 3600.0;
+    (offset_h.abs() > MAX_ATMOSPHERE_AGE_H).then(|| ProfileWarning {
+        code: "atmosphere_far_from_winds".into(),
+        message: format!(
+            "the profiler's scan is {} h {} the release of balloon {} (version {}) whose \
+             atmosphere it uses (more than {MAX_ATMOSPHERE_AGE_H} h)",
+            short_number(offset_h.abs()),
+            if offset_h < 0.0 { "before" } else { "after" },
+            source.balloon_id,
+            source.version
+        ),
+    })
 }

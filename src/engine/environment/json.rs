@@ -12,15 +12,17 @@
 //! ```
 //! `height_kind` defaults to `geopotential` (radiosonde heights); `provenance`
 //! is optional and free-form (MODEL.md §12). Unknown fields are refused.
-//! Each level needs its altitude and exactly one of each alternative:
+//! Each level needs its altitude and at most one of each alternative:
 //! - pressure: `pressure_pa` or `pressure_hpa`;
 //! - temperature: `temperature_k` or `temperature_c`;
 //! - wind: a speed (`wind_speed_m_s` or `wind_speed_kt`) with
 //!   `wind_direction_deg` (meteorological: FROM, clockwise from north), or
 //!   the components `wind_north_m_s` and `wind_east_m_s` (toward);
 //!
-//! and may give `density_kg_m3`. So every level of this body is complete; a
-//! console that lacks a quantity at a level leaves the level out. The
+//! with at least one of the three, and may give `density_kg_m3`. A level
+//! may lack the others, as real significant levels do (MODEL.md §11); a
+//! body whose levels all give winds only is a wind profiler's report
+//! ([`super::profiler`]). The
 //! checks live in [`MeasuredProfileJson::to_profile`], after which the
 //! profile rules of [`super::measured`] apply; every error names
 //! `levels[i].field` with the field as the body spelt it.

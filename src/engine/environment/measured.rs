@@ -18,7 +18,12 @@
 //!   because at a few hPa neighbouring levels round to the same 0.1 hPa);
 //! - both wind components or neither, speed at most [`MAX_WIND_SPEED_M_S`];
 //! - at least [`MIN_COMPLETE_LEVELS`] complete levels (height, pressure,
-//!   temperature and both wind components).
+//!   temperature and both wind components); or, for a profile that gives
+//!   winds only ([`MeasuredProfile::is_wind_only`]: no level has a
+//!   pressure, temperature or density, as a Doppler radar wind profiler
+//!   reports), at least [`MIN_WIND_ONLY_LEVELS`] levels with wind. Such a
+//!   profile takes its atmosphere from a balloon's prepared environment
+//!   ([`super::profiler`]).
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -43,6 +48,11 @@ pub const MAX_WIND_DIRECTION_DEG: f64 = 360.0;
 /// components) a profile must hold: two, so that the lowest and the highest
 /// complete levels h_0 < h_top of docs/MODEL.md §11 exist.
 pub const MIN_COMPLETE_LEVELS: usize = 2;
+
+/// Fewest levels with wind a wind-only profile (a wind profiler's, with no
+/// pressure, temperature or density anywhere) must hold: two, so that the
+/// profiler's lowest and highest heights h_p0 < h_ptop exist.
+pub const MIN_WIND_ONLY_LEVELS: usize = 2;
 
 /// Lowest accepted level height, m (of any [`HeightKind`]): well below the
 /// lowest land surface (about -430 m) plus any geoid undulation.
@@ -332,6 +342,45 @@ impl MeasuredProfile {
     pub fn complete_level_count(&self) -> usize {
         self.levels.iter().filter(|l| l.is_complete()).count()
     }
+
+    /// Number of levels with both wind components.
+    pub fn wind_level_count(&self) -> usize {
+        self.levels.iter().filter(|l| l.has_wind()).count()
+    }
+
+    /// The profile gives winds only: some level has a wind and none has a
+    /// pressure, temperature or density (a Doppler radar wind profiler's
+    /// report). It needs another source's atmosphere
+    /// ([`super::profiler::prepare_profiler_environment`]).
+    pub fn is_wind_only(&self) -> bool {
+        levels_are_wind_only(&self.levels)
+    }
+
+    /// The first level (its index in `levels`; `origin` maps it to the
+    /// index as given) with a pressure, temperature or density, and that
+    /// field's name; `None` when no level has one.
+    pub fn first_thermodynamic_level(&self) -> Option<(usize, &'static str)> {
+        self.levels.iter().enumerate().find_map(|(i, l)| {
+            let field = if l.pressure_pa.is_some() {
+                "pressure_pa"
+            } else if l.temperature_k.is_some() {
+                "temperature_k"
+            } else if l.density_kg_m3.is_some() {
+                "density_kg_m3"
+            } else {
+                return None;
+            };
+            Some((i, field))
+        })
+    }
+}
+
+/// Some level has a wind and none a pressure, temperature or density.
+fn levels_are_wind_only(levels: &[MeasuredLevel]) -> bool {
+    levels.iter().any(MeasuredLevel::has_wind)
+        && levels.iter().all(|l| {
+            l.pressure_pa.is_none() && l.temperature_k.is_none() && l.density_kg_m3.is_none()
+        })
 }
 
 /// Why a measured profile (or the text or JSON it came from) was refused.
@@ -370,6 +419,17 @@ pub enum MeasuredError {
     UnknownLayout {
         /// What was looked for.
         rule: String,
+    },
+    /// A wind-only profile with too few levels with wind.
+    #[error(
+        "levels: {found} level(s) with wind in a profile that gives winds only (no pressure or \
+         temperature at any level, as a wind profiler reports); at least {required} required"
+    )]
+    TooFewWindLevels {
+        /// Levels with wind found.
+        found: usize,
+        /// [`MIN_WIND_ONLY_LEVELS`].
+        required: usize,
     },
     /// Too few complete levels.
     #[error(
@@ -600,7 +660,15 @@ pub(crate) fn validate_levels(
         }
     }
     let found = levels.iter().filter(|l| l.is_complete()).count();
-    if found < MIN_COMPLETE_LEVELS {
+    if levels_are_wind_only(levels) {
+        let winds = levels.iter().filter(|l| l.has_wind()).count();
+        if winds < MIN_WIND_ONLY_LEVELS {
+            return Err(MeasuredError::TooFewWindLevels {
+                found: winds,
+                required: MIN_WIND_ONLY_LEVELS,
+            });
+        }
+    } else if found < MIN_COMPLETE_LEVELS {
         return Err(MeasuredError::TooFewCompleteLevels {
             found,
             required: MIN_COMPLETE_LEVELS,
@@ -897,6 +965,46 @@ mod tests {
             }
         );
         assert!(profile(vec![]).validate().is_err());
+    }
+
+    fn wind_only(height_m: f64) -> MeasuredLevel {
+        MeasuredLevel {
+            height_m,
+            wind_north_m_s: Some(3.0),
+            wind_east_m_s: Some(-4.0),
+            ..MeasuredLevel::default()
+        }
+    }
+
+    #[test]
+    fn a_wind_only_profile_needs_two_levels_with_wind_and_no_thermodynamics() {
+        // A profiler's report: winds only, at least two of them.
+        let p = profile(vec![wind_only(2000.0), wind_only(2150.0)]);
+        assert!(p.is_wind_only());
+        assert_eq!(p.validate(), Ok(()));
+        assert_eq!(p.wind_level_count(), 2);
+        assert_eq!(p.first_thermodynamic_level(), None);
+        let e = profile(vec![wind_only(2000.0)]).validate().unwrap_err();
+        assert_eq!(
+            e,
+            MeasuredError::TooFewWindLevels {
+                found: 1,
+                required: MIN_WIND_ONLY_LEVELS
+            }
+        );
+        // One temperature makes it a balloon's, which needs complete levels.
+        let mut warm = wind_only(2150.0);
+        warm.temperature_k = Some(280.0);
+        let q = profile(vec![wind_only(2000.0), warm]);
+        assert!(!q.is_wind_only());
+        assert_eq!(q.first_thermodynamic_level(), Some((1, "temperature_k")));
+        assert!(matches!(
+            q.validate(),
+            Err(MeasuredError::TooFewCompleteLevels { found: 0, .. })
+        ));
+        // Levels with nothing but a height are not winds.
+        let bare = profile(vec![MeasuredLevel::default(), MeasuredLevel { height_m: 10.0, ..MeasuredLevel::default() }]);
+        assert!(!bare.is_wind_only());
     }
 
     #[test]

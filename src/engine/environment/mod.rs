@@ -18,7 +18,10 @@
 //!   density, wind shear), each limit a documented constant;
 //! - [`prepare`]: [`prepare_environment`], the blend of the measured profile
 //!   with the mission's mean profile into the prepared atmosphere and wind
-//!   tables.
+//!   tables;
+//! - [`profiler`]: [`prepare_profiler_environment`], a wind profiler's
+//!   winds-only report put on a balloon's prepared environment (its
+//!   atmosphere, and its winds outside the profiler's range).
 //!
 //! Every height leaving this module is an ellipsoidal height h (MODEL.md
 //! §3); every wind is the direction the air moves toward.
@@ -28,6 +31,7 @@ pub mod json;
 pub mod measured;
 pub mod plausible;
 pub mod prepare;
+pub mod profiler;
 pub mod sounding;
 pub mod warnings;
 
@@ -38,6 +42,7 @@ pub use measured::{
     MeasuredError, MeasuredLevel, MeasuredProfile,
 };
 pub use prepare::{prepare_environment, MeanPoint, MeanSource, PrepareError, PrepareParams};
+pub use profiler::prepare_profiler_environment;
 pub use sounding::{
     detect_sounding_layout, parse_sounding_text, parse_whitespace_columns_text, parse_wyoming_text,
     SoundingLayout,

@@ -140,14 +140,14 @@ impl MeanSource {
 }
 
 /// A mean validated once.
-enum MeanEval {
+pub(super) enum MeanEval {
     /// Columns: wind north, wind east, pressure, temperature.
     Table(Table<4>),
     Ussa76,
 }
 
 impl MeanEval {
-    fn new(source: &MeanSource) -> Result<MeanEval, PrepareError> {
+    pub(super) fn new(source: &MeanSource) -> Result<MeanEval, PrepareError> {
         match source {
             MeanSource::Ussa76Calm => Ok(MeanEval::Ussa76),
             MeanSource::Profile(mm) => {
@@ -180,7 +180,11 @@ impl MeanEval {
         }
     }
 
-    fn at(&self, altitude_m: f64, purpose: &'static str) -> Result<MeanPoint, PrepareError> {
+    pub(super) fn at(
+        &self,
+        altitude_m: f64,
+        purpose: &'static str,
+    ) -> Result<MeanPoint, PrepareError> {
         let (min_m, max_m) = self.range_m();
         let outside = PrepareError::MeanCoverage {
             altitude_m,
@@ -315,6 +319,22 @@ pub enum PrepareError {
     /// non-positive temperature from a large offset above h_top.
     #[error("prepared environment: {0}")]
     Output(#[from] CaseError),
+    /// The measured profile gives winds only (a wind profiler's): it has no
+    /// atmosphere of its own to prepare.
+    #[error(
+        "the profile gives winds only (no level has a pressure or temperature, as a wind profiler \
+         reports): its atmosphere must come from a balloon's prepared environment \
+         (docs/MODEL.md §11, chango's choices: the wind profiler)"
+    )]
+    WindOnly,
+    /// The balloon environment a wind profiler's winds are put on is not
+    /// usable (its tables break docs/MODEL.md §4's rules).
+    #[error("the balloon's prepared environment: {0}")]
+    BalloonEnvironment(String),
+    /// The profiler's winds joined to the balloon's break a rule (the
+    /// shear limit across a junction).
+    #[error("{0}")]
+    Merged(String),
 }
 
 /// s = min(1, (h - h_top)/H) for h > h_top, 1 when H = 0 (docs/MODEL.md §11);
@@ -436,6 +456,9 @@ pub fn prepare_environment(
         });
     }
     measured.validate()?;
+    if measured.is_wind_only() {
+        return Err(PrepareError::WindOnly);
+    }
     let mean_eval = MeanEval::new(mean)?;
     let (mean_min_m, mean_max_m) = mean_eval.range_m();
 

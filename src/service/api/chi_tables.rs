@@ -488,9 +488,9 @@ pub struct AssessQuery {
 }
 
 /// `POST /v1/launches/{launch}/chi-tables/{version}/assessments`: fly the
-/// version against a newer balloon profile (same body as a design) and
-/// report the load indicators' peaks and the separation state. Nothing is
-/// stored.
+/// version against a newer balloon profile, or a wind profiler's winds on a
+/// balloon version's atmosphere (same body as a design), and report the
+/// load indicators' peaks and the separation state. Nothing is stored.
 pub async fn assess(
     State(st): State<AppState>,
     ApiPath((launch, version)): ApiPath<(String, String)>,
@@ -540,6 +540,9 @@ pub async fn assess(
     let missions = st.missions.clone();
     let min_levels = st.settings.min_profile_levels;
     let balloon_id = req.balloon.id.clone();
+    // A wind profiler's winds fly on a balloon version's atmosphere, as in
+    // a design post.
+    let atmosphere = super::designs::atmosphere_lookup(&st, &v.launch, &req).await?;
     // The limits of the request's mission (the version's own, checked above).
     let limits = st.missions.get(&req.mission).map(|m| m.data.load_limits);
     let labels = (
@@ -555,7 +558,7 @@ pub async fn assess(
     );
     let (report, errors, cost, env_provenance, svg, verdict) =
         run_cpu(&st.cpu, move || -> Result<_, AppError> {
-            let prepared = req.prepare(&missions, min_levels)?;
+            let prepared = req.prepare_with(&missions, min_levels, &atmosphere)?;
             let model =
                 Model::from_case(&prepared.case).map_err(|e| AppError::from_case("case", &e))?;
             let report = fly_table(&model, &table, engine_out.as_ref()).map_err(|e| match e {

@@ -1,5 +1,7 @@
 //! `POST /v1/launches/{launch}/designs`: the DOL console's call after each
-//! balloon release.
+//! balloon release, and after each wind profiler scan (a profile that gives
+//! winds only, on the atmosphere of a balloon version of the launch:
+//! [`atmosphere_lookup`]).
 
 use axum::extract::State;
 use axum::http::StatusCode;
@@ -13,8 +15,8 @@ use crate::engine::models::case::EnvironmentCase;
 use crate::service::error::{ApiJson, ApiPath, AppError};
 use crate::service::ids::check_id;
 use crate::service::jobs::run_cpu;
-use crate::service::request::DesignRequest;
-use crate::service::store::{Created, NewJob, VersionSelector};
+use crate::service::request::{AtmosphereLookup, AtmosphereSource, DesignRequest};
+use crate::service::store::{Created, NewJob, VersionRecord, VersionSelector};
 use crate::service::time::now_rfc3339;
 use crate::service::worker::{NoPlace, QueuedJob};
 
@@ -38,8 +40,12 @@ pub async fn post_design(
     let missions = st.missions.clone();
     let min_levels = st.settings.min_profile_levels;
     let balloon_id = req.balloon.id.clone();
+    let atmosphere = atmosphere_lookup(&st, &launch, &req).await?;
     // Preparing the environment and checking the model is CPU work.
-    let mut prepared = run_cpu(&st.cpu, move || req.prepare(&missions, min_levels)).await??;
+    let mut prepared = run_cpu(&st.cpu, move || {
+        req.prepare_with(&missions, min_levels, &atmosphere)
+    })
+    .await??;
     // The r.m.s. wind change from the launch's latest version (5-20 km).
     if let Some(previous) = st
         .store
@@ -124,6 +130,102 @@ pub async fn post_design(
         // A concurrent post of the same balloon won the insert.
         Created::Existing(rec) => Ok(job_response(&st, StatusCode::OK, rec)),
     }
+}
+
+/// The balloon version whose atmosphere a wind profiler's post uses: the
+/// one `atmosphere_from` names (422 naming `atmosphere_from.version` when
+/// the launch has no such version), else the launch's latest. A profiler
+/// version stands for the balloon version it took its atmosphere from (its
+/// provenance's `atmosphere_from.version`), which is used instead. Nothing
+/// is looked up for a post that cannot be a profiler's
+/// ([`DesignRequest::may_be_wind_only`]).
+pub(super) async fn atmosphere_lookup(
+    st: &AppState,
+    launch: &str,
+    req: &DesignRequest,
+) -> Result<AtmosphereLookup, AppError> {
+    if !req.may_be_wind_only() {
+        return Ok(AtmosphereLookup::NotNeeded);
+    }
+    let requested = req.atmosphere_from.map(|a| a.version);
+    let selector = match requested {
+        Some(v) if v < 1 => {
+            return Err(AppError::invalid(
+                "atmosphere_from.version",
+                format!("must be a version number, 1 or more (got {v})"),
+            ))
+        }
+        Some(v) => VersionSelector::Number(v),
+        None => VersionSelector::Latest,
+    };
+    let Some(named) = st.store.get_version(launch, selector).await? else {
+        return match requested {
+            Some(v) => {
+                let latest = st.store.latest_version(launch).await?;
+                Err(AppError::invalid(
+                    "atmosphere_from.version",
+                    format!(
+                        "launch {launch} has no version {v} ({})",
+                        match latest {
+                            Some(l) => format!("its latest is {l}"),
+                            None => "it has none yet: post a balloon first".to_string(),
+                        }
+                    ),
+                ))
+            }
+            None => Ok(AtmosphereLookup::NoVersion {
+                launch: launch.to_string(),
+            }),
+        };
+    };
+    let named_provenance: serde_json::Value =
+        serde_json::from_str(&named.provenance).map_err(AppError::internal)?;
+    let (balloon, via_version) = match named_provenance["atmosphere_from"]["version"].as_i64() {
+        Some(m) => {
+            let b = st
+                .store
+                .get_version(launch, VersionSelector::Number(m))
+                .await?
+                .ok_or_else(|| {
+                    AppError::internal(anyhow::anyhow!(
+                        "version {} names atmosphere version {m}, which is not stored",
+                        named.head.version
+                    ))
+                })?;
+            (b, Some(named.head.version))
+        }
+        None => (named, None),
+    };
+    Ok(AtmosphereLookup::Found(Box::new(source_of(
+        &balloon,
+        requested,
+        via_version,
+    )?)))
+}
+
+/// A stored balloon version as an atmosphere source.
+fn source_of(
+    v: &VersionRecord,
+    requested: Option<i64>,
+    via_version: Option<i64>,
+) -> Result<AtmosphereSource, AppError> {
+    let provenance: serde_json::Value =
+        serde_json::from_str(&v.provenance).map_err(AppError::internal)?;
+    let environment: EnvironmentCase =
+        serde_json::from_str(&v.environment).map_err(AppError::internal)?;
+    Ok(AtmosphereSource {
+        version: v.head.version,
+        requested,
+        via_version,
+        balloon_id: v.head.balloon_id.clone(),
+        release_time: provenance["release_time"].as_str().map(str::to_string),
+        mission: provenance["mission"].as_str().map(str::to_string),
+        environment,
+        environment_sha256: crate::engine::flight::chi_table::sha256_hex(
+            v.environment.as_bytes(),
+        ),
+        chi_table_sha256: v.head.sha256.clone(),
+    })
 }
 
 /// Seconds until a place is likely free: the mean design time times the

@@ -199,11 +199,12 @@ pub async fn winds_plot(
             .ok()
         }) {
             let n_g = PrepareParams::from_mission(&case.mission).geoid_undulation_m;
-            profiles.push(WindProfile::measured(
-                "measured (balloon)",
-                &m.measured,
-                n_g,
-            ));
+            let label = if m.measured.is_wind_only() {
+                "measured (wind profiler)"
+            } else {
+                "measured (balloon)"
+            };
+            profiles.push(WindProfile::measured(label, &m.measured, n_g));
         }
         if let Some(mm) = &case.mission.monthly_mean {
             profiles.push(WindProfile::mean("monthly mean", mm));
