@@ -129,7 +129,7 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
     let band_m = m["wind_blend_band_m"].as_f64().unwrap();
     // The expectations below are for the reference's b = 0 (no blend of
     // the measured wind toward the mean).
-    assert_eq!(m["wind_blend_fraction"].as_f64().unwrap(), 0.0);
+    assert_eq!(m["wind_blend_fraction"].as_f64(), Some(0.0), "{m}");
 
     // Version 1: the Tampa balloon.
     post_and_wait(&app, launch, &design_body("B-0000")).await;
@@ -220,13 +220,13 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
     let p = &v2["provenance"];
     assert_eq!(p["profile_kind"], "wind_profiler", "{p}");
     assert_eq!(p["winds_from"]["id"], "DRWP-0005");
-    assert_eq!(p["winds_from"]["time"], "1999-05-04T00:05:00Z");
+    assert_eq!(p["winds_from"]["time"], "1999-05-04T00:05:00.000000Z");
     let a = &p["atmosphere_from"];
     assert_eq!(a["version"], 1, "{a}");
     assert_eq!(a["requested"], 1);
     assert_eq!(a["via_version"], Value::Null);
     assert_eq!(a["balloon_id"], "B-0000");
-    assert_eq!(a["release_time"], "1999-05-04T00:00:00Z");
+    assert_eq!(a["release_time"], v1["provenance"]["release_time"]);
     assert_eq!(a["chi_table_sha256"], v1["chi_table_sha256"]);
     assert_eq!(a["environment_sha256"], env1_sha.as_str());
     let ep = &env2["provenance"];

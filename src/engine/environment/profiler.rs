@@ -397,7 +397,7 @@ mod tests {
             assert_abs_diff_eq!(n, (1.0 - s) * 10.0 + s * bn(h), epsilon = TOL);
             assert_abs_diff_eq!(e, (1.0 - s) * -5.0 + s * be(h), epsilon = TOL);
         }
-        assert_eq!(env.wind.altitude_m[0], -1000.0);
+        assert_abs_diff_eq!(env.wind.altitude_m[0], -1000.0);
         let p = env.provenance.unwrap();
         assert_eq!(p["kind"], "wind_profiler");
         assert_eq!(p["atmosphere"], json!({"balloon": "B1"}));
