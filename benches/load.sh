@@ -101,8 +101,10 @@ def call(method, path, body=None):
     with urllib.request.urlopen(req) as r:
         return r.read()
 def post_to_version(body):
+    data = json.dumps(body).encode()
     t0 = time.monotonic()
-    job = json.loads(call("POST", "/v1/launches/bench/designs", json.dumps(body).encode()))
+    job = json.loads(call("POST", "/v1/launches/bench/designs", data))
+    accepted = time.monotonic() - t0
     while True:
         j = json.loads(call("GET", job["url"]))
         if j["state"] == "succeeded":
@@ -110,21 +112,24 @@ def post_to_version(body):
         if j["state"] not in ("queued", "running"):
             sys.exit(f"design failed: {j}")
         time.sleep(0.002)
-    return time.monotonic() - t0, j["version"], (j.get("progress") or {}).get("iteration")
-balloon, scan = [], []
+    return time.monotonic() - t0, accepted, j["version"], (j.get("progress") or {}).get("iteration")
+balloon, scan, balloon_202, scan_202 = [], [], [], []
 for i in range(1, n + 1):
-    s, v, it = post_to_version({"mission": "sls-block1-reference",
+    s, a, v, it = post_to_version({"mission": "sls-block1-reference",
                             "balloon": {"id": f"B-ptv-{i}", "release_time": "1999-05-04T00:00:00Z"},
                             "sounding": text})
     balloon.append(s)
-    print(f"balloon {i}: POST to stored version {s:.3f} s (version {v}, {it} Powell iterations)")
-    s, v, it = post_to_version({"mission": "sls-block1-reference",
+    balloon_202.append(a)
+    print(f"balloon {i}: POST to stored version {s:.3f} s (202 after {1000 * a:.1f} ms; version {v}, {it} Powell iterations)")
+    s, a, v, it = post_to_version({"mission": "sls-block1-reference",
                             "balloon": {"id": f"DRWP-ptv-{i}", "release_time": "1999-05-04T00:05:00Z"},
                             "atmosphere_from": {"version": 1},
                             "profile": {"height_kind": "geometric", "levels": levels}})
     scan.append(s)
-    print(f"profiler scan {i} ({len(levels)} gates on version 1): POST to stored version {s:.3f} s (version {v}, {it} Powell iterations)")
-print(f"median of {n}: balloon {statistics.median(balloon):.3f} s, profiler scan {statistics.median(scan):.3f} s")
+    scan_202.append(a)
+    print(f"profiler scan {i} ({len(levels)} gates on version 1): POST to stored version {s:.3f} s (202 after {1000 * a:.1f} ms; version {v}, {it} Powell iterations)")
+print(f"median of {n}: POST to stored version: balloon {statistics.median(balloon):.3f} s, profiler scan {statistics.median(scan):.3f} s; "
+      f"POST to 202: balloon {1000 * statistics.median(balloon_202):.1f} ms, profiler scan {1000 * statistics.median(scan_202):.1f} ms")
 m = {}
 for line in call("GET", "/metrics").decode().splitlines():
     parts = line.split()
