@@ -1111,6 +1111,9 @@ components:
         version: { type: integer }
         replica: { type: string, description: The replica that claimed it last (several may share a PostgreSQL database). }
         chi_table_url: { type: string }
+        atmosphere_from:
+          type: object
+          description: "A wind profiler's job: the balloon version whose atmosphere its winds are put on (version, requested, via_version, balloon_id, release_time, chi_table_sha256, environment_sha256)."
     VersionSummary:
       type: object
       properties:

@@ -77,7 +77,9 @@ async fn environment(app: &TestApp, launch: &str, version: i64) -> (Value, Strin
         environment: Box<serde_json::value::RawValue>,
     }
     let r = app
-        .get(&format!("/v1/launches/{launch}/chi-tables/{version}/environment"))
+        .get(&format!(
+            "/v1/launches/{launch}/chi-tables/{version}/environment"
+        ))
         .await;
     assert_eq!(r.status().as_u16(), 200);
     let text = r.text().await.unwrap();
@@ -113,7 +115,9 @@ async fn post_and_wait(app: &TestApp, launch: &str, body: &Value) -> Value {
         .post_json(&format!("/v1/launches/{launch}/designs"), body)
         .await;
     assert_eq!(s, 202, "{job}");
-    let done = app.wait_job(job["id"].as_str().unwrap(), DESIGN_LIMIT).await;
+    let done = app
+        .wait_job(job["id"].as_str().unwrap(), DESIGN_LIMIT)
+        .await;
     assert_eq!(done["state"], "succeeded", "{done}");
     done
 }
@@ -146,6 +150,7 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
     scan["atmosphere_from"] = json!({"version": 1});
     let done = post_and_wait(&app, launch, &scan).await;
     assert_eq!(done["version"], 2, "{done}");
+    assert_eq!(done["atmosphere_from"]["version"], 1, "{done}");
     let (env2, _) = environment(&app, launch, 2).await;
 
     // The atmosphere is version 1's, table for table; so is the PMBT (the
@@ -167,7 +172,10 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
     assert_eq!(inside.len(), winds.len());
     for (row, &(z, n, e)) in inside.iter().zip(&winds) {
         assert!((row.0 - (z + n_g)).abs() < 1e-6, "{row:?} vs {z}");
-        assert!((row.1 - n).abs() < 1e-12 && (row.2 - e).abs() < 1e-12, "{row:?}");
+        assert!(
+            (row.1 - n).abs() < 1e-12 && (row.2 - e).abs() < 1e-12,
+            "{row:?}"
+        );
     }
     // Above the band (h_ptop + H), version 1's rows unchanged; within it,
     // (1 - s) w(h_ptop) + s w_balloon(h) at version 1's rows, s = (h -
@@ -185,10 +193,7 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
         if s < 1.0 {
             in_band += 1;
         }
-        let (n, e) = (
-            (1.0 - s) * w_top_n + s * n1,
-            (1.0 - s) * w_top_e + s * e1,
-        );
+        let (n, e) = ((1.0 - s) * w_top_n + s * n1, (1.0 - s) * w_top_e + s * e1);
         assert!(
             (row.1 - n).abs() < 1e-9 && (row.2 - e).abs() < 1e-9,
             "at {h} m: {row:?}, expected ({n}, {e})"
@@ -280,7 +285,11 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
         .get_json(&format!("/v1/launches/{launch}/chi-tables"))
         .await;
     for v in list["versions"].as_array().unwrap() {
-        let want = if v["version"] == 1 { Value::Null } else { json!(1) };
+        let want = if v["version"] == 1 {
+            Value::Null
+        } else {
+            json!(1)
+        };
         assert_eq!(v["atmosphere_from_version"], want, "{v}");
     }
 
@@ -311,7 +320,10 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
     b["atmosphere_from"] = json!({"version": 7});
     let (s, e) = app.post_json(&path, &b).await;
     assert_eq!((s, field(&e)), (422, "atmosphere_from.version"), "{e}");
-    assert!(message(&e).contains("no version 7 (its latest is 3)"), "{e}");
+    assert!(
+        message(&e).contains("no version 7 (its latest is 3)"),
+        "{e}"
+    );
     b["atmosphere_from"] = json!({"version": 0});
     let (s, e) = app.post_json(&path, &b).await;
     assert_eq!((s, field(&e)), (422, "atmosphere_from.version"), "{e}");
@@ -362,7 +374,10 @@ async fn a_scan_without_a_balloon_version_is_refused_and_stores_nothing() {
     assert!(message(&e).contains("with wind"), "{e}");
     // An assessment of a version the launch does not have is still a 404.
     let (s, _) = app
-        .post_json(&format!("/v1/launches/{launch}/chi-tables/1/assessments"), &b)
+        .post_json(
+            &format!("/v1/launches/{launch}/chi-tables/1/assessments"),
+            &b,
+        )
         .await;
     assert_eq!(s, 404);
     for id in ["DRWP-0001", "DRWP-0002"] {

@@ -84,7 +84,10 @@ impl CaseSource {
 
 /// The environment of the wind profiler file `path` on `case`'s balloon
 /// environment, with the case mission's N_g, blend fraction and band.
-fn profiler_environment(path: &Path, case: &Case) -> Result<chango::engine::models::case::EnvironmentCase> {
+fn profiler_environment(
+    path: &Path,
+    case: &Case,
+) -> Result<chango::engine::models::case::EnvironmentCase> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut winds = environment::parse_profile_text(&text, None)

@@ -779,8 +779,7 @@ fn version_of(
 ) -> anyhow::Result<NewVersion> {
     let csv = r.chi_table.to_csv();
     let sha256 = crate::engine::flight::chi_table::sha256_hex(csv.as_bytes());
-    let provenance: serde_json::Value =
-        serde_json::from_str(&rec.provenance).unwrap_or_default();
+    let provenance: serde_json::Value = serde_json::from_str(&rec.provenance).unwrap_or_default();
     let summary = json!({
         "balloon_id": rec.balloon_id,
         "pmbt_f": case.environment.pmbt_f,

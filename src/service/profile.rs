@@ -220,9 +220,14 @@ impl ProfileInput {
     ) -> Result<EnvironmentCase, AppError> {
         let mean = MeanSource::from_mission(mission);
         let params = PrepareParams::from_mission(mission);
-        let mut env =
-            prepare_profiler_environment(&self.measured, &source.environment, &mean, &params, pmbt_f)
-                .map_err(|e| self.prepare_error(&e))?;
+        let mut env = prepare_profiler_environment(
+            &self.measured,
+            &source.environment,
+            &mean,
+            &params,
+            pmbt_f,
+        )
+        .map_err(|e| self.prepare_error(&e))?;
         if let Some(Value::Object(prov)) = &mut env.provenance {
             prov.insert("profiler_id".into(), json!(profiler_id));
             prov.insert("scan_time".into(), json!(scan_time_utc));

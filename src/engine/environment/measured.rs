@@ -1003,7 +1003,13 @@ mod tests {
             Err(MeasuredError::TooFewCompleteLevels { found: 0, .. })
         ));
         // Levels with nothing but a height are not winds.
-        let bare = profile(vec![MeasuredLevel::default(), MeasuredLevel { height_m: 10.0, ..MeasuredLevel::default() }]);
+        let bare = profile(vec![
+            MeasuredLevel::default(),
+            MeasuredLevel {
+                height_m: 10.0,
+                ..MeasuredLevel::default()
+            },
+        ]);
         assert!(!bare.is_wind_only());
     }
 

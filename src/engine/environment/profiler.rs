@@ -180,16 +180,15 @@ pub fn prepare_profiler_environment(
     let mut rows: Vec<(f64, (f64, f64))> = Vec::with_capacity(outer_m.len() + profiler_rows.len());
     for &h in &outer_m {
         // Every outer altitude is a balloon row or inside its range.
-        let [n, e] = balloon_wind.eval_covering(h).unwrap_or_else(|| balloon_wind.eval(h));
+        let [n, e] = balloon_wind
+            .eval_covering(h)
+            .unwrap_or_else(|| balloon_wind.eval(h));
         let (s, end) = if h < h_p0_m {
             (join_fraction(h_p0_m - h, band_m), w_p0)
         } else {
             (join_fraction(h - h_ptop_m, band_m), w_ptop)
         };
-        rows.push((
-            h,
-            ((1.0 - s) * end.0 + s * n, (1.0 - s) * end.1 + s * e),
-        ));
+        rows.push((h, ((1.0 - s) * end.0 + s * n, (1.0 - s) * end.1 + s * e)));
     }
     rows.extend(profiler_rows.iter().copied());
     rows.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -461,9 +460,14 @@ mod tests {
             pressure_pa: vec![125_000.0, 0.02],
             temperature_k: vec![300.0, 200.0],
         });
-        let env =
-            prepare_profiler_environment(&profiler(), &balloon(), &mean, &params(0.25, 3000.0), 70.0)
-                .unwrap();
+        let env = prepare_profiler_environment(
+            &profiler(),
+            &balloon(),
+            &mean,
+            &params(0.25, 3000.0),
+            70.0,
+        )
+        .unwrap();
         for h in [2000.0, 9000.0, 18_000.0] {
             let (n, e) = at(&env, h);
             assert_abs_diff_eq!(n, 0.75 * 10.0 + 0.25 * (1.0 + h / 2000.0), epsilon = TOL);
@@ -479,9 +483,8 @@ mod tests {
         p.height_kind = HeightKind::Geopotential;
         let mut pr = params(0.0, 3000.0);
         pr.geoid_undulation_m = -30.0;
-        let env =
-            prepare_profiler_environment(&p, &balloon(), &MeanSource::Ussa76Calm, &pr, 70.0)
-                .unwrap();
+        let env = prepare_profiler_environment(&p, &balloon(), &MeanSource::Ussa76Calm, &pr, 70.0)
+            .unwrap();
         let (n, _) = at(&env, 11_019.067_832 - 30.0);
         assert_abs_diff_eq!(n, 10.0, epsilon = TOL);
     }

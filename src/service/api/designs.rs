@@ -221,9 +221,7 @@ fn source_of(
         release_time: provenance["release_time"].as_str().map(str::to_string),
         mission: provenance["mission"].as_str().map(str::to_string),
         environment,
-        environment_sha256: crate::engine::flight::chi_table::sha256_hex(
-            v.environment.as_bytes(),
-        ),
+        environment_sha256: crate::engine::flight::chi_table::sha256_hex(v.environment.as_bytes()),
         chi_table_sha256: v.head.sha256.clone(),
     })
 }

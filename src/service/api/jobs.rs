@@ -42,6 +42,10 @@ pub struct JobView {
     /// Warnings about the profile (stored in the job's provenance).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     warnings: Vec<serde_json::Value>,
+    /// A wind profiler's job: the balloon version whose atmosphere its
+    /// winds are put on (the provenance's `atmosphere_from`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    atmosphere_from: Option<serde_json::Value>,
 }
 
 /// The `warnings` of a stored provenance (empty when absent).
@@ -64,8 +68,12 @@ pub fn view(st: &AppState, rec: JobRecord) -> JobView {
     } else {
         rec.progress
     };
+    let provenance = serde_json::from_str::<serde_json::Value>(&rec.provenance).ok();
     JobView {
         warnings: warnings_of(&rec.provenance),
+        atmosphere_from: provenance
+            .and_then(|mut p| p.get_mut("atmosphere_from").map(serde_json::Value::take))
+            .filter(|a| !a.is_null()),
         id: rec.id,
         url: job_url(rec.id),
         chi_table_url: rec
