@@ -234,6 +234,7 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
     assert_eq!(a["release_time"], v1["provenance"]["release_time"]);
     assert_eq!(a["chi_table_sha256"], v1["chi_table_sha256"]);
     assert_eq!(a["environment_sha256"], env1_sha.as_str());
+    assert_eq!(p["wind_change_from_previous"]["version"], 1, "{p}");
     let ep = &env2["provenance"];
     assert_eq!(ep["kind"], "wind_profiler", "{ep}");
     assert_eq!(ep["profiler_id"], "DRWP-0005");
@@ -253,6 +254,11 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
     let (_, v3) = app
         .get_json(&format!("/v1/launches/{launch}/chi-tables/3"))
         .await;
+    // The wind change is still from the launch's latest version: 2.
+    assert_eq!(
+        v3["provenance"]["wind_change_from_previous"]["version"], 2,
+        "{v3}"
+    );
     let a3 = &v3["provenance"]["atmosphere_from"];
     assert_eq!(a3["version"], 1, "{a3}");
     assert_eq!(a3["requested"], "latest");

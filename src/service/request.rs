@@ -407,7 +407,8 @@ impl DesignRequest {
                         "missing: the profile gives winds only (no level has a pressure or \
                          temperature: a wind profiler's report), so its atmosphere comes from a \
                          balloon version of the launch, by default the latest, and launch {launch} \
-                         has no version yet: post a balloon first"
+                         has no version yet: post a balloon first (a balloon whose design is still \
+                         queued or running has no version until it succeeds)"
                     ),
                 ))
             }

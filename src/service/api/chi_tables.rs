@@ -542,7 +542,9 @@ pub async fn assess(
     let balloon_id = req.balloon.id.clone();
     // A wind profiler's winds fly on a balloon version's atmosphere, as in
     // a design post.
-    let atmosphere = super::designs::atmosphere_lookup(&st, &v.launch, &req).await?;
+    let atmosphere = super::designs::atmosphere_lookup(&st, &v.launch, &req)
+        .await?
+        .atmosphere;
     // The limits of the request's mission (the version's own, checked above).
     let limits = st.missions.get(&req.mission).map(|m| m.data.load_limits);
     let labels = (

@@ -40,18 +40,23 @@ pub async fn post_design(
     let missions = st.missions.clone();
     let min_levels = st.settings.min_profile_levels;
     let balloon_id = req.balloon.id.clone();
-    let atmosphere = atmosphere_lookup(&st, &launch, &req).await?;
+    let Looked { atmosphere, latest } = atmosphere_lookup(&st, &launch, &req).await?;
     // Preparing the environment and checking the model is CPU work.
     let mut prepared = run_cpu(&st.cpu, move || {
         req.prepare_with(&missions, min_levels, &atmosphere)
     })
     .await??;
+    // The launch's latest version: read by the lookup already, or now.
+    let latest = match latest {
+        Some(read) => read,
+        None => {
+            st.store
+                .get_version(&launch, VersionSelector::Latest)
+                .await?
+        }
+    };
     // The r.m.s. wind change from the launch's latest version (5-20 km).
-    if let Some(previous) = st
-        .store
-        .get_version(&launch, VersionSelector::Latest)
-        .await?
-    {
+    if let Some(previous) = latest {
         if let Ok(env) = serde_json::from_str::<EnvironmentCase>(&previous.environment) {
             if let Some(rms) = rms_wind_change_m_s(&env.wind, &prepared.case.environment.wind) {
                 if let Some(p) = prepared.provenance.as_object_mut() {
@@ -132,6 +137,16 @@ pub async fn post_design(
     }
 }
 
+/// What [`atmosphere_lookup`] found.
+pub(super) struct Looked {
+    /// The atmosphere's source for the post.
+    pub atmosphere: AtmosphereLookup,
+    /// The launch's latest version when the lookup read it (`Some(None)`:
+    /// read, and the launch has none), so that the post need not read it
+    /// again; `None` when it was not read.
+    pub latest: Option<Option<VersionRecord>>,
+}
+
 /// The balloon version whose atmosphere a wind profiler's post uses: the
 /// one `atmosphere_from` names (422 naming `atmosphere_from.version` when
 /// the launch has no such version), else the launch's latest. A profiler
@@ -143,9 +158,12 @@ pub(super) async fn atmosphere_lookup(
     st: &AppState,
     launch: &str,
     req: &DesignRequest,
-) -> Result<AtmosphereLookup, AppError> {
+) -> Result<Looked, AppError> {
     if !req.may_be_wind_only() {
-        return Ok(AtmosphereLookup::NotNeeded);
+        return Ok(Looked {
+            atmosphere: AtmosphereLookup::NotNeeded,
+            latest: None,
+        });
     }
     let requested = req.atmosphere_from.map(|a| a.version);
     let selector = match requested {
@@ -173,14 +191,17 @@ pub(super) async fn atmosphere_lookup(
                     ),
                 ))
             }
-            None => Ok(AtmosphereLookup::NoVersion {
-                launch: launch.to_string(),
+            None => Ok(Looked {
+                atmosphere: AtmosphereLookup::NoVersion {
+                    launch: launch.to_string(),
+                },
+                latest: Some(None),
             }),
         };
     };
     let named_provenance: serde_json::Value =
         serde_json::from_str(&named.provenance).map_err(AppError::internal)?;
-    let (balloon, via_version) = match named_provenance["atmosphere_from"]["version"].as_i64() {
+    let source = match named_provenance["atmosphere_from"]["version"].as_i64() {
         Some(m) => {
             let b = st
                 .store
@@ -192,15 +213,14 @@ pub(super) async fn atmosphere_lookup(
                         named.head.version
                     ))
                 })?;
-            (b, Some(named.head.version))
+            source_of(&b, requested, Some(named.head.version))?
         }
-        None => (named, None),
+        None => source_of(&named, requested, None)?,
     };
-    Ok(AtmosphereLookup::Found(Box::new(source_of(
-        &balloon,
-        requested,
-        via_version,
-    )?)))
+    Ok(Looked {
+        atmosphere: AtmosphereLookup::Found(Box::new(source)),
+        latest: requested.is_none().then_some(Some(named)),
+    })
 }
 
 /// A stored balloon version as an atmosphere source.
