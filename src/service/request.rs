@@ -457,3 +457,54 @@ fn atmosphere_age_warning(
         ),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::models::case::{AtmosphereCase, EnvironmentCase, WindCase};
+
+    fn source(release_time: Option<&str>) -> AtmosphereSource {
+        AtmosphereSource {
+            version: 4,
+            requested: None,
+            via_version: None,
+            balloon_id: "B-7".into(),
+            release_time: release_time.map(str::to_string),
+            mission: None,
+            environment: EnvironmentCase {
+                pmbt_f: 70.0,
+                atmosphere: AtmosphereCase {
+                    altitude_m: vec![],
+                    pressure_pa: vec![],
+                    density_kg_m3: vec![],
+                    temperature_k: vec![],
+                },
+                wind: WindCase {
+                    altitude_m: vec![],
+                    north_m_s: vec![],
+                    east_m_s: vec![],
+                },
+                provenance: None,
+            },
+            environment_sha256: String::new(),
+            chi_table_sha256: String::new(),
+        }
+    }
+
+    #[test]
+    fn a_scan_far_from_its_balloon_is_warned_about() {
+        let scan = parse_rfc3339("1999-05-04T07:00:00Z").unwrap();
+        // 7 h after the release: more than MAX_ATMOSPHERE_AGE_H (6 h).
+        let w = atmosphere_age_warning(scan, &source(Some("1999-05-04T00:00:00Z"))).unwrap();
+        assert_eq!(w.code, "atmosphere_far_from_winds");
+        assert!(
+            w.message
+                .contains("7 h after the release of balloon B-7 (version 4)"),
+            "{}",
+            w.message
+        );
+        // 5 h: within it; no release time recorded: nothing to compare.
+        assert!(atmosphere_age_warning(scan, &source(Some("1999-05-04T02:00:00Z"))).is_none());
+        assert!(atmosphere_age_warning(scan, &source(None)).is_none());
+    }
+}

@@ -44,8 +44,9 @@ pub const MAX_RMS_WIND_CHANGE_M_S: f64 = 10.0;
 /// One warning: a code for machines and a message for people.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProfileWarning {
-    /// `wind_gap`, `balloon_top_below_max_q`, `release_time_far_from_planned`
-    /// or `wind_change_from_previous_version`.
+    /// `wind_gap`, `balloon_top_below_max_q`, `release_time_far_from_planned`,
+    /// `wind_change_from_previous_version` or (a wind profiler's post)
+    /// `atmosphere_far_from_winds`.
     pub code: String,
     /// What and where, in the units given.
     pub message: String,
