@@ -373,6 +373,13 @@ async fn a_scan_without_a_balloon_version_is_refused_and_stores_nothing() {
     let (s, e) = app.post_json(&path, &named).await;
     assert_eq!((s, field(&e)), (422, "atmosphere_from.version"), "{e}");
     assert!(message(&e).contains("has none yet"), "{e}");
+    // The same scan as sounding text (its content tells it is winds only).
+    let mut text = b.clone();
+    let profile = text["profile"].take();
+    text.as_object_mut().unwrap().remove("profile");
+    text["sounding"] = json!(profile.to_string());
+    let (s, e) = app.post_json(&path, &text).await;
+    assert_eq!((s, field(&e)), (422, "atmosphere_from"), "{e}");
     // One gate is not a profile.
     let one = scan_body("DRWP-0002", "1999-05-04T00:05:00Z", &winds[..1]);
     let (s, e) = app.post_json(&path, &one).await;
@@ -436,6 +443,18 @@ fn the_cli_puts_profiler_winds_on_the_sounding_balloon() {
             .unwrap_or_else(|| panic!("no row at {z} m"));
         assert!((row.1 - n).abs() < 1e-12 && (row.2 - e).abs() < 1e-12);
     }
+    // A scan alone has no atmosphere to prepare.
+    let out = Command::new(env!("CARGO_BIN_EXE_chango"))
+        .args(["case", "--sounding"])
+        .arg(&scan)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("gives winds only"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // A balloon's profile is not a profiler's.
     let out = Command::new(env!("CARGO_BIN_EXE_chango"))
         .args(["case", "--sounding"])
