@@ -53,6 +53,7 @@ tags:
   - name: chi-tables
   - name: plots
   - name: montecarlo
+  - name: board
 
 paths:
   /healthz:
@@ -419,7 +420,10 @@ paths:
         default the launch's latest). Answers the peaks of alpha, beta,
         alpha_t, q and q·alpha_t with their times, the separation state and
         its errors against the targets, and the flight's `load_verdict`
-        against the mission's load limits (GO / NO-GO). Nothing is stored.
+        against the mission's load limits (GO / NO-GO). The assessment is
+        stored (kind `posted`, never changed; without the history) and its
+        `id` and `url` answered; a store fault is a 503 and nothing is
+        answered.
       parameters:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
@@ -443,6 +447,142 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "413": { $ref: "#/components/responses/TooLarge" }
         "422": { $ref: "#/components/responses/Invalid" }
+  /v1/launches/{launch}/chi-tables/selected:
+    get:
+      tags: [board]
+      summary: The table that will fly, for the 6-DOF consumer.
+      description: |
+        The launch's selected version (its latest selection, or its latest
+        version while none has been made), exactly as
+        `…/chi-tables/{version}` answers it: the JSON views (`?view=light`)
+        or the flight table CSV (`Accept: text/csv`, `?format=csv`), with
+        the same ETags. `X-Chi-Table-Version` names the version and
+        `X-Chi-Table-Selection` why it is that one (`selection N` or
+        `latest (none selected)`); `Cache-Control: no-cache`, since the
+        next selection changes what this names.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+        - { name: format, in: query, required: false, schema: { type: string, enum: [json, csv] } }
+        - { name: view, in: query, required: false, schema: { type: string, enum: [full, light], default: full } }
+        - $ref: "#/components/parameters/AcceptEncoding"
+      responses:
+        "200":
+          description: The selected version.
+          headers:
+            X-Chi-Table-Version: { schema: { type: integer } }
+            X-Chi-Table-Selection: { schema: { type: string } }
+            X-Chi-Table-Sha256: { schema: { type: string } }
+          content:
+            application/json:
+              schema:
+                oneOf:
+                  - { $ref: "#/components/schemas/Version" }
+                  - { $ref: "#/components/schemas/VersionLight" }
+            text/csv:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /v1/launches/{launch}/selection:
+    post:
+      tags: [board]
+      summary: Select the table that will fly (designer).
+      description: |
+        Appends an entry to the launch's selection log: who (the token's
+        label and role), when, the version and its Chi Table SHA-256 as
+        stored, and the note. The log is never edited; a new selection is a
+        new entry, and the newest is in force. From then on every new
+        balloon is checked automatically against this version. A version
+        the launch does not have is 422 `version`, a note over 2000
+        characters 422 `note`; nothing is stored then.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [version]
+              properties:
+                version: { type: integer, minimum: 1 }
+                note: { type: string, maxLength: 2000 }
+      responses:
+        "201":
+          description: The entry appended.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Selection" }
+        "400": { $ref: "#/components/responses/BadJson" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+    get:
+      tags: [board]
+      summary: The table in force and the selection log.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+      responses:
+        "200":
+          description: The selection.
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  launch: { type: string }
+                  in_force:
+                    type: [object, "null"]
+                    description: "null while the launch has no version."
+                    properties:
+                      version: { type: integer }
+                      version_url: { type: string }
+                      source: { type: string, enum: [selection, latest] }
+                  current: { oneOf: [{ $ref: "#/components/schemas/Selection" }, { type: "null" }] }
+                  history: { type: array, items: { $ref: "#/components/schemas/Selection" }, description: "Newest first." }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /v1/launches/{launch}/assessments:
+    get:
+      tags: [board]
+      summary: The launch's stored assessments, oldest first.
+      description: |
+        Automatic checks (kind `automatic`: the launch's selected table
+        flown on each new balloon's prepared environment when its design
+        job starts, one per job, `job_id` set) and posted assessments
+        (kind `posted`). Each is stored once with its verdict and never
+        changed.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+      responses:
+        "200":
+          description: The assessments.
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  launch: { type: string }
+                  assessments: { type: array, items: { $ref: "#/components/schemas/StoredAssessment" } }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /v1/launches/{launch}/assessments/{id}:
+    get:
+      tags: [board]
+      summary: One stored assessment.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+        - { name: id, in: path, required: true, schema: { type: string, format: uuid } }
+      responses:
+        "200":
+          description: The assessment.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/StoredAssessment" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
   /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
     post:
       tags: [chi-tables]
@@ -705,21 +845,159 @@ paths:
         chunks), jobs in flight with their progress (design jobs and this
         replica's running Monte Carlo chunks), every launch's versions
         newest first (balloon id, PMBT, convergence, separation errors,
-        SHA-256) and the latest version's Chi Table plot inline. A reader
-        token is enough.
+        SHA-256) and the latest version's Chi Table plot inline; above the
+        launches, each launch's board link with its verdict now (the
+        selected table on the newest balloon). A reader token or a browser
+        session is enough.
+      security: [{ bearer: [] }, { session: [] }]
       responses:
         "200":
           description: The page.
           content:
             text/html:
               schema: { type: string }
+        "303": { description: "A browser (Accept text/html) without a session: to /login." }
         "401": { $ref: "#/components/responses/Unauthorized" }
+  /launches/{launch}:
+    get:
+      tags: [board]
+      summary: The launch-day board (HTML, no external assets, large type).
+      description: |
+        The verdict of the selected table on the newest balloon (GO/NO-GO in
+        large type), the selected table and its SHA-256 with the selection
+        log, the balloons with each one's verdict on the selected table and
+        on its own design, the selected table's q·alpha_t peak per balloon
+        against the limit (inline SVG), the wind change from the balloon
+        the selected table was designed on to the newest (inline winds
+        plot) and the jobs in flight. The live part is polled every 5 s
+        from `…/live`. Designers also get a form that selects a table.
+        A bearer token or a browser session (`/login`); a browser without
+        either is sent to `/login`.
+      security: [{ bearer: [] }, { session: [] }]
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+      responses:
+        "200":
+          description: The board.
+          content:
+            text/html:
+              schema: { type: string }
+        "303": { description: "A browser without a session: to /login?next=…" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /launches/{launch}/live:
+    get:
+      tags: [board]
+      summary: The board's live part (an HTML fragment the board polls).
+      security: [{ bearer: [] }, { session: [] }]
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+      responses:
+        "200":
+          description: The fragment.
+          content:
+            text/html:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /launches/{launch}/selection:
+    post:
+      tags: [board]
+      summary: The board's selection form (designer; a browser form post).
+      description: |
+        `application/x-www-form-urlencoded`: `version`, `note` and `csrf`,
+        the session's CSRF token the board puts in the form. Refused 403
+        when the token or the `Origin` does not match (and, by the
+        `SameSite=Strict` cookie, a cross-site post carries no session);
+        otherwise as `POST /v1/launches/{launch}/selection`, answered with
+        303 back to the board (or an HTML page naming the field).
+      security: [{ bearer: [] }, { session: [] }]
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+      requestBody:
+        required: true
+        content:
+          application/x-www-form-urlencoded:
+            schema:
+              type: object
+              required: [version, csrf]
+              properties:
+                version: { type: integer }
+                note: { type: string }
+                csrf: { type: string }
+      responses:
+        "303": { description: "Selected: back to the board." }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { description: "A reader, or the CSRF token or Origin does not match (HTML or JSON)." }
+        "422": { description: "A bad version or note (HTML page naming it)." }
+  /login:
+    get:
+      tags: [board]
+      summary: The login form (a token, typed in).
+      security: []
+      parameters:
+        - { name: next, in: query, required: false, schema: { type: string }, description: "Where to go after logging in (a path on this service)." }
+      responses:
+        "200":
+          description: The form.
+          content:
+            text/html:
+              schema: { type: string }
+    post:
+      tags: [board]
+      summary: Open a browser session with a token.
+      description: |
+        Form fields `token` and `next`. A known token opens a server-side
+        session (12 h; ended by logout, a restart, or the token's removal
+        from the tokens file, which is read again when it changes) and sets
+        the cookie `chango_session` (`HttpOnly; SameSite=Strict; Path=/`,
+        and `Secure` when the request came over TLS through a proxy that
+        says so with `X-Forwarded-Proto: https` or `Forwarded: proto=https`).
+      security: []
+      requestBody:
+        required: true
+        content:
+          application/x-www-form-urlencoded:
+            schema:
+              type: object
+              required: [token]
+              properties:
+                token: { type: string }
+                next: { type: string }
+      responses:
+        "303":
+          description: Logged in; to `next`.
+          headers:
+            Set-Cookie: { schema: { type: string } }
+        "401": { description: "Unknown token: the form again, saying so." }
+        "403": { description: "Posted from another origin." }
+  /logout:
+    post:
+      tags: [board]
+      summary: End the browser session (form field `csrf`).
+      security: []
+      requestBody:
+        required: true
+        content:
+          application/x-www-form-urlencoded:
+            schema:
+              type: object
+              properties:
+                csrf: { type: string }
+      responses:
+        "303": { description: "To /login; the cookie cleared." }
+        "403": { description: "The CSRF token does not match: the session stays." }
 
 components:
   securitySchemes:
     bearer:
       type: http
       scheme: bearer
+    session:
+      type: apiKey
+      in: cookie
+      name: chango_session
+      description: "A browser session opened at /login (pages only; /v1 takes bearer tokens)."
   parameters:
     Launch:
       name: launch
@@ -1258,9 +1536,43 @@ components:
       properties:
         value: { type: number }
         time_since_liftoff_s: { type: number }
+    Selection:
+      type: object
+      properties:
+        seq: { type: integer, description: "1, 2, … per launch in the order selections were made." }
+        version: { type: integer }
+        version_url: { type: string }
+        chi_table_sha256: { type: string, description: "The selected version's table SHA-256, copied when selected." }
+        note: { type: string }
+        selected_by:
+          type: object
+          properties:
+            label: { type: string, description: "The token's label in the tokens file (`local` with auth off)." }
+            role: { type: string, enum: [designer, reader] }
+        selected_at: { type: string, format: date-time }
+    StoredAssessment:
+      description: |
+        An assessment as stored: the fields of an Assessment (without the
+        history and, for an automatic check, without the plot and
+        engine-out fields) and the stored ones. `verdict` is the load
+        verdict's word (`none` when the mission had no limits); a table that
+        cannot be flown in the environment is `NO-GO` with `error` saying why.
+      allOf:
+        - { $ref: "#/components/schemas/Assessment" }
+        - type: object
+          properties:
+            kind: { type: string, enum: [automatic, posted] }
+            job_id: { type: [string, "null"], format: uuid, description: "Automatic: the balloon's design job." }
+            verdict: { type: string, enum: [GO, NO-GO, none] }
+            selection_seq: { type: [integer, "null"], description: "Automatic: the selection in force then (null: the latest version, none selected)." }
+            error: { type: string }
+            created_at: { type: string, format: date-time }
     Assessment:
       type: object
       properties:
+        id: { type: string, format: uuid, description: "The stored assessment (GET url)." }
+        url: { type: string }
+        kind: { type: string, enum: [posted] }
         launch: { type: string }
         version: { type: integer }
         chi_table_sha256: { type: string }

@@ -1,4 +1,9 @@
-//! The operations page in a real headless browser (chromium).
+//! The operations page and the launch-day board in a real headless
+//! browser (chromium). The board's test drives the browser over the
+//! DevTools protocol (a small WebSocket client below, loopback only): it
+//! logs in through the form as a reader and as a designer, selects a
+//! table from the page and logs out, leaving screenshots in
+//! `target/tmp/browser/`.
 //!
 //! Its own harness (libtest-mimic), so that a machine without chromium
 //! reports the test as *not run* — `ignored (chromium is not installed …)`
@@ -7,21 +12,26 @@
 
 mod common;
 
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::*;
 use libtest_mimic::{Arguments, Completion, Failed, Trial};
 use roxmltree::Document;
+use serde_json::{json, Value};
 
 const LAUNCH: &str = "artemis-2";
 const BROWSER_TEST: &str = "ops_page_in_a_headless_browser";
+const BOARD_TEST: &str = "board_login_select_logout_in_a_headless_browser";
 
 fn main() {
     let args = Arguments::from_args();
     let trials = vec![
         Trial::ignorable_test(BROWSER_TEST, ops_page_in_a_headless_browser),
+        Trial::ignorable_test(BOARD_TEST, board_in_a_headless_browser),
         Trial::test(
             "a_missing_browser_is_reported_as_not_run",
             a_missing_browser_is_reported_as_not_run,
@@ -92,7 +102,13 @@ fn chromium(bin: &Path, profile: &Path, extra: &[String], url: &str, limit: Dura
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-fn ops_page_in_a_headless_browser() -> Result<Completion, Failed> {
+/// Run `test` with the chromium found, or say why not: ignored outside
+/// CI, failed under CI=true.
+fn with_chromium<F, Fut>(test: F) -> Result<Completion, Failed>
+where
+    F: FnOnce(PathBuf) -> Fut,
+    Fut: std::future::Future<Output = ()>,
+{
     let Some(bin) = find_chromium() else {
         if ci() {
             return Err(
@@ -109,8 +125,16 @@ fn ops_page_in_a_headless_browser() -> Result<Completion, Failed> {
         .enable_all()
         .build()
         .unwrap()
-        .block_on(ops_page(bin));
+        .block_on(test(bin));
     Ok(Completion::Completed)
+}
+
+fn ops_page_in_a_headless_browser() -> Result<Completion, Failed> {
+    with_chromium(ops_page)
+}
+
+fn board_in_a_headless_browser() -> Result<Completion, Failed> {
+    with_chromium(board)
 }
 
 async fn ops_page(bin: PathBuf) {
@@ -205,6 +229,9 @@ fn a_missing_browser_is_reported_as_not_run() -> Result<(), Failed> {
     };
     let out = run(false);
     let stdout = String::from_utf8_lossy(&out.stdout);
+    if stdout.contains(BOARD_TEST) {
+        return Err(format!("only the one test was asked for: {stdout}").into());
+    }
     if !out.status.success() {
         return Err(format!("without chromium outside CI the run must succeed: {stdout}").into());
     }
@@ -222,4 +249,426 @@ fn a_missing_browser_is_reported_as_not_run() -> Result<(), Failed> {
         return Err(format!("without chromium under CI=true the run must fail: {stdout}").into());
     }
     Ok(())
+}
+
+// ---- The DevTools protocol over a WebSocket (RFC 6455), client side ----
+
+/// A headless chromium with its DevTools endpoint on loopback; killed (by
+/// its own pid) when dropped.
+struct Browser {
+    child: Child,
+    port: u16,
+    _profile: tempfile::TempDir,
+}
+
+impl Browser {
+    fn start(bin: &Path, window: (u32, u32)) -> Browser {
+        let profile = tempfile::tempdir().unwrap();
+        let mut child = Command::new(bin)
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+                "--hide-scrollbars",
+                "--remote-debugging-address=127.0.0.1",
+                "--remote-debugging-port=0",
+            ])
+            .arg(format!("--window-size={},{}", window.0, window.1))
+            .arg(format!("--user-data-dir={}", profile.path().display()))
+            .arg("about:blank")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start chromium");
+        // "DevTools listening on ws://127.0.0.1:PORT/devtools/browser/…"
+        let stderr = child.stderr.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if let Some(rest) = line.split("ws://127.0.0.1:").nth(1) {
+                    let port: u16 = rest.split('/').next().unwrap().parse().unwrap();
+                    let _ = tx.send(port);
+                }
+            }
+        });
+        let port = match rx.recv_timeout(Duration::from_secs(60)) {
+            Ok(p) => p,
+            Err(_) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("chromium did not open its DevTools port in 60 s");
+            }
+        };
+        Browser {
+            child,
+            port,
+            _profile: profile,
+        }
+    }
+
+    /// The first page target's DevTools session.
+    fn page(&self) -> Cdp {
+        let start = Instant::now();
+        loop {
+            let list = http_get(self.port, "/json/list");
+            let targets: Value = serde_json::from_str(&list).unwrap_or(Value::Null);
+            if let Some(ws) = targets
+                .as_array()
+                .into_iter()
+                .flatten()
+                .find(|t| t["type"] == "page")
+                .and_then(|t| t["webSocketDebuggerUrl"].as_str())
+            {
+                return Cdp::connect(self.port, ws);
+            }
+            assert!(start.elapsed() < Duration::from_secs(30), "no page target: {list}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn http_get(port: u16, path: &str) -> String {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut out = String::new();
+    let _ = s.read_to_string(&mut out);
+    out.split_once("\r\n\r\n").map(|x| x.1.to_string()).unwrap_or_default()
+}
+
+/// One DevTools session: commands by id, events skipped.
+struct Cdp {
+    ws: TcpStream,
+    next_id: u64,
+}
+
+impl Cdp {
+    fn connect(port: u16, url: &str) -> Cdp {
+        let path = url.splitn(4, '/').nth(3).map(|p| format!("/{p}")).unwrap();
+        let mut ws = TcpStream::connect(("127.0.0.1", port)).unwrap();
+        ws.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+        write!(
+            ws,
+            "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n\
+             Connection: Upgrade\r\nSec-WebSocket-Key: Y2hhbmdvLWJvYXJkLXRlc3Q=\r\n\
+             Sec-WebSocket-Version: 13\r\n\r\n"
+        )
+        .unwrap();
+        let mut head = Vec::new();
+        let mut b = [0u8; 1];
+        while !head.ends_with(b"\r\n\r\n") {
+            ws.read_exact(&mut b).unwrap();
+            head.push(b[0]);
+        }
+        let head = String::from_utf8_lossy(&head);
+        assert!(head.starts_with("HTTP/1.1 101"), "{head}");
+        Cdp { ws, next_id: 0 }
+    }
+
+    fn send_text(&mut self, text: &str) {
+        // One masked text frame (a client must mask; the key need not be secret here).
+        let key = [0x5a, 0x13, 0xc7, 0x2e];
+        let p = text.as_bytes();
+        let mut f = vec![0x81u8];
+        match p.len() {
+            n if n < 126 => f.push(0x80 | n as u8),
+            n if n <= 0xffff => {
+                f.push(0x80 | 126);
+                f.extend_from_slice(&(n as u16).to_be_bytes());
+            }
+            n => {
+                f.push(0x80 | 127);
+                f.extend_from_slice(&(n as u64).to_be_bytes());
+            }
+        }
+        f.extend_from_slice(&key);
+        f.extend(p.iter().enumerate().map(|(i, b)| b ^ key[i % 4]));
+        self.ws.write_all(&f).unwrap();
+    }
+
+    fn read_message(&mut self) -> String {
+        let mut msg = Vec::new();
+        loop {
+            let mut h = [0u8; 2];
+            self.ws.read_exact(&mut h).unwrap();
+            let fin = h[0] & 0x80 != 0;
+            let op = h[0] & 0x0f;
+            let mut len = u64::from(h[1] & 0x7f);
+            if len == 126 {
+                let mut b = [0u8; 2];
+                self.ws.read_exact(&mut b).unwrap();
+                len = u64::from(u16::from_be_bytes(b));
+            } else if len == 127 {
+                let mut b = [0u8; 8];
+                self.ws.read_exact(&mut b).unwrap();
+                len = u64::from_be_bytes(b);
+            }
+            let mut payload = vec![0u8; len as usize];
+            self.ws.read_exact(&mut payload).unwrap();
+            match op {
+                0x8 => panic!("the DevTools socket closed"),
+                0x9 | 0xa => continue, // ping / pong
+                _ => msg.extend_from_slice(&payload),
+            }
+            if fin {
+                return String::from_utf8(msg).unwrap();
+            }
+        }
+    }
+
+    /// Run a command; its answer (`result` or `error`).
+    fn call_raw(&mut self, method: &str, params: Value) -> Value {
+        self.next_id += 1;
+        let id = self.next_id;
+        self.send_text(&json!({"id": id, "method": method, "params": params}).to_string());
+        loop {
+            let m: Value = serde_json::from_str(&self.read_message()).unwrap();
+            if m["id"] == id {
+                return m;
+            }
+        }
+    }
+
+    /// Run a command; its result.
+    fn call(&mut self, method: &str, params: Value) -> Value {
+        let m = self.call_raw(method, params);
+        assert!(m["error"].is_null(), "{method}: {m}");
+        m["result"].clone()
+    }
+
+    /// Evaluate JavaScript in the page (promises awaited); its value.
+    fn eval(&mut self, expr: &str) -> Value {
+        let r = self.call(
+            "Runtime.evaluate",
+            json!({"expression": expr, "returnByValue": true, "awaitPromise": true}),
+        );
+        assert!(r["exceptionDetails"].is_null(), "{expr}: {r}");
+        r["result"]["value"].clone()
+    }
+
+    /// Wait until `expr` is true in the page.
+    fn wait_for(&mut self, expr: &str, limit: Duration) {
+        let start = Instant::now();
+        loop {
+            // The page may be between two documents: an exception is "not yet".
+            let r = self.call_raw(
+                "Runtime.evaluate",
+                json!({"expression": format!("!!({expr})"), "returnByValue": true}),
+            );
+            if r["result"]["result"]["value"] == true {
+                return;
+            }
+            if start.elapsed() > limit {
+                let body = self.eval("document.location.href + ' ' + document.body.innerText");
+                panic!("not true after {limit:?}: {expr}; page: {body}");
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    fn navigate(&mut self, url: &str) {
+        self.call("Page.navigate", json!({"url": url}));
+        self.wait_for("document.readyState === 'complete'", Duration::from_secs(30));
+    }
+
+    /// A PNG of the whole page.
+    fn screenshot(&mut self, path: &Path) {
+        let r = self.call(
+            "Page.captureScreenshot",
+            json!({"format": "png", "captureBeyondViewport": true}),
+        );
+        let png = base64_decode(r["data"].as_str().unwrap());
+        assert!(png.starts_with(b"\x89PNG"), "a PNG");
+        std::fs::write(path, &png).unwrap();
+        eprintln!("screenshot: {}", path.display());
+    }
+}
+
+fn base64_decode(s: &str) -> Vec<u8> {
+    let val = |c: u8| -> u32 {
+        match c {
+            b'A'..=b'Z' => u32::from(c - b'A'),
+            b'a'..=b'z' => u32::from(c - b'a') + 26,
+            b'0'..=b'9' => u32::from(c - b'0') + 52,
+            b'+' => 62,
+            b'/' => 63,
+            _ => panic!("not base64: {c}"),
+        }
+    };
+    let bytes: Vec<u8> = s.bytes().filter(|c| *c != b'=' && !c.is_ascii_whitespace()).collect();
+    let mut out = Vec::with_capacity(bytes.len() * 3 / 4);
+    for chunk in bytes.chunks(4) {
+        let mut n = 0u32;
+        for (i, c) in chunk.iter().enumerate() {
+            n |= val(*c) << (18 - 6 * i);
+        }
+        let k = chunk.len() - 1;
+        for i in 0..k {
+            out.push((n >> (16 - 8 * i)) as u8);
+        }
+    }
+    out
+}
+
+const BOARD_LAUNCH: &str = "artemis-3";
+
+/// Log in through the form with `token`; lands on `next`.
+fn log_in(page: &mut Cdp, base: &str, path: &str, token: &str) {
+    page.navigate(&format!("{base}{path}"));
+    // Sent to the login form, with the board as where to go next.
+    page.wait_for("document.getElementById('login-form')", Duration::from_secs(10));
+    assert_eq!(
+        page.eval("location.pathname"),
+        json!("/login"),
+        "a browser without a session is sent to the login form"
+    );
+    page.eval(&format!(
+        "document.getElementById('token').value = {}; document.getElementById('login-button').click(); true",
+        json!(token)
+    ));
+    page.wait_for(
+        &format!("location.pathname === {} && document.readyState === 'complete'", json!(path)),
+        Duration::from_secs(20),
+    );
+}
+
+async fn board(bin: PathBuf) {
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        ..Options::default()
+    })
+    .await;
+    // Two balloons; v1 selected before the second, so that the second has
+    // both verdicts: v1's automatic check on it, and its own v2.
+    for (i, b) in ["B-0900", "B-1130"].iter().enumerate() {
+        let (s, job) = app
+            .post_json(&format!("/v1/launches/{BOARD_LAUNCH}/designs"), &design_body(b))
+            .await;
+        assert_eq!(s, 202, "{job}");
+        let done = app
+            .wait_job(job["id"].as_str().unwrap(), Duration::from_secs(240))
+            .await;
+        assert_eq!(done["state"], "succeeded", "{done}");
+        if i == 0 {
+            let (s, e) = app
+                .post_json(
+                    &format!("/v1/launches/{BOARD_LAUNCH}/selection"),
+                    &json!({"version": 1, "note": "first balloon"}),
+                )
+                .await;
+            assert_eq!(s, 201, "{e}");
+        }
+    }
+    let artifacts = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("browser");
+    std::fs::create_dir_all(&artifacts).unwrap();
+    let base = app.base.clone();
+    let shots = artifacts.clone();
+    tokio::task::spawn_blocking(move || {
+        let browser = Browser::start(&bin, (1600, 1200));
+        let mut page = browser.page();
+        page.call("Page.enable", json!({}));
+        let path = format!("/launches/{BOARD_LAUNCH}");
+
+        // A reader: the board with both verdicts of the second balloon, no
+        // selection form, and a selection posted from the page refused.
+        log_in(&mut page, &base, &path, READER);
+        page.wait_for("document.getElementById('verdict')", Duration::from_secs(10));
+        assert_eq!(page.eval("document.getElementById('who').dataset.role"), json!("reader"));
+        let row = "document.querySelector('tr.balloon[data-balloon=\"B-1130\"]')";
+        assert_eq!(
+            page.eval(&format!("{row}.querySelector('[data-cell=selected]').dataset.version")),
+            json!("1")
+        );
+        for cell in ["selected", "own"] {
+            let v = page.eval(&format!("{row}.querySelector('[data-cell={cell}]').dataset.verdict"));
+            assert!(v == json!("GO") || v == json!("NO-GO"), "{cell}: {v}");
+        }
+        assert_eq!(
+            page.eval(&format!("{row}.querySelector('[data-cell=own]').dataset.version")),
+            json!("2")
+        );
+        let big = page.eval("document.querySelector('#verdict .word').textContent");
+        assert!(big == json!("GO") || big == json!("NO-GO"), "{big}");
+        // Readable across a room: the verdict's type is at least 80 px.
+        let px = page.eval("parseFloat(getComputedStyle(document.querySelector('#verdict .word')).fontSize)");
+        assert!(px.as_f64().unwrap() >= 80.0, "{px}");
+        assert_eq!(page.eval("!!document.getElementById('select-form')"), json!(false));
+        assert_eq!(page.eval("!!document.getElementById('reader-note')"), json!(true));
+        let status = page.eval(&format!(
+            "fetch('{path}/selection', {{method: 'POST', headers: {{'Content-Type': 'application/x-www-form-urlencoded'}}, body: 'version=2&note=x'}}).then(r => r.status)"
+        ));
+        assert_eq!(status, json!(403), "a reader cannot select");
+        // The live part is polled and swapped in.
+        page.wait_for(
+            "Number(document.getElementById('live').dataset.polls || 0) >= 1",
+            Duration::from_secs(20),
+        );
+        page.screenshot(&shots.join("board_reader.png"));
+
+        // Log out: the session ends, the board asks for a login again.
+        page.eval("document.getElementById('logout').click(); true");
+        page.wait_for("location.pathname === '/login'", Duration::from_secs(10));
+        page.navigate(&format!("{base}{path}"));
+        assert_eq!(page.eval("location.pathname"), json!("/login"));
+
+        // A designer: select v2 from the page and see it on the board.
+        log_in(&mut page, &base, &path, DESIGNER);
+        assert_eq!(page.eval("document.getElementById('who').dataset.role"), json!("designer"));
+        assert_eq!(
+            page.eval("document.getElementById('selected-version').dataset.version"),
+            json!("1")
+        );
+        // A post without the page's CSRF token is refused.
+        let status = page.eval(&format!(
+            "fetch('{path}/selection', {{method: 'POST', headers: {{'Content-Type': 'application/x-www-form-urlencoded'}}, body: 'version=2&csrf=forged'}}).then(r => r.status)"
+        ));
+        assert_eq!(status, json!(403), "CSRF token checked");
+        page.eval(
+            "document.getElementById('select-version').value = '2'; \
+             document.getElementById('select-note').value = 'B-1130 design flies'; \
+             document.getElementById('select-button').click(); true",
+        );
+        page.wait_for(
+            "document.readyState === 'complete' && document.getElementById('selected-version') && \
+             document.getElementById('selected-version').dataset.version === '2' && \
+             document.getElementById('selected-version').dataset.source === 'selection'",
+            Duration::from_secs(20),
+        );
+        let text = page.eval("document.getElementById('selected').innerText");
+        assert!(text.as_str().unwrap().contains("B-1130 design flies"), "{text}");
+        page.screenshot(&shots.join("board_designer.png"));
+        page.eval("document.getElementById('logout').click(); true");
+        page.wait_for("location.pathname === '/login'", Duration::from_secs(10));
+        page.screenshot(&shots.join("board_logged_out.png"));
+    })
+    .await
+    .unwrap();
+    // The selection made from the page is in the log, by the designer's token.
+    let (s, sel) = app
+        .get_json(&format!("/v1/launches/{BOARD_LAUNCH}/selection"))
+        .await;
+    assert_eq!(s, 200);
+    assert_eq!(sel["current"]["version"], 2, "{sel}");
+    assert_eq!(sel["current"]["selected_by"]["label"], "console");
+    assert_eq!(sel["history"].as_array().unwrap().len(), 2);
+    for f in ["board_reader.png", "board_designer.png", "board_logged_out.png"] {
+        let png = std::fs::read(artifacts.join(f)).unwrap();
+        assert!(png.len() > 10_000, "{f}");
+    }
+    app.stop().await;
 }

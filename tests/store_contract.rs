@@ -9,7 +9,11 @@
 //! taken over and fenced, every case stored once, the set finished once.
 //! And for engine-out fits: stored against an existing version only,
 //! claimed once, renewed, taken over and fenced, finished once and never
-//! changed or deleted, released and recovered.
+//! changed or deleted, released and recovered. And for the launch-day
+//! board: assessments stored once per id and per job, of existing versions
+//! only, never changed; the selection log numbered 1..n per launch (also
+//! under concurrent selections), copying the version's SHA-256, refusing
+//! a missing version, never changed.
 
 mod common;
 
@@ -18,7 +22,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use chango::service::store::{
-    self, ChunkStep, Created, Finish, JobProgress, JobState, McCase, McChunk, McCreated, McWork,
+    self, AssessmentKind, NewAssessment, NewSelection, ChunkStep, Created, Finish, JobProgress, JobState, McCase, McChunk, McCreated, McWork,
     NewFit, NewJob, NewMcSet, NewVersion, Recorded, Store, StoreOptions, VersionSelector,
 };
 use common::pg::PgDb;
@@ -1136,5 +1140,176 @@ async fn engine_out_fits_are_claimed_fenced_and_kept() {
             JobState::Queued
         );
         assert_eq!(s.recover_fits(&now()).await.unwrap(), 0);
+    }
+}
+
+fn assessment(launch: &str, version: i64, sha: &str, job: Option<Uuid>, verdict: &str) -> NewAssessment {
+    NewAssessment {
+        id: Uuid::new_v4(),
+        launch: launch.into(),
+        version,
+        chi_table_sha256: sha.into(),
+        balloon_id: "B2".into(),
+        job_id: job,
+        kind: if job.is_some() {
+            AssessmentKind::Automatic
+        } else {
+            AssessmentKind::Posted
+        },
+        verdict: verdict.into(),
+        body: format!("{{\"verdict\":\"{verdict}\"}}"),
+        created_at: now(),
+    }
+}
+
+fn selection(launch: &str, version: i64, by: &str) -> NewSelection {
+    NewSelection {
+        launch: launch.into(),
+        version,
+        note: format!("note by {by}"),
+        selected_by: by.into(),
+        role: "designer".into(),
+        created_at: now(),
+    }
+}
+
+#[tokio::test]
+async fn assessments_and_selections_are_kept_as_written() {
+    const TEST: &str = "assessments_and_selections_are_kept_as_written";
+    for b in backends(TEST).await {
+        let s = &b.store;
+        let name = b.name;
+        let Created::New(a) = s.create_job(job("L", "A")).await.unwrap() else {
+            panic!()
+        };
+        s.claim_job(a.id, &now()).await.unwrap().unwrap();
+        s.succeed_job(a.id, version("a")).await.unwrap();
+        let sha1 = s
+            .get_version("L", VersionSelector::Number(1))
+            .await
+            .unwrap()
+            .unwrap()
+            .head
+            .sha256;
+        let j2 = created(s, "L", "B2").await;
+
+        // An automatic check, stored once per job: a second check of the
+        // same job (a re-run) keeps the first.
+        let first = assessment("L", 1, &sha1, Some(j2.id), "NO-GO");
+        let stored = s.store_assessment(first.clone()).await.unwrap();
+        assert_eq!(stored.id, first.id, "{name}");
+        assert_eq!(stored.verdict, "NO-GO");
+        assert_eq!(stored.kind, AssessmentKind::Automatic);
+        assert_eq!(stored.job_id, Some(j2.id));
+        let again = s
+            .store_assessment(assessment("L", 1, &sha1, Some(j2.id), "GO"))
+            .await
+            .unwrap();
+        assert_eq!(
+            (again.id, again.verdict.as_str(), again.body.as_str()),
+            (first.id, "NO-GO", first.body.as_str()),
+            "{name}: the first check is kept"
+        );
+        // The same id again: the row as first written.
+        assert_eq!(s.store_assessment(first.clone()).await.unwrap().id, first.id);
+        // Posted assessments: any number, no job.
+        let p1 = s
+            .store_assessment(assessment("L", 1, &sha1, None, "GO"))
+            .await
+            .unwrap();
+        let p2 = s
+            .store_assessment(assessment("L", 1, &sha1, None, "none"))
+            .await
+            .unwrap();
+        assert_ne!(p1.id, p2.id);
+        assert_eq!(p1.kind, AssessmentKind::Posted);
+        // Of an existing version only; a verdict the schema knows.
+        assert!(
+            s.store_assessment(assessment("L", 9, &sha1, None, "GO"))
+                .await
+                .is_err(),
+            "{name}: an assessment of a missing version"
+        );
+        assert!(
+            s.store_assessment(assessment("L", 1, &sha1, None, "MAYBE"))
+                .await
+                .is_err(),
+            "{name}: an unknown verdict"
+        );
+        let all = s.list_assessments("L").await.unwrap();
+        let ids: Vec<Uuid> = all.iter().map(|a| a.id).collect();
+        assert_eq!(ids, vec![first.id, p1.id, p2.id], "{name}: oldest first");
+        assert!(s.list_assessments("other").await.unwrap().is_empty());
+        assert_eq!(
+            s.get_assessment("L", p2.id).await.unwrap().unwrap().verdict,
+            "none"
+        );
+        assert!(s.get_assessment("other", p2.id).await.unwrap().is_none());
+
+        // Selections: 1, 2, … per launch, the version's hash copied, a
+        // missing version refused with nothing stored.
+        assert!(s.list_selections("L").await.unwrap().is_empty());
+        assert!(s.select_version(selection("L", 2, "x")).await.unwrap().is_none());
+        assert!(s.list_selections("L").await.unwrap().is_empty(), "{name}");
+        let s1 = s.select_version(selection("L", 1, "ann")).await.unwrap().unwrap();
+        assert_eq!((s1.seq, s1.version), (1, 1));
+        assert_eq!(s1.chi_table_sha256, sha1);
+        assert_eq!((s1.selected_by.as_str(), s1.role.as_str()), ("ann", "designer"));
+        assert_eq!(s1.note, "note by ann");
+        s.claim_job(j2.id, &now()).await.unwrap().unwrap();
+        s.succeed_job(j2.id, version("b")).await.unwrap();
+        let s2 = s.select_version(selection("L", 2, "bob")).await.unwrap().unwrap();
+        assert_eq!((s2.seq, s2.version), (2, 2));
+        assert_ne!(s2.chi_table_sha256, sha1);
+        // Concurrent selections from two replicas: every one stored, numbers contiguous.
+        let other = b.replica("b", Duration::from_secs(30)).await;
+        let mut tasks = Vec::new();
+        for i in 0..6 {
+            let st = if i % 2 == 0 { s.clone() } else { other.clone() };
+            tasks.push(tokio::spawn(async move {
+                st.select_version(selection("L", 1 + i % 2, &format!("c{i}")))
+                    .await
+                    .unwrap()
+                    .unwrap()
+                    .seq
+            }));
+        }
+        let mut seqs: Vec<i64> = Vec::new();
+        for t in tasks {
+            seqs.push(t.await.unwrap());
+        }
+        seqs.sort();
+        assert_eq!(seqs, (3..=8).collect::<Vec<i64>>(), "{name}");
+        let log = s.list_selections("L").await.unwrap();
+        assert_eq!(log.len(), 8);
+        assert_eq!(log[0].seq, 8, "newest first");
+        assert_eq!(log[7], s1);
+        // Another launch counts from 1.
+        let Created::New(m) = s.create_job(job("M", "A")).await.unwrap() else {
+            panic!()
+        };
+        s.claim_job(m.id, &now()).await.unwrap().unwrap();
+        s.succeed_job(m.id, version("m")).await.unwrap();
+        assert_eq!(s.select_version(selection("M", 1, "z")).await.unwrap().unwrap().seq, 1);
+
+        // Straight at the database: neither is ever changed or deleted.
+        for sql in [
+            "UPDATE assessments SET verdict = 'GO'",
+            "DELETE FROM assessments",
+            "UPDATE selections SET version = 1",
+            "DELETE FROM selections",
+        ] {
+            assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
+        }
+        if name == "postgresql" {
+            for sql in ["TRUNCATE assessments", "TRUNCATE selections"] {
+                assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
+            }
+        }
+        assert_eq!(s.list_assessments("L").await.unwrap().len(), 3);
+        assert_eq!(s.list_selections("L").await.unwrap()[7], s1);
+        let stats = s.stats().await.unwrap();
+        let rows: std::collections::HashMap<_, _> = stats.rows.into_iter().collect();
+        assert_eq!((rows["assessments"], rows["selections"]), (3, 9), "{name}");
     }
 }

@@ -49,7 +49,7 @@ use super::fits;
 use super::metrics::Metrics;
 use super::missions::Missions;
 use super::montecarlo::{self, McRuntime};
-use super::store::{Finish, JobProgress, JobRecord, JobState, NewVersion, Store};
+use super::store::{Finish, JobProgress, JobRecord, JobState, NewAssessment, NewVersion, Store};
 use super::time::now_rfc3339;
 use super::worker::{keep_lease_with, settle_later, JobQueue, LeaseKeeper, QueuedJob, Worker};
 use crate::engine::design::{design, DesignError, DesignOptions, DesignResult};
@@ -442,6 +442,16 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
         }
     };
     ctx.worker.busy.fetch_add(1, Ordering::SeqCst);
+    // The launch's selected table on this balloon, stored before the
+    // design (see `checks`); kept here only if the store refused it.
+    let mut pending_check = catch_unwind(AssertUnwindSafe(|| {
+        super::checks::run_automatic(&ctx.worker, &rec)
+    }))
+    .unwrap_or_else(|_| {
+        tracing::error!("the automatic check panicked; the design goes on without it");
+        None
+    })
+    .map(Box::new);
     tracing::info!(
         attempt = rec.attempt,
         replica = ctx.worker.store.replica(),
@@ -470,15 +480,17 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
                     version: Box::new(v),
                     iterations: result.iterations,
                     elapsed,
+                    check: pending_check.take(),
                 }),
-                Err(e) => Some(Settle::Fail(format!(
-                    "internal error: the design result could not be written out ({e})"
-                ))),
+                Err(e) => Some(Settle::Fail(
+                    format!("internal error: the design result could not be written out ({e})"),
+                    pending_check.take(),
+                )),
             }
         }
         Outcome::Failed(reason) => {
             tracing::warn!(%reason, "design failed");
-            Some(Settle::Fail(reason))
+            Some(Settle::Fail(reason, pending_check.take()))
         }
         Outcome::Cancelled if lease_lost => {
             // Cancelled through another replica, or taken over after this
@@ -512,6 +524,9 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
             settle_job_later(ctx, &rec, step);
         }
     }
+    if pending_check.is_some() {
+        tracing::warn!("the automatic check could not be stored and the job was not finished here; a re-run checks again");
+    }
     ctx.live.remove(id);
     ctx.worker.busy.fetch_sub(1, Ordering::SeqCst);
 }
@@ -523,11 +538,23 @@ enum Settle {
         version: Box<NewVersion>,
         iterations: u32,
         elapsed: f64,
+        /// The automatic check the store refused earlier, stored first.
+        check: Option<Box<NewAssessment>>,
     },
-    /// running -> failed.
-    Fail(String),
+    /// running -> failed (with the automatic check still to store).
+    Fail(String, Option<Box<NewAssessment>>),
     /// running -> queued.
     Requeue,
+}
+
+impl Settle {
+    /// The automatic check this outcome still has to store.
+    fn check(&self) -> Option<&NewAssessment> {
+        match self {
+            Settle::Succeed { check, .. } | Settle::Fail(_, check) => check.as_deref(),
+            Settle::Requeue => None,
+        }
+    }
 }
 
 /// Write an outcome; on error it is handed back.
@@ -562,11 +589,19 @@ fn settle_with(
     step: Settle,
     now: &str,
 ) -> Result<(), (Settle, anyhow::Error)> {
+    // The check first (idempotent: one per job), so that a job is never
+    // finished without it.
+    if let Some(c) = step.check() {
+        if let Err(e) = rt.block_on(store.store_assessment(c.clone())) {
+            return Err((step, e));
+        }
+    }
     match step {
         Settle::Succeed {
             version,
             iterations,
             elapsed,
+            check: _,
         } => match rt.block_on(store.succeed_job(id, (*version).clone())) {
             Ok(Finish::Done(v)) => {
                 if let Some(v) = v {
@@ -595,16 +630,18 @@ fn settle_with(
                     version,
                     iterations,
                     elapsed,
+                    // Stored already: not again.
+                    check: None,
                 },
                 e,
             )),
         },
-        Settle::Fail(reason) => match rt.block_on(store.fail_job(id, &reason, now)) {
+        Settle::Fail(reason, _) => match rt.block_on(store.fail_job(id, &reason, now)) {
             Ok(_) => {
                 metrics.job_finished("failed");
                 Ok(())
             }
-            Err(e) => Err((Settle::Fail(reason), e)),
+            Err(e) => Err((Settle::Fail(reason, None), e)),
         },
         Settle::Requeue => rt
             .block_on(store.requeue_job(id, now))

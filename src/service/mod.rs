@@ -9,6 +9,7 @@
 pub mod api;
 pub mod auth;
 pub mod cache;
+pub mod checks;
 pub mod config;
 pub mod error;
 pub mod fits;
@@ -36,7 +37,7 @@ use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
 
 use self::api::AppState;
-use self::auth::Tokens;
+use self::auth::{Auth, Tokens};
 use self::config::Settings;
 use self::jobs::{PoolOptions, WorkerPool};
 use self::metrics::Metrics;
@@ -173,11 +174,12 @@ impl Application {
             versions,
             cpu: Arc::new(Semaphore::new(settings.workers.max(2))),
             plots: Arc::default(),
+            auth: Arc::new(Auth::new(tokens, settings.tokens_file.clone())),
             settings: settings.clone(),
         };
         let missions_n = state.missions.len();
         let state_backend = state.store.backend().as_str();
-        let router = api::router(state, Arc::new(tokens));
+        let router = api::router(state);
         tracing::info!(
             %addr, workers = settings.workers, queue_bound = settings.queue_bound,
             missions = missions_n, backend = state_backend, replica = %replica,

@@ -236,15 +236,27 @@ pub async fn get_one(
     ApiQuery(q): ApiQuery<FormatQuery>,
     headers: HeaderMap,
 ) -> Result<Response, AppError> {
-    let csv = wants_csv(&headers, &q)?;
-    let view = parse_view(&q)?;
-    let cv = cached_version(&st, &launch, &version).await?;
+    respond_version(&st, &launch, &version, &q, &headers).await
+}
+
+/// A version's JSON view or CSV as `get_one` answers it (also the
+/// selected table's route).
+pub async fn respond_version(
+    st: &AppState,
+    launch: &str,
+    version: &str,
+    q: &FormatQuery,
+    headers: &HeaderMap,
+) -> Result<Response, AppError> {
+    let csv = wants_csv(headers, q)?;
+    let view = parse_view(q)?;
+    let cv = cached_version(st, launch, version).await?;
     let rep = match (csv, view) {
         (true, _) => &cv.csv,
         (false, View::Full) => &cv.full,
         (false, View::Light) => &cv.light,
     };
-    rep.respond(&st.cpu, &headers, version_headers(&cv)).await
+    rep.respond(&st.cpu, headers, version_headers(&cv)).await
 }
 
 /// `GET /v1/launches/{launch}/chi-tables/{version|latest}/environment`:
@@ -490,7 +502,9 @@ pub struct AssessQuery {
 /// `POST /v1/launches/{launch}/chi-tables/{version}/assessments`: fly the
 /// version against a newer balloon profile, or a wind profiler's winds on a
 /// balloon version's atmosphere (same body as a design), and report the
-/// load indicators' peaks and the separation state. Nothing is stored.
+/// load indicators' peaks and the separation state. The assessment is
+/// stored (kind `posted`, immutable, its verdict with it) and its `id` and
+/// `url` returned.
 pub async fn assess(
     State(st): State<AppState>,
     ApiPath((launch, version)): ApiPath<(String, String)>,
@@ -630,6 +644,26 @@ pub async fn assess(
             version_url(&v.launch, v.head.version)
         ),
     });
+    // Stored as answered (without the history, which can be asked again).
+    let id = Uuid::new_v4();
+    body["id"] = json!(id);
+    body["kind"] = json!("posted");
+    body["url"] = json!(format!("/v1/launches/{}/assessments/{id}", v.launch));
+    let verdict_word = crate::service::checks::verdict_word(verdict.as_ref().map(|x| x.verdict));
+    st.store
+        .store_assessment(crate::service::store::NewAssessment {
+            id,
+            launch: v.launch.clone(),
+            version: v.head.version,
+            chi_table_sha256: v.head.sha256.clone(),
+            balloon_id: body["balloon_id"].as_str().unwrap_or_default().to_string(),
+            job_id: None,
+            kind: crate::service::store::AssessmentKind::Posted,
+            verdict: verdict_word.to_string(),
+            body: serde_json::to_string(&body).map_err(AppError::internal)?,
+            created_at: crate::service::time::now_rfc3339(),
+        })
+        .await?;
     if q.history {
         body["history"] = serde_json::to_value(&report.history).map_err(AppError::internal)?;
     }

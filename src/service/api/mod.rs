@@ -2,6 +2,7 @@
 //! passes (trace span keyed by the matched route, response compression,
 //! latency metrics, timeout, body limit, JSON errors, bearer auth on `/v1`).
 
+mod board;
 mod chi_tables;
 mod designs;
 mod fits;
@@ -11,6 +12,7 @@ mod missions;
 mod montecarlo;
 mod ops;
 pub mod plots;
+mod selection;
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -28,7 +30,7 @@ use tower_http::compression::CompressionLayer;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
-use super::auth::{require_token, Tokens};
+use super::auth::{require_page, require_token, Auth};
 use super::cache::VersionCache;
 use super::config::Settings;
 use super::error::AppError;
@@ -62,6 +64,8 @@ pub struct AppState {
     pub plots: Arc<plots::PlotCache>,
     /// Prepared Monte Carlo sets, cancel flags of running chunks, set plots.
     pub montecarlo: Arc<McRuntime>,
+    /// Tokens and browser sessions.
+    pub auth: Arc<Auth>,
 }
 
 /// A route of the contract: method and path template.
@@ -133,6 +137,20 @@ fn open_routes() -> Routes {
         .get("/healthz", health::healthz)
         .get("/readyz", health::readyz)
         .get("/metrics", health::metrics)
+        // The browser login: open, the form's token is the credential.
+        .get("/login", board::login_form)
+        .post("/login", board::login)
+        .post("/logout", board::logout)
+}
+
+/// The pages: a bearer token or a browser session (`auth::require_page`).
+fn page_routes() -> Routes {
+    Routes::new()
+        // The operations page and the overview of the launches.
+        .get("/", ops::page)
+        .get("/launches/{launch}", board::board)
+        .get("/launches/{launch}/live", board::live)
+        .post("/launches/{launch}/selection", board::select_form)
 }
 
 fn v1_routes() -> Routes {
@@ -159,6 +177,17 @@ fn v1_routes() -> Routes {
         .post(
             "/v1/launches/{launch}/chi-tables/{version}/assessments",
             chi_tables::assess,
+        )
+        .get("/v1/launches/{launch}/assessments", selection::list_assessments)
+        .get(
+            "/v1/launches/{launch}/assessments/{id}",
+            selection::get_assessment,
+        )
+        .post("/v1/launches/{launch}/selection", selection::post_selection)
+        .get("/v1/launches/{launch}/selection", selection::get_selection)
+        .get(
+            "/v1/launches/{launch}/chi-tables/selected",
+            selection::get_selected,
         )
         .post(
             "/v1/launches/{launch}/chi-tables/{version}/engine-out-fit",
@@ -197,27 +226,32 @@ fn v1_routes() -> Routes {
             "/v1/montecarlo/{id}/plots/alpha_peaks.svg",
             montecarlo::alpha_peaks_plot,
         )
-        // The operations page: read-only, so a reader token will do.
-        .get("/", ops::page)
 }
 
 /// Every route the router serves, sorted.
 pub fn routes() -> Vec<RouteSpec> {
     let mut all = open_routes().list;
     all.extend(v1_routes().list);
+    all.extend(page_routes().list);
     all.sort();
     all
 }
 
-/// The application router over `state`, with auth from `tokens`.
-pub fn router(state: AppState, tokens: Arc<Tokens>) -> Router {
+/// The application router over `state`, with auth from `state.auth`.
+pub fn router(state: AppState) -> Router {
     let settings = state.settings.clone();
-    let v1 = v1_routes()
-        .router
-        .route_layer(middleware::from_fn_with_state(tokens, require_token));
+    let v1 = v1_routes().router.route_layer(middleware::from_fn_with_state(
+        state.auth.clone(),
+        require_token,
+    ));
+    let pages = page_routes().router.route_layer(middleware::from_fn_with_state(
+        state.auth.clone(),
+        require_page,
+    ));
     open_routes()
         .router
         .merge(v1)
+        .merge(pages)
         .fallback(fallback)
         .layer(DefaultBodyLimit::max(settings.body_limit_bytes))
         .layer(middleware::map_response(json_error_bodies))

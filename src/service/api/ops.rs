@@ -23,7 +23,7 @@ use crate::service::store::JobState;
 pub const REFRESH_S: u32 = 10;
 
 /// An SVG as a `data:` URI (percent-encoded; no base64 dependency).
-fn data_uri(svg: &str) -> String {
+pub(super) fn data_uri(svg: &str) -> String {
     let mut o = String::with_capacity(svg.len() + svg.len() / 4 + 32);
     o.push_str("data:image/svg+xml;charset=utf-8,");
     for b in svg.bytes() {
@@ -164,7 +164,9 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
              <th>progress</th><th>accepted</th></tr>\n{rows}</table>"
         );
     }
-    h.push_str("</section>\n<section id=\"launches\"><h2>Launches</h2>\n");
+    h.push_str("</section>\n");
+    h.push_str(&super::board::overview_html(&st, &launches).await?);
+    h.push_str("<section id=\"launches\"><h2>Launches</h2>\n");
     if launches.is_empty() {
         h.push_str("<p>no launches yet</p>\n");
     }

@@ -22,7 +22,7 @@ use async_trait::async_trait;
 use uuid::Uuid;
 
 use super::{
-    fault_of, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress, JobRecord, JobState,
+    fault_of, AssessmentRecord, NewAssessment, NewSelection, SelectionRecord, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress, JobRecord, JobState,
     McCase, McCreated, McSetRecord, McWork, NewFit, NewJob, NewMcSet, NewVersion, Recorded, Store,
     StoreResult, StoreStats, StoreUnavailable, VersionRecord, VersionSelector, VersionSummary,
 };
@@ -505,4 +505,28 @@ impl Store for Guarded {
     async fn recover_fits(&self, now: &str) -> StoreResult<u64> {
         self.watch("recover_fits", self.inner.recover_fits(now).await, false)
     }
+    async fn store_assessment(&self, a: NewAssessment) -> StoreResult<AssessmentRecord> {
+        self.watch("store_assessment", self.inner.store_assessment(a).await, false)
+    }
+
+    async fn get_assessment(
+        &self,
+        launch: &str,
+        id: Uuid,
+    ) -> StoreResult<Option<AssessmentRecord>> {
+        self.watch("get_assessment", self.inner.get_assessment(launch, id).await, false)
+    }
+
+    async fn list_assessments(&self, launch: &str) -> StoreResult<Vec<AssessmentRecord>> {
+        self.watch("list_assessments", self.inner.list_assessments(launch).await, false)
+    }
+
+    async fn select_version(&self, s: NewSelection) -> StoreResult<Option<SelectionRecord>> {
+        self.watch("select_version", self.inner.select_version(s).await, false)
+    }
+
+    async fn list_selections(&self, launch: &str) -> StoreResult<Vec<SelectionRecord>> {
+        self.watch("list_selections", self.inner.list_selections(launch).await, false)
+    }
+
 }

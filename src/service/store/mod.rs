@@ -495,6 +495,103 @@ pub struct FitRecord {
     pub finished_at: Option<String>,
 }
 
+/// Who made an assessment: the service's automatic check of a new
+/// balloon, or a client's post.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AssessmentKind {
+    /// The launch's selected table flown on a new balloon's environment
+    /// when its design was posted (one per balloon job).
+    Automatic,
+    /// `POST …/chi-tables/{version}/assessments`.
+    Posted,
+}
+
+impl AssessmentKind {
+    /// The stored name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AssessmentKind::Automatic => "automatic",
+            AssessmentKind::Posted => "posted",
+        }
+    }
+
+    /// From the stored name.
+    pub fn parse(s: &str) -> Option<AssessmentKind> {
+        [AssessmentKind::Automatic, AssessmentKind::Posted]
+            .into_iter()
+            .find(|k| k.as_str() == s)
+    }
+}
+
+/// An assessment to store: a stored table flown on a balloon's environment,
+/// with its load verdict. Never changed once written.
+#[derive(Debug, Clone)]
+pub struct NewAssessment {
+    /// Assessment id.
+    pub id: Uuid,
+    /// Launch id.
+    pub launch: String,
+    /// The version flown (it must exist).
+    pub version: i64,
+    /// Its Chi Table SHA-256.
+    pub chi_table_sha256: String,
+    /// The balloon whose environment it was flown on.
+    pub balloon_id: String,
+    /// Automatic check: the balloon's design job (one check per job).
+    pub job_id: Option<Uuid>,
+    /// Automatic or posted.
+    pub kind: AssessmentKind,
+    /// `GO`, `NO-GO`, or `none` (the mission has no limits configured any more).
+    pub verdict: String,
+    /// The assessment as the API shows it (JSON).
+    pub body: String,
+    /// Now (RFC 3339).
+    pub created_at: String,
+}
+
+/// A stored assessment (the fields of [`NewAssessment`]).
+pub type AssessmentRecord = NewAssessment;
+
+/// A selection to append to a launch's audit log.
+#[derive(Debug, Clone)]
+pub struct NewSelection {
+    /// Launch id.
+    pub launch: String,
+    /// The version selected (it must exist).
+    pub version: i64,
+    /// Why (free text, may be empty).
+    pub note: String,
+    /// Who: the token's label.
+    pub selected_by: String,
+    /// The token's role.
+    pub role: String,
+    /// Now (RFC 3339).
+    pub created_at: String,
+}
+
+/// One entry of a launch's selection log: the table that will fly from
+/// `created_at` on, until the next entry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SelectionRecord {
+    /// Launch id.
+    pub launch: String,
+    /// 1, 2, 3, … per launch, in the order selections were made.
+    pub seq: i64,
+    /// The version selected.
+    pub version: i64,
+    /// Its Chi Table SHA-256 (copied from the version when selected).
+    pub chi_table_sha256: String,
+    /// Why.
+    pub note: String,
+    /// Who.
+    pub selected_by: String,
+    /// Their role.
+    pub role: String,
+    /// When.
+    pub created_at: String,
+}
+
 /// Store errors: a [`StoreUnavailable`] in the chain is a fault of the
 /// store (503 + Retry-After); anything else is a bug (500).
 pub type StoreResult<T> = Result<T, anyhow::Error>;
@@ -625,6 +722,8 @@ pub const COUNTED_TABLES: &[&str] = &[
     "mc_chunks",
     "mc_cases",
     "engine_out_fits",
+    "assessments",
+    "selections",
 ];
 
 /// Jobs and versions. Every method is one atomic step.
@@ -843,6 +942,27 @@ pub trait Store: Send + Sync + 'static {
     /// At start: fits left running set back to queued (every one on
     /// SQLite; on PostgreSQL those this replica id held). How many.
     async fn recover_fits(&self, now: &str) -> StoreResult<u64>;
+
+    // Assessments and selections (the launch-day board): both written
+    // once, never changed or deleted.
+
+    /// Store an assessment, or return the one stored before with the same
+    /// id or (for an automatic check) the same job: one check per balloon.
+    async fn store_assessment(&self, a: NewAssessment) -> StoreResult<AssessmentRecord>;
+
+    /// One assessment of a launch.
+    async fn get_assessment(&self, launch: &str, id: Uuid)
+        -> StoreResult<Option<AssessmentRecord>>;
+
+    /// A launch's assessments, oldest first.
+    async fn list_assessments(&self, launch: &str) -> StoreResult<Vec<AssessmentRecord>>;
+
+    /// Append a selection to the launch's log, copying the version's
+    /// SHA-256; `None` (nothing stored) when the version does not exist.
+    async fn select_version(&self, s: NewSelection) -> StoreResult<Option<SelectionRecord>>;
+
+    /// A launch's selection log, newest first (the first is in force).
+    async fn list_selections(&self, launch: &str) -> StoreResult<Vec<SelectionRecord>>;
 }
 
 #[cfg(test)]

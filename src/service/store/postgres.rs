@@ -49,6 +49,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "store faults",
         include_str!("../../../migrations/postgres/0004_store_faults.sql"),
     ),
+    (
+        5,
+        "board",
+        include_str!("../../../migrations/postgres/0005_board.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,

@@ -48,10 +48,10 @@ use sqlx::{
 use uuid::Uuid;
 
 use super::{
-    Backend, ChunkStep, Created, Finish, FitRecord, JobProgress, JobRecord, JobState, McCase,
-    McChunk, McCreated, McSetRecord, McWork, NewFit, NewJob, NewMcSet, NewVersion, Recorded, Store,
-    StoreOptions, StoreResult, StoreStats, VersionRecord, VersionSelector, VersionSummary,
-    COUNTED_TABLES,
+    AssessmentKind, AssessmentRecord, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress,
+    JobRecord, JobState, McCase, McChunk, McCreated, McSetRecord, McWork, NewAssessment, NewFit,
+    NewJob, NewMcSet, NewSelection, NewVersion, Recorded, SelectionRecord, Store, StoreOptions,
+    StoreResult, StoreStats, VersionRecord, VersionSelector, VersionSummary, COUNTED_TABLES,
 };
 
 /// A backend's connection.
@@ -157,6 +157,17 @@ const FIT_COLUMNS: &str =
     "id, launch, version, chi_table_sha256, request, state, result, error, attempt, claimed_by, \
      created_at, started_at, finished_at";
 
+/// What [`assessment_of`] reads.
+const ASSESSMENT_COLUMNS: &str =
+    "id, launch, version, chi_table_sha256, balloon_id, job_id, kind, verdict, body, created_at";
+
+/// What [`selection_of`] reads.
+const SELECTION_COLUMNS: &str =
+    "launch, seq, version, chi_table_sha256, note, selected_by, role, created_at";
+
+/// How many times a selection is tried when another took its number.
+const SELECTION_TRIES: usize = 8;
+
 /// A version's columns: the listing's, then the rest.
 const VERSION_SUMMARY_COLUMNS: &str = "version, job_id, balloon_id, summary, sha256, created_at";
 
@@ -258,6 +269,39 @@ fn fit_of(row: &impl Cells) -> StoreResult<FitRecord> {
         created_at: row.text("created_at")?,
         started_at: row.text_opt("started_at")?,
         finished_at: row.text_opt("finished_at")?,
+    })
+}
+
+fn assessment_of(row: &impl Cells) -> StoreResult<AssessmentRecord> {
+    let kind = row.text("kind")?;
+    Ok(AssessmentRecord {
+        id: uuid_of(row, "id", "assessment")?,
+        launch: row.text("launch")?,
+        version: row.int("version")?,
+        chi_table_sha256: row.text("chi_table_sha256")?,
+        balloon_id: row.text("balloon_id")?,
+        job_id: match row.text_opt("job_id")? {
+            Some(j) => Some(Uuid::parse_str(&j).with_context(|| format!("stored job id {j:?}"))?),
+            None => None,
+        },
+        kind: AssessmentKind::parse(&kind)
+            .with_context(|| format!("stored assessment kind {kind:?}"))?,
+        verdict: row.text("verdict")?,
+        body: row.text("body")?,
+        created_at: row.text("created_at")?,
+    })
+}
+
+fn selection_of(row: &impl Cells) -> StoreResult<SelectionRecord> {
+    Ok(SelectionRecord {
+        launch: row.text("launch")?,
+        seq: row.int("seq")?,
+        version: row.int("version")?,
+        chi_table_sha256: row.text("chi_table_sha256")?,
+        note: row.text("note")?,
+        selected_by: row.text("selected_by")?,
+        role: row.text("role")?,
+        created_at: row.text("created_at")?,
     })
 }
 
@@ -1322,6 +1366,115 @@ where
         };
         Ok(done.rows_affected())
     }
+    async fn store_assessment(&self, a: NewAssessment) -> StoreResult<AssessmentRecord> {
+        // One statement: the row is written whole or not at all; a second
+        // check of the same job (a re-run design, a retried store) keeps
+        // the first.
+        sqlx::query(
+            "INSERT INTO assessments (id, launch, version, chi_table_sha256, balloon_id, job_id, kind, \
+                                      verdict, body, created_at) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10) ON CONFLICT DO NOTHING",
+        )
+        .bind(a.id.to_string())
+        .bind(a.launch.as_str())
+        .bind(a.version)
+        .bind(a.chi_table_sha256.as_str())
+        .bind(a.balloon_id.as_str())
+        .bind(a.job_id.map(|j| j.to_string()))
+        .bind(a.kind.as_str())
+        .bind(a.verdict.as_str())
+        .bind(a.body.as_str())
+        .bind(a.created_at.as_str())
+        .execute(&self.pool)
+        .await?;
+        let sql = format!(
+            "SELECT {ASSESSMENT_COLUMNS} FROM assessments WHERE id = $1 OR job_id = $2"
+        );
+        let row = sqlx::query(&sql)
+            .bind(a.id.to_string())
+            .bind(a.job_id.map(|j| j.to_string()).unwrap_or_default())
+            .fetch_optional(&self.pool)
+            .await?
+            .context("assessment vanished after insert")?;
+        assessment_of(&row)
+    }
+
+    async fn get_assessment(
+        &self,
+        launch: &str,
+        id: Uuid,
+    ) -> StoreResult<Option<AssessmentRecord>> {
+        let sql = format!("SELECT {ASSESSMENT_COLUMNS} FROM assessments WHERE launch = $1 AND id = $2");
+        let row = sqlx::query(&sql)
+            .bind(launch)
+            .bind(id.to_string())
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(assessment_of).transpose()
+    }
+
+    async fn list_assessments(&self, launch: &str) -> StoreResult<Vec<AssessmentRecord>> {
+        let sql = self.sql(&format!(
+            "SELECT {ASSESSMENT_COLUMNS} FROM assessments WHERE launch = $1 \
+             ORDER BY created_at, {{seq}}"
+        ));
+        let rows = sqlx::query(&sql).bind(launch).fetch_all(&self.pool).await?;
+        rows.iter().map(assessment_of).collect()
+    }
+
+    async fn select_version(&self, s: NewSelection) -> StoreResult<Option<SelectionRecord>> {
+        // One statement: the next number of the launch and the version's
+        // hash read and the entry written together; no row when the
+        // version does not exist. Two selections at once may compute the
+        // same number: the key refuses the second, which tries again.
+        let sql = format!(
+            "INSERT INTO selections (launch, seq, version, chi_table_sha256, note, selected_by, role, \
+                                     created_at) \
+             SELECT v.launch, \
+                    (SELECT COALESCE(MAX(p.seq), 0) + 1 FROM selections p WHERE p.launch = $1), \
+                    v.version, v.sha256, $3, $4, $5, $6 \
+             FROM versions v WHERE v.launch = $1 AND v.version = $2 \
+             ON CONFLICT (launch, seq) DO NOTHING \
+             RETURNING {SELECTION_COLUMNS}"
+        );
+        for _ in 0..SELECTION_TRIES {
+            let row = sqlx::query(&sql)
+                .bind(s.launch.as_str())
+                .bind(s.version)
+                .bind(s.note.as_str())
+                .bind(s.selected_by.as_str())
+                .bind(s.role.as_str())
+                .bind(s.created_at.as_str())
+                .fetch_all(&self.pool)
+                .await?
+                .into_iter()
+                .next();
+            if let Some(row) = row {
+                return Ok(Some(selection_of(&row)?));
+            }
+            let exists = sqlx::query("SELECT 1 AS one FROM versions WHERE launch = $1 AND version = $2")
+                .bind(s.launch.as_str())
+                .bind(s.version)
+                .fetch_optional(&self.pool)
+                .await?;
+            if exists.is_none() {
+                return Ok(None);
+            }
+        }
+        anyhow::bail!(
+            "launch {:?}: {SELECTION_TRIES} concurrent selections took the next number first",
+            s.launch
+        )
+    }
+
+    async fn list_selections(&self, launch: &str) -> StoreResult<Vec<SelectionRecord>> {
+        let sql = format!(
+            "SELECT {SELECTION_COLUMNS} FROM selections WHERE launch = $1 ORDER BY seq DESC"
+        );
+        let rows = sqlx::query(&sql).bind(launch).fetch_all(&self.pool).await?;
+        rows.iter().map(selection_of).collect()
+    }
+
 }
 
 /// Whether a connection coming back to its pool may be used again: not

@@ -66,6 +66,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "store faults",
         include_str!("../../../migrations/sqlite/0005_store_faults.sql"),
     ),
+    (
+        6,
+        "board",
+        include_str!("../../../migrations/sqlite/0006_board.sql"),
+    ),
 ];
 
 /// SQLite's words for [`SqlStore`].

@@ -1,0 +1,253 @@
+//! The table that will fly, and the launch's stored assessments.
+//!
+//! - `POST /v1/launches/{launch}/selection` (designer): append a selection
+//!   to the launch's audit log (who, when, which version and its SHA-256,
+//!   a note). The log is never edited: a new selection is a new entry.
+//! - `GET /v1/launches/{launch}/selection`: the table in force (the latest
+//!   selection, or the latest version while none has been made) and the
+//!   log, newest first.
+//! - `GET /v1/launches/{launch}/chi-tables/selected`: for the 6-DOF
+//!   consumer, the selected version's bodies exactly as
+//!   `…/chi-tables/{version}` gives them (JSON views or the CSV), with
+//!   `X-Chi-Table-Version` and `X-Chi-Table-Selection` saying which.
+//! - `GET /v1/launches/{launch}/assessments[/{id}]`: the stored
+//!   assessments (automatic checks of each balloon, and posted ones).
+
+use axum::extract::State;
+use axum::http::{HeaderMap, HeaderName, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::{Extension, Json};
+use serde::Deserialize;
+use serde_json::{json, Value};
+use uuid::Uuid;
+
+use super::chi_tables::{respond_version, version_url, FormatQuery};
+use super::AppState;
+use crate::service::auth::Caller;
+use crate::service::checks::{selected, Selected};
+use crate::service::error::{ApiJson, ApiPath, ApiQuery, AppError};
+use crate::service::ids::check_id;
+use crate::service::store::{AssessmentRecord, NewSelection, SelectionRecord};
+use crate::service::time::now_rfc3339;
+
+/// Longest note kept with a selection [characters].
+pub const MAX_NOTE_CHARS: usize = 2000;
+
+/// The body of a selection.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SelectionRequest {
+    /// The version that will fly.
+    pub version: i64,
+    /// Why (optional).
+    #[serde(default)]
+    pub note: Option<String>,
+}
+
+/// A selection's JSON.
+pub fn selection_json(s: &SelectionRecord) -> Value {
+    json!({
+        "seq": s.seq,
+        "version": s.version,
+        "version_url": version_url(&s.launch, s.version),
+        "chi_table_sha256": s.chi_table_sha256,
+        "note": s.note,
+        "selected_by": { "label": s.selected_by, "role": s.role },
+        "selected_at": s.created_at,
+    })
+}
+
+/// Check a selection's fields and append it: the stored entry, or the
+/// error naming the field (nothing stored).
+pub async fn append_selection(
+    st: &AppState,
+    launch: &str,
+    caller: &Caller,
+    version: i64,
+    note: &str,
+) -> Result<SelectionRecord, AppError> {
+    check_id("launch", launch)?;
+    if version < 1 {
+        return Err(AppError::invalid(
+            "version",
+            format!("must be a version number from 1 (got {version})"),
+        ));
+    }
+    if note.chars().count() > MAX_NOTE_CHARS {
+        return Err(AppError::invalid(
+            "note",
+            format!("must be at most {MAX_NOTE_CHARS} characters"),
+        ));
+    }
+    if note.chars().any(|c| c.is_control() && c != '\n' && c != '\t') {
+        return Err(AppError::invalid(
+            "note",
+            "must not contain control characters other than newline and tab",
+        ));
+    }
+    if !st.store.launch_exists(launch).await? {
+        return Err(AppError::not_found(format!("unknown launch {launch:?}")));
+    }
+    let stored = st
+        .store
+        .select_version(NewSelection {
+            launch: launch.to_string(),
+            version,
+            note: note.to_string(),
+            selected_by: caller.label.clone(),
+            role: caller.role.name().to_string(),
+            created_at: now_rfc3339(),
+        })
+        .await?;
+    let Some(s) = stored else {
+        return Err(AppError::invalid(
+            "version",
+            format!("launch {launch:?} has no chi table version {version}"),
+        ));
+    };
+    tracing::info!(
+        launch,
+        version = s.version,
+        seq = s.seq,
+        sha256 = %s.chi_table_sha256,
+        by = %s.selected_by,
+        "chi table selected"
+    );
+    Ok(s)
+}
+
+/// `POST /v1/launches/{launch}/selection`.
+pub async fn post_selection(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    ApiPath(launch): ApiPath<String>,
+    ApiJson(req): ApiJson<SelectionRequest>,
+) -> Result<Response, AppError> {
+    let s = append_selection(
+        &st,
+        &launch,
+        &caller,
+        req.version,
+        req.note.as_deref().unwrap_or(""),
+    )
+    .await?;
+    Ok((StatusCode::CREATED, Json(selection_json(&s))).into_response())
+}
+
+/// The table in force as JSON.
+pub fn in_force_json(launch: &str, sel: Option<&Selected>) -> Value {
+    match sel {
+        None => Value::Null,
+        Some(s) => json!({
+            "version": s.version,
+            "version_url": version_url(launch, s.version),
+            "source": if s.selection.is_some() { "selection" } else { "latest" },
+        }),
+    }
+}
+
+/// `GET /v1/launches/{launch}/selection`.
+pub async fn get_selection(
+    State(st): State<AppState>,
+    ApiPath(launch): ApiPath<String>,
+) -> Result<Response, AppError> {
+    check_id("launch", &launch)?;
+    if !st.store.launch_exists(&launch).await? {
+        return Err(AppError::not_found(format!("unknown launch {launch:?}")));
+    }
+    let history = st.store.list_selections(&launch).await?;
+    let sel = selected(&*st.store, &launch).await?;
+    Ok(Json(json!({
+        "launch": launch,
+        "in_force": in_force_json(&launch, sel.as_ref()),
+        "current": history.first().map(selection_json),
+        "history": history.iter().map(selection_json).collect::<Vec<_>>(),
+    }))
+    .into_response())
+}
+
+/// `GET /v1/launches/{launch}/chi-tables/selected`.
+pub async fn get_selected(
+    State(st): State<AppState>,
+    ApiPath(launch): ApiPath<String>,
+    ApiQuery(q): ApiQuery<FormatQuery>,
+    headers: HeaderMap,
+) -> Result<Response, AppError> {
+    check_id("launch", &launch)?;
+    let Some(sel) = selected(&*st.store, &launch).await? else {
+        return Err(if st.store.launch_exists(&launch).await? {
+            AppError::not_found(format!("launch {launch:?} has no chi table yet"))
+        } else {
+            AppError::not_found(format!("unknown launch {launch:?}"))
+        });
+    };
+    let mut resp = respond_version(&st, &launch, &sel.version.to_string(), &q, &headers).await?;
+    let h = resp.headers_mut();
+    h.insert(
+        HeaderName::from_static("x-chi-table-version"),
+        HeaderValue::from(sel.version),
+    );
+    let why = match &sel.selection {
+        Some(s) => format!("selection {}", s.seq),
+        None => "latest (none selected)".to_string(),
+    };
+    h.insert(
+        HeaderName::from_static("x-chi-table-selection"),
+        HeaderValue::from_str(&why).map_err(AppError::internal)?,
+    );
+    // What `selected` names changes with the next selection.
+    h.insert(
+        axum::http::header::CACHE_CONTROL,
+        HeaderValue::from_static("no-cache"),
+    );
+    Ok(resp)
+}
+
+/// A stored assessment's JSON: its body, with the stored fields on top.
+pub fn assessment_json(a: &AssessmentRecord) -> Value {
+    let mut body: Value = serde_json::from_str(&a.body).unwrap_or_else(|_| json!({}));
+    body["id"] = json!(a.id);
+    body["url"] = json!(format!("/v1/launches/{}/assessments/{}", a.launch, a.id));
+    body["kind"] = json!(a.kind.as_str());
+    body["job_id"] = json!(a.job_id);
+    body["verdict"] = json!(a.verdict);
+    body["version"] = json!(a.version);
+    body["chi_table_sha256"] = json!(a.chi_table_sha256);
+    body["balloon_id"] = json!(a.balloon_id);
+    body["created_at"] = json!(a.created_at);
+    body
+}
+
+/// `GET /v1/launches/{launch}/assessments`: oldest first.
+pub async fn list_assessments(
+    State(st): State<AppState>,
+    ApiPath(launch): ApiPath<String>,
+) -> Result<Response, AppError> {
+    check_id("launch", &launch)?;
+    if !st.store.launch_exists(&launch).await? {
+        return Err(AppError::not_found(format!("unknown launch {launch:?}")));
+    }
+    let all = st.store.list_assessments(&launch).await?;
+    Ok(Json(json!({
+        "launch": launch,
+        "assessments": all.iter().map(assessment_json).collect::<Vec<_>>(),
+    }))
+    .into_response())
+}
+
+/// `GET /v1/launches/{launch}/assessments/{id}`.
+pub async fn get_assessment(
+    State(st): State<AppState>,
+    ApiPath((launch, id)): ApiPath<(String, String)>,
+) -> Result<Response, AppError> {
+    check_id("launch", &launch)?;
+    let id = Uuid::parse_str(&id).map_err(|_| {
+        AppError::bad_request(format!("assessment id must be a UUID (got {id:?})")).with_field("id")
+    })?;
+    match st.store.get_assessment(&launch, id).await? {
+        Some(a) => Ok(Json(assessment_json(&a)).into_response()),
+        None => Err(AppError::not_found(format!(
+            "launch {launch:?} has no assessment {id}"
+        ))),
+    }
+}

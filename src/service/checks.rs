@@ -1,0 +1,197 @@
+//! The launch's selected table and the automatic check of each new balloon
+//! (the launch-day board).
+//!
+//! The table that will fly is the launch's latest *selection* (an
+//! append-only log, `POST /v1/launches/{launch}/selection`), or its latest
+//! version while none has been made. When a new balloon's design job
+//! starts, the worker first flies that table on the balloon's prepared
+//! environment (the job's case), judges it against the job's mission load
+//! limits and stores the result as an *automatic* assessment linked to the
+//! job, before it designs. So every balloon has "its own design" (the
+//! version's fly-back verdict) and "the selected table on it" (this check),
+//! and the check is on the board seconds after the post, long before the
+//! design ends.
+//!
+//! The check is stored at once; if the store refuses it (a fault), it goes
+//! with the job's outcome, which the worker retries and, failing that,
+//! re-queues (the job is run again and the check with it): the check
+//! survives store faults exactly as the design does. One check per job
+//! (`UNIQUE job_id`): a re-run keeps the first.
+
+use serde::Deserialize;
+use serde_json::{json, Value};
+use uuid::Uuid;
+
+use super::store::{
+    AssessmentKind, JobRecord, NewAssessment, SelectionRecord, Store, StoreResult, VersionRecord,
+    VersionSelector,
+};
+use super::time::now_rfc3339;
+use super::worker::Worker;
+use crate::engine::design::Targets;
+use crate::engine::flight::chi_table::ChiTable;
+use crate::engine::flight::fly::fly_table;
+use crate::engine::flight::verdict::{load_verdict, LoadLimits, Verdict};
+use crate::engine::models::case::Case;
+use crate::engine::models::model::Model;
+
+/// The table that will fly on a launch, and why it is that one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Selected {
+    /// The version.
+    pub version: i64,
+    /// The selection in force (`None`: none made; the latest version).
+    pub selection: Option<SelectionRecord>,
+}
+
+/// The launch's selected table: its latest selection, else its latest
+/// version; `None` while it has no version.
+pub async fn selected(store: &dyn Store, launch: &str) -> StoreResult<Option<Selected>> {
+    if let Some(s) = store.list_selections(launch).await?.into_iter().next() {
+        return Ok(Some(Selected {
+            version: s.version,
+            selection: Some(s),
+        }));
+    }
+    Ok(store.latest_version(launch).await?.map(|version| Selected {
+        version,
+        selection: None,
+    }))
+}
+
+/// The Chi Table of a stored version.
+pub fn table_of(v: &VersionRecord) -> anyhow::Result<ChiTable> {
+    #[derive(Deserialize)]
+    struct JustTable {
+        chi_table: ChiTable,
+    }
+    Ok(serde_json::from_str::<JustTable>(&v.result)?.chi_table)
+}
+
+/// The stored word of a verdict (`none`: no limits to judge against).
+pub fn verdict_word(v: Option<Verdict>) -> &'static str {
+    match v {
+        Some(Verdict::Go) => "GO",
+        Some(Verdict::NoGo) => "NO-GO",
+        None => "none",
+    }
+}
+
+/// Fly version `v`'s table on `model` (balloon `balloon_id`'s environment)
+/// and judge it against `limits`: the assessment's JSON body and its
+/// verdict word. A flight that fails (the table cannot be flown in this
+/// environment) is a NO-GO whose body says why.
+pub fn fly_and_judge(
+    v: &VersionRecord,
+    table: &ChiTable,
+    model: &Model,
+    limits: Option<&LoadLimits>,
+    balloon_id: &str,
+) -> (Value, &'static str) {
+    let mut body = json!({
+        "launch": v.launch,
+        "version": v.head.version,
+        "chi_table_sha256": v.head.sha256,
+        "designed_on_balloon_id": v.head.balloon_id,
+        "balloon_id": balloon_id,
+    });
+    match fly_table(model, table, None) {
+        Ok(report) => {
+            let verdict = limits.map(|l| load_verdict(&report.history, l));
+            let targets = Targets::of(model);
+            body["peaks"] = json!(report.peaks);
+            body["load_verdict"] = json!(verdict);
+            body["separation"] = json!(report.separation);
+            body["separation_errors"] = json!(targets.errors(&report.separation));
+            body["cost"] = json!(targets.cost(&report.separation));
+            body["events"] = json!(report.events);
+            (body, verdict_word(verdict.map(|x| x.verdict)))
+        }
+        Err(e) => {
+            body["load_verdict"] = Value::Null;
+            body["error"] = json!(format!(
+                "the table cannot be flown in this environment: {e}"
+            ));
+            (body, "NO-GO")
+        }
+    }
+}
+
+/// The automatic check of job `rec`'s balloon against its launch's
+/// selected table, stored. `None` when it is stored (or there is nothing
+/// to check: no table yet, another mission's table, an unreadable case);
+/// `Some` when the store refused it: the caller stores it with the job's
+/// outcome.
+pub(super) fn run_automatic(w: &Worker, rec: &JobRecord) -> Option<NewAssessment> {
+    let check = match build(w, rec) {
+        Ok(Some(c)) => c,
+        Ok(None) => return None,
+        Err(e) => {
+            tracing::warn!(error = %e, "automatic check skipped");
+            return None;
+        }
+    };
+    match w.runtime.block_on(w.store.store_assessment(check.clone())) {
+        Ok(stored) => {
+            tracing::info!(
+                version = stored.version,
+                verdict = %stored.verdict,
+                assessment = %stored.id,
+                "automatic check of the selected table stored"
+            );
+            None
+        }
+        Err(e) => {
+            tracing::warn!(error = %e, "could not store the automatic check yet; it goes with the job's outcome");
+            Some(check)
+        }
+    }
+}
+
+fn build(w: &Worker, rec: &JobRecord) -> anyhow::Result<Option<NewAssessment>> {
+    let Some(sel) = w.runtime.block_on(selected(&*w.store, &rec.launch))? else {
+        tracing::info!("no Chi Table on the launch yet: no automatic check");
+        return Ok(None);
+    };
+    let Some(v) = w.runtime.block_on(
+        w.store
+            .get_version(&rec.launch, VersionSelector::Number(sel.version)),
+    )?
+    else {
+        anyhow::bail!("selected version {} is missing", sel.version);
+    };
+    let provenance: Value = serde_json::from_str(&rec.provenance).unwrap_or_default();
+    let designed: Value = serde_json::from_str(&v.provenance).unwrap_or_default();
+    let mission = provenance["mission"].as_str().unwrap_or("");
+    if designed["mission"].as_str().is_some_and(|m| m != mission) {
+        tracing::info!(
+            version = sel.version,
+            "the selected table is another mission's: no automatic check"
+        );
+        return Ok(None);
+    }
+    let case: Case = serde_json::from_str(&rec.case_json)?;
+    let model = Model::from_case(&case)?;
+    let table = table_of(&v)?;
+    let limits = w.missions.get(mission).map(|m| m.data.load_limits);
+    let (mut body, verdict) =
+        fly_and_judge(&v, &table, &model, limits.as_ref(), &rec.balloon_id);
+    let id = Uuid::new_v4();
+    body["id"] = json!(id);
+    body["kind"] = json!(AssessmentKind::Automatic.as_str());
+    body["job_id"] = json!(rec.id);
+    body["selection_seq"] = json!(sel.selection.as_ref().map(|s| s.seq));
+    body["environment_provenance"] = json!(case.environment.provenance);
+    Ok(Some(NewAssessment {
+        id,
+        launch: rec.launch.clone(),
+        version: v.head.version,
+        chi_table_sha256: v.head.sha256.clone(),
+        balloon_id: rec.balloon_id.clone(),
+        job_id: Some(rec.id),
+        kind: AssessmentKind::Automatic,
+        verdict: verdict.to_string(),
+        body: serde_json::to_string(&body)?,
+        created_at: now_rfc3339(),
+    }))
+}

@@ -1,0 +1,292 @@
+//! The launch-day board over HTTP: each new balloon's automatic check
+//! against the launch's selected table (latest version until one is
+//! selected), stored with its verdict and margins; the selection log
+//! (designer only, append-only, the table's SHA-256, a missing version
+//! refused with nothing stored); the selected table for the 6-DOF consumer;
+//! a strong wind change (3 RRA standard deviations) NO-GO against the
+//! reference mission's limits; the board and the overview showing it.
+
+mod common;
+
+use std::time::Duration;
+
+use chango::engine::data::rra::cape_canaveral_winds_2006;
+use common::*;
+use serde_json::{json, Value};
+
+const DESIGN_LIMIT: Duration = Duration::from_secs(240);
+const LAUNCH: &str = "artemis-board";
+
+/// Standard deviations of May's wind components [m/s] at `z_m`, linearly
+/// between the RRA rows (heights above mean sea level; the sounding's
+/// geopotential heights are within tens of metres of them here).
+fn may_sd(z_m: f64) -> (f64, f64) {
+    let rows = cape_canaveral_winds_2006().unwrap().month(5).unwrap().rows();
+    let i = rows
+        .iter()
+        .position(|r| r.altitude_msl_m >= z_m)
+        .unwrap_or(rows.len() - 1)
+        .max(1);
+    let (a, b) = (&rows[i - 1], &rows[i]);
+    let t = ((z_m - a.altitude_msl_m) / (b.altitude_msl_m - a.altitude_msl_m)).clamp(0.0, 1.0);
+    (
+        a.sd_u_m_s + t * (b.sd_u_m_s - a.sd_u_m_s),
+        a.sd_v_m_s + t * (b.sd_v_m_s - a.sd_v_m_s),
+    )
+}
+
+/// The Tampa sounding with a wind change of `k` RRA May standard
+/// deviations added to both components (toward the east and the north)
+/// over 6-18 km, with a cosine taper at each end (over 3 km), so the
+/// shear stays inside the plausibility checks.
+fn changed_body(balloon: &str, k: f64) -> Value {
+    let mut body = design_body(balloon);
+    const KT: f64 = 0.514_444;
+    for l in body["profile"]["levels"].as_array_mut().unwrap() {
+        let z = l["altitude_m"].as_f64().unwrap();
+        let w = if (9_000.0..=15_000.0).contains(&z) {
+            1.0
+        } else if (6_000.0..9_000.0).contains(&z) {
+            0.5 - 0.5 * (std::f64::consts::PI * (z - 6_000.0) / 3_000.0).cos()
+        } else if (15_000.0..18_000.0).contains(&z) {
+            0.5 + 0.5 * (std::f64::consts::PI * (z - 15_000.0) / 3_000.0).cos()
+        } else {
+            0.0
+        };
+        if w == 0.0 {
+            continue;
+        }
+        let speed = l["wind_speed_kt"].as_f64().unwrap() * KT;
+        let from = l["wind_direction_deg"].as_f64().unwrap().to_radians();
+        // Toward east / north.
+        let (mut u, mut v) = (-speed * from.sin(), -speed * from.cos());
+        let (su, sv) = may_sd(z);
+        u += w * k * su;
+        v += w * k * sv;
+        let s = u.hypot(v);
+        let dir = (-u).atan2(-v).to_degrees().rem_euclid(360.0);
+        l["wind_speed_kt"] = json!(s / KT);
+        l["wind_direction_deg"] = json!(dir);
+    }
+    body
+}
+
+async fn post_and_wait(app: &TestApp, body: &Value) -> Value {
+    let (s, job) = app
+        .post_json(&format!("/v1/launches/{LAUNCH}/designs"), body)
+        .await;
+    assert_eq!(s, 202, "{job}");
+    app.wait_job(job["id"].as_str().unwrap(), DESIGN_LIMIT)
+        .await
+}
+
+async fn assessments(app: &TestApp) -> Vec<Value> {
+    let (s, list) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/assessments"))
+        .await;
+    assert_eq!(s, 200, "{list}");
+    list["assessments"].as_array().unwrap().clone()
+}
+
+fn automatic_for<'a>(all: &'a [Value], job: &Value) -> Vec<&'a Value> {
+    all.iter()
+        .filter(|a| a["kind"] == "automatic" && a["job_id"] == job["id"])
+        .collect()
+}
+
+/// The q·alpha_t peak in Mach [lo, hi] of a flight history, from its samples.
+fn q_alpha_peak(history: &Value, lo: f64, hi: f64) -> f64 {
+    history
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| (lo..=hi).contains(&s["mach"].as_f64().unwrap()))
+        .map(|s| s["q_alpha_total_pa_deg"].as_f64().unwrap())
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+// Peaks compared exactly: the same engine flight's samples, copied.
+#[allow(clippy::float_cmp)]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_balloon_is_checked_against_the_selected_table() {
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        ..Options::default()
+    })
+    .await;
+    let limits = chango::engine::reference::MissionData::reference().load_limits;
+    let qa = limits.q_alpha_total_pa_deg;
+    let [mach_lo, mach_hi] = qa.mach.expect("the reference q·alpha_t range is in Mach");
+
+    // The first balloon: no table to check yet.
+    let j1 = post_and_wait(&app, &design_body("B1")).await;
+    assert_eq!(j1["state"], "succeeded", "{j1}");
+    assert!(automatic_for(&assessments(&app).await, &j1).is_empty());
+    let (_, v1) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/chi-tables/1"))
+        .await;
+    let sha1 = v1["chi_table_sha256"].as_str().unwrap().to_string();
+
+    // The second balloon (a 0.5-sigma change), none selected: checked
+    // against the latest table, v1.
+    let b2 = changed_body("B2", 0.5);
+    let j2 = post_and_wait(&app, &b2).await;
+    assert_eq!(j2["state"], "succeeded", "{j2}");
+    let all = assessments(&app).await;
+    let checks = automatic_for(&all, &j2);
+    assert_eq!(checks.len(), 1, "one automatic check: {all:?}");
+    let c2 = checks[0].clone();
+    assert_eq!(c2["version"], 1);
+    assert_eq!(c2["chi_table_sha256"], sha1.as_str());
+    assert_eq!(c2["balloon_id"], "B2");
+    assert_eq!(c2["designed_on_balloon_id"], "B1");
+    // Stored: the same by its URL.
+    let (s, again) = app.get_json(c2["url"].as_str().unwrap()).await;
+    assert_eq!(s, 200, "{again}");
+    assert_eq!(again, c2);
+    // Its verdict and margins against an independent flight: the same
+    // table posted as an assessment of the same balloon, its q·alpha_t
+    // peak taken from the history's samples here, the margin recomputed
+    // ((limit - peak) / limit x 100 to 1e-9 %: one division of numbers
+    // below 1e6), GO exactly when every margin is >= 0.
+    let (s, manual) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/chi-tables/1/assessments?history=true"),
+            &b2,
+        )
+        .await;
+    assert_eq!(s, 200, "{manual}");
+    let peak = q_alpha_peak(&manual["history"], mach_lo, mach_hi);
+    let ind = &c2["load_verdict"]["indicators"][0];
+    assert_eq!(ind["indicator"], "q_alpha_total_pa_deg");
+    assert_eq!(ind["peak"]["value"].as_f64().unwrap(), peak);
+    assert_eq!(ind["limit"].as_f64().unwrap(), qa.limit);
+    let margin = ind["margin_pct"].as_f64().unwrap();
+    assert!((margin - (qa.limit - peak) / qa.limit * 100.0).abs() <= 1e-9);
+    let all_ok = c2["load_verdict"]["indicators"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|i| i["margin_pct"].as_f64().unwrap() >= 0.0);
+    assert_eq!(c2["verdict"] == "GO", all_ok, "{c2}");
+    assert_eq!(c2["verdict"], c2["load_verdict"]["verdict"]);
+    assert_eq!(manual["load_verdict"], c2["load_verdict"]);
+    // The posted assessment is stored too.
+    let (s, posted) = app.get_json(manual["url"].as_str().unwrap()).await;
+    assert_eq!(s, 200);
+    assert_eq!(posted["kind"], "posted");
+
+    // The selection: none yet, the latest (v2) in force.
+    let (s, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert_eq!(s, 200, "{sel}");
+    assert_eq!(sel["in_force"]["version"], 2);
+    assert_eq!(sel["in_force"]["source"], "latest");
+    assert!(sel["current"].is_null());
+    // Refused: a reader, a missing version, an unknown field; nothing stored.
+    let r = app
+        .client
+        .post(app.url(&format!("/v1/launches/{LAUNCH}/selection")))
+        .bearer_auth(READER)
+        .json(&json!({"version": 1}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 403);
+    let (s, e) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/selection"),
+            &json!({"version": 7}),
+        )
+        .await;
+    assert_eq!((s, e["error"]["field"].as_str()), (422, Some("version")), "{e}");
+    let (s, e) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/selection"),
+            &json!({"version": 1, "why": "x"}),
+        )
+        .await;
+    assert!(s == 400 || s == 422, "{s} {e}");
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert!(sel["history"].as_array().unwrap().is_empty(), "{sel}");
+    // Select v1 (not the latest).
+    let (s, entry) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/selection"),
+            &json!({"version": 1, "note": "B2 within limits on v1"}),
+        )
+        .await;
+    assert_eq!(s, 201, "{entry}");
+    assert_eq!(entry["seq"], 1);
+    assert_eq!(entry["chi_table_sha256"], sha1.as_str());
+    assert_eq!(entry["selected_by"], json!({"label": "console", "role": "designer"}));
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert_eq!(sel["in_force"], json!({"version": 1, "version_url": format!("/v1/launches/{LAUNCH}/chi-tables/1"), "source": "selection"}));
+    assert_eq!(sel["current"], entry);
+    // The 6-DOF consumer's fetch: v1's bodies, byte for byte.
+    let sel_csv = app
+        .get(&format!("/v1/launches/{LAUNCH}/chi-tables/selected?format=csv"))
+        .await;
+    assert_eq!(sel_csv.status().as_u16(), 200);
+    assert_eq!(sel_csv.headers()["x-chi-table-version"], "1");
+    assert_eq!(sel_csv.headers()["x-chi-table-sha256"], sha1.as_str());
+    let csv = sel_csv.text().await.unwrap();
+    assert_eq!(sha256_hex(csv.as_bytes()), sha1);
+    let (_, sel_json) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/chi-tables/selected"))
+        .await;
+    assert_eq!(sel_json, v1);
+
+    // A strong wind change (3 sigma over 6-18 km): checked against the
+    // selected v1, not the latest v2, and NO-GO on q·alpha_t against the
+    // reference limits.
+    let j3 = post_and_wait(&app, &changed_body("B3", 3.0)).await;
+    let all = assessments(&app).await;
+    let checks = automatic_for(&all, &j3);
+    assert_eq!(checks.len(), 1, "{all:?}");
+    let c3 = checks[0];
+    assert_eq!(c3["version"], 1, "the selected table, not the latest");
+    assert_eq!(c3["selection_seq"], 1);
+    assert_eq!(c3["verdict"], "NO-GO", "{c3}");
+    let failed: Vec<String> = serde_json::from_value(c3["load_verdict"]["failed"].clone()).unwrap();
+    assert!(failed.contains(&"q_alpha_total_pa_deg".to_string()), "{failed:?}");
+    let ind = &c3["load_verdict"]["indicators"][0];
+    let peak3 = ind["peak"]["value"].as_f64().unwrap();
+    assert!(peak3 > qa.limit, "{ind}");
+    let m3 = ind["margin_pct"].as_f64().unwrap();
+    assert!((m3 - (qa.limit - peak3) / qa.limit * 100.0).abs() <= 1e-9);
+    assert!(m3 < 0.0);
+
+    // The board and the overview.
+    let html = app
+        .get(&format!("/launches/{LAUNCH}"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    let verdict = html.find("id=\"verdict\"").expect("the verdict section");
+    assert!(
+        html[verdict..].starts_with("id=\"verdict\" class=\"NO-GO\" data-verdict=\"NO-GO\" data-version=\"1\" data-balloon=\"B3\""),
+        "{}",
+        &html[verdict..verdict + 200]
+    );
+    assert!(html.contains(&sha1), "the selected table's SHA-256");
+    for b in ["B1", "B2", "B3"] {
+        assert!(html.contains(&format!("data-balloon=\"{b}\"")), "{b}");
+    }
+    assert!(html.contains("class=\"q-alpha\""));
+    assert!(html.contains(&format!("class=\"limit\" data-value=\"{}\"", qa.limit)));
+    assert!(html.contains("id=\"winds-plot\""));
+    assert!(html.contains("id=\"select-form\""), "a designer may select");
+    let overview = app.get("/").await.text().await.unwrap();
+    let row = overview
+        .find(&format!("data-launch=\"{LAUNCH}\""))
+        .expect("the launch is listed");
+    assert!(overview[row..].contains("data-verdict=\"NO-GO\""));
+    app.stop().await;
+}
