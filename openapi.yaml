@@ -491,7 +491,10 @@ paths:
         label and role), when, the version and its Chi Table SHA-256 as
         stored, and the note. The log is never edited; a new selection is a
         new entry, and the newest is in force. From then on every new
-        balloon is checked automatically against this version. A version
+        balloon is checked automatically against this version, and the
+        earlier balloons without a check of it are flown with it in the
+        background (kind `selection`), so every balloon on the board has a
+        verdict on the selected table. A version
         the launch does not have is 422 `version`, a note over 2000
         characters 422 `note`; nothing is stored then.
       parameters:
@@ -1561,7 +1564,7 @@ components:
         - { $ref: "#/components/schemas/Assessment" }
         - type: object
           properties:
-            kind: { type: string, enum: [automatic, posted] }
+            kind: { type: string, enum: [automatic, selection, posted], description: "automatic: the selected table on a new balloon, when its design job started; selection: a newly selected table flown on an earlier balloon, when it was selected; posted: POST …/assessments." }
             job_id: { type: [string, "null"], format: uuid, description: "Automatic: the balloon's design job." }
             verdict: { type: string, enum: [GO, NO-GO, none] }
             selection_seq: { type: [integer, "null"], description: "Automatic: the selection in force then (null: the latest version, none selected)." }

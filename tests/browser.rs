@@ -555,9 +555,13 @@ async fn board(bin: PathBuf) {
     .await;
     // Two balloons; v1 selected before the second, so that the second has
     // both verdicts: v1's automatic check on it, and its own v2.
-    for (i, b) in ["B-0900", "B-1130"].iter().enumerate() {
+    // The second has a strong wind change (3 RRA sigma over 6-18 km).
+    for (i, body) in [design_body("B-0900"), changed_body("B-1130", 3.0)]
+        .iter()
+        .enumerate()
+    {
         let (s, job) = app
-            .post_json(&format!("/v1/launches/{BOARD_LAUNCH}/designs"), &design_body(b))
+            .post_json(&format!("/v1/launches/{BOARD_LAUNCH}/designs"), body)
             .await;
         assert_eq!(s, 202, "{job}");
         let done = app
@@ -594,16 +598,17 @@ async fn board(bin: PathBuf) {
             page.eval(&format!("{row}.querySelector('[data-cell=selected]').dataset.version")),
             json!("1")
         );
-        for cell in ["selected", "own"] {
+        // v1 on the changed winds: NO-GO; B-1130's own design: GO.
+        for (cell, want) in [("selected", "NO-GO"), ("own", "GO")] {
             let v = page.eval(&format!("{row}.querySelector('[data-cell={cell}]').dataset.verdict"));
-            assert!(v == json!("GO") || v == json!("NO-GO"), "{cell}: {v}");
+            assert_eq!(v, json!(want), "{cell}");
         }
         assert_eq!(
             page.eval(&format!("{row}.querySelector('[data-cell=own]').dataset.version")),
             json!("2")
         );
         let big = page.eval("document.querySelector('#verdict .word').textContent");
-        assert!(big == json!("GO") || big == json!("NO-GO"), "{big}");
+        assert_eq!(big, json!("NO-GO"), "v1 on the newest balloon");
         // Readable across a room: the verdict's type is at least 80 px.
         let px = page.eval("parseFloat(getComputedStyle(document.querySelector('#verdict .word')).fontSize)");
         assert!(px.as_f64().unwrap() >= 80.0, "{px}");
@@ -651,6 +656,17 @@ async fn board(bin: PathBuf) {
         );
         let text = page.eval("document.getElementById('selected').innerText");
         assert!(text.as_str().unwrap().contains("B-1130 design flies"), "{text}");
+        // v2 on the newest balloon is its own design: GO. The earlier
+        // balloon is flown with v2 in the background; wait for its cell
+        // (the board's polling brings it).
+        assert_eq!(
+            page.eval("document.querySelector('#verdict .word').textContent"),
+            json!("GO")
+        );
+        page.wait_for(
+            "document.querySelector('tr.balloon[data-balloon=\"B-0900\"] [data-cell=selected]').dataset.version === '2'",
+            Duration::from_secs(30),
+        );
         page.screenshot(&shots.join("board_designer.png"));
         page.eval("document.getElementById('logout').click(); true");
         page.wait_for("location.pathname === '/login'", Duration::from_secs(10));

@@ -10,66 +10,11 @@ mod common;
 
 use std::time::Duration;
 
-use chango::engine::data::rra::cape_canaveral_winds_2006;
 use common::*;
 use serde_json::{json, Value};
 
 const DESIGN_LIMIT: Duration = Duration::from_secs(240);
 const LAUNCH: &str = "artemis-board";
-
-/// Standard deviations of May's wind components [m/s] at `z_m`, linearly
-/// between the RRA rows (heights above mean sea level; the sounding's
-/// geopotential heights are within tens of metres of them here).
-fn may_sd(z_m: f64) -> (f64, f64) {
-    let rows = cape_canaveral_winds_2006().unwrap().month(5).unwrap().rows();
-    let i = rows
-        .iter()
-        .position(|r| r.altitude_msl_m >= z_m)
-        .unwrap_or(rows.len() - 1)
-        .max(1);
-    let (a, b) = (&rows[i - 1], &rows[i]);
-    let t = ((z_m - a.altitude_msl_m) / (b.altitude_msl_m - a.altitude_msl_m)).clamp(0.0, 1.0);
-    (
-        a.sd_u_m_s + t * (b.sd_u_m_s - a.sd_u_m_s),
-        a.sd_v_m_s + t * (b.sd_v_m_s - a.sd_v_m_s),
-    )
-}
-
-/// The Tampa sounding with a wind change of `k` RRA May standard
-/// deviations added to both components (toward the east and the north)
-/// over 6-18 km, with a cosine taper at each end (over 3 km), so the
-/// shear stays inside the plausibility checks.
-fn changed_body(balloon: &str, k: f64) -> Value {
-    let mut body = design_body(balloon);
-    const KT: f64 = 0.514_444;
-    for l in body["profile"]["levels"].as_array_mut().unwrap() {
-        let z = l["altitude_m"].as_f64().unwrap();
-        let w = if (9_000.0..=15_000.0).contains(&z) {
-            1.0
-        } else if (6_000.0..9_000.0).contains(&z) {
-            0.5 - 0.5 * (std::f64::consts::PI * (z - 6_000.0) / 3_000.0).cos()
-        } else if (15_000.0..18_000.0).contains(&z) {
-            0.5 + 0.5 * (std::f64::consts::PI * (z - 15_000.0) / 3_000.0).cos()
-        } else {
-            0.0
-        };
-        if w == 0.0 {
-            continue;
-        }
-        let speed = l["wind_speed_kt"].as_f64().unwrap() * KT;
-        let from = l["wind_direction_deg"].as_f64().unwrap().to_radians();
-        // Toward east / north.
-        let (mut u, mut v) = (-speed * from.sin(), -speed * from.cos());
-        let (su, sv) = may_sd(z);
-        u += w * k * su;
-        v += w * k * sv;
-        let s = u.hypot(v);
-        let dir = (-u).atan2(-v).to_degrees().rem_euclid(360.0);
-        l["wind_speed_kt"] = json!(s / KT);
-        l["wind_direction_deg"] = json!(dir);
-    }
-    body
-}
 
 async fn post_and_wait(app: &TestApp, body: &Value) -> Value {
     let (s, job) = app
@@ -288,5 +233,48 @@ async fn every_balloon_is_checked_against_the_selected_table() {
         .find(&format!("data-launch=\"{LAUNCH}\""))
         .expect("the launch is listed");
     assert!(overview[row..].contains("data-verdict=\"NO-GO\""));
+
+    // Selecting v2 flies it on the earlier balloons without a verdict on
+    // it (B1 and B3; B2 is v2's own), in the background, kind `selection`.
+    let (s, _) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/selection"),
+            &json!({"version": 2}),
+        )
+        .await;
+    assert_eq!(s, 201);
+    let start = std::time::Instant::now();
+    let rechecked = loop {
+        let all = assessments(&app).await;
+        let r: Vec<Value> = all
+            .into_iter()
+            .filter(|a| a["kind"] == "selection" && a["version"] == 2)
+            .collect();
+        if r.len() >= 2 || start.elapsed() > Duration::from_secs(60) {
+            break r;
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    let mut balloons: Vec<&str> = rechecked
+        .iter()
+        .map(|a| a["balloon_id"].as_str().unwrap())
+        .collect();
+    balloons.sort();
+    assert_eq!(balloons, ["B1", "B3"], "{rechecked:?}");
+    for a in &rechecked {
+        assert_eq!(a["selection_seq"], 2);
+        assert_eq!(a["verdict"], a["load_verdict"]["verdict"], "{a}");
+    }
+    let html = app
+        .get(&format!("/launches/{LAUNCH}/live"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    let b1 = html.find("data-balloon=\"B1\"").unwrap();
+    assert!(
+        html[b1..].contains("data-cell=\"selected\" data-version=\"2\""),
+        "B1's verdict on the selected v2 is on the board"
+    );
     app.stop().await;
 }

@@ -4,7 +4,8 @@
 
 -- An assessment: version `version` of `launch` flown on balloon
 -- `balloon_id`'s prepared environment, with its load verdict. An automatic
--- check names the balloon's design job (one per job: UNIQUE job_id).
+-- check names the balloon's design job (one per job: UNIQUE job_id); a
+-- `selection` check is a newly selected table flown on an earlier balloon.
 CREATE TABLE assessments (
     id               TEXT PRIMARY KEY NOT NULL,
     seq              BIGSERIAL NOT NULL,  -- insertion order
@@ -13,7 +14,7 @@ CREATE TABLE assessments (
     chi_table_sha256 TEXT NOT NULL,
     balloon_id       TEXT NOT NULL,
     job_id           TEXT UNIQUE REFERENCES jobs (id),
-    kind             TEXT NOT NULL CHECK (kind IN ('automatic', 'posted')),
+    kind             TEXT NOT NULL CHECK (kind IN ('automatic', 'selection', 'posted')),
     verdict          TEXT NOT NULL CHECK (verdict IN ('GO', 'NO-GO', 'none')),
     body             TEXT NOT NULL,   -- the assessment as the API shows it (JSON)
     created_at       TEXT NOT NULL,

@@ -195,3 +195,85 @@ fn build(w: &Worker, rec: &JobRecord) -> anyhow::Result<Option<NewAssessment>> {
         created_at: now_rfc3339(),
     }))
 }
+
+/// After a selection: fly the newly selected version on every earlier
+/// balloon of the launch that has no verdict on it yet (not its own
+/// design's balloon, whose fly-back is that verdict), and store each as a
+/// `selection` assessment. Runs in the background, off the runtime
+/// (`run_cpu`); a balloon whose flight cannot be stored now (a store
+/// fault) stays without it, logged. How many were stored.
+pub async fn check_earlier_balloons(
+    st: &crate::service::api::AppState,
+    launch: &str,
+    version: i64,
+    selection_seq: i64,
+) -> anyhow::Result<usize> {
+    let Some(v) = st
+        .store
+        .get_version(launch, VersionSelector::Number(version))
+        .await?
+    else {
+        return Ok(0);
+    };
+    let table = table_of(&v)?;
+    let designed: Value = serde_json::from_str(&v.provenance).unwrap_or_default();
+    let done = st.store.list_assessments(launch).await?;
+    let mut stored = 0;
+    for job in st.store.list_jobs(launch).await? {
+        if job.id == v.head.job_id {
+            continue;
+        }
+        let has = done.iter().any(|a| {
+            a.version == version
+                && (a.job_id == Some(job.id)
+                    || (a.job_id.is_none() && a.balloon_id == job.balloon_id))
+        });
+        if has {
+            continue;
+        }
+        // A failed job's case may have been dropped by the retention.
+        let Ok(case) = serde_json::from_str::<Case>(&job.case_json) else {
+            continue;
+        };
+        let prov: Value = serde_json::from_str(&job.provenance).unwrap_or_default();
+        let mission = prov["mission"].as_str().unwrap_or("").to_string();
+        if designed["mission"].as_str().is_some_and(|m| m != mission) {
+            continue;
+        }
+        let limits = st.missions.get(&mission).map(|m| m.data.load_limits);
+        let (v2, t2, balloon) = (v.clone(), table.clone(), job.balloon_id.clone());
+        let env = case.environment.provenance.clone();
+        let flown = super::jobs::run_cpu(&st.cpu, move || {
+            let model = Model::from_case(&case).ok()?;
+            Some(fly_and_judge(&v2, &t2, &model, limits.as_ref(), &balloon))
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+        let Some((mut body, verdict)) = flown else {
+            continue;
+        };
+        let id = Uuid::new_v4();
+        body["id"] = json!(id);
+        body["kind"] = json!(AssessmentKind::Selection.as_str());
+        body["job_id"] = json!(job.id);
+        body["selection_seq"] = json!(selection_seq);
+        body["environment_provenance"] = json!(env);
+        st.store
+            .store_assessment(NewAssessment {
+                id,
+                launch: launch.to_string(),
+                version,
+                chi_table_sha256: v.head.sha256.clone(),
+                balloon_id: job.balloon_id.clone(),
+                job_id: None,
+                kind: AssessmentKind::Selection,
+                verdict: verdict.to_string(),
+                body: serde_json::to_string(&body)?,
+                created_at: now_rfc3339(),
+            })
+            .await?;
+        tracing::info!(balloon = %job.balloon_id, verdict, "selected table flown on an earlier balloon");
+        stored += 1;
+    }
+    Ok(stored)
+}

@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use chango::service::config::Settings;
 use chango::service::Application;
+use chango::engine::data::rra::cape_canaveral_winds_2006;
 use serde_json::{json, Value};
 
 pub mod child;
@@ -356,3 +357,58 @@ pub async fn designed_app(launch: &str, balloons: &[&str]) -> TestApp {
     }
     app
 }
+
+/// Standard deviations of May's wind components [m/s] at `z_m`, linearly
+/// between the RRA rows (heights above mean sea level; the sounding's
+/// geopotential heights are within tens of metres of them here).
+pub fn may_sd(z_m: f64) -> (f64, f64) {
+    let rows = cape_canaveral_winds_2006().unwrap().month(5).unwrap().rows();
+    let i = rows
+        .iter()
+        .position(|r| r.altitude_msl_m >= z_m)
+        .unwrap_or(rows.len() - 1)
+        .max(1);
+    let (a, b) = (&rows[i - 1], &rows[i]);
+    let t = ((z_m - a.altitude_msl_m) / (b.altitude_msl_m - a.altitude_msl_m)).clamp(0.0, 1.0);
+    (
+        a.sd_u_m_s + t * (b.sd_u_m_s - a.sd_u_m_s),
+        a.sd_v_m_s + t * (b.sd_v_m_s - a.sd_v_m_s),
+    )
+}
+
+/// The Tampa sounding with a wind change of `k` RRA May standard
+/// deviations added to both components (toward the east and the north)
+/// over 6-18 km, with a cosine taper at each end (over 3 km), so the
+/// shear stays inside the plausibility checks.
+pub fn changed_body(balloon: &str, k: f64) -> Value {
+    let mut body = design_body(balloon);
+    const KT: f64 = 0.514_444;
+    for l in body["profile"]["levels"].as_array_mut().unwrap() {
+        let z = l["altitude_m"].as_f64().unwrap();
+        let w = if (9_000.0..=15_000.0).contains(&z) {
+            1.0
+        } else if (6_000.0..9_000.0).contains(&z) {
+            0.5 - 0.5 * (std::f64::consts::PI * (z - 6_000.0) / 3_000.0).cos()
+        } else if (15_000.0..18_000.0).contains(&z) {
+            0.5 + 0.5 * (std::f64::consts::PI * (z - 15_000.0) / 3_000.0).cos()
+        } else {
+            0.0
+        };
+        if w == 0.0 {
+            continue;
+        }
+        let speed = l["wind_speed_kt"].as_f64().unwrap() * KT;
+        let from = l["wind_direction_deg"].as_f64().unwrap().to_radians();
+        // Toward east / north.
+        let (mut u, mut v) = (-speed * from.sin(), -speed * from.cos());
+        let (su, sv) = may_sd(z);
+        u += w * k * su;
+        v += w * k * sv;
+        let s = u.hypot(v);
+        let dir = (-u).atan2(-v).to_degrees().rem_euclid(360.0);
+        l["wind_speed_kt"] = json!(s / KT);
+        l["wind_direction_deg"] = json!(dir);
+    }
+    body
+}
+

@@ -49,6 +49,7 @@ h1{font-size:1.6em;margin:.2em 0}h2{font-size:1.25em;margin:.8em 0 .3em}\
 table{border-collapse:collapse;margin:.4em 0 1em}\
 th,td{border:1px solid #bbb;padding:.3em .6em;text-align:left}th{background:#e8e8e8}\
 code,.sha{font-family:monospace;font-size:.8em;word-break:break-all}\
+.sha-head{font-family:monospace;font-size:1.6em;letter-spacing:.08em}\
 .badge{display:inline-block;padding:.05em .45em;border-radius:.2em;font-weight:bold;color:#fff}\
 .GO{background:#0a7d20}.NO-GO{background:#b00020}.none,.unknown{background:#666}\
 .stale{opacity:.55}\
@@ -106,7 +107,8 @@ impl Cell {
                 .fold(f64::INFINITY, f64::min);
             format!("least margin {min:.0} %")
         } else {
-            format!("over the limit: {}", failed.join(", "))
+            let names: Vec<&str> = failed.iter().map(|f| indicator_name(f)).collect();
+            format!("over the limit: {}", names.join(", "))
         };
         Cell {
             verdict,
@@ -122,6 +124,7 @@ impl Cell {
         let body: Value = serde_json::from_str(&a.body).unwrap_or(Value::Null);
         let source = match a.kind {
             AssessmentKind::Automatic => "automatic check",
+            AssessmentKind::Selection => "checked when selected",
             AssessmentKind::Posted => "posted assessment",
         };
         let mut c = Cell::of(
@@ -134,6 +137,16 @@ impl Cell {
             c.detail = e.to_string();
         }
         c
+    }
+}
+
+/// An indicator's name as a person reads it.
+fn indicator_name(id: &str) -> &str {
+    match id {
+        "q_alpha_total_pa_deg" => "q·alpha_t",
+        "q_beta_pa_deg" => "q·beta",
+        "alpha_total_deg" => "alpha_t at max q",
+        other => other,
     }
 }
 
@@ -329,11 +342,7 @@ pub fn q_alpha_svg(d: &BoardData) -> String {
         );
         return s;
     };
-    let top = points
-        .iter()
-        .map(|p| p.2)
-        .fold(limit * 1.25, f64::max)
-        .max(1.0);
+    let (top, step) = nice_axis(points.iter().map(|p| p.2).fold(limit * 1.2, f64::max));
     let y = |v: f64| y0 - (v / top) * (y0 - y1);
     let n = points.len();
     let x = |i: usize| {
@@ -352,15 +361,16 @@ pub fn q_alpha_svg(d: &BoardData) -> String {
         (y0 + y1) / 2.0,
         (y0 + y1) / 2.0
     );
-    for k in 0..=4 {
-        let v = top * f64::from(k) / 4.0;
+    let ticks = (top / step).round() as u32;
+    for k in 0..=ticks {
+        let v = step * f64::from(k);
         let _ = write!(
             s,
-            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{:.0}</text>\
+            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>\
              <line x1=\"{x0}\" y1=\"{yy:.1}\" x2=\"{x1}\" y2=\"{yy:.1}\" stroke=\"#ddd\"/>",
             x0 - 8.0,
             y(v) + 6.0,
-            v / 1000.0,
+            kpa(v),
             yy = y(v)
         );
     }
@@ -408,6 +418,34 @@ pub fn q_alpha_svg(d: &BoardData) -> String {
     s
 }
 
+/// An axis from 0 over `max` [Pa·deg]: its top and tick step, the step
+/// 1, 2, 2.5 or 5 times a power of ten kPa·deg, about four ticks.
+fn nice_axis(max: f64) -> (f64, f64) {
+    let max = max.max(1.0);
+    let raw = max / 4.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
+    ((max / step).ceil() * step, step)
+}
+
+/// Pa·deg in kPa·deg, without trailing zeros.
+fn kpa(v: f64) -> String {
+    let s = format!("{:.2}", v / 1000.0);
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// A release time as `YYYY-MM-DD HH:MM:SSZ` (RFC 3339 shortened).
+fn short_time(t: &str) -> String {
+    match (t.get(..10), t.get(11..19)) {
+        (Some(d), Some(h)) if t.len() >= 19 => format!("{d} {h}Z"),
+        _ => t.to_string(),
+    }
+}
+
 /// The winds of the balloon the selected table was designed on and of the
 /// newest balloon (`None` when there is no selected table or no balloon).
 async fn winds_figure(st: &AppState, d: &BoardData) -> Result<Option<String>, AppError> {
@@ -423,10 +461,17 @@ async fn winds_figure(st: &AppState, d: &BoardData) -> Result<Option<String>, Ap
     };
     let env: EnvironmentCase = serde_json::from_str(&v.environment).map_err(AppError::internal)?;
     let newest_case: Option<Case> = serde_json::from_str(&newest.job.case_json).ok();
-    let title = format!(
-        "Wind change: {} newest balloon {} vs {} (v{}'s design balloon)",
-        d.launch, newest.job.balloon_id, v.head.balloon_id, v.head.version
-    );
+    let title = if newest.job.id == v.head.job_id {
+        format!(
+            "Winds: {} the newest balloon {} is the selected table v{}'s own",
+            d.launch, newest.job.balloon_id, v.head.version
+        )
+    } else {
+        format!(
+            "Wind change: {} newest balloon {} vs {} (v{}'s design balloon)",
+            d.launch, newest.job.balloon_id, v.head.balloon_id, v.head.version
+        )
+    };
     let labels = (
         format!(
             "{} — the selected table v{} was designed on it",
@@ -434,9 +479,10 @@ async fn winds_figure(st: &AppState, d: &BoardData) -> Result<Option<String>, Ap
         ),
         format!("{} — the newest balloon", newest.job.balloon_id),
     );
+    let same = newest.job.id == v.head.job_id;
     let svg = run_cpu(&st.cpu, move || {
         let mut profiles = vec![WindProfile::prepared(&labels.0, &env.wind)];
-        if let Some(c) = newest_case {
+        if let Some(c) = newest_case.filter(|_| !same) {
             let mut p = WindProfile::prepared(&labels.1, &c.environment.wind);
             // Its own style: drawn as a solid line over the wide band.
             p.source = WindSource::Measured;
@@ -492,7 +538,8 @@ async fn live_html(st: &AppState, d: &BoardData) -> Result<String, AppError> {
             let _ = write!(
                 h,
                 "<p id=\"selected-version\" data-version=\"{ver}\" data-source=\"{src}\"><b>v{ver}</b>, designed on balloon {b} — {how}</p>\
-                 <p>SHA-256 of the flight table: <code id=\"selected-sha\">{sha}</code></p>",
+                 <p>SHA-256 of the flight table: <b class=\"sha-head\">{head}…</b><br><code id=\"selected-sha\">{sha}</code></p>",
+                head = esc(v.sha256.get(..12).unwrap_or(&v.sha256)),
                 ver = s.version,
                 src = if s.selection.is_some() { "selection" } else { "latest" },
                 b = esc(&v.balloon_id),
@@ -539,7 +586,7 @@ async fn live_html(st: &AppState, d: &BoardData) -> Result<String, AppError> {
             h,
             "<tr class=\"balloon\" data-balloon=\"{b}\"><td><b>{b}</b></td><td>{rel}</td><td>{state}</td>{sel}{own}</tr>",
             b = esc(&r.job.balloon_id),
-            rel = esc(&r.release_time),
+            rel = esc(&short_time(&r.release_time)),
             state = esc(r.job.state.as_str()),
             sel = cell_html(r.on_selected.as_ref(), "selected"),
             own = cell_html(r.own.as_ref(), "own"),
@@ -948,4 +995,20 @@ pub async fn overview_html(st: &AppState, launches: &[String]) -> Result<String,
     }
     h.push_str("</table></section>\n");
     Ok(h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{kpa, nice_axis, short_time};
+
+    #[test]
+    fn axes_have_round_ticks() {
+        // 48 kPa·deg: raw step 12 -> 20 (the next of 1, 2, 2.5, 5 x 10^k), top 60.
+        assert_eq!(nice_axis(48_000.0), (60_000.0, 20_000.0));
+        assert_eq!(nice_axis(10_000.0), (10_000.0, 2_500.0));
+        assert_eq!(kpa(12_500.0), "12.5");
+        assert_eq!(kpa(40_000.0), "40");
+        assert_eq!(short_time("1999-05-04T00:00:00.000000Z"), "1999-05-04 00:00:00Z");
+        assert_eq!(short_time("soon"), "soon");
+    }
 }

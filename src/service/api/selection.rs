@@ -19,6 +19,7 @@ use axum::response::{IntoResponse, Response};
 use axum::{Extension, Json};
 use serde::Deserialize;
 use serde_json::{json, Value};
+use tracing::Instrument;
 use uuid::Uuid;
 
 use super::chi_tables::{respond_version, version_url, FormatQuery};
@@ -112,6 +113,18 @@ pub async fn append_selection(
         sha256 = %s.chi_table_sha256,
         by = %s.selected_by,
         "chi table selected"
+    );
+    // Every earlier balloon gets a verdict on the selected table.
+    let (st2, l2, seq, version) = (st.clone(), launch.to_string(), s.seq, s.version);
+    let span = tracing::info_span!("selection_checks", launch = %l2, version, seq);
+    tokio::spawn(
+        async move {
+            match crate::service::checks::check_earlier_balloons(&st2, &l2, version, seq).await {
+                Ok(n) => tracing::info!(stored = n, "earlier balloons checked against the selection"),
+                Err(e) => tracing::warn!(error = %e, "earlier balloons not all checked against the selection"),
+            }
+        }
+        .instrument(span),
     );
     Ok(s)
 }

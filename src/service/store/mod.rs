@@ -503,6 +503,9 @@ pub enum AssessmentKind {
     /// The launch's selected table flown on a new balloon's environment
     /// when its design was posted (one per balloon job).
     Automatic,
+    /// A newly selected table flown on an earlier balloon of the launch
+    /// (when it was selected), so every balloon has a verdict on it.
+    Selection,
     /// `POST …/chi-tables/{version}/assessments`.
     Posted,
 }
@@ -512,13 +515,18 @@ impl AssessmentKind {
     pub fn as_str(self) -> &'static str {
         match self {
             AssessmentKind::Automatic => "automatic",
+            AssessmentKind::Selection => "selection",
             AssessmentKind::Posted => "posted",
         }
     }
 
     /// From the stored name.
     pub fn parse(s: &str) -> Option<AssessmentKind> {
-        [AssessmentKind::Automatic, AssessmentKind::Posted]
+        [
+            AssessmentKind::Automatic,
+            AssessmentKind::Selection,
+            AssessmentKind::Posted,
+        ]
             .into_iter()
             .find(|k| k.as_str() == s)
     }
