@@ -278,3 +278,103 @@ async fn every_balloon_is_checked_against_the_selected_table() {
     );
     app.stop().await;
 }
+
+async fn job_state(client: &reqwest::Client, base: &str, id: &str) -> String {
+    let j: Value = client
+        .get(format!("{base}/v1/jobs/{id}"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    j["state"].as_str().unwrap().to_string()
+}
+
+async fn post_design(client: &reqwest::Client, base: &str, body: &Value) -> String {
+    let r = client
+        .post(format!("{base}/v1/launches/pg/designs"))
+        .json(body)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 202);
+    let j: Value = r.json().await.unwrap();
+    j["id"].as_str().unwrap().to_string()
+}
+
+async fn until_state(client: &reqwest::Client, base: &str, id: &str, want: &str, limit: Duration) {
+    let start = std::time::Instant::now();
+    loop {
+        let s = job_state(client, base, id).await;
+        if s == want {
+            return;
+        }
+        assert!(start.elapsed() < limit, "job {id} is {s}, not {want}, after {limit:?}");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
+async fn pg_exec(url: &str, sql: &str) {
+    use sqlx::Connection;
+    let mut c = sqlx::PgConnection::connect(url).await.unwrap();
+    sqlx::query(sql).execute(&mut c).await.unwrap();
+    let _ = c.close().await;
+}
+
+/// The automatic check survives a store fault as the design does: with
+/// the assessments table gone (a fault of the store: PostgreSQL's
+/// undefined table), the new balloon's check cannot be stored, its reads
+/// answer a documented 503, and the job is not finished without its check
+/// (it stays running while the worker retries); once the table is back the
+/// check and the version are both stored, by the same process.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_automatic_check_survives_a_store_fault() {
+    let Some(db) = common::pg::PgDb::create("service_board::check_fault").await else {
+        return;
+    };
+    let server = common::child::Server::spawn(&[
+        ("CHANGO_DATABASE_URL", db.url.clone()),
+        ("CHANGO_WORKERS", "1".to_string()),
+    ]);
+    let base = server.base.clone();
+    let client = reqwest::Client::new();
+    let j1 = post_design(&client, &base, &design_body("B1")).await;
+    until_state(&client, &base, &j1, "succeeded", DESIGN_LIMIT).await;
+
+    pg_exec(&db.url, "ALTER TABLE assessments RENAME TO assessments_away").await;
+    let j2 = post_design(&client, &base, &changed_body("B2", 1.0)).await;
+    // The design takes about a second; the outcome waits for the check.
+    tokio::time::sleep(Duration::from_secs(5)).await;
+    assert_eq!(job_state(&client, &base, &j2).await, "running", "not finished without its check");
+    let r = client
+        .get(format!("{base}/v1/launches/pg/assessments"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 503);
+    assert!(r.headers().contains_key("retry-after"));
+    let e: Value = r.json().await.unwrap();
+    assert_eq!(e["error"]["code"], "store_unavailable", "{e}");
+
+    pg_exec(&db.url, "ALTER TABLE assessments_away RENAME TO assessments").await;
+    until_state(&client, &base, &j2, "succeeded", Duration::from_secs(60)).await;
+    let all: Value = client
+        .get(format!("{base}/v1/launches/pg/assessments"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let checks: Vec<&Value> = all["assessments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|a| a["kind"] == "automatic" && a["job_id"] == j2.as_str())
+        .collect();
+    assert_eq!(checks.len(), 1, "{all}");
+    assert_eq!(checks[0]["version"], 1);
+    assert!(checks[0]["verdict"] == "GO" || checks[0]["verdict"] == "NO-GO");
+    server.terminate();
+}

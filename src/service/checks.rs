@@ -117,18 +117,33 @@ pub fn fly_and_judge(
     }
 }
 
+/// What became of a job's automatic check.
+pub(super) enum Check {
+    /// Stored, or nothing to check (no table yet, another mission's table,
+    /// an unreadable case).
+    Done,
+    /// Made, but the store refused it: it goes with the job's outcome.
+    Pending(Box<NewAssessment>),
+    /// The store could not be read to make it: the job goes back to the
+    /// queue, to be checked and designed once the store is back.
+    StoreFault(anyhow::Error),
+}
+
+fn is_fault(e: &anyhow::Error) -> bool {
+    e.chain()
+        .any(|c| c.downcast_ref::<super::store::StoreUnavailable>().is_some())
+}
+
 /// The automatic check of job `rec`'s balloon against its launch's
-/// selected table, stored. `None` when it is stored (or there is nothing
-/// to check: no table yet, another mission's table, an unreadable case);
-/// `Some` when the store refused it: the caller stores it with the job's
-/// outcome.
-pub(super) fn run_automatic(w: &Worker, rec: &JobRecord) -> Option<NewAssessment> {
+/// selected table, made and stored.
+pub(super) fn run_automatic(w: &Worker, rec: &JobRecord) -> Check {
     let check = match build(w, rec) {
         Ok(Some(c)) => c,
-        Ok(None) => return None,
+        Ok(None) => return Check::Done,
+        Err(e) if is_fault(&e) => return Check::StoreFault(e),
         Err(e) => {
             tracing::warn!(error = %e, "automatic check skipped");
-            return None;
+            return Check::Done;
         }
     };
     match w.runtime.block_on(w.store.store_assessment(check.clone())) {
@@ -139,11 +154,11 @@ pub(super) fn run_automatic(w: &Worker, rec: &JobRecord) -> Option<NewAssessment
                 assessment = %stored.id,
                 "automatic check of the selected table stored"
             );
-            None
+            Check::Done
         }
         Err(e) => {
             tracing::warn!(error = %e, "could not store the automatic check yet; it goes with the job's outcome");
-            Some(check)
+            Check::Pending(Box::new(check))
         }
     }
 }

@@ -44,6 +44,7 @@ use tracing::Span;
 use uuid::Uuid;
 
 use super::cache::VersionCache;
+use super::checks::Check;
 use super::error::AppError;
 use super::fits;
 use super::metrics::Metrics;
@@ -444,14 +445,24 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
     ctx.worker.busy.fetch_add(1, Ordering::SeqCst);
     // The launch's selected table on this balloon, stored before the
     // design (see `checks`); kept here only if the store refused it.
-    let mut pending_check = catch_unwind(AssertUnwindSafe(|| {
+    let check = catch_unwind(AssertUnwindSafe(|| {
         super::checks::run_automatic(&ctx.worker, &rec)
     }))
     .unwrap_or_else(|_| {
         tracing::error!("the automatic check panicked; the design goes on without it");
-        None
-    })
-    .map(Box::new);
+        Check::Done
+    });
+    let mut pending_check = match check {
+        Check::Done => None,
+        Check::Pending(c) => Some(c),
+        Check::StoreFault(e) => {
+            tracing::warn!(error = %e, "the store cannot be read for the automatic check; the job goes back to the queue");
+            requeue_after_fault(ctx, &rec);
+            ctx.live.remove(id);
+            ctx.worker.busy.fetch_sub(1, Ordering::SeqCst);
+            return;
+        }
+    };
     tracing::info!(
         attempt = rec.attempt,
         replica = ctx.worker.store.replica(),
@@ -690,6 +701,33 @@ fn settle_job_later(ctx: &WorkerContext, rec: &JobRecord, step: Settle) {
         },
         move || queue.push_recovered(queued),
     );
+}
+
+/// Put a job whose automatic check could not be made (the store faulted)
+/// back to queued, retried every 2 s until the store takes it, and then
+/// into this process's queue after a pause, on a thread of its own.
+fn requeue_after_fault(ctx: &WorkerContext, rec: &JobRecord) {
+    let rt = ctx.worker.runtime.clone();
+    let store = ctx.worker.store.clone();
+    let queue = ctx.worker.queue.clone();
+    let rec = rec.clone();
+    let span = Span::current();
+    let spawned = std::thread::Builder::new()
+        .name("chango-requeue".into())
+        .spawn(move || {
+            let _in = span.enter();
+            loop {
+                match rt.block_on(store.requeue_job(rec.id, &now_rfc3339())) {
+                    Ok(()) => break,
+                    Err(_) => std::thread::sleep(Duration::from_secs(2)),
+                }
+            }
+            std::thread::sleep(Duration::from_secs(2));
+            queue.push_recovered(QueuedJob::of(&rec));
+        });
+    if let Err(e) = spawned {
+        tracing::error!(error = %e, "could not start the requeue thread; the next start runs the job again");
+    }
 }
 
 /// Renew the lease every third of its length until stopped; when the store
