@@ -206,6 +206,10 @@ async fn every_balloon_is_checked_against_the_selected_table() {
     let m3 = ind["margin_pct"].as_f64().unwrap();
     assert!((m3 - (qa.limit - peak3) / qa.limit * 100.0).abs() <= 1e-9);
     assert!(m3 < 0.0);
+    eprintln!(
+        "v1 on B2 (0.5 sigma): {} q·alpha_t {:.0} Pa·deg ({:+.1} %); on B3 (3 sigma): {} {:.0} Pa·deg ({m3:+.1} %), failed {failed:?}",
+        c2["verdict"], peak, margin, c3["verdict"], peak3
+    );
 
     // The board and the overview.
     let html = app
