@@ -1000,7 +1000,7 @@ components:
       type: apiKey
       in: cookie
       name: chango_session
-      description: "A browser session opened at /login (pages only; /v1 takes bearer tokens)."
+      description: "A browser session opened at /login: the pages, and GET on /v1 (writes on /v1 always need a bearer token)."
   parameters:
     Launch:
       name: launch

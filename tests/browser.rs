@@ -325,7 +325,10 @@ impl Browser {
             {
                 return Cdp::connect(self.port, ws);
             }
-            assert!(start.elapsed() < Duration::from_secs(30), "no page target: {list}");
+            assert!(
+                start.elapsed() < Duration::from_secs(30),
+                "no page target: {list}"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
     }
@@ -348,7 +351,9 @@ fn http_get(port: u16, path: &str) -> String {
     .unwrap();
     let mut out = String::new();
     let _ = s.read_to_string(&mut out);
-    out.split_once("\r\n\r\n").map(|x| x.1.to_string()).unwrap_or_default()
+    out.split_once("\r\n\r\n")
+        .map(|x| x.1.to_string())
+        .unwrap_or_default()
 }
 
 /// One DevTools session: commands by id, events skipped.
@@ -483,7 +488,10 @@ impl Cdp {
 
     fn navigate(&mut self, url: &str) {
         self.call("Page.navigate", json!({"url": url}));
-        self.wait_for("document.readyState === 'complete'", Duration::from_secs(30));
+        self.wait_for(
+            "document.readyState === 'complete'",
+            Duration::from_secs(30),
+        );
     }
 
     /// A PNG of the whole page.
@@ -510,7 +518,10 @@ fn base64_decode(s: &str) -> Vec<u8> {
             _ => panic!("not base64: {c}"),
         }
     };
-    let bytes: Vec<u8> = s.bytes().filter(|c| *c != b'=' && !c.is_ascii_whitespace()).collect();
+    let bytes: Vec<u8> = s
+        .bytes()
+        .filter(|c| *c != b'=' && !c.is_ascii_whitespace())
+        .collect();
     let mut out = Vec::with_capacity(bytes.len() * 3 / 4);
     for chunk in bytes.chunks(4) {
         let mut n = 0u32;
@@ -531,7 +542,10 @@ const BOARD_LAUNCH: &str = "artemis-3";
 fn log_in(page: &mut Cdp, base: &str, path: &str, token: &str) {
     page.navigate(&format!("{base}{path}"));
     // Sent to the login form, with the board as where to go next.
-    page.wait_for("document.getElementById('login-form')", Duration::from_secs(10));
+    page.wait_for(
+        "document.getElementById('login-form')",
+        Duration::from_secs(10),
+    );
     assert_eq!(
         page.eval("location.pathname"),
         json!("/login"),
@@ -542,7 +556,10 @@ fn log_in(page: &mut Cdp, base: &str, path: &str, token: &str) {
         json!(token)
     ));
     page.wait_for(
-        &format!("location.pathname === {} && document.readyState === 'complete'", json!(path)),
+        &format!(
+            "location.pathname === {} && document.readyState === 'complete'",
+            json!(path)
+        ),
         Duration::from_secs(20),
     );
 }
@@ -618,6 +635,15 @@ async fn board(bin: PathBuf) {
             "fetch('{path}/selection', {{method: 'POST', headers: {{'Content-Type': 'application/x-www-form-urlencoded'}}, body: 'version=2&note=x'}}).then(r => r.status)"
         ));
         assert_eq!(status, json!(403), "a reader cannot select");
+        // A session may read /v1 (the board's CSV link), never write there.
+        let csv = page.eval(&format!(
+            "fetch('/v1/launches/{BOARD_LAUNCH}/chi-tables/selected?format=csv').then(r => r.status + ' ' + r.headers.get('x-chi-table-version'))"
+        ));
+        assert_eq!(csv, json!("200 1"));
+        let status = page.eval(&format!(
+            "fetch('/v1/launches/{BOARD_LAUNCH}/selection', {{method: 'POST', headers: {{'Content-Type': 'application/json'}}, body: '{{\"version\": 2}}'}}).then(r => r.status)"
+        ));
+        assert_eq!(status, json!(401), "a session never writes /v1");
         // The live part is polled and swapped in.
         page.wait_for(
             "Number(document.getElementById('live').dataset.polls || 0) >= 1",
@@ -682,7 +708,11 @@ async fn board(bin: PathBuf) {
     assert_eq!(sel["current"]["version"], 2, "{sel}");
     assert_eq!(sel["current"]["selected_by"]["label"], "console");
     assert_eq!(sel["history"].as_array().unwrap().len(), 2);
-    for f in ["board_reader.png", "board_designer.png", "board_logged_out.png"] {
+    for f in [
+        "board_reader.png",
+        "board_designer.png",
+        "board_logged_out.png",
+    ] {
         let png = std::fs::read(artifacts.join(f)).unwrap();
         assert!(png.len() > 10_000, "{f}");
     }

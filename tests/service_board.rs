@@ -145,7 +145,11 @@ async fn every_balloon_is_checked_against_the_selected_table() {
             &json!({"version": 7}),
         )
         .await;
-    assert_eq!((s, e["error"]["field"].as_str()), (422, Some("version")), "{e}");
+    assert_eq!(
+        (s, e["error"]["field"].as_str()),
+        (422, Some("version")),
+        "{e}"
+    );
     let (s, e) = app
         .post_json(
             &format!("/v1/launches/{LAUNCH}/selection"),
@@ -167,15 +171,23 @@ async fn every_balloon_is_checked_against_the_selected_table() {
     assert_eq!(s, 201, "{entry}");
     assert_eq!(entry["seq"], 1);
     assert_eq!(entry["chi_table_sha256"], sha1.as_str());
-    assert_eq!(entry["selected_by"], json!({"label": "console", "role": "designer"}));
+    assert_eq!(
+        entry["selected_by"],
+        json!({"label": "console", "role": "designer"})
+    );
     let (_, sel) = app
         .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
         .await;
-    assert_eq!(sel["in_force"], json!({"version": 1, "version_url": format!("/v1/launches/{LAUNCH}/chi-tables/1"), "source": "selection"}));
+    assert_eq!(
+        sel["in_force"],
+        json!({"version": 1, "version_url": format!("/v1/launches/{LAUNCH}/chi-tables/1"), "source": "selection"})
+    );
     assert_eq!(sel["current"], entry);
     // The 6-DOF consumer's fetch: v1's bodies, byte for byte.
     let sel_csv = app
-        .get(&format!("/v1/launches/{LAUNCH}/chi-tables/selected?format=csv"))
+        .get(&format!(
+            "/v1/launches/{LAUNCH}/chi-tables/selected?format=csv"
+        ))
         .await;
     assert_eq!(sel_csv.status().as_u16(), 200);
     assert_eq!(sel_csv.headers()["x-chi-table-version"], "1");
@@ -199,7 +211,10 @@ async fn every_balloon_is_checked_against_the_selected_table() {
     assert_eq!(c3["selection_seq"], 1);
     assert_eq!(c3["verdict"], "NO-GO", "{c3}");
     let failed: Vec<String> = serde_json::from_value(c3["load_verdict"]["failed"].clone()).unwrap();
-    assert!(failed.contains(&"q_alpha_total_pa_deg".to_string()), "{failed:?}");
+    assert!(
+        failed.contains(&"q_alpha_total_pa_deg".to_string()),
+        "{failed:?}"
+    );
     let ind = &c3["load_verdict"]["indicators"][0];
     let peak3 = ind["peak"]["value"].as_f64().unwrap();
     assert!(peak3 > qa.limit, "{ind}");
@@ -314,7 +329,10 @@ async fn until_state(client: &reqwest::Client, base: &str, id: &str, want: &str,
         if s == want {
             return;
         }
-        assert!(start.elapsed() < limit, "job {id} is {s}, not {want}, after {limit:?}");
+        assert!(
+            start.elapsed() < limit,
+            "job {id} is {s}, not {want}, after {limit:?}"
+        );
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
 }
@@ -346,11 +364,19 @@ async fn the_automatic_check_survives_a_store_fault() {
     let j1 = post_design(&client, &base, &design_body("B1")).await;
     until_state(&client, &base, &j1, "succeeded", DESIGN_LIMIT).await;
 
-    pg_exec(&db.url, "ALTER TABLE assessments RENAME TO assessments_away").await;
+    pg_exec(
+        &db.url,
+        "ALTER TABLE assessments RENAME TO assessments_away",
+    )
+    .await;
     let j2 = post_design(&client, &base, &changed_body("B2", 1.0)).await;
     // The design takes about a second; the outcome waits for the check.
     tokio::time::sleep(Duration::from_secs(5)).await;
-    assert_eq!(job_state(&client, &base, &j2).await, "running", "not finished without its check");
+    assert_eq!(
+        job_state(&client, &base, &j2).await,
+        "running",
+        "not finished without its check"
+    );
     let r = client
         .get(format!("{base}/v1/launches/pg/assessments"))
         .send()
@@ -361,7 +387,11 @@ async fn the_automatic_check_survives_a_store_fault() {
     let e: Value = r.json().await.unwrap();
     assert_eq!(e["error"]["code"], "store_unavailable", "{e}");
 
-    pg_exec(&db.url, "ALTER TABLE assessments_away RENAME TO assessments").await;
+    pg_exec(
+        &db.url,
+        "ALTER TABLE assessments_away RENAME TO assessments",
+    )
+    .await;
     until_state(&client, &base, &j2, "succeeded", Duration::from_secs(60)).await;
     let all: Value = client
         .get(format!("{base}/v1/launches/pg/assessments"))

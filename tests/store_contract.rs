@@ -22,8 +22,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use chango::service::store::{
-    self, AssessmentKind, NewAssessment, NewSelection, ChunkStep, Created, Finish, JobProgress, JobState, McCase, McChunk, McCreated, McWork,
-    NewFit, NewJob, NewMcSet, NewVersion, Recorded, Store, StoreOptions, VersionSelector,
+    self, AssessmentKind, ChunkStep, Created, Finish, JobProgress, JobState, McCase, McChunk,
+    McCreated, McWork, NewAssessment, NewFit, NewJob, NewMcSet, NewSelection, NewVersion, Recorded,
+    Store, StoreOptions, VersionSelector,
 };
 use common::pg::PgDb;
 use sqlx::Connection;
@@ -1143,7 +1144,13 @@ async fn engine_out_fits_are_claimed_fenced_and_kept() {
     }
 }
 
-fn assessment(launch: &str, version: i64, sha: &str, job: Option<Uuid>, verdict: &str) -> NewAssessment {
+fn assessment(
+    launch: &str,
+    version: i64,
+    sha: &str,
+    job: Option<Uuid>,
+    verdict: &str,
+) -> NewAssessment {
     NewAssessment {
         id: Uuid::new_v4(),
         launch: launch.into(),
@@ -1211,7 +1218,10 @@ async fn assessments_and_selections_are_kept_as_written() {
             "{name}: the first check is kept"
         );
         // The same id again: the row as first written.
-        assert_eq!(s.store_assessment(first.clone()).await.unwrap().id, first.id);
+        assert_eq!(
+            s.store_assessment(first.clone()).await.unwrap().id,
+            first.id
+        );
         // Posted assessments: any number, no job.
         let p1 = s
             .store_assessment(assessment("L", 1, &sha1, None, "GO"))
@@ -1249,16 +1259,31 @@ async fn assessments_and_selections_are_kept_as_written() {
         // Selections: 1, 2, … per launch, the version's hash copied, a
         // missing version refused with nothing stored.
         assert!(s.list_selections("L").await.unwrap().is_empty());
-        assert!(s.select_version(selection("L", 2, "x")).await.unwrap().is_none());
+        assert!(s
+            .select_version(selection("L", 2, "x"))
+            .await
+            .unwrap()
+            .is_none());
         assert!(s.list_selections("L").await.unwrap().is_empty(), "{name}");
-        let s1 = s.select_version(selection("L", 1, "ann")).await.unwrap().unwrap();
+        let s1 = s
+            .select_version(selection("L", 1, "ann"))
+            .await
+            .unwrap()
+            .unwrap();
         assert_eq!((s1.seq, s1.version), (1, 1));
         assert_eq!(s1.chi_table_sha256, sha1);
-        assert_eq!((s1.selected_by.as_str(), s1.role.as_str()), ("ann", "designer"));
+        assert_eq!(
+            (s1.selected_by.as_str(), s1.role.as_str()),
+            ("ann", "designer")
+        );
         assert_eq!(s1.note, "note by ann");
         s.claim_job(j2.id, &now()).await.unwrap().unwrap();
         s.succeed_job(j2.id, version("b")).await.unwrap();
-        let s2 = s.select_version(selection("L", 2, "bob")).await.unwrap().unwrap();
+        let s2 = s
+            .select_version(selection("L", 2, "bob"))
+            .await
+            .unwrap()
+            .unwrap();
         assert_eq!((s2.seq, s2.version), (2, 2));
         assert_ne!(s2.chi_table_sha256, sha1);
         // Concurrent selections from two replicas: every one stored, numbers contiguous.
@@ -1290,7 +1315,14 @@ async fn assessments_and_selections_are_kept_as_written() {
         };
         s.claim_job(m.id, &now()).await.unwrap().unwrap();
         s.succeed_job(m.id, version("m")).await.unwrap();
-        assert_eq!(s.select_version(selection("M", 1, "z")).await.unwrap().unwrap().seq, 1);
+        assert_eq!(
+            s.select_version(selection("M", 1, "z"))
+                .await
+                .unwrap()
+                .unwrap()
+                .seq,
+            1
+        );
 
         // Straight at the database: neither is ever changed or deleted.
         for sql in [

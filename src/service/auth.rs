@@ -443,8 +443,12 @@ pub async fn require_page(State(auth): State<Arc<Auth>>, mut req: Request, next:
         match auth.bearer(token) {
             Some(c) => Some(c),
             None => {
-                return AppError::new(StatusCode::UNAUTHORIZED, "unauthorized", "unknown bearer token")
-                    .into_response()
+                return AppError::new(
+                    StatusCode::UNAUTHORIZED,
+                    "unauthorized",
+                    "unknown bearer token",
+                )
+                .into_response()
             }
         }
     } else {
@@ -492,9 +496,13 @@ pub fn required_role(method: &Method) -> Role {
 }
 
 /// Middleware on the `/v1` routes: 401 without a known token, 403 when the
-/// token's role is too weak. The caller goes to the handler as a
+/// token's role is too weak. A browser session is taken for reads only. The caller goes to the handler as a
 /// [`Caller`] extension.
-pub async fn require_token(State(auth): State<Arc<Auth>>, mut req: Request, next: Next) -> Response {
+pub async fn require_token(
+    State(auth): State<Arc<Auth>>,
+    mut req: Request,
+    next: Next,
+) -> Response {
     if !auth.enabled() {
         let mut c = auth.open_caller();
         c.csrf = None;
@@ -503,6 +511,18 @@ pub async fn require_token(State(auth): State<Arc<Auth>>, mut req: Request, next
     }
     let needed = required_role(req.method());
     let Some(token) = bearer_of(req.headers()) else {
+        // A browser session may read (the board links to the selected
+        // table's CSV); writes on /v1 always need a bearer token, so no
+        // form elsewhere can make a logged-in browser write.
+        if needed == Role::Reader {
+            if let Some(caller) =
+                cookie(req.headers(), SESSION_COOKIE).and_then(|id| auth.session(&id))
+            {
+                tracing::Span::current().record("token", caller.label.as_str());
+                req.extensions_mut().insert(caller);
+                return next.run(req).await;
+            }
+        }
         return AppError::new(
             StatusCode::UNAUTHORIZED,
             "unauthorized",
@@ -589,7 +609,10 @@ mod tests {
     #[test]
     fn cookies_and_tls_are_read_from_headers() {
         let mut h = HeaderMap::new();
-        h.insert(header::COOKIE, "a=1; chango_session=abc ; b=2".parse().unwrap());
+        h.insert(
+            header::COOKIE,
+            "a=1; chango_session=abc ; b=2".parse().unwrap(),
+        );
         assert_eq!(cookie(&h, SESSION_COOKIE).as_deref(), Some("abc"));
         assert_eq!(cookie(&h, "c"), None);
         assert!(!over_tls(&h));

@@ -189,8 +189,7 @@ fn build(w: &Worker, rec: &JobRecord) -> anyhow::Result<Option<NewAssessment>> {
     let model = Model::from_case(&case)?;
     let table = table_of(&v)?;
     let limits = w.missions.get(mission).map(|m| m.data.load_limits);
-    let (mut body, verdict) =
-        fly_and_judge(&v, &table, &model, limits.as_ref(), &rec.balloon_id);
+    let (mut body, verdict) = fly_and_judge(&v, &table, &model, limits.as_ref(), &rec.balloon_id);
     let id = Uuid::new_v4();
     body["id"] = json!(id);
     body["kind"] = json!(AssessmentKind::Automatic.as_str());

@@ -4,9 +4,9 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use chango::engine::data::rra::cape_canaveral_winds_2006;
 use chango::service::config::Settings;
 use chango::service::Application;
-use chango::engine::data::rra::cape_canaveral_winds_2006;
 use serde_json::{json, Value};
 
 pub mod child;
@@ -362,7 +362,11 @@ pub async fn designed_app(launch: &str, balloons: &[&str]) -> TestApp {
 /// between the RRA rows (heights above mean sea level; the sounding's
 /// geopotential heights are within tens of metres of them here).
 pub fn may_sd(z_m: f64) -> (f64, f64) {
-    let rows = cape_canaveral_winds_2006().unwrap().month(5).unwrap().rows();
+    let rows = cape_canaveral_winds_2006()
+        .unwrap()
+        .month(5)
+        .unwrap()
+        .rows();
     let i = rows
         .iter()
         .position(|r| r.altitude_msl_m >= z_m)
@@ -411,4 +415,3 @@ pub fn changed_body(balloon: &str, k: f64) -> Value {
     }
     body
 }
-

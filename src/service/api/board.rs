@@ -226,8 +226,7 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
                 return Some(c);
             }
             let mine = |a: &&AssessmentRecord| {
-                a.job_id == Some(job.id)
-                    || (a.job_id.is_none() && a.balloon_id == job.balloon_id)
+                a.job_id == Some(job.id) || (a.job_id.is_none() && a.balloon_id == job.balloon_id)
             };
             // The selected table's: the automatic check first, else a
             // posted assessment on this balloon.
@@ -246,10 +245,8 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
                 .map(|a| {
                     let mut c = Cell::of_assessment(a);
                     c.stale = true;
-                    c.source = format!(
-                        "automatic check of v{} (selected then, not now)",
-                        a.version
-                    );
+                    c.source =
+                        format!("automatic check of v{} (selected then, not now)", a.version);
                     c
                 })
         });
@@ -628,7 +625,9 @@ async fn live_html(st: &AppState, d: &BoardData) -> Result<String, AppError> {
     if flying.is_empty() {
         h.push_str("<p>none</p>");
     } else {
-        h.push_str("<table><tr><th>balloon</th><th>state</th><th>progress</th><th>accepted</th></tr>");
+        h.push_str(
+            "<table><tr><th>balloon</th><th>state</th><th>progress</th><th>accepted</th></tr>",
+        );
         for r in flying {
             let p = st.pool.live().progress(r.job.id).or(r.job.progress);
             let progress = p
@@ -731,7 +730,11 @@ pub async fn board(
     );
     Ok(html_response(
         StatusCode::OK,
-        page(&format!("{launch} — launch-day board"), Some(&caller), &body),
+        page(
+            &format!("{launch} — launch-day board"),
+            Some(&caller),
+            &body,
+        ),
     ))
 }
 
@@ -765,7 +768,12 @@ fn same_origin(headers: &HeaderMap) -> bool {
     !host.is_empty() && bare == host
 }
 
-fn refused_page(status: StatusCode, caller: Option<&Caller>, message: &str, back: &str) -> Response {
+fn refused_page(
+    status: StatusCode,
+    caller: Option<&Caller>,
+    message: &str,
+    back: &str,
+) -> Response {
     html_response(
         status,
         page(
@@ -822,12 +830,9 @@ pub async fn select_form(
     let note = f.get("note").map(String::as_str).unwrap_or("");
     match append_selection(&st, &launch, &caller, version, note).await {
         Ok(_) => Ok(Redirect::to(&back).into_response()),
-        Err(e) if e.status.is_client_error() => Ok(refused_page(
-            e.status,
-            Some(&caller),
-            &e.message,
-            &back,
-        )),
+        Err(e) if e.status.is_client_error() => {
+            Ok(refused_page(e.status, Some(&caller), &e.message, &back))
+        }
         Err(e) => Err(e),
     }
 }
@@ -1008,7 +1013,10 @@ mod tests {
         assert_eq!(nice_axis(10_000.0), (10_000.0, 2_500.0));
         assert_eq!(kpa(12_500.0), "12.5");
         assert_eq!(kpa(40_000.0), "40");
-        assert_eq!(short_time("1999-05-04T00:00:00.000000Z"), "1999-05-04 00:00:00Z");
+        assert_eq!(
+            short_time("1999-05-04T00:00:00.000000Z"),
+            "1999-05-04 00:00:00Z"
+        );
         assert_eq!(short_time("soon"), "soon");
     }
 }

@@ -178,7 +178,10 @@ fn v1_routes() -> Routes {
             "/v1/launches/{launch}/chi-tables/{version}/assessments",
             chi_tables::assess,
         )
-        .get("/v1/launches/{launch}/assessments", selection::list_assessments)
+        .get(
+            "/v1/launches/{launch}/assessments",
+            selection::list_assessments,
+        )
         .get(
             "/v1/launches/{launch}/assessments/{id}",
             selection::get_assessment,
@@ -240,14 +243,18 @@ pub fn routes() -> Vec<RouteSpec> {
 /// The application router over `state`, with auth from `state.auth`.
 pub fn router(state: AppState) -> Router {
     let settings = state.settings.clone();
-    let v1 = v1_routes().router.route_layer(middleware::from_fn_with_state(
-        state.auth.clone(),
-        require_token,
-    ));
-    let pages = page_routes().router.route_layer(middleware::from_fn_with_state(
-        state.auth.clone(),
-        require_page,
-    ));
+    let v1 = v1_routes()
+        .router
+        .route_layer(middleware::from_fn_with_state(
+            state.auth.clone(),
+            require_token,
+        ));
+    let pages = page_routes()
+        .router
+        .route_layer(middleware::from_fn_with_state(
+            state.auth.clone(),
+            require_page,
+        ));
     open_routes()
         .router
         .merge(v1)

@@ -60,7 +60,10 @@ table{border-collapse:collapse;margin:.5em 0 1em}\
 th,td{border:1px solid #ccc;padding:.25em .6em;text-align:left;font-size:.9em}\
 th{background:#f3f3f3}td.sha{font-family:monospace;font-size:.8em}\
 .ok{color:#087f23}.bad{color:#b00020}img{max-width:100%;border:1px solid #ddd}\
-section{margin-bottom:2em}";
+section{margin-bottom:2em}\
+.badge{display:inline-block;padding:.05em .45em;border-radius:.2em;font-weight:bold;color:#fff}\
+.GO{background:#0a7d20}.NO-GO{background:#b00020}.none,.unknown{background:#666}\
+#boards td{font-size:1.3em}";
 
 /// The workers' "busy" cell: how many, and on what, so that it agrees
 /// with the jobs in flight below it (a Monte Carlo chunk is work in flight
@@ -85,6 +88,9 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
          <title>chango operations</title><style>{STYLE}</style></head><body>\n\
          <h1>chango operations</h1>"
     );
+    // The launch-day boards first: each launch's verdict now.
+    let launches = st.store.list_launches().await?;
+    h.push_str(&super::board::overview_html(&st, &launches).await?);
     // Work in flight: design jobs (below) and this process's Monte Carlo
     // chunks, which keep workers busy too.
     let chunks = st.montecarlo.running_chunks();
@@ -107,7 +113,6 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
         st.pool.queue().depth(),
         st.missions.len(),
     );
-    let launches = st.store.list_launches().await?;
     // Jobs in flight.
     h.push_str("<section id=\"jobs\"><h2>Jobs in flight</h2>\n");
     let mut in_flight = 0;
@@ -164,9 +169,7 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
              <th>progress</th><th>accepted</th></tr>\n{rows}</table>"
         );
     }
-    h.push_str("</section>\n");
-    h.push_str(&super::board::overview_html(&st, &launches).await?);
-    h.push_str("<section id=\"launches\"><h2>Launches</h2>\n");
+    h.push_str("</section>\n<section id=\"launches\"><h2>Launches</h2>\n");
     if launches.is_empty() {
         h.push_str("<p>no launches yet</p>\n");
     }

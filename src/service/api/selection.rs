@@ -80,7 +80,10 @@ pub async fn append_selection(
             format!("must be at most {MAX_NOTE_CHARS} characters"),
         ));
     }
-    if note.chars().any(|c| c.is_control() && c != '\n' && c != '\t') {
+    if note
+        .chars()
+        .any(|c| c.is_control() && c != '\n' && c != '\t')
+    {
         return Err(AppError::invalid(
             "note",
             "must not contain control characters other than newline and tab",

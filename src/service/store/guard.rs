@@ -22,9 +22,10 @@ use async_trait::async_trait;
 use uuid::Uuid;
 
 use super::{
-    fault_of, AssessmentRecord, NewAssessment, NewSelection, SelectionRecord, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress, JobRecord, JobState,
-    McCase, McCreated, McSetRecord, McWork, NewFit, NewJob, NewMcSet, NewVersion, Recorded, Store,
-    StoreResult, StoreStats, StoreUnavailable, VersionRecord, VersionSelector, VersionSummary,
+    fault_of, AssessmentRecord, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress,
+    JobRecord, JobState, McCase, McCreated, McSetRecord, McWork, NewAssessment, NewFit, NewJob,
+    NewMcSet, NewSelection, NewVersion, Recorded, SelectionRecord, Store, StoreResult, StoreStats,
+    StoreUnavailable, VersionRecord, VersionSelector, VersionSummary,
 };
 use crate::service::time::now_rfc3339;
 
@@ -506,7 +507,11 @@ impl Store for Guarded {
         self.watch("recover_fits", self.inner.recover_fits(now).await, false)
     }
     async fn store_assessment(&self, a: NewAssessment) -> StoreResult<AssessmentRecord> {
-        self.watch("store_assessment", self.inner.store_assessment(a).await, false)
+        self.watch(
+            "store_assessment",
+            self.inner.store_assessment(a).await,
+            false,
+        )
     }
 
     async fn get_assessment(
@@ -514,11 +519,19 @@ impl Store for Guarded {
         launch: &str,
         id: Uuid,
     ) -> StoreResult<Option<AssessmentRecord>> {
-        self.watch("get_assessment", self.inner.get_assessment(launch, id).await, false)
+        self.watch(
+            "get_assessment",
+            self.inner.get_assessment(launch, id).await,
+            false,
+        )
     }
 
     async fn list_assessments(&self, launch: &str) -> StoreResult<Vec<AssessmentRecord>> {
-        self.watch("list_assessments", self.inner.list_assessments(launch).await, false)
+        self.watch(
+            "list_assessments",
+            self.inner.list_assessments(launch).await,
+            false,
+        )
     }
 
     async fn select_version(&self, s: NewSelection) -> StoreResult<Option<SelectionRecord>> {
@@ -526,7 +539,10 @@ impl Store for Guarded {
     }
 
     async fn list_selections(&self, launch: &str) -> StoreResult<Vec<SelectionRecord>> {
-        self.watch("list_selections", self.inner.list_selections(launch).await, false)
+        self.watch(
+            "list_selections",
+            self.inner.list_selections(launch).await,
+            false,
+        )
     }
-
 }

@@ -527,8 +527,8 @@ impl AssessmentKind {
             AssessmentKind::Selection,
             AssessmentKind::Posted,
         ]
-            .into_iter()
-            .find(|k| k.as_str() == s)
+        .into_iter()
+        .find(|k| k.as_str() == s)
     }
 }
 

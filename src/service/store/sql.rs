@@ -1387,9 +1387,8 @@ where
         .bind(a.created_at.as_str())
         .execute(&self.pool)
         .await?;
-        let sql = format!(
-            "SELECT {ASSESSMENT_COLUMNS} FROM assessments WHERE id = $1 OR job_id = $2"
-        );
+        let sql =
+            format!("SELECT {ASSESSMENT_COLUMNS} FROM assessments WHERE id = $1 OR job_id = $2");
         let row = sqlx::query(&sql)
             .bind(a.id.to_string())
             .bind(a.job_id.map(|j| j.to_string()).unwrap_or_default())
@@ -1404,7 +1403,8 @@ where
         launch: &str,
         id: Uuid,
     ) -> StoreResult<Option<AssessmentRecord>> {
-        let sql = format!("SELECT {ASSESSMENT_COLUMNS} FROM assessments WHERE launch = $1 AND id = $2");
+        let sql =
+            format!("SELECT {ASSESSMENT_COLUMNS} FROM assessments WHERE launch = $1 AND id = $2");
         let row = sqlx::query(&sql)
             .bind(launch)
             .bind(id.to_string())
@@ -1452,11 +1452,12 @@ where
             if let Some(row) = row {
                 return Ok(Some(selection_of(&row)?));
             }
-            let exists = sqlx::query("SELECT 1 AS one FROM versions WHERE launch = $1 AND version = $2")
-                .bind(s.launch.as_str())
-                .bind(s.version)
-                .fetch_optional(&self.pool)
-                .await?;
+            let exists =
+                sqlx::query("SELECT 1 AS one FROM versions WHERE launch = $1 AND version = $2")
+                    .bind(s.launch.as_str())
+                    .bind(s.version)
+                    .fetch_optional(&self.pool)
+                    .await?;
             if exists.is_none() {
                 return Ok(None);
             }
@@ -1474,7 +1475,6 @@ where
         let rows = sqlx::query(&sql).bind(launch).fetch_all(&self.pool).await?;
         rows.iter().map(selection_of).collect()
     }
-
 }
 
 /// Whether a connection coming back to its pool may be used again: not
