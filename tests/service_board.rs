@@ -4,7 +4,9 @@
 //! (designer only, append-only, the table's SHA-256, a missing version
 //! refused with nothing stored); the selected table for the 6-DOF consumer;
 //! a strong wind change (3 RRA standard deviations) NO-GO against the
-//! reference mission's limits; the board and the overview showing it.
+//! reference mission's limits; the board and the overview showing it; the
+//! check surviving a store fault (PostgreSQL); the browser login's cookie,
+//! CSRF and revocation over plain HTTP.
 
 mod common;
 
@@ -411,4 +413,217 @@ async fn the_automatic_check_survives_a_store_fault() {
     assert_eq!(checks[0]["version"], 1);
     assert!(checks[0]["verdict"] == "GO" || checks[0]["verdict"] == "NO-GO");
     server.terminate();
+}
+
+/// The browser login over plain HTTP: the cookie's attributes (`Secure`
+/// only behind a TLS proxy that says so), an unknown token refused, a
+/// `next` off the site ignored, the page's selection form refused without
+/// the session's CSRF token or from another origin, logout needing the
+/// CSRF token, and a session ended by removing its token from the file.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn browser_sessions_cookies_csrf_and_revocation() {
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        ..Options::default()
+    })
+    .await;
+    let j = post_and_wait(&app, &design_body("B1")).await;
+    assert_eq!(j["state"], "succeeded");
+    let plain = reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap();
+    let login = |token: &str, next: &str, tls: bool| {
+        let mut rb = plain
+            .post(app.url("/login"))
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(format!("token={token}&next={}", next.replace('/', "%2F")));
+        if tls {
+            rb = rb.header("x-forwarded-proto", "https");
+        }
+        rb.send()
+    };
+    // A browser without a session is sent to the form; a program gets 401.
+    let board = format!("/launches/{LAUNCH}");
+    let r = plain
+        .get(app.url(&board))
+        .header("accept", "text/html")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    assert_eq!(
+        r.headers()["location"],
+        format!("/login?next=%2Flaunches%2F{LAUNCH}").as_str()
+    );
+    assert_eq!(
+        plain
+            .get(app.url(&board))
+            .send()
+            .await
+            .unwrap()
+            .status()
+            .as_u16(),
+        401
+    );
+    // Unknown token.
+    let r = login("not-a-known-token-at-all", "/", false).await.unwrap();
+    assert_eq!(r.status().as_u16(), 401);
+    assert!(r.headers().get("set-cookie").is_none());
+    // Known: the cookie, HttpOnly and SameSite=Strict, Secure only over TLS.
+    let r = login(READER, &board, false).await.unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    assert_eq!(r.headers()["location"], board.as_str());
+    let cookie = r.headers()["set-cookie"].to_str().unwrap().to_string();
+    for want in [
+        "chango_session=",
+        "HttpOnly",
+        "SameSite=Strict",
+        "Path=/",
+        "Max-Age=43200",
+    ] {
+        assert!(cookie.contains(want), "{want}: {cookie}");
+    }
+    assert!(!cookie.contains("Secure"), "{cookie}");
+    let tls = login(READER, "/", true).await.unwrap();
+    assert!(tls.headers()["set-cookie"]
+        .to_str()
+        .unwrap()
+        .contains("; Secure"));
+    // A `next` off the site goes home instead.
+    let r = login(READER, "//elsewhere.example/x", false).await.unwrap();
+    assert_eq!(r.headers()["location"], "/");
+    let session = cookie.split(';').next().unwrap().to_string();
+    let page = plain
+        .get(app.url(&board))
+        .header("cookie", &session)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(page.status().as_u16(), 200);
+    let html = page.text().await.unwrap();
+    assert!(html.contains("data-role=\"reader\""));
+    let csrf = html
+        .split("name=\"csrf\" value=\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .expect("the logout form carries the CSRF token")
+        .to_string();
+
+    // A designer's session: the selection form checks the CSRF token and Origin.
+    let r = login(DESIGNER, &board, false).await.unwrap();
+    let d_session = r.headers()["set-cookie"]
+        .to_str()
+        .unwrap()
+        .split(';')
+        .next()
+        .unwrap()
+        .to_string();
+    let html = plain
+        .get(app.url(&board))
+        .header("cookie", &d_session)
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let form = html.find("id=\"select-form\"").expect("a designer's form");
+    let d_csrf = html[form..]
+        .split("name=\"csrf\" value=\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .unwrap()
+        .to_string();
+    assert_ne!(d_csrf, csrf, "one CSRF token per session");
+    let select = |csrf: String, origin: Option<String>| {
+        let mut rb = plain
+            .post(app.url(&format!("{board}/selection")))
+            .header("cookie", &d_session)
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(format!("version=1&note=from+the+board&csrf={csrf}"));
+        if let Some(o) = origin {
+            rb = rb.header("origin", o);
+        }
+        rb.send()
+    };
+    assert_eq!(
+        select("forged".into(), None)
+            .await
+            .unwrap()
+            .status()
+            .as_u16(),
+        403
+    );
+    assert_eq!(
+        select(d_csrf.clone(), Some("http://evil.example".to_string()))
+            .await
+            .unwrap()
+            .status()
+            .as_u16(),
+        403
+    );
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert!(
+        sel["history"].as_array().unwrap().is_empty(),
+        "nothing stored: {sel}"
+    );
+    let r = select(d_csrf.clone(), Some(app.base.clone()))
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert_eq!(sel["current"]["selected_by"]["label"], "console");
+    assert_eq!(sel["current"]["note"], "from the board");
+
+    // Logout needs the session's CSRF token.
+    let out = |csrf: String| {
+        plain
+            .post(app.url("/logout"))
+            .header("cookie", &session)
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(format!("csrf={csrf}"))
+            .send()
+    };
+    assert_eq!(out("forged".into()).await.unwrap().status().as_u16(), 403);
+    let r = out(csrf).await.unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    assert!(r.headers()["set-cookie"]
+        .to_str()
+        .unwrap()
+        .contains("Max-Age=0"));
+    let after = plain
+        .get(app.url(&board))
+        .header("cookie", &session)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(after.status().as_u16(), 401, "the session is gone");
+
+    // Removing the designer's token from the file ends its session (and the
+    // bearer token) within the reload interval, without a restart.
+    std::fs::write(
+        app.dir.path().join("tokens"),
+        format!("reader {READER} display\n"),
+    )
+    .unwrap();
+    tokio::time::sleep(chango::service::auth::RELOAD_EVERY + Duration::from_millis(500)).await;
+    let r = plain
+        .get(app.url(&board))
+        .header("cookie", &d_session)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 401);
+    let r = app.get(&format!("/v1/launches/{LAUNCH}/selection")).await;
+    assert_eq!(
+        r.status().as_u16(),
+        401,
+        "the designer's bearer token is gone too"
+    );
+    app.stop().await;
 }
