@@ -44,12 +44,13 @@ use tracing::Span;
 use uuid::Uuid;
 
 use super::cache::VersionCache;
+use super::checks::Check;
 use super::error::AppError;
 use super::fits;
 use super::metrics::Metrics;
 use super::missions::Missions;
 use super::montecarlo::{self, McRuntime};
-use super::store::{Finish, JobProgress, JobRecord, JobState, NewVersion, Store};
+use super::store::{Finish, JobProgress, JobRecord, JobState, NewAssessment, NewVersion, Store};
 use super::time::now_rfc3339;
 use super::worker::{keep_lease_with, settle_later, JobQueue, LeaseKeeper, QueuedJob, Worker};
 use crate::engine::design::{design, DesignError, DesignOptions, DesignResult};
@@ -442,6 +443,26 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
         }
     };
     ctx.worker.busy.fetch_add(1, Ordering::SeqCst);
+    // The launch's selected table on this balloon, stored before the
+    // design (see `checks`); kept here only if the store refused it.
+    let check = catch_unwind(AssertUnwindSafe(|| {
+        super::checks::run_automatic(&ctx.worker, &rec)
+    }))
+    .unwrap_or_else(|_| {
+        tracing::error!("the automatic check panicked; the design goes on without it");
+        Check::Done
+    });
+    let mut pending_check = match check {
+        Check::Done => None,
+        Check::Pending(c) => Some(c),
+        Check::StoreFault(e) => {
+            tracing::warn!(error = %e, "the store cannot be read for the automatic check; the job goes back to the queue");
+            requeue_after_fault(ctx, &rec);
+            ctx.live.remove(id);
+            ctx.worker.busy.fetch_sub(1, Ordering::SeqCst);
+            return;
+        }
+    };
     tracing::info!(
         attempt = rec.attempt,
         replica = ctx.worker.store.replica(),
@@ -470,15 +491,17 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
                     version: Box::new(v),
                     iterations: result.iterations,
                     elapsed,
+                    check: pending_check.take(),
                 }),
-                Err(e) => Some(Settle::Fail(format!(
-                    "internal error: the design result could not be written out ({e})"
-                ))),
+                Err(e) => Some(Settle::Fail(
+                    format!("internal error: the design result could not be written out ({e})"),
+                    pending_check.take(),
+                )),
             }
         }
         Outcome::Failed(reason) => {
             tracing::warn!(%reason, "design failed");
-            Some(Settle::Fail(reason))
+            Some(Settle::Fail(reason, pending_check.take()))
         }
         Outcome::Cancelled if lease_lost => {
             // Cancelled through another replica, or taken over after this
@@ -512,6 +535,9 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
             settle_job_later(ctx, &rec, step);
         }
     }
+    if pending_check.is_some() {
+        tracing::warn!("the automatic check could not be stored and the job was not finished here; a re-run checks again");
+    }
     ctx.live.remove(id);
     ctx.worker.busy.fetch_sub(1, Ordering::SeqCst);
 }
@@ -523,11 +549,23 @@ enum Settle {
         version: Box<NewVersion>,
         iterations: u32,
         elapsed: f64,
+        /// The automatic check the store refused earlier, stored first.
+        check: Option<Box<NewAssessment>>,
     },
-    /// running -> failed.
-    Fail(String),
+    /// running -> failed (with the automatic check still to store).
+    Fail(String, Option<Box<NewAssessment>>),
     /// running -> queued.
     Requeue,
+}
+
+impl Settle {
+    /// The automatic check this outcome still has to store.
+    fn check(&self) -> Option<&NewAssessment> {
+        match self {
+            Settle::Succeed { check, .. } | Settle::Fail(_, check) => check.as_deref(),
+            Settle::Requeue => None,
+        }
+    }
 }
 
 /// Write an outcome; on error it is handed back.
@@ -562,11 +600,19 @@ fn settle_with(
     step: Settle,
     now: &str,
 ) -> Result<(), (Settle, anyhow::Error)> {
+    // The check first (idempotent: one per job), so that a job is never
+    // finished without it.
+    if let Some(c) = step.check() {
+        if let Err(e) = rt.block_on(store.store_assessment(c.clone())) {
+            return Err((step, e));
+        }
+    }
     match step {
         Settle::Succeed {
             version,
             iterations,
             elapsed,
+            check: _,
         } => match rt.block_on(store.succeed_job(id, (*version).clone())) {
             Ok(Finish::Done(v)) => {
                 if let Some(v) = v {
@@ -595,16 +641,18 @@ fn settle_with(
                     version,
                     iterations,
                     elapsed,
+                    // Stored already: not again.
+                    check: None,
                 },
                 e,
             )),
         },
-        Settle::Fail(reason) => match rt.block_on(store.fail_job(id, &reason, now)) {
+        Settle::Fail(reason, _) => match rt.block_on(store.fail_job(id, &reason, now)) {
             Ok(_) => {
                 metrics.job_finished("failed");
                 Ok(())
             }
-            Err(e) => Err((Settle::Fail(reason), e)),
+            Err(e) => Err((Settle::Fail(reason, None), e)),
         },
         Settle::Requeue => rt
             .block_on(store.requeue_job(id, now))
@@ -653,6 +701,33 @@ fn settle_job_later(ctx: &WorkerContext, rec: &JobRecord, step: Settle) {
         },
         move || queue.push_recovered(queued),
     );
+}
+
+/// Put a job whose automatic check could not be made (the store faulted)
+/// back to queued, retried every 2 s until the store takes it, and then
+/// into this process's queue after a pause, on a thread of its own.
+fn requeue_after_fault(ctx: &WorkerContext, rec: &JobRecord) {
+    let rt = ctx.worker.runtime.clone();
+    let store = ctx.worker.store.clone();
+    let queue = ctx.worker.queue.clone();
+    let rec = rec.clone();
+    let span = Span::current();
+    let spawned = std::thread::Builder::new()
+        .name("chango-requeue".into())
+        .spawn(move || {
+            let _in = span.enter();
+            loop {
+                match rt.block_on(store.requeue_job(rec.id, &now_rfc3339())) {
+                    Ok(()) => break,
+                    Err(_) => std::thread::sleep(Duration::from_secs(2)),
+                }
+            }
+            std::thread::sleep(Duration::from_secs(2));
+            queue.push_recovered(QueuedJob::of(&rec));
+        });
+    if let Err(e) = spawned {
+        tracing::error!(error = %e, "could not start the requeue thread; the next start runs the job again");
+    }
 }
 
 /// Renew the lease every third of its length until stopped; when the store

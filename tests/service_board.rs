@@ -1,0 +1,629 @@
+//! The launch-day board over HTTP: each new balloon's automatic check
+//! against the launch's selected table (latest version until one is
+//! selected), stored with its verdict and margins; the selection log
+//! (designer only, append-only, the table's SHA-256, a missing version
+//! refused with nothing stored); the selected table for the 6-DOF consumer;
+//! a strong wind change (3 RRA standard deviations) NO-GO against the
+//! reference mission's limits; the board and the overview showing it; the
+//! check surviving a store fault (PostgreSQL); the browser login's cookie,
+//! CSRF and revocation over plain HTTP.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use serde_json::{json, Value};
+
+const DESIGN_LIMIT: Duration = Duration::from_secs(240);
+const LAUNCH: &str = "artemis-board";
+
+async fn post_and_wait(app: &TestApp, body: &Value) -> Value {
+    let (s, job) = app
+        .post_json(&format!("/v1/launches/{LAUNCH}/designs"), body)
+        .await;
+    assert_eq!(s, 202, "{job}");
+    app.wait_job(job["id"].as_str().unwrap(), DESIGN_LIMIT)
+        .await
+}
+
+async fn assessments(app: &TestApp) -> Vec<Value> {
+    let (s, list) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/assessments"))
+        .await;
+    assert_eq!(s, 200, "{list}");
+    list["assessments"].as_array().unwrap().clone()
+}
+
+fn automatic_for<'a>(all: &'a [Value], job: &Value) -> Vec<&'a Value> {
+    all.iter()
+        .filter(|a| a["kind"] == "automatic" && a["job_id"] == job["id"])
+        .collect()
+}
+
+/// The q·alpha_t peak in Mach [lo, hi] of a flight history, from its samples.
+fn q_alpha_peak(history: &Value, lo: f64, hi: f64) -> f64 {
+    history
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| (lo..=hi).contains(&s["mach"].as_f64().unwrap()))
+        .map(|s| s["q_alpha_total_pa_deg"].as_f64().unwrap())
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+// Peaks compared exactly: the same engine flight's samples, copied.
+#[allow(clippy::float_cmp)]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_balloon_is_checked_against_the_selected_table() {
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        ..Options::default()
+    })
+    .await;
+    let limits = chango::engine::reference::MissionData::reference().load_limits;
+    let qa = limits.q_alpha_total_pa_deg;
+    let [mach_lo, mach_hi] = qa.mach.expect("the reference q·alpha_t range is in Mach");
+
+    // The first balloon: no table to check yet.
+    let j1 = post_and_wait(&app, &design_body("B1")).await;
+    assert_eq!(j1["state"], "succeeded", "{j1}");
+    assert!(automatic_for(&assessments(&app).await, &j1).is_empty());
+    let (_, v1) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/chi-tables/1"))
+        .await;
+    let sha1 = v1["chi_table_sha256"].as_str().unwrap().to_string();
+
+    // The second balloon (a 0.5-sigma change), none selected: checked
+    // against the latest table, v1.
+    let b2 = changed_body("B2", 0.5);
+    let j2 = post_and_wait(&app, &b2).await;
+    assert_eq!(j2["state"], "succeeded", "{j2}");
+    let all = assessments(&app).await;
+    let checks = automatic_for(&all, &j2);
+    assert_eq!(checks.len(), 1, "one automatic check: {all:?}");
+    let c2 = checks[0].clone();
+    assert_eq!(c2["version"], 1);
+    assert_eq!(c2["chi_table_sha256"], sha1.as_str());
+    assert_eq!(c2["balloon_id"], "B2");
+    assert_eq!(c2["designed_on_balloon_id"], "B1");
+    // Stored: the same by its URL.
+    let (s, again) = app.get_json(c2["url"].as_str().unwrap()).await;
+    assert_eq!(s, 200, "{again}");
+    assert_eq!(again, c2);
+    // Its verdict and margins against an independent flight: the same
+    // table posted as an assessment of the same balloon, its q·alpha_t
+    // peak taken from the history's samples here, the margin recomputed
+    // ((limit - peak) / limit x 100 to 1e-9 %: one division of numbers
+    // below 1e6), GO exactly when every margin is >= 0.
+    let (s, manual) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/chi-tables/1/assessments?history=true"),
+            &b2,
+        )
+        .await;
+    assert_eq!(s, 200, "{manual}");
+    let peak = q_alpha_peak(&manual["history"], mach_lo, mach_hi);
+    let ind = &c2["load_verdict"]["indicators"][0];
+    assert_eq!(ind["indicator"], "q_alpha_total_pa_deg");
+    assert_eq!(ind["peak"]["value"].as_f64().unwrap(), peak);
+    assert_eq!(ind["limit"].as_f64().unwrap(), qa.limit);
+    let margin = ind["margin_pct"].as_f64().unwrap();
+    assert!((margin - (qa.limit - peak) / qa.limit * 100.0).abs() <= 1e-9);
+    let all_ok = c2["load_verdict"]["indicators"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|i| i["margin_pct"].as_f64().unwrap() >= 0.0);
+    assert_eq!(c2["verdict"] == "GO", all_ok, "{c2}");
+    assert_eq!(c2["verdict"], c2["load_verdict"]["verdict"]);
+    assert_eq!(manual["load_verdict"], c2["load_verdict"]);
+    // The posted assessment is stored too.
+    let (s, posted) = app.get_json(manual["url"].as_str().unwrap()).await;
+    assert_eq!(s, 200);
+    assert_eq!(posted["kind"], "posted");
+
+    // The selection: none yet, the latest (v2) in force.
+    let (s, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert_eq!(s, 200, "{sel}");
+    assert_eq!(sel["in_force"]["version"], 2);
+    assert_eq!(sel["in_force"]["source"], "latest");
+    assert!(sel["current"].is_null());
+    // Refused: a reader, a missing version, an unknown field; nothing stored.
+    let r = app
+        .client
+        .post(app.url(&format!("/v1/launches/{LAUNCH}/selection")))
+        .bearer_auth(READER)
+        .json(&json!({"version": 1}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 403);
+    let (s, e) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/selection"),
+            &json!({"version": 7}),
+        )
+        .await;
+    assert_eq!(
+        (s, e["error"]["field"].as_str()),
+        (422, Some("version")),
+        "{e}"
+    );
+    let (s, e) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/selection"),
+            &json!({"version": 1, "why": "x"}),
+        )
+        .await;
+    assert!(s == 400 || s == 422, "{s} {e}");
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert!(sel["history"].as_array().unwrap().is_empty(), "{sel}");
+    // Select v1 (not the latest).
+    let (s, entry) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/selection"),
+            &json!({"version": 1, "note": "B2 within limits on v1"}),
+        )
+        .await;
+    assert_eq!(s, 201, "{entry}");
+    assert_eq!(entry["seq"], 1);
+    assert_eq!(entry["chi_table_sha256"], sha1.as_str());
+    assert_eq!(
+        entry["selected_by"],
+        json!({"label": "console", "role": "designer"})
+    );
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert_eq!(
+        sel["in_force"],
+        json!({"version": 1, "version_url": format!("/v1/launches/{LAUNCH}/chi-tables/1"), "source": "selection"})
+    );
+    assert_eq!(sel["current"], entry);
+    // The 6-DOF consumer's fetch: v1's bodies, byte for byte.
+    let sel_csv = app
+        .get(&format!(
+            "/v1/launches/{LAUNCH}/chi-tables/selected?format=csv"
+        ))
+        .await;
+    assert_eq!(sel_csv.status().as_u16(), 200);
+    assert_eq!(sel_csv.headers()["x-chi-table-version"], "1");
+    assert_eq!(sel_csv.headers()["x-chi-table-sha256"], sha1.as_str());
+    let csv = sel_csv.text().await.unwrap();
+    assert_eq!(sha256_hex(csv.as_bytes()), sha1);
+    let (_, sel_json) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/chi-tables/selected"))
+        .await;
+    assert_eq!(sel_json, v1);
+
+    // A strong wind change (3 sigma over 6-18 km): checked against the
+    // selected v1, not the latest v2, and NO-GO on q·alpha_t against the
+    // reference limits.
+    let j3 = post_and_wait(&app, &changed_body("B3", 3.0)).await;
+    let all = assessments(&app).await;
+    let checks = automatic_for(&all, &j3);
+    assert_eq!(checks.len(), 1, "{all:?}");
+    let c3 = checks[0];
+    assert_eq!(c3["version"], 1, "the selected table, not the latest");
+    assert_eq!(c3["selection_seq"], 1);
+    assert_eq!(c3["verdict"], "NO-GO", "{c3}");
+    let failed: Vec<String> = serde_json::from_value(c3["load_verdict"]["failed"].clone()).unwrap();
+    assert!(
+        failed.contains(&"q_alpha_total_pa_deg".to_string()),
+        "{failed:?}"
+    );
+    let ind = &c3["load_verdict"]["indicators"][0];
+    let peak3 = ind["peak"]["value"].as_f64().unwrap();
+    assert!(peak3 > qa.limit, "{ind}");
+    let m3 = ind["margin_pct"].as_f64().unwrap();
+    assert!((m3 - (qa.limit - peak3) / qa.limit * 100.0).abs() <= 1e-9);
+    assert!(m3 < 0.0);
+    eprintln!(
+        "v1 on B2 (0.5 sigma): {} q·alpha_t {:.0} Pa·deg ({:+.1} %); on B3 (3 sigma): {} {:.0} Pa·deg ({m3:+.1} %), failed {failed:?}",
+        c2["verdict"], peak, margin, c3["verdict"], peak3
+    );
+
+    // The board and the overview.
+    let html = app
+        .get(&format!("/launches/{LAUNCH}"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    let verdict = html.find("id=\"verdict\"").expect("the verdict section");
+    assert!(
+        html[verdict..].starts_with("id=\"verdict\" class=\"NO-GO\" data-verdict=\"NO-GO\" data-version=\"1\" data-balloon=\"B3\""),
+        "{}",
+        &html[verdict..verdict + 200]
+    );
+    assert!(html.contains(&sha1), "the selected table's SHA-256");
+    for b in ["B1", "B2", "B3"] {
+        assert!(html.contains(&format!("data-balloon=\"{b}\"")), "{b}");
+    }
+    assert!(html.contains("class=\"q-alpha\""));
+    assert!(html.contains(&format!("class=\"limit\" data-value=\"{}\"", qa.limit)));
+    assert!(html.contains("id=\"winds-plot\""));
+    assert!(html.contains("id=\"select-form\""), "a designer may select");
+    let overview = app.get("/").await.text().await.unwrap();
+    let row = overview
+        .find(&format!("data-launch=\"{LAUNCH}\""))
+        .expect("the launch is listed");
+    assert!(overview[row..].contains("data-verdict=\"NO-GO\""));
+
+    // Selecting v2 flies it on the earlier balloons without a verdict on
+    // it (B1 and B3; B2 is v2's own), in the background, kind `selection`.
+    let (s, _) = app
+        .post_json(
+            &format!("/v1/launches/{LAUNCH}/selection"),
+            &json!({"version": 2}),
+        )
+        .await;
+    assert_eq!(s, 201);
+    let start = std::time::Instant::now();
+    let rechecked = loop {
+        let all = assessments(&app).await;
+        let r: Vec<Value> = all
+            .into_iter()
+            .filter(|a| a["kind"] == "selection" && a["version"] == 2)
+            .collect();
+        if r.len() >= 2 || start.elapsed() > Duration::from_secs(60) {
+            break r;
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    let mut balloons: Vec<&str> = rechecked
+        .iter()
+        .map(|a| a["balloon_id"].as_str().unwrap())
+        .collect();
+    balloons.sort();
+    assert_eq!(balloons, ["B1", "B3"], "{rechecked:?}");
+    for a in &rechecked {
+        assert_eq!(a["selection_seq"], 2);
+        assert_eq!(a["verdict"], a["load_verdict"]["verdict"], "{a}");
+    }
+    let html = app
+        .get(&format!("/launches/{LAUNCH}/live"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    let b1 = html.find("data-balloon=\"B1\"").unwrap();
+    assert!(
+        html[b1..].contains("data-cell=\"selected\" data-version=\"2\""),
+        "B1's verdict on the selected v2 is on the board"
+    );
+    app.stop().await;
+}
+
+async fn job_state(client: &reqwest::Client, base: &str, id: &str) -> String {
+    let j: Value = client
+        .get(format!("{base}/v1/jobs/{id}"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    j["state"].as_str().unwrap().to_string()
+}
+
+async fn post_design(client: &reqwest::Client, base: &str, body: &Value) -> String {
+    let r = client
+        .post(format!("{base}/v1/launches/pg/designs"))
+        .json(body)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 202);
+    let j: Value = r.json().await.unwrap();
+    j["id"].as_str().unwrap().to_string()
+}
+
+async fn until_state(client: &reqwest::Client, base: &str, id: &str, want: &str, limit: Duration) {
+    let start = std::time::Instant::now();
+    loop {
+        let s = job_state(client, base, id).await;
+        if s == want {
+            return;
+        }
+        assert!(
+            start.elapsed() < limit,
+            "job {id} is {s}, not {want}, after {limit:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
+async fn pg_exec(url: &str, sql: &str) {
+    use sqlx::Connection;
+    let mut c = sqlx::PgConnection::connect(url).await.unwrap();
+    sqlx::query(sql).execute(&mut c).await.unwrap();
+    let _ = c.close().await;
+}
+
+/// The automatic check survives a store fault as the design does: with
+/// the assessments table gone (a fault of the store: PostgreSQL's
+/// undefined table), the new balloon's check cannot be stored, its reads
+/// answer a documented 503, and the job is not finished without its check
+/// (it stays running while the worker retries); once the table is back the
+/// check and the version are both stored, by the same process.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_automatic_check_survives_a_store_fault() {
+    let Some(db) = common::pg::PgDb::create("service_board::check_fault").await else {
+        return;
+    };
+    let server = common::child::Server::spawn(&[
+        ("CHANGO_DATABASE_URL", db.url.clone()),
+        ("CHANGO_WORKERS", "1".to_string()),
+    ]);
+    let base = server.base.clone();
+    let client = reqwest::Client::new();
+    let j1 = post_design(&client, &base, &design_body("B1")).await;
+    until_state(&client, &base, &j1, "succeeded", DESIGN_LIMIT).await;
+
+    pg_exec(
+        &db.url,
+        "ALTER TABLE assessments RENAME TO assessments_away",
+    )
+    .await;
+    let j2 = post_design(&client, &base, &changed_body("B2", 1.0)).await;
+    // The design takes about a second; the outcome waits for the check.
+    tokio::time::sleep(Duration::from_secs(5)).await;
+    assert_eq!(
+        job_state(&client, &base, &j2).await,
+        "running",
+        "not finished without its check"
+    );
+    let r = client
+        .get(format!("{base}/v1/launches/pg/assessments"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 503);
+    assert!(r.headers().contains_key("retry-after"));
+    let e: Value = r.json().await.unwrap();
+    assert_eq!(e["error"]["code"], "store_unavailable", "{e}");
+
+    pg_exec(
+        &db.url,
+        "ALTER TABLE assessments_away RENAME TO assessments",
+    )
+    .await;
+    until_state(&client, &base, &j2, "succeeded", Duration::from_secs(60)).await;
+    let all: Value = client
+        .get(format!("{base}/v1/launches/pg/assessments"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let checks: Vec<&Value> = all["assessments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|a| a["kind"] == "automatic" && a["job_id"] == j2.as_str())
+        .collect();
+    assert_eq!(checks.len(), 1, "{all}");
+    assert_eq!(checks[0]["version"], 1);
+    assert!(checks[0]["verdict"] == "GO" || checks[0]["verdict"] == "NO-GO");
+    server.terminate();
+}
+
+/// The browser login over plain HTTP: the cookie's attributes (`Secure`
+/// only behind a TLS proxy that says so), an unknown token refused, a
+/// `next` off the site ignored, the page's selection form refused without
+/// the session's CSRF token or from another origin, logout needing the
+/// CSRF token, and a session ended by removing its token from the file.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn browser_sessions_cookies_csrf_and_revocation() {
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        ..Options::default()
+    })
+    .await;
+    let j = post_and_wait(&app, &design_body("B1")).await;
+    assert_eq!(j["state"], "succeeded");
+    let plain = reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap();
+    let login = |token: &str, next: &str, tls: bool| {
+        let mut rb = plain
+            .post(app.url("/login"))
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(format!("token={token}&next={}", next.replace('/', "%2F")));
+        if tls {
+            rb = rb.header("x-forwarded-proto", "https");
+        }
+        rb.send()
+    };
+    // A browser without a session is sent to the form; a program gets 401.
+    let board = format!("/launches/{LAUNCH}");
+    let r = plain
+        .get(app.url(&board))
+        .header("accept", "text/html")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    assert_eq!(
+        r.headers()["location"],
+        format!("/login?next=%2Flaunches%2F{LAUNCH}").as_str()
+    );
+    assert_eq!(
+        plain
+            .get(app.url(&board))
+            .send()
+            .await
+            .unwrap()
+            .status()
+            .as_u16(),
+        401
+    );
+    // Unknown token.
+    let r = login("not-a-known-token-at-all", "/", false).await.unwrap();
+    assert_eq!(r.status().as_u16(), 401);
+    assert!(r.headers().get("set-cookie").is_none());
+    // Known: the cookie, HttpOnly and SameSite=Strict, Secure only over TLS.
+    let r = login(READER, &board, false).await.unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    assert_eq!(r.headers()["location"], board.as_str());
+    let cookie = r.headers()["set-cookie"].to_str().unwrap().to_string();
+    for want in [
+        "chango_session=",
+        "HttpOnly",
+        "SameSite=Strict",
+        "Path=/",
+        "Max-Age=43200",
+    ] {
+        assert!(cookie.contains(want), "{want}: {cookie}");
+    }
+    assert!(!cookie.contains("Secure"), "{cookie}");
+    let tls = login(READER, "/", true).await.unwrap();
+    assert!(tls.headers()["set-cookie"]
+        .to_str()
+        .unwrap()
+        .contains("; Secure"));
+    // A `next` off the site goes home instead.
+    let r = login(READER, "//elsewhere.example/x", false).await.unwrap();
+    assert_eq!(r.headers()["location"], "/");
+    let session = cookie.split(';').next().unwrap().to_string();
+    let page = plain
+        .get(app.url(&board))
+        .header("cookie", &session)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(page.status().as_u16(), 200);
+    let html = page.text().await.unwrap();
+    assert!(html.contains("data-role=\"reader\""));
+    let csrf = html
+        .split("name=\"csrf\" value=\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .expect("the logout form carries the CSRF token")
+        .to_string();
+
+    // A designer's session: the selection form checks the CSRF token and Origin.
+    let r = login(DESIGNER, &board, false).await.unwrap();
+    let d_session = r.headers()["set-cookie"]
+        .to_str()
+        .unwrap()
+        .split(';')
+        .next()
+        .unwrap()
+        .to_string();
+    let html = plain
+        .get(app.url(&board))
+        .header("cookie", &d_session)
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let form = html.find("id=\"select-form\"").expect("a designer's form");
+    let d_csrf = html[form..]
+        .split("name=\"csrf\" value=\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .unwrap()
+        .to_string();
+    assert_ne!(d_csrf, csrf, "one CSRF token per session");
+    let select = |csrf: String, origin: Option<String>| {
+        let mut rb = plain
+            .post(app.url(&format!("{board}/selection")))
+            .header("cookie", &d_session)
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(format!("version=1&note=from+the+board&csrf={csrf}"));
+        if let Some(o) = origin {
+            rb = rb.header("origin", o);
+        }
+        rb.send()
+    };
+    assert_eq!(
+        select("forged".into(), None)
+            .await
+            .unwrap()
+            .status()
+            .as_u16(),
+        403
+    );
+    assert_eq!(
+        select(d_csrf.clone(), Some("http://evil.example".to_string()))
+            .await
+            .unwrap()
+            .status()
+            .as_u16(),
+        403
+    );
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert!(
+        sel["history"].as_array().unwrap().is_empty(),
+        "nothing stored: {sel}"
+    );
+    let r = select(d_csrf.clone(), Some(app.base.clone()))
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert_eq!(sel["current"]["selected_by"]["label"], "console");
+    assert_eq!(sel["current"]["note"], "from the board");
+
+    // Logout needs the session's CSRF token.
+    let out = |csrf: String| {
+        plain
+            .post(app.url("/logout"))
+            .header("cookie", &session)
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(format!("csrf={csrf}"))
+            .send()
+    };
+    assert_eq!(out("forged".into()).await.unwrap().status().as_u16(), 403);
+    let r = out(csrf).await.unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    assert!(r.headers()["set-cookie"]
+        .to_str()
+        .unwrap()
+        .contains("Max-Age=0"));
+    let after = plain
+        .get(app.url(&board))
+        .header("cookie", &session)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(after.status().as_u16(), 401, "the session is gone");
+
+    // Removing the designer's token from the file ends its session (and the
+    // bearer token) within the reload interval, without a restart.
+    std::fs::write(
+        app.dir.path().join("tokens"),
+        format!("reader {READER} display\n"),
+    )
+    .unwrap();
+    tokio::time::sleep(chango::service::auth::RELOAD_EVERY + Duration::from_millis(500)).await;
+    let r = plain
+        .get(app.url(&board))
+        .header("cookie", &d_session)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 401);
+    let r = app.get(&format!("/v1/launches/{LAUNCH}/selection")).await;
+    assert_eq!(
+        r.status().as_u16(),
+        401,
+        "the designer's bearer token is gone too"
+    );
+    app.stop().await;
+}
