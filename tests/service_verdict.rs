@@ -1,4 +1,4 @@
-//! The load verdict over HTTP (issue 16, first part): each new version's
+//! The load verdict over HTTP (the launch-day board): each new version's
 //! fly-back on its own environment and each assessment carry, per
 //! indicator, the peak, the limit, the margin and where the peak occurs,
 //! and one GO / NO-GO; a mission with a tightened limit gives NO-GO naming

@@ -40,7 +40,7 @@ pub struct MissionData {
     pub vehicle: VehicleCase,
     /// The mission (its `monthly_mean`, if any, is replaced per month).
     pub mission: MissionCase,
-    /// The load-indicator limits every flight is judged against (issue 16).
+    /// The load-indicator limits every flight is judged against (the launch-day board).
     pub load_limits: LoadLimits,
 }
 

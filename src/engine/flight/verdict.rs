@@ -1,4 +1,4 @@
-//! The load-indicator verdict of a flight (issue 16): each indicator's peak
+//! The load-indicator verdict of a flight (the launch-day board): each indicator's peak
 //! inside its region of the flight against the mission's limit, its margin,
 //! and one GO / NO-GO.
 //!
