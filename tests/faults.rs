@@ -843,6 +843,30 @@ async fn post_until_accepted(
     (id.into_inner().unwrap().expect("accepted"), took)
 }
 
+/// Poll `path` (a job or a fit) until it answers 200 with `done(state)`,
+/// recording every answer.
+async fn state_until(
+    client: &reqwest::Client,
+    ledger: &Ledger,
+    base: &str,
+    path: &str,
+    limit: Duration,
+    done: impl Fn(&str) -> bool,
+) -> Value {
+    let start = Instant::now();
+    loop {
+        let (status, body) = get_recorded(client, ledger, base, path).await;
+        if status == 200 && done(body["state"].as_str().unwrap_or("")) {
+            return body;
+        }
+        assert!(
+            start.elapsed() < limit,
+            "{path}: not done within {limit:?}: {status} {body}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
 /// Poll a job until `done(state)`, recording every answer.
 async fn job_until(
     client: &reqwest::Client,
@@ -852,18 +876,32 @@ async fn job_until(
     limit: Duration,
     done: impl Fn(&str) -> bool,
 ) -> Value {
-    let start = Instant::now();
-    loop {
-        let (status, job) = get_recorded(client, ledger, base, &format!("/v1/jobs/{id}")).await;
-        if status == 200 && done(job["state"].as_str().unwrap_or("")) {
-            return job;
-        }
-        assert!(
-            start.elapsed() < limit,
-            "job {id}: not done within {limit:?}: {status} {job}"
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+    state_until(client, ledger, base, &format!("/v1/jobs/{id}"), limit, done).await
+}
+
+/// Poll an engine-out fit until `done(state)`, recording every answer.
+async fn fit_until(
+    client: &reqwest::Client,
+    ledger: &Ledger,
+    base: &str,
+    id: &str,
+    limit: Duration,
+    done: impl Fn(&str) -> bool,
+) -> Value {
+    let path = format!("/v1/engine-out-fits/{id}");
+    state_until(client, ledger, base, &path, limit, done).await
+}
+
+/// Make every file of the SQLite store in `db` (database, WAL, any -shm)
+/// and the folder itself immutable, until the guard is cleared or dropped.
+fn immutable_store(db: &std::path::Path) -> Immutable {
+    let mut paths: Vec<_> = std::fs::read_dir(db)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    paths.sort();
+    paths.push(db.to_path_buf());
+    Immutable::set(paths)
 }
 
 fn rfc3339_s(t: &str) -> f64 {
@@ -957,13 +995,7 @@ async fn sqlite_fault(launch: &'static str) -> Option<SqliteFault> {
         !db.join("chango.db-shm").exists(),
         "an -shm file exists: the WAL index is in a shared map"
     );
-    let mut paths: Vec<_> = std::fs::read_dir(&db)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    paths.sort();
-    paths.push(db.clone());
-    let attr = Immutable::set(paths);
+    let attr = immutable_store(&db);
     eprintln!("fault set; a slow design takes {design_s:.1} s");
     let mut f = SqliteFault {
         dir,
@@ -1155,30 +1187,6 @@ async fn sigkill_during_a_finish_the_store_refused_loses_nothing() {
     assert_versions_exact(client, &base, "killed", &["B1", "B2"]).await;
 }
 
-/// Poll an engine-out fit until `done(state)`, recording every answer.
-async fn fit_until(
-    client: &reqwest::Client,
-    ledger: &Ledger,
-    base: &str,
-    id: &str,
-    limit: Duration,
-    done: impl Fn(&str) -> bool,
-) -> Value {
-    let start = Instant::now();
-    loop {
-        let (status, fit) =
-            get_recorded(client, ledger, base, &format!("/v1/engine-out-fits/{id}")).await;
-        if status == 200 && done(fit["state"].as_str().unwrap_or("")) {
-            return fit;
-        }
-        assert!(
-            start.elapsed() < limit,
-            "fit {id}: not done within {limit:?}: {status} {fit}"
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
-}
-
 /// An engine-out fit whose finish meets the fault (the SQLite files made
 /// immutable while it runs, held for twice a fit's run time + 3 s, well
 /// inside the 30 s the outcome is retried): the same run's outcome is
@@ -1242,14 +1250,7 @@ async fn a_fit_whose_finish_meets_the_fault_is_stored_once_after_it_clears() {
         s == "running"
     })
     .await;
-    let db = dir.path().join("db");
-    let mut paths: Vec<_> = std::fs::read_dir(&db)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    paths.sort();
-    paths.push(db.clone());
-    let mut attr = Immutable::set(paths);
+    let mut attr = immutable_store(&dir.path().join("db"));
     let hold = Duration::from_secs_f64(2.0 * fit_s + 3.0);
     assert!(
         hold < Duration::from_secs(25),

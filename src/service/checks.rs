@@ -77,6 +77,63 @@ pub fn verdict_word(v: Option<Verdict>) -> &'static str {
     }
 }
 
+/// The fields every assessment body starts with: which table, designed on
+/// which balloon, flown on which.
+pub fn assessment_head(v: &VersionRecord, balloon_id: &str) -> Value {
+    json!({
+        "launch": v.launch,
+        "version": v.head.version,
+        "chi_table_sha256": v.head.sha256,
+        "designed_on_balloon_id": v.head.balloon_id,
+        "balloon_id": balloon_id,
+    })
+}
+
+/// The mission a job or version was posted for, from its stored
+/// provenance (`None` when it does not say).
+fn mission_of(provenance: &str) -> Option<String> {
+    let p: Value = serde_json::from_str(provenance).ok()?;
+    p["mission"].as_str().map(str::to_string)
+}
+
+/// Version `v` was designed for another mission than `mission`: its table
+/// is not flown on that mission's balloons.
+fn designed_for_another_mission(v: &VersionRecord, mission: &str) -> bool {
+    mission_of(&v.provenance).is_some_and(|m| m != mission)
+}
+
+/// The stored record of version `v` flown on job `job`'s balloon: the
+/// flight's body and verdict ([`fly_and_judge`]) with the stored fields on
+/// top. An automatic check is linked to its job (one per job); a
+/// selection's flight names the job in its body only.
+fn assessment_record(
+    v: &VersionRecord,
+    job: &JobRecord,
+    kind: AssessmentKind,
+    selection_seq: Option<i64>,
+    environment_provenance: Value,
+    (mut body, verdict): (Value, &'static str),
+) -> anyhow::Result<NewAssessment> {
+    let id = Uuid::new_v4();
+    body["id"] = json!(id);
+    body["kind"] = json!(kind.as_str());
+    body["job_id"] = json!(job.id);
+    body["selection_seq"] = json!(selection_seq);
+    body["environment_provenance"] = environment_provenance;
+    Ok(NewAssessment {
+        id,
+        launch: v.launch.clone(),
+        version: v.head.version,
+        chi_table_sha256: v.head.sha256.clone(),
+        balloon_id: job.balloon_id.clone(),
+        job_id: (kind == AssessmentKind::Automatic).then_some(job.id),
+        kind,
+        verdict: verdict.to_string(),
+        body: serde_json::to_string(&body)?,
+        created_at: now_rfc3339(),
+    })
+}
+
 /// Fly version `v`'s table on `model` (balloon `balloon_id`'s environment)
 /// and judge it against `limits`: the assessment's JSON body and its
 /// verdict word. A flight that fails (the table cannot be flown in this
@@ -88,13 +145,7 @@ pub fn fly_and_judge(
     limits: Option<&LoadLimits>,
     balloon_id: &str,
 ) -> (Value, &'static str) {
-    let mut body = json!({
-        "launch": v.launch,
-        "version": v.head.version,
-        "chi_table_sha256": v.head.sha256,
-        "designed_on_balloon_id": v.head.balloon_id,
-        "balloon_id": balloon_id,
-    });
+    let mut body = assessment_head(v, balloon_id);
     match fly_table(model, table, None) {
         Ok(report) => {
             let verdict = limits.map(|l| load_verdict(&report.history, l));
@@ -175,10 +226,8 @@ fn build(w: &Worker, rec: &JobRecord) -> anyhow::Result<Option<NewAssessment>> {
     else {
         anyhow::bail!("selected version {} is missing", sel.version);
     };
-    let provenance: Value = serde_json::from_str(&rec.provenance).unwrap_or_default();
-    let designed: Value = serde_json::from_str(&v.provenance).unwrap_or_default();
-    let mission = provenance["mission"].as_str().unwrap_or("");
-    if designed["mission"].as_str().is_some_and(|m| m != mission) {
+    let mission = mission_of(&rec.provenance).unwrap_or_default();
+    if designed_for_another_mission(&v, &mission) {
         tracing::info!(
             version = sel.version,
             "the selected table is another mission's: no automatic check"
@@ -188,26 +237,19 @@ fn build(w: &Worker, rec: &JobRecord) -> anyhow::Result<Option<NewAssessment>> {
     let case: Case = serde_json::from_str(&rec.case_json)?;
     let model = Model::from_case(&case)?;
     let table = table_of(&v)?;
-    let limits = w.missions.get(mission).map(|m| m.data.load_limits);
-    let (mut body, verdict) = fly_and_judge(&v, &table, &model, limits.as_ref(), &rec.balloon_id);
-    let id = Uuid::new_v4();
-    body["id"] = json!(id);
-    body["kind"] = json!(AssessmentKind::Automatic.as_str());
-    body["job_id"] = json!(rec.id);
-    body["selection_seq"] = json!(sel.selection.as_ref().map(|s| s.seq));
-    body["environment_provenance"] = json!(case.environment.provenance);
-    Ok(Some(NewAssessment {
-        id,
-        launch: rec.launch.clone(),
-        version: v.head.version,
-        chi_table_sha256: v.head.sha256.clone(),
-        balloon_id: rec.balloon_id.clone(),
-        job_id: Some(rec.id),
-        kind: AssessmentKind::Automatic,
-        verdict: verdict.to_string(),
-        body: serde_json::to_string(&body)?,
-        created_at: now_rfc3339(),
-    }))
+    let limits = w.missions.get(&mission).map(|m| m.data.load_limits);
+    let flown = fly_and_judge(&v, &table, &model, limits.as_ref(), &rec.balloon_id);
+    let selection_seq = sel.selection.as_ref().map(|s| s.seq);
+    let env = json!(case.environment.provenance);
+    assessment_record(
+        &v,
+        rec,
+        AssessmentKind::Automatic,
+        selection_seq,
+        env,
+        flown,
+    )
+    .map(Some)
 }
 
 /// After a selection: fly the newly selected version on every earlier
@@ -230,7 +272,6 @@ pub async fn check_earlier_balloons(
         return Ok(0);
     };
     let table = table_of(&v)?;
-    let designed: Value = serde_json::from_str(&v.provenance).unwrap_or_default();
     let done = st.store.list_assessments(launch).await?;
     let mut stored = 0;
     for job in st.store.list_jobs(launch).await? {
@@ -249,43 +290,32 @@ pub async fn check_earlier_balloons(
         let Ok(case) = serde_json::from_str::<Case>(&job.case_json) else {
             continue;
         };
-        let prov: Value = serde_json::from_str(&job.provenance).unwrap_or_default();
-        let mission = prov["mission"].as_str().unwrap_or("").to_string();
-        if designed["mission"].as_str().is_some_and(|m| m != mission) {
+        let mission = mission_of(&job.provenance).unwrap_or_default();
+        if designed_for_another_mission(&v, &mission) {
             continue;
         }
         let limits = st.missions.get(&mission).map(|m| m.data.load_limits);
         let (v2, t2, balloon) = (v.clone(), table.clone(), job.balloon_id.clone());
-        let env = case.environment.provenance.clone();
+        let env = json!(case.environment.provenance);
         let flown = super::jobs::run_cpu(&st.cpu, move || {
             let model = Model::from_case(&case).ok()?;
             Some(fly_and_judge(&v2, &t2, &model, limits.as_ref(), &balloon))
         })
         .await
         .map_err(|e| anyhow::anyhow!("{}", e.message))?;
-        let Some((mut body, verdict)) = flown else {
+        let Some(flown) = flown else {
             continue;
         };
-        let id = Uuid::new_v4();
-        body["id"] = json!(id);
-        body["kind"] = json!(AssessmentKind::Selection.as_str());
-        body["job_id"] = json!(job.id);
-        body["selection_seq"] = json!(selection_seq);
-        body["environment_provenance"] = json!(env);
-        st.store
-            .store_assessment(NewAssessment {
-                id,
-                launch: launch.to_string(),
-                version,
-                chi_table_sha256: v.head.sha256.clone(),
-                balloon_id: job.balloon_id.clone(),
-                job_id: None,
-                kind: AssessmentKind::Selection,
-                verdict: verdict.to_string(),
-                body: serde_json::to_string(&body)?,
-                created_at: now_rfc3339(),
-            })
-            .await?;
+        let verdict = flown.1;
+        let record = assessment_record(
+            &v,
+            &job,
+            AssessmentKind::Selection,
+            Some(selection_seq),
+            env,
+            flown,
+        )?;
+        st.store.store_assessment(record).await?;
         tracing::info!(balloon = %job.balloon_id, verdict, "selected table flown on an earlier balloon");
         stored += 1;
     }

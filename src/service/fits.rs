@@ -301,10 +301,6 @@ fn settle_fit_with(
 
 /// The version's table and case, from the store.
 fn load(ctx: &Worker, rec: &FitRecord) -> Result<(ChiTable, Case), Outcome> {
-    #[derive(Deserialize)]
-    struct JustTable {
-        chi_table: ChiTable,
-    }
     let transient = |e: anyhow::Error| Outcome::Release(format!("reading the version: {e:#}"));
     let v = ctx
         .runtime
@@ -320,9 +316,8 @@ fn load(ctx: &Worker, rec: &FitRecord) -> Result<(ChiTable, Case), Outcome> {
             rec.version, v.head.sha256, rec.chi_table_sha256
         )));
     }
-    let table = serde_json::from_str::<JustTable>(&v.result)
-        .map_err(|e| Outcome::Failed(format!("stored table unreadable: {e}")))?
-        .chi_table;
+    let table = super::checks::table_of(&v)
+        .map_err(|e| Outcome::Failed(format!("stored table unreadable: {e}")))?;
     let job = ctx
         .runtime
         .block_on(ctx.store.get_job(v.head.job_id))

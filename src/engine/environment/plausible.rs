@@ -153,6 +153,12 @@ pub const MAX_WIND_SHEAR_PER_S: f64 = 0.1;
 /// (0.5 m/s) and direction to 5° (4.4 m/s at 50 m/s) per level.
 pub const SHEAR_WIND_TOLERANCE_M_S: f64 = 5.0;
 
+/// Rule 6: a wind change of `dw_m_s` over `dz_m` is more shear than a real
+/// profile has ([`MAX_WIND_SHEAR_PER_S`] Δz + [`SHEAR_WIND_TOLERANCE_M_S`]).
+pub fn shear_too_large(dw_m_s: f64, dz_m: f64) -> bool {
+    dw_m_s > MAX_WIND_SHEAR_PER_S * dz_m + SHEAR_WIND_TOLERANCE_M_S
+}
+
 /// Geopotential height of a height of `kind` (ellipsoidal treated as
 /// geometric: the geoid undulation, at most 200 m, moves g by 6e-5).
 fn geopotential_m(kind: HeightKind, height_m: f64) -> f64 {
@@ -368,7 +374,7 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
         };
         let dw = (nb - na).hypot(eb - ea);
         let dz = lb.height_m - la.height_m;
-        if dw > MAX_WIND_SHEAR_PER_S * dz + SHEAR_WIND_TOLERANCE_M_S {
+        if shear_too_large(dw, dz) {
             let (u, _) = at(b);
             let (_, from) = at(a);
             return Err(fail(

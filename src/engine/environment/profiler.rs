@@ -43,7 +43,7 @@
 use serde_json::json;
 
 use super::measured::{ellipsoidal_height_m, origin_of, MeasuredError, MeasuredProfile};
-use super::plausible::{MAX_WIND_SHEAR_PER_S, SHEAR_WIND_TOLERANCE_M_S};
+use super::plausible::{shear_too_large, MAX_WIND_SHEAR_PER_S, SHEAR_WIND_TOLERANCE_M_S};
 use super::prepare::{MeanEval, MeanSource, PrepareError, PrepareParams};
 use crate::engine::models::atmosphere::{Atmosphere, Wind};
 use crate::engine::models::case::{EnvironmentCase, WindCase};
@@ -199,7 +199,7 @@ pub fn prepare_profiler_environment(
         let ((h_a, (n_a, e_a)), (h_b, (n_b, e_b))) = (pair[0], pair[1]);
         let dw = (n_b - n_a).hypot(e_b - e_a);
         let dz = h_b - h_a;
-        if dw > MAX_WIND_SHEAR_PER_S * dz + SHEAR_WIND_TOLERANCE_M_S {
+        if shear_too_large(dw, dz) {
             return Err(PrepareError::Merged(format!(
                 "wind shear where the profiler's winds join the balloon's: between {} m and {} m \
                  (ellipsoidal) the merged wind changes by {:.1} m/s, more than {} m/s per km \

@@ -456,8 +456,10 @@ async fn winds_figure(st: &AppState, d: &BoardData) -> Result<Option<String>, Ap
     else {
         return Ok(None);
     };
-    let env: EnvironmentCase = serde_json::from_str(&v.environment).map_err(AppError::internal)?;
-    let newest_case: Option<Case> = serde_json::from_str(&newest.job.case_json).ok();
+    // The stored environment and case are JSON of up to megabytes (a dense
+    // profile): parsed on the pool with the plot, not on the runtime.
+    let environment = v.environment.clone();
+    let newest_case_json = newest.job.case_json.clone();
     let title = if newest.job.id == v.head.job_id {
         format!(
             "Winds: {} the newest balloon {} is the selected table v{}'s own",
@@ -478,6 +480,9 @@ async fn winds_figure(st: &AppState, d: &BoardData) -> Result<Option<String>, Ap
     );
     let same = newest.job.id == v.head.job_id;
     let svg = run_cpu(&st.cpu, move || {
+        let env: EnvironmentCase =
+            serde_json::from_str(&environment).map_err(AppError::internal)?;
+        let newest_case: Option<Case> = serde_json::from_str(&newest_case_json).ok();
         let mut profiles = vec![WindProfile::prepared(&labels.0, &env.wind)];
         if let Some(c) = newest_case.filter(|_| !same) {
             let mut p = WindProfile::prepared(&labels.1, &c.environment.wind);
@@ -485,9 +490,9 @@ async fn winds_figure(st: &AppState, d: &BoardData) -> Result<Option<String>, Ap
             p.source = WindSource::Measured;
             profiles.push(p);
         }
-        plot::winds_svg(&title, &profiles, 40_000.0)
+        Ok::<_, AppError>(plot::winds_svg(&title, &profiles, 40_000.0))
     })
-    .await?;
+    .await??;
     Ok(Some(svg))
 }
 

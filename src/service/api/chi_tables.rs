@@ -332,13 +332,7 @@ pub(crate) async fn table_and_case(
     st: &AppState,
     v: &VersionRecord,
 ) -> Result<(ChiTable, Case), AppError> {
-    #[derive(Deserialize)]
-    struct JustTable {
-        chi_table: ChiTable,
-    }
-    let table = serde_json::from_str::<JustTable>(&v.result)
-        .map_err(AppError::internal)?
-        .chi_table;
+    let table = crate::service::checks::table_of(v).map_err(AppError::internal)?;
     let job = st.store.get_job(v.head.job_id).await?.ok_or_else(|| {
         AppError::internal(anyhow::anyhow!(
             "version's job {} is missing",
@@ -624,12 +618,8 @@ pub async fn assess(
         })
         .await??;
     let plot_id = st.plots.put_assessment(&v.launch, v.head.version, svg);
-    let mut body = json!({
-        "launch": v.launch,
-        "version": v.head.version,
-        "chi_table_sha256": v.head.sha256,
-        "designed_on_balloon_id": v.head.balloon_id,
-        "balloon_id": balloon_id,
+    let mut body = crate::service::checks::assessment_head(&v, &balloon_id);
+    let flight = json!({
         "peaks": report.peaks,
         "load_verdict": verdict,
         "separation": report.separation,
@@ -644,6 +634,9 @@ pub async fn assess(
             version_url(&v.launch, v.head.version)
         ),
     });
+    if let (Some(body), Value::Object(flight)) = (body.as_object_mut(), flight) {
+        body.extend(flight);
+    }
     // Stored as answered (without the history, which can be asked again).
     let id = Uuid::new_v4();
     body["id"] = json!(id);

@@ -15,7 +15,7 @@ use crate::engine::models::case::EnvironmentCase;
 use crate::service::error::{ApiJson, ApiPath, AppError};
 use crate::service::ids::check_id;
 use crate::service::jobs::run_cpu;
-use crate::service::request::{AtmosphereLookup, AtmosphereSource, DesignRequest};
+use crate::service::request::{AtmosphereLookup, AtmosphereSource, DesignRequest, PreparedCase};
 use crate::service::store::{Created, NewJob, VersionRecord, VersionSelector};
 use crate::service::time::now_rfc3339;
 use crate::service::worker::{NoPlace, QueuedJob};
@@ -41,11 +41,6 @@ pub async fn post_design(
     let min_levels = st.settings.min_profile_levels;
     let balloon_id = req.balloon.id.clone();
     let Looked { atmosphere, latest } = atmosphere_lookup(&st, &launch, &req).await?;
-    // Preparing the environment and checking the model is CPU work.
-    let mut prepared = run_cpu(&st.cpu, move || {
-        req.prepare_with(&missions, min_levels, &atmosphere)
-    })
-    .await??;
     // The launch's latest version: read by the lookup already, or now.
     let latest = match latest {
         Some(read) => read,
@@ -55,24 +50,17 @@ pub async fn post_design(
                 .await?
         }
     };
-    // The r.m.s. wind change from the launch's latest version (5-20 km).
-    if let Some(previous) = latest {
-        if let Ok(env) = serde_json::from_str::<EnvironmentCase>(&previous.environment) {
-            if let Some(rms) = rms_wind_change_m_s(&env.wind, &prepared.case.environment.wind) {
-                if let Some(p) = prepared.provenance.as_object_mut() {
-                    p.insert(
-                        "wind_change_from_previous".into(),
-                        serde_json::json!({ "version": previous.head.version, "rms_m_s_5_20_km": rms }),
-                    );
-                    if let Some(w) = wind_change_warning(rms, previous.head.version) {
-                        if let Some(list) = p.get_mut("warnings").and_then(|v| v.as_array_mut()) {
-                            list.push(serde_json::to_value(w).map_err(AppError::internal)?);
-                        }
-                    }
-                }
-            }
+    // Preparing the environment, checking the model and comparing the wind
+    // with the latest version's (its stored environment is JSON of up to
+    // megabytes) is CPU work.
+    let prepared = run_cpu(&st.cpu, move || {
+        let mut prepared = req.prepare_with(&missions, min_levels, &atmosphere)?;
+        if let Some(previous) = latest {
+            note_wind_change(&mut prepared, &previous, &atmosphere)?;
         }
-    }
+        Ok::<_, AppError>(prepared)
+    })
+    .await??;
     let place = match st.pool.queue().reserve() {
         Ok(p) => p,
         Err(NoPlace::Full) => {
@@ -213,9 +201,13 @@ pub(super) async fn atmosphere_lookup(
                         named.head.version
                     ))
                 })?;
-            source_of(&b, requested, Some(named.head.version))?
+            let via = Some(named.head.version);
+            run_cpu(&st.cpu, move || source_of(&b, requested, via)).await??
         }
-        None => source_of(&named, requested, None)?,
+        None => {
+            let v = named.clone();
+            run_cpu(&st.cpu, move || source_of(&v, requested, None)).await??
+        }
     };
     Ok(Looked {
         atmosphere: AtmosphereLookup::Found(Box::new(source)),
@@ -223,7 +215,8 @@ pub(super) async fn atmosphere_lookup(
     })
 }
 
-/// A stored balloon version as an atmosphere source.
+/// A stored balloon version as an atmosphere source (CPU work: its stored
+/// environment is parsed and hashed).
 fn source_of(
     v: &VersionRecord,
     requested: Option<i64>,
@@ -244,6 +237,46 @@ fn source_of(
         environment_sha256: crate::engine::flight::chi_table::sha256_hex(v.environment.as_bytes()),
         chi_table_sha256: v.head.sha256.clone(),
     })
+}
+
+/// Record the r.m.s. wind change over 5-20 km from the launch's latest
+/// version `previous` in the provenance, with a warning when it is large.
+/// The latest version's wind is the atmosphere source's when the post is a
+/// scan on it (parsed once), else read from its stored environment.
+fn note_wind_change(
+    prepared: &mut PreparedCase,
+    previous: &VersionRecord,
+    atmosphere: &AtmosphereLookup,
+) -> Result<(), AppError> {
+    let parsed;
+    let previous_wind = match atmosphere {
+        AtmosphereLookup::Found(src) if src.version == previous.head.version => {
+            &src.environment.wind
+        }
+        _ => match serde_json::from_str::<EnvironmentCase>(&previous.environment) {
+            Ok(env) => {
+                parsed = env;
+                &parsed.wind
+            }
+            Err(_) => return Ok(()),
+        },
+    };
+    let Some(rms) = rms_wind_change_m_s(previous_wind, &prepared.case.environment.wind) else {
+        return Ok(());
+    };
+    let version = previous.head.version;
+    if let Some(p) = prepared.provenance.as_object_mut() {
+        p.insert(
+            "wind_change_from_previous".into(),
+            serde_json::json!({ "version": version, "rms_m_s_5_20_km": rms }),
+        );
+        if let Some(w) = wind_change_warning(rms, version) {
+            if let Some(list) = p.get_mut("warnings").and_then(|v| v.as_array_mut()) {
+                list.push(serde_json::to_value(w).map_err(AppError::internal)?);
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Seconds until a place is likely free: the mean design time times the
