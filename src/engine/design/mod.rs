@@ -17,6 +17,7 @@ use super::error::{CaseError, SimError};
 use crate::engine::flight::chi_table::{ChiTable, ChiTableRecorder};
 use crate::engine::flight::sim::{
     simulate, EventTime, Guidance, NoRecorder, Recorder, RunOptions, RunOutput, SeparationState,
+    VerticalRise,
 };
 use crate::engine::models::case::{Case, DesignPoint};
 use crate::engine::models::model::Model;
@@ -78,10 +79,55 @@ pub struct SeparationErrors {
 /// The section-6 cost as a function of x = (psi_L \[deg\], thetadot \[deg/s\]).
 pub struct DesignCost<'a> {
     model: &'a Model,
+    /// The model's vertical rise, flown once for every point.
+    rise: Option<VerticalRise>,
     targets: Targets,
     bounds: [[f64; 2]; 2],
     /// Every evaluated point and its cost, in order, when enabled.
     pub trace: Option<Vec<([f64; 2], f64)>>,
+    /// The last few points flown and their costs, keyed by the bits of x.
+    recent: Recent,
+    /// The lowest-cost point the solver has had, with its run and the Chi
+    /// Table candidates recorded on it (so that the final run at the
+    /// solution, which is that point, need not be flown again).
+    best: Option<Best>,
+}
+
+/// A point's flight with its Chi Table.
+struct Best {
+    key: [u64; 2],
+    cost: f64,
+    out: RunOutput,
+    table: ChiTable,
+}
+
+/// The costs of the last [`RECENT`] points flown. Powell's method asks
+/// again for points it has just had (the re-evaluations at the start of
+/// the bracketing and of Brent's search, MODEL.md §6); they still count as
+/// evaluations, but the same x gives the same flight to the bit, so its
+/// cost is taken from here instead of flying it again.
+#[derive(Debug, Default)]
+struct Recent {
+    entries: [Option<([u64; 2], f64)>; RECENT],
+    next: usize,
+}
+
+/// Points [`Recent`] keeps.
+const RECENT: usize = 8;
+
+impl Recent {
+    fn get(&self, key: [u64; 2]) -> Option<f64> {
+        self.entries
+            .iter()
+            .flatten()
+            .find(|(k, _)| *k == key)
+            .map(|&(_, j)| j)
+    }
+
+    fn put(&mut self, key: [u64; 2], j: f64) {
+        self.entries[self.next] = Some((key, j));
+        self.next = (self.next + 1) % RECENT;
+    }
 }
 
 impl<'a> DesignCost<'a> {
@@ -90,9 +136,12 @@ impl<'a> DesignCost<'a> {
         let b = &model.case.mission.bounds;
         DesignCost {
             model,
+            rise: VerticalRise::fly(model),
             targets: Targets::of(model),
             bounds: [b.launch_azimuth_deg, b.pitch_rate_deg_s],
             trace: None,
+            recent: Recent::default(),
+            best: None,
         }
     }
 
@@ -100,14 +149,10 @@ impl<'a> DesignCost<'a> {
     /// run failure.
     pub fn evaluate(&self, azimuth_deg: f64, pitch_rate_deg_s: f64) -> f64 {
         let x = [azimuth_deg, pitch_rate_deg_s];
-        let outside = x
-            .iter()
-            .zip(&self.bounds)
-            .any(|(v, b)| !(*v >= b[0] && *v <= b[1]));
-        if outside {
+        if !self.inside(&x) {
             return INFEASIBLE;
         }
-        match run_at(self.model, &x, &mut NoRecorder) {
+        match run_at(self.model, self.rise.as_ref(), &x, &mut NoRecorder) {
             Ok(out) => {
                 let j = self.targets.cost(&out.separation);
                 if j.is_finite() {
@@ -121,9 +166,61 @@ impl<'a> DesignCost<'a> {
     }
 }
 
+impl DesignCost<'_> {
+    /// [`DesignCost::evaluate`], recording the Chi Table candidates on the
+    /// way and keeping them if this is the lowest cost yet (≈130 samples,
+    /// a small cost beside the run).
+    fn evaluate_recorded(&mut self, azimuth_deg: f64, pitch_rate_deg_s: f64) -> f64 {
+        let x = [azimuth_deg, pitch_rate_deg_s];
+        if !self.inside(&x) {
+            return INFEASIBLE;
+        }
+        let mut recorder = ChiTableRecorder::default();
+        let Ok(out) = run_at(self.model, self.rise.as_ref(), &x, &mut recorder) else {
+            return INFEASIBLE;
+        };
+        let j = self.targets.cost(&out.separation);
+        if !j.is_finite() {
+            return INFEASIBLE;
+        }
+        if self.best.as_ref().is_none_or(|b| j < b.cost) {
+            self.best = Some(Best {
+                key: [x[0].to_bits(), x[1].to_bits()],
+                cost: j,
+                out,
+                table: recorder.finish(),
+            });
+        }
+        j
+    }
+
+    fn inside(&self, x: &[f64; 2]) -> bool {
+        x.iter()
+            .zip(&self.bounds)
+            .all(|(v, b)| *v >= b[0] && *v <= b[1])
+    }
+
+    /// The recorded flight at `x`, if it is the best point kept.
+    fn recorded_at(&mut self, x: &[f64]) -> Option<(RunOutput, ChiTable)> {
+        let key = [x[0].to_bits(), x[1].to_bits()];
+        self.best
+            .take()
+            .filter(|b| b.key == key)
+            .map(|b| (b.out, b.table))
+    }
+}
+
 impl CostFunction for DesignCost<'_> {
     fn cost(&mut self, x: &[f64]) -> f64 {
-        let j = self.evaluate(x[0], x[1]);
+        let key = [x[0].to_bits(), x[1].to_bits()];
+        let j = match self.recent.get(key) {
+            Some(j) => j,
+            None => {
+                let j = self.evaluate_recorded(x[0], x[1]);
+                self.recent.put(key, j);
+                j
+            }
+        };
         if let Some(t) = self.trace.as_mut() {
             t.push(([x[0], x[1]], j));
         }
@@ -399,22 +496,26 @@ where
         pitch_rate_deg_s: outcome.x[1],
     };
     let trace = cost.trace.take();
+    let recorded = cost.recorded_at(&outcome.x);
     finish(
         model,
+        cost.rise.as_ref(),
         SolverKind::Powell,
         solution,
         (outcome.iterations, outcome.evaluations, outcome.cost),
         reason,
         trace,
-        None,
+        recorded,
     )
 }
 
 /// The final run at the solution, with the Chi Table recorder (or that
 /// run already made, `recorded`, when the solver's last evaluation was at
 /// the solution with the recorder on).
+#[allow(clippy::too_many_arguments)]
 fn finish(
     model: &Model,
+    rise: Option<&VerticalRise>,
     solver: SolverKind,
     solution: DesignPoint,
     (iterations, cost_evaluations, cost): (u32, u64, f64),
@@ -427,7 +528,7 @@ fn finish(
         None => {
             let mut recorder = ChiTableRecorder::default();
             let x = [solution.launch_azimuth_deg, solution.pitch_rate_deg_s];
-            let out = run_at(model, &x, &mut recorder).map_err(DesignError::FinalRun)?;
+            let out = run_at(model, rise, &x, &mut recorder).map_err(DesignError::FinalRun)?;
             (out, recorder.finish())
         }
     };
@@ -491,8 +592,9 @@ impl NewtonStart {
     pub fn at(model: &Model, point: DesignPoint) -> Option<NewtonStart> {
         let targets = Targets::of(model);
         let settings = newton_settings(model);
+        let rise = VerticalRise::fly(model);
         let run = |x: &[f64; 2]| -> Option<[f64; 2]> {
-            run_separation(model, x).map(|sep| scaled_errors(&targets, &sep))
+            run_separation(model, rise.as_ref(), x).map(|sep| scaled_errors(&targets, &sep))
         };
         let x = [point.launch_azimuth_deg, point.pitch_rate_deg_s];
         let e0 = run(&x)?;
@@ -502,8 +604,12 @@ impl NewtonStart {
     }
 }
 
-fn run_separation(model: &Model, x: &[f64; 2]) -> Option<SeparationState> {
-    run_at(model, x, &mut NoRecorder)
+fn run_separation(
+    model: &Model,
+    rise: Option<&VerticalRise>,
+    x: &[f64; 2],
+) -> Option<SeparationState> {
+    run_at(model, rise, x, &mut NoRecorder)
         .ok()
         .map(|out| out.separation)
 }
@@ -511,7 +617,7 @@ fn run_separation(model: &Model, x: &[f64; 2]) -> Option<SeparationState> {
 /// Why the start scored 1e30: the run's failure, or `outside` when it ran
 /// (so it was refused for lying outside the bounds).
 fn no_feasible_run(model: &Model, x0: [f64; 2], outside: &str) -> DesignError {
-    DesignError::NoFeasibleRun(match run_at(model, &x0, &mut NoRecorder) {
+    DesignError::NoFeasibleRun(match run_at(model, None, &x0, &mut NoRecorder) {
         Err(e) => e.to_string(),
         Ok(_) => outside.to_string(),
     })
@@ -521,6 +627,7 @@ fn no_feasible_run(model: &Model, x0: [f64; 2], outside: &str) -> DesignError {
 /// evaluation and the final recording run go through here.
 fn run_at<R: Recorder>(
     model: &Model,
+    rise: Option<&VerticalRise>,
     x: &[f64; 2],
     recorder: &mut R,
 ) -> Result<RunOutput, SimError> {
@@ -530,7 +637,10 @@ fn run_at<R: Recorder>(
             launch_azimuth_deg: x[0],
             pitch_rate_deg_s: x[1],
         },
-        &RunOptions::default(),
+        &RunOptions {
+            vertical_rise: rise,
+            ..RunOptions::default()
+        },
         recorder,
     )
 }
@@ -581,12 +691,13 @@ where
     let (mut coarse_evaluations, mut coarse_iterations) = (0u64, 0u32);
     if let Some(coarse) = coarse_model(model) {
         let ct = Targets::of(&coarse);
+        let coarse_rise = VerticalRise::fly(&coarse);
         let cs = NewtonSettings {
             tolerance: COARSE_TOLERANCE.max(settings.tolerance),
             ..newton_settings(&coarse)
         };
         let o = newton::solve(
-            |x| run_separation(&coarse, x).map(|s| scaled_errors(&ct, &s)),
+            |x| run_separation(&coarse, coarse_rise.as_ref(), x).map(|s| scaled_errors(&ct, &s)),
             x0,
             jacobian0,
             &cs,
@@ -611,7 +722,7 @@ where
             }
             evaluations += 1;
             let mut recorder = ChiTableRecorder::default();
-            let sep = match run_at(model, x, &mut recorder) {
+            let sep = match run_at(model, cost.rise.as_ref(), x, &mut recorder) {
                 Ok(out) => {
                     let sep = out.separation;
                     last = Some((*x, out, recorder));
@@ -679,6 +790,7 @@ where
         .map(|(_, out, rec)| (out, rec.finish()));
     finish(
         model,
+        cost.rise.as_ref(),
         SolverKind::Newton,
         solution,
         (
@@ -694,7 +806,80 @@ where
 
 #[cfg(test)]
 mod tests {
-    use super::NotConverged;
+    use super::*;
+    use crate::engine::flight::sim::Sample;
+    use crate::engine::reference::MissionData;
+
+    /// What a Powell design keeps instead of flying again (the costs of
+    /// points it is asked for again, the shared vertical rise, the
+    /// recording of its best point) is what flying afresh from liftoff
+    /// gives, to the bit: every traced cost, each repeat, the final
+    /// table and separation state. The evaluation count is still every
+    /// call of the cost (MODEL.md §6), repeats included, and there are
+    /// repeats, so the kept costs were used.
+    #[test]
+    fn what_a_powell_design_keeps_is_what_a_fresh_flight_gives() {
+        let case = MissionData::reference().case_for_month(7, None).unwrap();
+        let model = Model::from_case(&case).unwrap();
+        let targets = Targets::of(&model);
+        let options = DesignOptions {
+            trace_points: true,
+            ..DesignOptions::default()
+        };
+        let run = design(&model, options, |_| ControlFlow::Continue(())).unwrap();
+        let trace = run.trace.expect("traced");
+        assert_eq!(trace.len() as u64, run.result.cost_evaluations);
+        let fresh = |x: [f64; 2], recorder: &mut dyn FnMut(&Sample)| {
+            struct Forward<'f>(&'f mut dyn FnMut(&Sample));
+            impl Recorder for Forward<'_> {
+                fn record(&mut self, s: &Sample) {
+                    (self.0)(s)
+                }
+            }
+            simulate(
+                &model,
+                Guidance::Phases {
+                    launch_azimuth_deg: x[0],
+                    pitch_rate_deg_s: x[1],
+                },
+                &RunOptions::default(),
+                &mut Forward(recorder),
+            )
+        };
+        let mut first: Vec<([u64; 2], u64)> = Vec::new();
+        let mut repeats = 0;
+        for &(x, j) in &trace {
+            let key = [x[0].to_bits(), x[1].to_bits()];
+            if let Some(&(_, j0)) = first.iter().find(|(k, _)| *k == key) {
+                repeats += 1;
+                assert_eq!(j.to_bits(), j0, "a repeat at {x:?}");
+                continue;
+            }
+            let j_fresh = match fresh(x, &mut |_| {}) {
+                Ok(out) => targets.cost(&out.separation),
+                Err(_) => INFEASIBLE,
+            };
+            assert_eq!(j.to_bits(), j_fresh.to_bits(), "J at {x:?}");
+            first.push((key, j.to_bits()));
+        }
+        assert!(repeats > 0, "Powell asks for points again");
+        let r = &run.result;
+        let mut table = ChiTableRecorder::default();
+        let out = fresh(
+            [r.solution.launch_azimuth_deg, r.solution.pitch_rate_deg_s],
+            &mut |s| table.record(s),
+        )
+        .unwrap();
+        assert_eq!(
+            format!("{:?}", table.finish()),
+            format!("{:?}", r.chi_table)
+        );
+        assert_eq!(
+            format!("{:?}", out.separation),
+            format!("{:?}", r.separation)
+        );
+        assert_eq!(format!("{:?}", out.events), format!("{:?}", r.events));
+    }
 
     /// The names summaries print are the serde names results carry.
     #[test]

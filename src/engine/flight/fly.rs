@@ -297,7 +297,7 @@ pub fn fly_table_recorded<R: Recorder>(
         &RunOptions {
             engine_out_since_liftoff_s: engine_out.map(|eo| eo.since_liftoff_s),
             engine_out_guidance: modified.as_ref().map(|m| m as &dyn EngineOutGuidance),
-            resume: None,
+            ..RunOptions::default()
         },
         recorder,
     )?;

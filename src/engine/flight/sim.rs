@@ -108,6 +108,12 @@ pub struct RunOptions<'a> {
     /// then flies this run's table guidance from the checkpoint on, with
     /// the checkpoint's engines; no engine out may be given.
     pub resume: Option<&'a Checkpoint>,
+    /// A phase-guidance flight's vertical rise, flown once for its model
+    /// ([`VerticalRise::fly`]): the run starts its pitchover from there
+    /// instead of flying the rise again. No design variable acts before
+    /// pitchover (MODEL.md §5.3), so the run is the same to the bit. Only
+    /// for phase guidance from liftoff with no engine out.
+    pub vertical_rise: Option<&'a VerticalRise>,
 }
 
 impl std::fmt::Debug for RunOptions<'_> {
@@ -124,6 +130,10 @@ impl std::fmt::Debug for RunOptions<'_> {
                     .map(|_| "table after the engine out"),
             )
             .field("resume", &self.resume)
+            .field(
+                "vertical_rise",
+                &self.vertical_rise.map(|v| v.pitchover_time_s),
+            )
             .finish()
     }
 }
@@ -168,6 +178,78 @@ impl Checkpoint {
     pub fn delta_altitude_m(&self) -> f64 {
         self.events.last().map_or(0.0, |e| e.delta_altitude_m)
     }
+}
+
+/// A phase-guidance flight from liftoff to pitchover start (tower clear),
+/// which is the same for every launch azimuth and pitch rate of one model:
+/// the vertical rise holds the liftoff attitude and the roll program starts
+/// at pitchover (MODEL.md §5.2, §5.3). Flown once by [`VerticalRise::fly`]
+/// and given to each run of the model through [`RunOptions::vertical_rise`],
+/// which then starts at pitchover with everything the rise left: its
+/// state, grid position, events, evaluation count and recorded samples.
+#[derive(Debug, Clone)]
+pub struct VerticalRise {
+    /// The model's liftoff time and mass, to check a run is of it.
+    liftoff: (u64, u64),
+    pitchover_time_s: f64,
+    state: State,
+    grid_index: u64,
+    derivative_evaluations: u64,
+    events: Vec<EventTime>,
+    /// Every sample the rise recorded (a run gives its recorder those an
+    /// event's or a whole second's, and the rest if it wants every step).
+    samples: Vec<Sample>,
+}
+
+impl VerticalRise {
+    /// The model's vertical rise, or `None` when there is none to share:
+    /// no tower (pitchover at liftoff), a run that fails before tower clear,
+    /// a time event at or before it, or tower clear on a grid time (the
+    /// run then carries on from the step's end, which this does not keep).
+    pub fn fly(model: &Model) -> Option<VerticalRise> {
+        let g = model.case.mission.initial_guess;
+        let guidance = Guidance::Phases {
+            launch_azimuth_deg: g.launch_azimuth_deg,
+            pitch_rate_deg_s: g.pitch_rate_deg_s,
+        };
+        let mut capture = Trajectory {
+            every_step: true,
+            samples: Vec::new(),
+        };
+        match run(
+            model,
+            guidance,
+            &RunOptions::default(),
+            &mut capture,
+            Stop::AtPitchover,
+        ) {
+            Ok(Flown::Rise(mut rise)) => {
+                rise.samples = capture.samples;
+                Some(rise)
+            }
+            _ => None,
+        }
+    }
+
+    /// Pitchover start \[s since ignition\].
+    pub fn pitchover_time_s(&self) -> f64 {
+        self.pitchover_time_s
+    }
+}
+
+/// Where [`run`] stops.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Stop {
+    AtSeparation,
+    AtPitchover,
+}
+
+/// What [`run`] flew.
+enum Flown {
+    Whole(RunOutput),
+    Rise(VerticalRise),
+    /// [`Stop::AtPitchover`] with no rise to share.
+    NoRise,
 }
 
 /// The vehicle state integrated after liftoff.
@@ -1062,8 +1144,49 @@ pub fn simulate<R: Recorder>(
     options: &RunOptions<'_>,
     recorder: &mut R,
 ) -> Result<RunOutput, SimError> {
+    match run(model, guidance, options, recorder, Stop::AtSeparation)? {
+        Flown::Whole(out) => Ok(out),
+        Flown::Rise(_) | Flown::NoRise => {
+            Err(CaseError::invalid("run", "a whole flight stopped at pitchover (a bug)").into())
+        }
+    }
+}
+
+/// [`simulate`], or with [`Stop::AtPitchover`] the vertical rise alone.
+fn run<R: Recorder>(
+    model: &Model,
+    guidance: Guidance<'_>,
+    options: &RunOptions<'_>,
+    recorder: &mut R,
+    stop: Stop,
+) -> Result<Flown, SimError> {
     let mission = &model.mission;
     let table_guidance = matches!(guidance, Guidance::Table(_));
+    if let Some(rise) = options.vertical_rise {
+        if table_guidance
+            || options.resume.is_some()
+            || options.engine_out_since_liftoff_s.is_some()
+            || stop == Stop::AtPitchover
+        {
+            return Err(CaseError::invalid(
+                "vertical_rise",
+                "a shared vertical rise is for phase guidance from liftoff with no engine out",
+            )
+            .into());
+        }
+        if rise.liftoff
+            != (
+                model.liftoff.time_s.to_bits(),
+                model.liftoff.mass_kg.to_bits(),
+            )
+        {
+            return Err(CaseError::invalid(
+                "vertical_rise",
+                "the vertical rise is another model's",
+            )
+            .into());
+        }
+    }
     if options.resume.is_some() && !table_guidance {
         return Err(CaseError::invalid(
             "resume",
@@ -1216,24 +1339,29 @@ pub fn simulate<R: Recorder>(
         dynamics.invalidate();
     };
 
-    // Liftoff boundary (or the checkpoint's, already recorded by its run).
-    let mut ev = dynamics
-        .eval(t, &state, law, engines)
-        .map_err(|c| fail(t, c))?;
-    n_eval += 1;
-    if options.resume.is_none() {
-        // dh at liftoff is 0 by definition (MODEL.md §5.4).
-        ev.dh_m = 0.0;
-        mark_event(&mut events, recorder, &ev, t, t_lo, &state, Event::Liftoff);
+    if stop == Stop::AtPitchover && tower <= 0.0 {
+        return Ok(Flown::NoRise);
     }
-    if options.resume.is_none() && matches!(law, Law::VerticalRise) && tower <= 0.0 {
+    let mut ev;
+    if let Some(rise) = options.vertical_rise {
+        // The rise's samples as this run's recorder would have had them.
+        let every = recorder.every_step();
+        for sample in &rise.samples {
+            if every || sample.whole_second || sample.event.is_some() {
+                recorder.record(sample);
+            }
+        }
+        state = rise.state;
+        t = rise.pitchover_time_s;
+        k = rise.grid_index;
+        events.clone_from(&rise.events);
+        n_eval = rise.derivative_evaluations;
         start_pitchover(&mut dynamics, t);
         law = Law::Pitchover;
         ev = dynamics
             .eval(t, &state, law, engines)
             .map_err(|c| fail(t, c))?;
         n_eval += 1;
-        ev.dh_m = 0.0;
         mark_event(
             &mut events,
             recorder,
@@ -1243,9 +1371,38 @@ pub fn simulate<R: Recorder>(
             &state,
             Event::PitchoverStart,
         );
-    }
-    if options.resume.is_none() {
-        recorder.record(&sample_of(&ev, t, t_lo, &state, None, true));
+    } else {
+        // Liftoff boundary (or the checkpoint's, already recorded by its run).
+        ev = dynamics
+            .eval(t, &state, law, engines)
+            .map_err(|c| fail(t, c))?;
+        n_eval += 1;
+        if options.resume.is_none() {
+            // dh at liftoff is 0 by definition (MODEL.md §5.4).
+            ev.dh_m = 0.0;
+            mark_event(&mut events, recorder, &ev, t, t_lo, &state, Event::Liftoff);
+        }
+        if options.resume.is_none() && matches!(law, Law::VerticalRise) && tower <= 0.0 {
+            start_pitchover(&mut dynamics, t);
+            law = Law::Pitchover;
+            ev = dynamics
+                .eval(t, &state, law, engines)
+                .map_err(|c| fail(t, c))?;
+            n_eval += 1;
+            ev.dh_m = 0.0;
+            mark_event(
+                &mut events,
+                recorder,
+                &ev,
+                t,
+                t_lo,
+                &state,
+                Event::PitchoverStart,
+            );
+        }
+        if options.resume.is_none() {
+            recorder.record(&sample_of(&ev, t, t_lo, &state, None, true));
+        }
     }
 
     loop {
@@ -1295,6 +1452,23 @@ pub fn simulate<R: Recorder>(
             let snapped = dt - hi <= EVENT_SNAP_S;
             let t_po = if snapped { t_end } else { t + hi };
             let s_po = if snapped { new_state } else { hi_state };
+            if stop == Stop::AtPitchover {
+                if snapped || next_event != 0 {
+                    return Ok(Flown::NoRise);
+                }
+                return Ok(Flown::Rise(VerticalRise {
+                    liftoff: (
+                        model.liftoff.time_s.to_bits(),
+                        model.liftoff.mass_kg.to_bits(),
+                    ),
+                    pitchover_time_s: t_po,
+                    state: s_po,
+                    grid_index: k,
+                    derivative_evaluations: n_eval,
+                    events,
+                    samples: Vec::new(),
+                }));
+            }
             start_pitchover(&mut dynamics, t_po);
             law = Law::Pitchover;
             let ev_po = dynamics
@@ -1406,13 +1580,16 @@ pub fn simulate<R: Recorder>(
         }
     }
 
+    if stop == Stop::AtPitchover {
+        return Ok(Flown::NoRise);
+    }
     let separation = separation_state(&dynamics, t, &state, &ev);
-    Ok(RunOutput {
+    Ok(Flown::Whole(RunOutput {
         events,
         separation,
         derivative_evaluations: n_eval,
         engine_out_checkpoint,
-    })
+    }))
 }
 
 /// Step-end failure tests of MODEL.md §5.4 that need no model evaluation
@@ -1539,6 +1716,78 @@ mod tests {
     /// that integrates after liftoff, from a climbing state over the
     /// reference pad (January mean wind), every state and derivative
     /// compared bit for bit.
+    /// A run started from the shared vertical rise is the run from liftoff
+    /// to the bit: the same output (events, separation state, evaluation
+    /// count) and the same samples, for a recorder of every step and one of
+    /// events and whole seconds, at points across the design bounds and on
+    /// a month whose rise differs (July). Debug text of f64 is the shortest
+    /// round trip, so equal text is equal bits.
+    #[test]
+    fn a_run_from_the_shared_vertical_rise_is_the_run_from_liftoff() {
+        use crate::engine::reference::MissionData;
+        for month in [1, 7] {
+            let case = MissionData::reference()
+                .case_for_month(month, None)
+                .unwrap();
+            let model = Model::from_case(&case).unwrap();
+            let rise = VerticalRise::fly(&model).expect("the reference mission has a tower");
+            assert!(rise.pitchover_time_s() > model.liftoff.time_s + 1.0);
+            for (az, rate) in [(90.0, 0.42), (80.5, 0.3), (101.25, 0.61), (87.587, 0.4695)] {
+                let guidance = Guidance::Phases {
+                    launch_azimuth_deg: az,
+                    pitch_rate_deg_s: rate,
+                };
+                for every_step in [true, false] {
+                    let fly = |shared: Option<&VerticalRise>| {
+                        let mut rec = Trajectory {
+                            every_step,
+                            samples: Vec::new(),
+                        };
+                        let options = RunOptions {
+                            vertical_rise: shared,
+                            ..RunOptions::default()
+                        };
+                        let out = simulate(&model, guidance, &options, &mut rec);
+                        format!("{out:?} {:?}", rec.samples)
+                    };
+                    assert_eq!(
+                        fly(Some(&rise)),
+                        fly(None),
+                        "month {month} at ({az}, {rate})"
+                    );
+                }
+            }
+            // Another model's rise is refused, not flown.
+            let other = MissionData::reference()
+                .case_for_month(if month == 1 { 7 } else { 1 }, None)
+                .unwrap();
+            let other = Model::from_case(&other).unwrap();
+            let options = RunOptions {
+                vertical_rise: Some(&rise),
+                ..RunOptions::default()
+            };
+            let g = Guidance::Phases {
+                launch_azimuth_deg: 90.0,
+                pitch_rate_deg_s: 0.42,
+            };
+            assert_ne!(
+                (
+                    other.liftoff.time_s.to_bits(),
+                    other.liftoff.mass_kg.to_bits()
+                ),
+                (
+                    model.liftoff.time_s.to_bits(),
+                    model.liftoff.mass_kg.to_bits()
+                ),
+                "January and July lift off differently"
+            );
+            assert!(matches!(
+                simulate(&other, g, &options, &mut NoRecorder),
+                Err(SimError::Case(_))
+            ));
+        }
+    }
+
     #[test]
     fn pipelined_rk4_is_the_reference_rk4_to_the_bit() {
         use crate::engine::reference::MissionData;
