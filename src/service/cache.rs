@@ -17,7 +17,14 @@
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
 
-use super::representation::Representation;
+use bytes::Bytes;
+use serde::Serialize;
+use serde_json::value::RawValue;
+use serde_json::Value;
+use uuid::Uuid;
+
+use super::representation::{Effort, Representation};
+use super::store::VersionRecord;
 
 /// Versions whose bodies are kept.
 pub const VERSIONS_KEPT: usize = 256;
@@ -41,7 +48,87 @@ pub struct CachedVersion {
     pub sha256: String,
 }
 
+/// The URL of a version.
+pub fn version_url(launch: &str, version: i64) -> String {
+    format!("/v1/launches/{launch}/chi-tables/{version}")
+}
+
+fn raw(s: &str) -> Result<&RawValue, serde_json::Error> {
+    serde_json::from_str(s)
+}
+
+/// The JSON views of a version. `full` has every field; `light` leaves out
+/// `request` (the measured profile as posted) and `environment` (the
+/// prepared environment), which the `environment` view holds.
+#[derive(Serialize)]
+struct VersionView<'a> {
+    launch: &'a str,
+    version: i64,
+    url: &'a str,
+    csv_url: String,
+    environment_url: String,
+    job_id: Uuid,
+    balloon_id: &'a str,
+    created_at: &'a str,
+    chi_table_sha256: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    provenance: Option<&'a RawValue>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    request: Option<&'a RawValue>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    environment: Option<&'a RawValue>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    result: Option<&'a RawValue>,
+    /// The fly-back's load verdict as stored with the version (`null` for
+    /// a version stored before verdicts, or whose mission had gone).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    load_verdict: Option<&'a Value>,
+}
+
 impl CachedVersion {
+    /// The JSON views and CSV of a stored version. Every ETag is the
+    /// SHA-256 of its identity body (the CSV's is the table's SHA-256), so
+    /// two versions with the same table still differ, and `latest` changes
+    /// tag whenever it names another version. An error means a stored
+    /// field is not the JSON it was written as (a bug or a corrupt store).
+    pub fn build(v: &VersionRecord) -> Result<CachedVersion, serde_json::Error> {
+        let url = version_url(&v.launch, v.head.version);
+        let summary: Value = serde_json::from_str(&v.head.summary)?;
+        let verdict = summary.get("load_verdict").unwrap_or(&Value::Null);
+        let view = |light: bool, env_only: bool| -> Result<Bytes, serde_json::Error> {
+            let view = VersionView {
+                launch: &v.launch,
+                version: v.head.version,
+                url: &url,
+                csv_url: format!("{url}?format=csv"),
+                environment_url: format!("{url}/environment"),
+                job_id: v.head.job_id,
+                balloon_id: &v.head.balloon_id,
+                created_at: &v.head.created_at,
+                chi_table_sha256: &v.head.sha256,
+                provenance: (!env_only).then(|| raw(&v.provenance)).transpose()?,
+                request: (!light).then(|| raw(&v.request)).transpose()?,
+                environment: (!light).then(|| raw(&v.environment)).transpose()?,
+                result: (!env_only).then(|| raw(&v.result)).transpose()?,
+                load_verdict: (!env_only).then_some(verdict),
+            };
+            Ok(Bytes::from(serde_json::to_vec(&view)?))
+        };
+        let json = |b: Bytes| Representation::hashed("application/json", b, Effort::Kept);
+        Ok(CachedVersion {
+            full: json(view(false, false)?),
+            light: json(view(true, false)?),
+            environment: json(view(false, true)?),
+            csv: Representation::tagged(
+                "text/csv; charset=utf-8",
+                v.head.sha256.clone(),
+                Bytes::from(v.csv.clone()),
+                Effort::Kept,
+            ),
+            sha256: v.head.sha256.clone(),
+        })
+    }
+
     /// Identity bytes held.
     pub fn bytes(&self) -> usize {
         [&self.full, &self.light, &self.environment, &self.csv]
@@ -59,10 +146,15 @@ struct Inner {
     latest: HashMap<String, i64>,
 }
 
+/// The cell one version's fill goes through.
+pub type FillCell = Arc<tokio::sync::OnceCell<Arc<CachedVersion>>>;
+
 /// The cache.
 #[derive(Debug)]
 pub struct VersionCache {
     inner: Mutex<Inner>,
+    /// Fills under way, one cell per version being read and built.
+    fills: Mutex<HashMap<(String, i64), FillCell>>,
     capacity: usize,
     max_bytes: usize,
 }
@@ -73,6 +165,7 @@ impl VersionCache {
     pub fn new(capacity: usize, max_bytes: usize) -> VersionCache {
         VersionCache {
             inner: Mutex::new(Inner::default()),
+            fills: Mutex::new(HashMap::new()),
             capacity: capacity.max(1),
             max_bytes,
         }
@@ -104,6 +197,27 @@ impl VersionCache {
             .cloned()
     }
 
+    /// The cell through which a missing version is filled: every caller
+    /// that misses the same version while a fill is under way gets the same
+    /// cell, so one of them reads and builds and the rest wait for it.
+    pub fn fill_cell(&self, launch: &str, version: i64) -> FillCell {
+        let mut fills = self.fills.lock().unwrap_or_else(|e| e.into_inner());
+        fills
+            .entry((launch.to_string(), version))
+            .or_default()
+            .clone()
+    }
+
+    /// A fill through `cell` is over (done or failed): forget the cell, so
+    /// a failed fill is tried afresh by the next reader.
+    pub fn fill_done(&self, launch: &str, version: i64, cell: &FillCell) {
+        let mut fills = self.fills.lock().unwrap_or_else(|e| e.into_inner());
+        let key = (launch.to_string(), version);
+        if fills.get(&key).is_some_and(|c| Arc::ptr_eq(c, cell)) {
+            fills.remove(&key);
+        }
+    }
+
     /// Keep a version's bodies.
     pub fn put(&self, launch: &str, version: i64, v: Arc<CachedVersion>) {
         let mut g = self.lock();
@@ -127,9 +241,6 @@ impl VersionCache {
 mod tests {
     use super::*;
 
-    use crate::service::representation::Effort;
-    use bytes::Bytes;
-
     fn body(tag: &str) -> Arc<CachedVersion> {
         let rep = |b: &str| {
             Representation::hashed("application/json", Bytes::from(b.to_string()), Effort::Kept)
@@ -141,6 +252,54 @@ mod tests {
             csv: rep(""),
             sha256: String::new(),
         })
+    }
+
+    /// 50 concurrent misses of one version make one fill; a failed fill
+    /// leaves nothing behind, so the next miss tries again.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn concurrent_misses_of_one_version_share_one_fill() {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let cache = Arc::new(VersionCache::new(10, 1 << 20));
+        let fills = Arc::new(AtomicUsize::new(0));
+        let gate = Arc::new(tokio::sync::Barrier::new(50));
+        let mut tasks = Vec::new();
+        for _ in 0..50 {
+            let (cache, fills, gate) = (cache.clone(), fills.clone(), gate.clone());
+            tasks.push(tokio::spawn(async move {
+                gate.wait().await;
+                let cell = cache.fill_cell("L", 7);
+                let got = cell
+                    .get_or_try_init(|| async {
+                        fills.fetch_add(1, Ordering::SeqCst);
+                        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                        let b = body("seven");
+                        cache.put("L", 7, b.clone());
+                        Ok::<_, ()>(b)
+                    })
+                    .await
+                    .cloned();
+                cache.fill_done("L", 7, &cell);
+                got.expect("fill").full.body().clone()
+            }));
+        }
+        for t in tasks {
+            assert_eq!(&t.await.expect("task")[..], b"seven");
+        }
+        assert_eq!(fills.load(Ordering::SeqCst), 1, "one fill for 50 misses");
+        assert!(
+            cache.fills.lock().expect("fills").is_empty(),
+            "no cell left"
+        );
+
+        let cell = cache.fill_cell("L", 8);
+        let failed = cell.get_or_try_init(|| async { Err::<Arc<CachedVersion>, _>("store down") });
+        assert!(failed.await.is_err());
+        cache.fill_done("L", 8, &cell);
+        let again = cache.fill_cell("L", 8);
+        assert!(
+            !Arc::ptr_eq(&cell, &again) && again.get().is_none(),
+            "a failed fill is retried"
+        );
     }
 
     #[test]

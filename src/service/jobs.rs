@@ -43,14 +43,16 @@ use tokio::sync::Semaphore;
 use tracing::Span;
 use uuid::Uuid;
 
-use super::cache::VersionCache;
+use super::cache::{CachedVersion, VersionCache};
 use super::checks::Check;
 use super::error::AppError;
 use super::fits;
 use super::metrics::Metrics;
 use super::missions::Missions;
 use super::montecarlo::{self, McRuntime};
-use super::store::{Finish, JobProgress, JobRecord, JobState, NewAssessment, NewVersion, Store};
+use super::store::{
+    Finish, JobProgress, JobRecord, JobState, NewAssessment, NewVersion, Store, VersionSelector,
+};
 use super::time::now_rfc3339;
 use super::worker::{keep_lease_with, settle_later, JobQueue, LeaseKeeper, QueuedJob, Worker};
 use crate::engine::design::{design, DesignError, DesignOptions, DesignResult};
@@ -589,6 +591,22 @@ fn settle(
     )
 }
 
+/// Put a version this worker has just stored into the body cache before
+/// `latest` names it, so that readers of `latest` never miss on a new
+/// version (the read and the JSON build happen here, on the worker thread,
+/// not on the runtime). A failure only costs the first reader a fill.
+fn warm(rt: &Handle, store: &Arc<dyn Store>, versions: &VersionCache, launch: &str, n: i64) {
+    let built = rt
+        .block_on(store.get_version(launch, VersionSelector::Number(n)))
+        .map_err(|e| e.to_string())
+        .and_then(|v| v.ok_or_else(|| "not found".to_string()))
+        .and_then(|v| CachedVersion::build(&v).map_err(|e| e.to_string()));
+    match built {
+        Ok(cv) => versions.put(launch, n, Arc::new(cv)),
+        Err(error) => tracing::warn!(version = n, %error, "new version's bodies not cached"),
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn settle_with(
     rt: &Handle,
@@ -616,6 +634,7 @@ fn settle_with(
         } => match rt.block_on(store.succeed_job(id, (*version).clone())) {
             Ok(Finish::Done(v)) => {
                 if let Some(v) = v {
+                    warm(rt, store, versions, launch, v);
                     versions.note_version(launch, v);
                 }
                 metrics.design_duration_s.observe(elapsed);

@@ -8,9 +8,7 @@ use axum::extract::State;
 use axum::http::{header, HeaderMap, HeaderName, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use bytes::Bytes;
-use serde::{Deserialize, Serialize};
-use serde_json::value::RawValue;
+use serde::Deserialize;
 use serde_json::{json, Map, Value};
 use uuid::Uuid;
 
@@ -27,14 +25,11 @@ use crate::service::cache::CachedVersion;
 use crate::service::error::{ApiJson, ApiPath, ApiQuery, AppError};
 use crate::service::ids::check_id;
 use crate::service::jobs::run_cpu;
-use crate::service::representation::{Effort, Extra, Representation};
+use crate::service::representation::Extra;
 use crate::service::request::DesignRequest;
 use crate::service::store::{VersionRecord, VersionSelector};
 
-/// The URL of a version.
-pub fn version_url(launch: &str, version: i64) -> String {
-    format!("/v1/launches/{launch}/chi-tables/{version}")
-}
+pub use crate::service::cache::version_url;
 
 /// `GET /v1/launches/{launch}/chi-tables`: versions, newest first.
 pub async fn list(
@@ -134,38 +129,6 @@ fn parse_view(q: &FormatQuery) -> Result<View, AppError> {
     }
 }
 
-/// The JSON views of a version. `full` has every field; `light` leaves out
-/// `request` (the measured profile as posted) and `environment` (the
-/// prepared environment), which the `environment` view holds.
-#[derive(Serialize)]
-struct VersionView<'a> {
-    launch: &'a str,
-    version: i64,
-    url: &'a str,
-    csv_url: String,
-    environment_url: String,
-    job_id: Uuid,
-    balloon_id: &'a str,
-    created_at: &'a str,
-    chi_table_sha256: &'a str,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    provenance: Option<&'a RawValue>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    request: Option<&'a RawValue>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    environment: Option<&'a RawValue>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    result: Option<&'a RawValue>,
-    /// The fly-back's load verdict as stored with the version (`null` for
-    /// a version stored before verdicts, or whose mission had gone).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    load_verdict: Option<&'a Value>,
-}
-
-fn raw(s: &str) -> Result<&RawValue, AppError> {
-    serde_json::from_str(s).map_err(AppError::internal)
-}
-
 fn wants_csv(headers: &HeaderMap, q: &FormatQuery) -> Result<bool, AppError> {
     match q.format.as_deref() {
         Some("csv") => return Ok(true),
@@ -218,11 +181,37 @@ async fn cached_version(
     if let Some(c) = number.and_then(|n| st.versions.get(launch, n)) {
         return Ok(c);
     }
-    let which = number.map(|n| n.to_string());
-    let v = load_version(st, launch, which.as_deref().unwrap_or(version)).await?;
-    let cv = Arc::new(build_bodies(&v)?);
-    st.versions.note_version(launch, v.head.version);
-    st.versions.put(launch, v.head.version, cv.clone());
+    let Some(n) = number else {
+        // The launch's latest is not known yet (first use): one store read.
+        let v = load_version(st, launch, version).await?;
+        return keep(st, v).await;
+    };
+    // Concurrent misses of one version share one store read and one build
+    // (200 readers of a new `latest` would otherwise each make both).
+    let cell = st.versions.fill_cell(launch, n);
+    let out = cell
+        .get_or_try_init(|| async {
+            match st.versions.get(launch, n) {
+                Some(c) => Ok(c),
+                None => keep(st, load_version(st, launch, &n.to_string()).await?).await,
+            }
+        })
+        .await
+        .cloned();
+    st.versions.fill_done(launch, n, &cell);
+    out
+}
+
+/// Build a loaded version's bodies off the runtime and keep them.
+async fn keep(st: &AppState, v: VersionRecord) -> Result<Arc<CachedVersion>, AppError> {
+    let (launch, number) = (v.launch.clone(), v.head.version);
+    let cv = Arc::new(
+        run_cpu(&st.cpu, move || CachedVersion::build(&v))
+            .await?
+            .map_err(AppError::internal)?,
+    );
+    st.versions.note_version(&launch, number);
+    st.versions.put(&launch, number, cv.clone());
     Ok(cv)
 }
 
@@ -281,50 +270,6 @@ fn version_headers(cv: &CachedVersion) -> Extra<'_> {
         cache_control: None,
         header: Some((HeaderName::from_static("x-chi-table-sha256"), &cv.sha256)),
     }
-}
-
-/// The JSON views and CSV of a stored version. Every ETag is the SHA-256
-/// of its identity body (the CSV's is the table's SHA-256), so two
-/// versions with the same table still differ, and `latest` changes tag
-/// whenever it names another version.
-fn build_bodies(v: &VersionRecord) -> Result<CachedVersion, AppError> {
-    let url = version_url(&v.launch, v.head.version);
-    let summary: Value = serde_json::from_str(&v.head.summary).map_err(AppError::internal)?;
-    let verdict = summary.get("load_verdict").unwrap_or(&Value::Null);
-    let view = |light: bool, env_only: bool| -> Result<Bytes, AppError> {
-        let view = VersionView {
-            launch: &v.launch,
-            version: v.head.version,
-            url: &url,
-            csv_url: format!("{url}?format=csv"),
-            environment_url: format!("{url}/environment"),
-            job_id: v.head.job_id,
-            balloon_id: &v.head.balloon_id,
-            created_at: &v.head.created_at,
-            chi_table_sha256: &v.head.sha256,
-            provenance: (!env_only).then(|| raw(&v.provenance)).transpose()?,
-            request: (!light).then(|| raw(&v.request)).transpose()?,
-            environment: (!light).then(|| raw(&v.environment)).transpose()?,
-            result: (!env_only).then(|| raw(&v.result)).transpose()?,
-            load_verdict: (!env_only).then_some(verdict),
-        };
-        Ok(Bytes::from(
-            serde_json::to_vec(&view).map_err(AppError::internal)?,
-        ))
-    };
-    let json = |b: Bytes| Representation::hashed("application/json", b, Effort::Kept);
-    Ok(CachedVersion {
-        full: json(view(false, false)?),
-        light: json(view(true, false)?),
-        environment: json(view(false, true)?),
-        csv: Representation::tagged(
-            "text/csv; charset=utf-8",
-            v.head.sha256.clone(),
-            Bytes::from(v.csv.clone()),
-            Effort::Kept,
-        ),
-        sha256: v.head.sha256.clone(),
-    })
 }
 
 /// The stored table and the case it was designed on.
