@@ -159,7 +159,23 @@ done
 echo "bare design table $(grep -o 'sha256 [0-9a-f]*' "$work/bare.txt")"
 
 echo "== GET latest at $connections connections for $duration s, designs running"
-( for i in $(seq 1 200); do post "B-load-$i" > /dev/null || exit 0; sleep 0.2; done ) &
+# The bodies are written before the run and the feeder only runs curl, so
+# that the load generator's own processes (a python3 start per body is
+# tens of ms of CPU) do not take the cores the reads are measured on.
+python3 - "$work" << 'PY'
+import json, sys
+text = open("data/soundings/iem_raob_KTBW_1999050400Z.txt").read()
+for i in range(1, 201):
+    with open(f"{sys.argv[1]}/load-{i}.json", "w") as f:
+        json.dump({"mission": "sls-block1-reference",
+                   "balloon": {"id": f"B-load-{i}", "release_time": "1999-05-04T00:00:00Z"},
+                   "sounding": text}, f)
+PY
+( for i in $(seq 1 200); do
+    curl -fs -o /dev/null -X POST -H 'content-type: application/json' \
+        --data-binary @"$work/load-$i.json" "$base/v1/launches/bench/designs" || exit 0
+    sleep 0.2
+done ) &
 feeder=$!
 sleep 1
 wrk -t2 -c"$connections" -d"${duration}s" --latency "$base/v1/launches/bench/chi-tables/latest" | tee "$work/wrk.txt"

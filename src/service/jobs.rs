@@ -286,15 +286,29 @@ impl WorkerPool {
 }
 
 /// A design or Monte Carlo chunk holds a core for up to seconds; the
-/// async runtime's threads answer reads in microseconds. Workers run at the
-/// lowest normal priority (nice 19, and the threads they start inherit it)
-/// so that the kernel gives a core to a runtime thread at once when both
-/// want one, and `GET …/latest` stays fast while designs run (the service's
-/// promise: reads stay fast while designing).
-/// Lowering one's own priority needs no privilege; if it fails anyway the
-/// worker runs at the normal priority, with a warning.
+/// async runtime's threads answer reads in microseconds. Workers run under
+/// Linux's SCHED_IDLE policy (the threads they start inherit it): they get
+/// a core only when no normal thread wants one, and a runtime thread that
+/// wakes takes the core from them at once, so `GET …/latest` stays fast
+/// while designs run (the service's promise). At nice 19 under the normal
+/// policy a woken runtime thread could still wait out a worker's time
+/// slice, which put milliseconds on the read tail. Lowering one's own
+/// policy needs no privilege; where SCHED_IDLE is refused the worker runs
+/// at nice 19, and failing that at the normal priority, with a warning.
 fn lower_priority() {
     use thread_priority::{set_current_thread_priority, ThreadPriority};
+    #[cfg(target_os = "linux")]
+    {
+        use thread_priority::{
+            set_thread_priority_and_policy, thread_native_id, NormalThreadSchedulePolicy,
+            ThreadSchedulePolicy,
+        };
+        let idle = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
+        match set_thread_priority_and_policy(thread_native_id(), ThreadPriority::Min, idle) {
+            Ok(()) => return,
+            Err(error) => tracing::warn!(?error, "SCHED_IDLE refused; the worker runs at nice 19"),
+        }
+    }
     if let Err(error) = set_current_thread_priority(ThreadPriority::Min) {
         tracing::warn!(?error, "could not lower the design worker's priority");
     }
@@ -930,32 +944,45 @@ where
 
 #[cfg(test)]
 mod tests {
-    /// The nice value of the calling thread, from /proc/thread-self/stat
-    /// (field 19, after the parenthesised command name).
-    fn own_nice() -> i32 {
+    /// Field `n` (1-based, as proc(5) numbers them) of the calling thread's
+    /// /proc/thread-self/stat, counted after the parenthesised command name.
+    fn own_stat(n: usize) -> i64 {
         let stat = std::fs::read_to_string("/proc/thread-self/stat").expect("procfs");
         let after = &stat[stat.rfind(')').expect("comm") + 2..];
         after
             .split_whitespace()
-            .nth(16)
-            .expect("nice field")
+            .nth(n - 3)
+            .expect("stat field")
             .parse()
             .expect("a number")
     }
 
-    /// A worker thread that lowers its priority runs at nice 19 (the
-    /// lowest), and only that thread: the caller's stays where it was.
+    /// (scheduling policy, nice) of the calling thread: fields 41 and 19.
+    fn own_policy_and_nice() -> (i64, i64) {
+        (own_stat(41), own_stat(19))
+    }
+
+    /// A worker thread that lowers its priority runs under SCHED_IDLE (5 in
+    /// linux/sched.h), and only that thread: the caller's policy and nice
+    /// value stay where they were.
     #[cfg(target_os = "linux")]
     #[test]
-    fn workers_run_at_the_lowest_priority() {
-        let before = own_nice();
+    fn workers_run_under_the_idle_policy() {
+        let before = own_policy_and_nice();
+        assert_ne!(before.0, 5, "the test thread starts under a normal policy");
         let worker = std::thread::spawn(|| {
             super::lower_priority();
-            own_nice()
+            let own = own_policy_and_nice();
+            // What a worker starts (a Monte Carlo chunk's threads) inherits it.
+            let child = std::thread::spawn(own_policy_and_nice)
+                .join()
+                .expect("child");
+            (own, child)
         })
         .join()
         .expect("worker thread");
-        assert_eq!(worker, 19);
-        assert_eq!(own_nice(), before);
+        assert_eq!(worker.0 .0, 5, "SCHED_IDLE");
+        assert_eq!(worker.1 .0, 5, "inherited");
+        assert_eq!(own_policy_and_nice(), before);
     }
 }
