@@ -148,41 +148,19 @@ impl<'a> DesignCost<'a> {
     /// J at a point: 1e30 strictly outside the bounds (no simulation) or on a
     /// run failure.
     pub fn evaluate(&self, azimuth_deg: f64, pitch_rate_deg_s: f64) -> f64 {
-        let x = [azimuth_deg, pitch_rate_deg_s];
-        if !self.inside(&x) {
-            return INFEASIBLE;
-        }
-        match run_at(self.model, self.rise.as_ref(), &x, &mut NoRecorder) {
-            Ok(out) => {
-                let j = self.targets.cost(&out.separation);
-                if j.is_finite() {
-                    j
-                } else {
-                    INFEASIBLE
-                }
-            }
-            Err(_) => INFEASIBLE,
-        }
+        self.fly([azimuth_deg, pitch_rate_deg_s], &mut NoRecorder)
+            .map_or(INFEASIBLE, |(_, j)| j)
     }
-}
 
-impl DesignCost<'_> {
     /// [`DesignCost::evaluate`], recording the Chi Table candidates on the
     /// way and keeping them if this is the lowest cost yet (≈130 samples,
     /// a small cost beside the run).
     fn evaluate_recorded(&mut self, azimuth_deg: f64, pitch_rate_deg_s: f64) -> f64 {
         let x = [azimuth_deg, pitch_rate_deg_s];
-        if !self.inside(&x) {
-            return INFEASIBLE;
-        }
         let mut recorder = ChiTableRecorder::default();
-        let Ok(out) = run_at(self.model, self.rise.as_ref(), &x, &mut recorder) else {
+        let Some((out, j)) = self.fly(x, &mut recorder) else {
             return INFEASIBLE;
         };
-        let j = self.targets.cost(&out.separation);
-        if !j.is_finite() {
-            return INFEASIBLE;
-        }
         if self.best.as_ref().is_none_or(|b| j < b.cost) {
             self.best = Some(Best {
                 key: [x[0].to_bits(), x[1].to_bits()],
@@ -192,6 +170,17 @@ impl DesignCost<'_> {
             });
         }
         j
+    }
+
+    /// The run at `x` and its J, or `None` where J is 1e30: strictly
+    /// outside the bounds (no simulation), a run failure, or a non-finite J.
+    fn fly<R: Recorder>(&self, x: [f64; 2], recorder: &mut R) -> Option<(RunOutput, f64)> {
+        if !self.inside(&x) {
+            return None;
+        }
+        let out = run_at(self.model, self.rise.as_ref(), &x, recorder).ok()?;
+        let j = self.targets.cost(&out.separation);
+        j.is_finite().then_some((out, j))
     }
 
     fn inside(&self, x: &[f64; 2]) -> bool {

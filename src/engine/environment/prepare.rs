@@ -702,7 +702,7 @@ fn interpolate_temperature_k(
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::engine::environment::measured::{HeightKind, MeasuredLevel};
     use crate::engine::environment::sounding::parse_sounding_text;
@@ -764,7 +764,8 @@ mod tests {
         }
     }
 
-    fn params(b: f64, band_m: f64) -> PrepareParams {
+    /// Preparation with no geoid offset, blend fraction `b` and band `band_m`.
+    pub(in crate::engine::environment) fn params(b: f64, band_m: f64) -> PrepareParams {
         PrepareParams {
             geoid_undulation_m: 0.0,
             blend_fraction: b,
@@ -772,13 +773,14 @@ mod tests {
         }
     }
 
-    fn wind_at(env: &EnvironmentCase, h: f64) -> (f64, f64) {
+    /// The prepared wind (north, east) on the row at height `h`.
+    pub(in crate::engine::environment) fn wind_at(env: &EnvironmentCase, h: f64) -> (f64, f64) {
         let i = env
             .wind
             .altitude_m
             .iter()
             .position(|&x| (x - h).abs() < 1e-9)
-            .unwrap();
+            .unwrap_or_else(|| panic!("no row at {h}"));
         (env.wind.north_m_s[i], env.wind.east_m_s[i])
     }
 

@@ -271,6 +271,7 @@ pub fn prepare_profiler_environment(
 mod tests {
     use super::*;
     use crate::engine::environment::measured::{HeightKind, MeasuredLevel};
+    use crate::engine::environment::prepare::tests::{params, wind_at as at};
     use crate::engine::models::case::{AtmosphereCase, MonthlyMeanCase};
     use approx::assert_abs_diff_eq;
 
@@ -325,24 +326,6 @@ mod tests {
             provenance: json!({"profiler": "P1"}),
             origin: vec![],
         }
-    }
-
-    fn params(b: f64, band_m: f64) -> PrepareParams {
-        PrepareParams {
-            geoid_undulation_m: 0.0,
-            blend_fraction: b,
-            blend_band_m: band_m,
-        }
-    }
-
-    fn at(env: &EnvironmentCase, h: f64) -> (f64, f64) {
-        let i = env
-            .wind
-            .altitude_m
-            .iter()
-            .position(|&x| (x - h).abs() < 1e-9)
-            .unwrap_or_else(|| panic!("no row at {h}"));
-        (env.wind.north_m_s[i], env.wind.east_m_s[i])
     }
 
     // Tolerance of the comparisons: each value is a few multiplications and

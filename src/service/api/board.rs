@@ -26,7 +26,7 @@ use serde_json::Value;
 
 use super::ops::data_uri;
 use super::selection::append_selection;
-use super::AppState;
+use super::{require_launch, AppState};
 use crate::engine::models::case::{Case, EnvironmentCase};
 use crate::plot::svg::esc;
 use crate::plot::{self, WindProfile, WindSource};
@@ -193,9 +193,7 @@ impl BoardData {
 /// Gather the board of a launch (404 for an unknown launch).
 pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppError> {
     check_id("launch", launch)?;
-    if !st.store.launch_exists(launch).await? {
-        return Err(AppError::not_found(format!("unknown launch {launch:?}")));
-    }
+    require_launch(st, launch).await?;
     let sel = selected(&*st.store, launch).await?;
     let history = st.store.list_selections(launch).await?;
     let versions = st.store.list_versions(launch).await?;

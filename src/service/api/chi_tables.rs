@@ -12,7 +12,7 @@ use serde::Deserialize;
 use serde_json::{json, Map, Value};
 use uuid::Uuid;
 
-use super::AppState;
+use super::{no_such_version, require_launch, AppState};
 use crate::engine::design::Targets;
 use crate::engine::error::SimError;
 use crate::engine::flight::adjust::apply_slip;
@@ -38,8 +38,8 @@ pub async fn list(
 ) -> Result<Response, AppError> {
     check_id("launch", &launch)?;
     let versions = st.store.list_versions(&launch).await?;
-    if versions.is_empty() && !st.store.launch_exists(&launch).await? {
-        return Err(AppError::not_found(format!("unknown launch {launch:?}")));
+    if versions.is_empty() {
+        require_launch(&st, &launch).await?;
     }
     let mut out = Vec::with_capacity(versions.len());
     for v in versions {
@@ -84,18 +84,15 @@ pub async fn load_version(
     let which = parse_version(version)?;
     match st.store.get_version(launch, which).await? {
         Some(v) => Ok(v),
-        None => {
-            if st.store.launch_exists(launch).await? {
-                Err(AppError::not_found(match which {
-                    VersionSelector::Latest => format!("launch {launch:?} has no chi table yet"),
-                    VersionSelector::Number(n) => {
-                        format!("launch {launch:?} has no chi table version {n}")
-                    }
-                }))
-            } else {
-                Err(AppError::not_found(format!("unknown launch {launch:?}")))
-            }
-        }
+        None => Err(no_such_version(
+            st,
+            launch,
+            &match which {
+                VersionSelector::Latest => "no chi table yet".to_string(),
+                VersionSelector::Number(n) => format!("no chi table version {n}"),
+            },
+        )
+        .await),
     }
 }
 

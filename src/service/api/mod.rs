@@ -297,6 +297,24 @@ pub fn router(state: AppState) -> Router {
         .with_state(state)
 }
 
+/// 404 `unknown launch` unless the store knows the launch.
+async fn require_launch(st: &AppState, launch: &str) -> Result<(), AppError> {
+    if st.store.launch_exists(launch).await? {
+        Ok(())
+    } else {
+        Err(AppError::not_found(format!("unknown launch {launch:?}")))
+    }
+}
+
+/// The 404 of a version the launch lacks (`what`, e.g. "no chi table yet"),
+/// or `unknown launch` when the launch itself is unknown.
+async fn no_such_version(st: &AppState, launch: &str, what: &str) -> AppError {
+    match require_launch(st, launch).await {
+        Ok(()) => AppError::not_found(format!("launch {launch:?} has {what}")),
+        Err(e) => e,
+    }
+}
+
 async fn fallback(req: Request) -> AppError {
     AppError::not_found(format!("no route {} {}", req.method(), req.uri().path()))
 }

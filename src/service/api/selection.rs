@@ -23,7 +23,7 @@ use tracing::Instrument;
 use uuid::Uuid;
 
 use super::chi_tables::{respond_version, version_url, FormatQuery};
-use super::AppState;
+use super::{no_such_version, require_launch, AppState};
 use crate::service::auth::Caller;
 use crate::service::checks::{selected, Selected};
 use crate::service::error::{ApiJson, ApiPath, ApiQuery, AppError};
@@ -89,9 +89,7 @@ pub async fn append_selection(
             "must not contain control characters other than newline and tab",
         ));
     }
-    if !st.store.launch_exists(launch).await? {
-        return Err(AppError::not_found(format!("unknown launch {launch:?}")));
-    }
+    require_launch(st, launch).await?;
     let stored = st
         .store
         .select_version(NewSelection {
@@ -168,9 +166,7 @@ pub async fn get_selection(
     ApiPath(launch): ApiPath<String>,
 ) -> Result<Response, AppError> {
     check_id("launch", &launch)?;
-    if !st.store.launch_exists(&launch).await? {
-        return Err(AppError::not_found(format!("unknown launch {launch:?}")));
-    }
+    require_launch(&st, &launch).await?;
     let history = st.store.list_selections(&launch).await?;
     let sel = selected(&*st.store, &launch).await?;
     Ok(Json(json!({
@@ -191,11 +187,7 @@ pub async fn get_selected(
 ) -> Result<Response, AppError> {
     check_id("launch", &launch)?;
     let Some(sel) = selected(&*st.store, &launch).await? else {
-        return Err(if st.store.launch_exists(&launch).await? {
-            AppError::not_found(format!("launch {launch:?} has no chi table yet"))
-        } else {
-            AppError::not_found(format!("unknown launch {launch:?}"))
-        });
+        return Err(no_such_version(&st, &launch, "no chi table yet").await);
     };
     let mut resp = respond_version(&st, &launch, &sel.version.to_string(), &q, &headers).await?;
     let h = resp.headers_mut();
@@ -240,9 +232,7 @@ pub async fn list_assessments(
     ApiPath(launch): ApiPath<String>,
 ) -> Result<Response, AppError> {
     check_id("launch", &launch)?;
-    if !st.store.launch_exists(&launch).await? {
-        return Err(AppError::not_found(format!("unknown launch {launch:?}")));
-    }
+    require_launch(&st, &launch).await?;
     let all = st.store.list_assessments(&launch).await?;
     Ok(Json(json!({
         "launch": launch,
