@@ -140,7 +140,8 @@ impl CachedVersion {
 
 #[derive(Debug, Default)]
 struct Inner {
-    bodies: HashMap<(String, i64), Arc<CachedVersion>>,
+    /// By launch, then version: looked up by `&str` without allocating.
+    bodies: HashMap<String, HashMap<i64, Arc<CachedVersion>>>,
     order: VecDeque<(String, i64)>,
     bytes: usize,
     latest: HashMap<String, i64>,
@@ -193,7 +194,8 @@ impl VersionCache {
     pub fn get(&self, launch: &str, version: i64) -> Option<Arc<CachedVersion>> {
         self.lock()
             .bodies
-            .get(&(launch.to_string(), version))
+            .get(launch)
+            .and_then(|by_version| by_version.get(&version))
             .cloned()
     }
 
@@ -223,14 +225,25 @@ impl VersionCache {
         let mut g = self.lock();
         let key = (launch.to_string(), version);
         g.bytes += v.bytes();
-        match g.bodies.insert(key.clone(), v) {
+        match g
+            .bodies
+            .entry(launch.to_string())
+            .or_default()
+            .insert(version, v)
+        {
             None => g.order.push_back(key),
             Some(old) => g.bytes -= old.bytes(),
         }
         while g.order.len() > self.capacity || (g.bytes > self.max_bytes && g.order.len() > 1) {
-            if let Some(old) = g.order.pop_front() {
-                if let Some(b) = g.bodies.remove(&old) {
-                    g.bytes -= b.bytes();
+            if let Some((launch, version)) = g.order.pop_front() {
+                if let Some(by_version) = g.bodies.get_mut(&launch) {
+                    let gone = by_version.remove(&version);
+                    if by_version.is_empty() {
+                        g.bodies.remove(&launch);
+                    }
+                    if let Some(b) = gone {
+                        g.bytes -= b.bytes();
+                    }
                 }
             }
         }
@@ -318,6 +331,48 @@ mod tests {
         c.put("L", 4, body("dd"));
         c.put("L", 5, body("eeee"));
         assert!(c.get("L", 4).is_some() && c.get("L", 5).is_some());
+    }
+
+    #[test]
+    fn launches_are_kept_apart_and_evicted_in_insertion_order() {
+        let c = VersionCache::new(3, usize::MAX);
+        let body = |t: &str| {
+            let mut b = Arc::into_inner(body(t)).unwrap();
+            b.sha256 = t.to_string();
+            Arc::new(b)
+        };
+        c.put("L", 1, body("L1"));
+        c.put("M", 1, body("M1"));
+        c.put("L", 2, body("L2"));
+        let tag = |launch, v| c.get(launch, v).map(|b| b.sha256.clone());
+        assert_eq!(tag("L", 1).as_deref(), Some("L1"));
+        assert_eq!(
+            tag("M", 1).as_deref(),
+            Some("M1"),
+            "same number, other launch"
+        );
+        assert_eq!(tag("M", 2), None);
+        c.put("M", 2, body("M2"));
+        assert_eq!(
+            tag("L", 1),
+            None,
+            "the oldest insert goes, whatever its launch"
+        );
+        assert_eq!(tag("M", 1).as_deref(), Some("M1"));
+        c.put("N", 1, body("N1"));
+        c.put("N", 2, body("N2"));
+        assert_eq!(tag("M", 1), None);
+        assert_eq!(tag("L", 2), None, "L's last version gone");
+        assert_eq!(
+            c.lock().bodies.len(),
+            2,
+            "and L itself with it: {:?}",
+            c.lock().bodies.keys()
+        );
+        // A launch emptied and filled again is kept as new.
+        c.put("L", 3, body("L3"));
+        assert_eq!(tag("L", 3).as_deref(), Some("L3"));
+        assert_eq!(tag("M", 2), None);
     }
 
     #[test]

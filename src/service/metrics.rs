@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::{Mutex, RwLock};
 
 /// A histogram with fixed upper bounds (seconds or counts).
 #[derive(Debug)]
@@ -77,11 +77,17 @@ const DESIGN_BOUNDS: &[f64] = &[
 ];
 const ITERATION_BOUNDS: &[f64] = &[1.0, 2.0, 3.0, 5.0, 8.0, 13.0, 20.0, 50.0, 100.0, 200.0];
 
+/// Request latency histograms by method, then route, then status.
+type HttpSeries = BTreeMap<String, BTreeMap<String, BTreeMap<u16, Histogram>>>;
+
 /// The service's metrics.
 #[derive(Debug)]
 pub struct Metrics {
     replica: String,
-    http: Mutex<BTreeMap<(String, String, u16), Histogram>>,
+    /// Request latency by method, route and status. Nested so that a
+    /// request that finds its histogram (every one but the first of its
+    /// kind) looks it up by `&str` under the read lock, without allocating.
+    http: RwLock<HttpSeries>,
     /// Wall time of a design, accepted by a worker to stored (s).
     pub design_duration_s: Histogram,
     /// Powell iterations of finished designs.
@@ -163,7 +169,7 @@ impl Metrics {
     pub fn new(replica: &str) -> Self {
         Metrics {
             replica: replica.replace(['"', '\\', '\n'], "_"),
-            http: Mutex::new(BTreeMap::new()),
+            http: RwLock::new(BTreeMap::new()),
             design_duration_s: Histogram::new(DESIGN_BOUNDS),
             design_iterations: Histogram::new(ITERATION_BOUNDS),
             finished: Mutex::new(BTreeMap::new()),
@@ -198,8 +204,23 @@ pub struct Gauges {
 impl Metrics {
     /// Record one HTTP request (route = the matched path template).
     pub fn observe_http(&self, method: &str, route: &str, status: u16, seconds: f64) {
-        let mut m = self.http.lock().unwrap_or_else(|e| e.into_inner());
-        m.entry((method.to_string(), route.to_string(), status))
+        {
+            let m = self.http.read().unwrap_or_else(|e| e.into_inner());
+            if let Some(h) = m
+                .get(method)
+                .and_then(|r| r.get(route))
+                .and_then(|s| s.get(&status))
+            {
+                h.observe(seconds);
+                return;
+            }
+        }
+        let mut m = self.http.write().unwrap_or_else(|e| e.into_inner());
+        m.entry(method.to_string())
+            .or_default()
+            .entry(route.to_string())
+            .or_default()
+            .entry(status)
             .or_insert_with(|| Histogram::new(HTTP_BOUNDS))
             .observe(seconds);
     }
@@ -336,11 +357,15 @@ impl Metrics {
             "# HELP chango_http_request_duration_seconds HTTP request latency by route.\n\
              # TYPE chango_http_request_duration_seconds histogram\n",
         );
-        for ((method, route, status), h) in
-            self.http.lock().unwrap_or_else(|e| e.into_inner()).iter()
-        {
-            let labels = format!("{r},method=\"{method}\",route=\"{route}\",status=\"{status}\"");
-            h.render(&mut out, "chango_http_request_duration_seconds", &labels);
+        let http = self.http.read().unwrap_or_else(|e| e.into_inner());
+        for (method, routes) in http.iter() {
+            for (route, statuses) in routes {
+                for (status, h) in statuses {
+                    let labels =
+                        format!("{r},method=\"{method}\",route=\"{route}\",status=\"{status}\"");
+                    h.render(&mut out, "chango_http_request_duration_seconds", &labels);
+                }
+            }
         }
         out
     }
@@ -349,6 +374,37 @@ impl Metrics {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Series of one method, route or status stay apart, repeat requests
+    /// add to their series, and the text is sorted by method, route, status.
+    #[test]
+    fn http_series_accumulate_apart_in_order() {
+        let m = Metrics::new("r");
+        for (method, route, status) in [
+            ("POST", "/a", 202),
+            ("GET", "/b", 404),
+            ("GET", "/b", 200),
+            ("GET", "/a", 200),
+            ("GET", "/b", 200),
+        ] {
+            m.observe_http(method, route, status, 0.001);
+        }
+        let t = m.render(&Gauges::default());
+        let counts: Vec<&str> = t
+            .lines()
+            .filter(|l| l.starts_with("chango_http_request_duration_seconds_count"))
+            .collect();
+        assert_eq!(
+            counts,
+            [
+                "chango_http_request_duration_seconds_count{r,method=\"GET\",route=\"/a\",status=\"200\"} 1",
+                "chango_http_request_duration_seconds_count{r,method=\"GET\",route=\"/b\",status=\"200\"} 2",
+                "chango_http_request_duration_seconds_count{r,method=\"GET\",route=\"/b\",status=\"404\"} 1",
+                "chango_http_request_duration_seconds_count{r,method=\"POST\",route=\"/a\",status=\"202\"} 1",
+            ]
+            .map(|l| l.replace("{r,", "{replica=\"r\","))
+        );
+    }
 
     #[test]
     fn histogram_is_cumulative() {

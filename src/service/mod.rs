@@ -164,7 +164,7 @@ impl Application {
             store.clone(),
             Duration::from_secs_f64(settings.failed_request_retention_h * 3600.0),
         ));
-        let state = AppState {
+        let state = AppState::new(api::Shared {
             store: store.clone(),
             store_health: guarded,
             missions,
@@ -176,7 +176,7 @@ impl Application {
             plots: Arc::default(),
             auth: Arc::new(Auth::new(tokens, settings.tokens_file.clone())),
             settings: settings.clone(),
-        };
+        });
         let missions_n = state.missions.len();
         let state_backend = state.store.backend().as_str();
         let router = api::router(state);
