@@ -33,6 +33,9 @@
 //! time and the cause. Inside a design a run failure scores J = 1e30.
 #![warn(missing_docs)]
 
+mod cli;
 pub mod engine;
 pub mod plot;
 pub mod service;
+
+pub use cli::main as cli_main;

@@ -7,8 +7,8 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 
-use chango::engine::design::{design, DesignOptions, DesignResult, Solver, SolverKind};
-use chango::engine::models::model::Model;
+use crate::engine::design::{design, DesignOptions, DesignResult, Solver, SolverKind};
+use crate::engine::models::model::Model;
 
 use super::CaseSource;
 

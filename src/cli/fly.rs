@@ -13,16 +13,16 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use chango::engine::design::engine_out_fit::{
+use crate::engine::design::engine_out_fit::{
     default_engine_out_times_s, fit_engine_out, EngineOutFit, FitOptions, FitSolver,
 };
-use chango::engine::design::{design, DesignOptions};
-use chango::engine::flight::adjust;
-use chango::engine::flight::fly::{engine_out_table, fly_table, EngineOut, EngineOutTable};
-use chango::engine::flight::verdict::{load_verdict, LoadVerdict, RangeQuantity, Verdict};
-use chango::engine::models::case::{Case, EngineOutCase};
-use chango::engine::models::model::Model;
-use chango::engine::reference::MissionData;
+use crate::engine::design::{design, DesignOptions};
+use crate::engine::flight::adjust;
+use crate::engine::flight::fly::{engine_out_table, fly_table, EngineOut, EngineOutTable};
+use crate::engine::flight::verdict::{load_verdict, LoadVerdict, RangeQuantity, Verdict};
+use crate::engine::models::case::{Case, EngineOutCase};
+use crate::engine::models::model::Model;
+use crate::engine::reference::MissionData;
 
 use super::{read_case, read_table, CaseSource};
 
@@ -154,7 +154,7 @@ pub fn run_fly(args: FlyArgs) -> Result<()> {
     let limits = match &args.limits_from {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
-            let data: MissionData = chango::engine::models::case::parse_json(&text)
+            let data: MissionData = crate::engine::models::case::parse_json(&text)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
             data.check()
                 .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;

@@ -1,5 +1,10 @@
-//! The `chango` command line, one file per command family; `main.rs`
-//! parses and dispatches. The helpers here are shared by the families.
+//! The `chango` command line, one file per command family; this file
+//! parses and dispatches ([`main`]), and holds the helpers the families
+//! share. It is part of the library, with `src/main.rs` only calling
+//! [`main`], so the binary compiles nothing of its own: a binary crate
+//! calling into the library makes its own copies of every generic the
+//! calls reach (the simulation loop, the server's futures, the store),
+//! 30 s of a fresh release build's critical path.
 
 pub mod design;
 pub mod fly;
@@ -11,12 +16,12 @@ pub mod simulate;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use clap::Args;
+use clap::{Args, Parser, Subcommand};
 
-use chango::engine::environment;
-use chango::engine::flight::chi_table::ChiTable;
-use chango::engine::models::case::Case;
-use chango::engine::reference::MissionData;
+use crate::engine::environment;
+use crate::engine::flight::chi_table::ChiTable;
+use crate::engine::models::case::Case;
+use crate::engine::reference::MissionData;
 
 /// Where a case comes from: a case file, or the embedded reference mission
 /// on a month's mean environment.
@@ -87,7 +92,7 @@ impl CaseSource {
 fn profiler_environment(
     path: &Path,
     case: &Case,
-) -> Result<chango::engine::models::case::EnvironmentCase> {
+) -> Result<crate::engine::models::case::EnvironmentCase> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut winds = environment::parse_profile_text(&text, None)
@@ -137,5 +142,76 @@ pub fn read_table(p: &Path) -> Result<ChiTable> {
         Ok(t)
     } else {
         Ok(ChiTable::from_csv(&text)?)
+    }
+}
+
+#[derive(Parser)]
+#[command(
+    name = "chango",
+    version,
+    about = "Day-of-launch Chi Table design for the SLS boost stage"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one simulation at a design point and print events and separation state.
+    Simulate(simulate::SimulateArgs),
+    /// Design a Chi Table; writes result.json and chi_table.csv.
+    Design(design::DesignArgs),
+    /// Print the complete case file that `design` with the same flags runs.
+    Case {
+        #[command(flatten)]
+        source: CaseSource,
+    },
+    /// Fly a Chi Table (result.json or CSV) under a case's environment,
+    /// optionally slip-adjusted and with an engine out (the engine-out
+    /// flight of docs/MODEL.md §9: the table up to t_eo, the modified table after).
+    Fly(fly::FlyArgs),
+    /// Apply the launch-slip yaw bias and/or engine-out I-Loads to a table
+    /// (the table as the flight software holds it after the engine out).
+    Adjust(fly::AdjustArgs),
+    /// Design, then fit the engine-out pitch coefficients (c1, c2) over
+    /// engine-out cases, each flown as the engine-out flight.
+    FitEngineOut(fly::FitEngineOutArgs),
+    /// Write SVG plots: a Chi Table, an assessment, the design space, the winds.
+    Plot {
+        #[command(subcommand)]
+        plot: plot::PlotCommand,
+    },
+    /// Run a Monte Carlo set on the reference mission: dispersed designs, each
+    /// table flown on a later wind; writes cases.jsonl, summary.json and plots.
+    Montecarlo(montecarlo::MonteCarloArgs),
+    /// Run the HTTP service (defaults: 127.0.0.1:8080, ./chango.db, the reference mission).
+    Serve(serve::ServeArgs),
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Simulate(args) => simulate::run(args),
+        Command::Design(args) => design::run(args),
+        Command::Case { source } => design::run_case(source),
+        Command::Fly(args) => fly::run_fly(args),
+        Command::Adjust(args) => fly::run_adjust(args),
+        Command::FitEngineOut(args) => fly::run_fit_engine_out(args),
+        Command::Plot { plot } => plot::run(plot),
+        Command::Montecarlo(args) => montecarlo::run(args),
+        Command::Serve(args) => serve::run(args),
+    }
+}
+
+/// The `chango` command line: parse the arguments, run the command, and
+/// exit with 2 on an error (74 on an I/O error), the message on stderr.
+pub fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("error: {e:#}");
+        std::process::exit(match e.downcast_ref::<std::io::Error>() {
+            Some(_) => 74,
+            None => 2,
+        });
     }
 }

@@ -7,10 +7,10 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use chango::engine::design::SolverKind;
-use chango::engine::montecarlo::{self, Dispersions, MonteCarlo, SetSpec, Summary};
-use chango::engine::reference::MissionData;
-use chango::plot;
+use crate::engine::design::SolverKind;
+use crate::engine::montecarlo::{self, Dispersions, MonteCarlo, SetSpec, Summary};
+use crate::engine::reference::MissionData;
+use crate::plot;
 
 // The flags of `chango montecarlo` (its help text is on the subcommand).
 #[derive(Args)]
@@ -115,7 +115,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
         Some(p) => {
             let text =
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            chango::engine::models::case::parse_json::<Dispersions>(&text)
+            crate::engine::models::case::parse_json::<Dispersions>(&text)
                 .with_context(|| format!("dispersions file {}", p.display()))?
         }
         None => Dispersions::default(),

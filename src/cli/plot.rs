@@ -7,12 +7,12 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Subcommand;
 
-use chango::engine::design::{design, DesignOptions};
-use chango::engine::environment;
-use chango::engine::flight::fly::fly_table;
-use chango::engine::models::case::Case;
-use chango::engine::models::model::Model;
-use chango::plot;
+use crate::engine::design::{design, DesignOptions};
+use crate::engine::environment;
+use crate::engine::flight::fly::fly_table;
+use crate::engine::models::case::Case;
+use crate::engine::models::model::Model;
+use crate::plot;
 
 use super::{read_case, read_table, CaseSource};
 

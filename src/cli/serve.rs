@@ -6,10 +6,10 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use chango::service::auth::Tokens;
-use chango::service::config::Settings;
-use chango::service::missions::Missions;
-use chango::service::{server, telemetry, Application};
+use crate::service::auth::Tokens;
+use crate::service::config::Settings;
+use crate::service::missions::Missions;
+use crate::service::{server, telemetry, Application};
 
 /// Flags of `chango serve` (each also settable in the file or by `CHANGO_*`).
 #[derive(Debug, Clone, Default, clap::Args)]

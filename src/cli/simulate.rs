@@ -5,8 +5,8 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 
-use chango::engine::flight::sim::{simulate, Guidance, NoRecorder, RunOptions};
-use chango::engine::models::model::Model;
+use crate::engine::flight::sim::{simulate, Guidance, NoRecorder, RunOptions};
+use crate::engine::models::model::Model;
 
 use super::CaseSource;
 
