@@ -34,7 +34,7 @@
 #![warn(missing_docs)]
 
 mod cli;
-pub mod engine;
+pub use chango_engine as engine;
 pub mod plot;
 pub mod service;
 

@@ -13,6 +13,8 @@
 //! - [`reference`](mod@reference): the assembled reference mission;
 //! - [`montecarlo`]: Monte Carlo sets and their random numbers.
 
+#![warn(missing_docs)]
+
 pub mod constants;
 pub mod error;
 pub mod table;

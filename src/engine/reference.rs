@@ -6,7 +6,7 @@
 //! value and its source is listed in `data/missions/README.md`. Its monthly
 //! means are the Cape Canaveral RRA tables (winds: 2006 Table I to 70 km;
 //! thermodynamics: 2019 Table II to 30 km, USSA-76 above), built at load time
-//! by [`crate::engine::data::rra`].
+//! by [`crate::data::rra`].
 
 use serde::{Deserialize, Serialize};
 
@@ -16,8 +16,8 @@ use super::environment::{
 };
 use super::error::CaseError;
 use super::flight::verdict::LoadLimits;
-use crate::engine::data::rra;
-use crate::engine::models::case::{
+use crate::data::rra;
+use crate::models::case::{
     AtmosphereCase, Case, EnvironmentCase, MissionCase, MonthlyMeanCase, VehicleCase, WindCase,
 };
 

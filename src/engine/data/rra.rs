@@ -309,7 +309,7 @@ pub enum RraError {
 /// The mission's mean monthly profile: the case file's `monthly_mean`
 /// object (MODEL.md section 12). Altitudes are ellipsoidal heights, strictly
 /// increasing; winds are the direction the air moves toward.
-pub use crate::engine::models::case::MonthlyMeanCase as MeanProfile;
+pub use crate::models::case::MonthlyMeanCase as MeanProfile;
 
 /// Why a [`MeanProfile`] is not a usable table (MODEL.md section 4 rules).
 #[derive(Debug, Clone, PartialEq, Eq, Error)]

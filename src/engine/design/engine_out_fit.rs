@@ -2,12 +2,12 @@
 //! (MODEL.md §9): the coefficient set that minimises the summed §6 cost at
 //! SRB separation over a set of engine-out times, each case flown as the
 //! engine-out flight (the table up to t_eo, the modified table after; see
-//! [`crate::engine::flight::fly`]).
+//! [`crate::flight::fly`]).
 //!
 //! The objective is a sum of squares, two residuals per case,
 //! r = (sqrt(w_h) (hdot - hdot_d)/hdot_d, sqrt(w_psi) wrap180(psi - psi_d)/psi_d),
 //! so it is handed to the generic least-squares solver
-//! ([`crate::engine::solvers::lsq`], Levenberg–Marquardt) in variables
+//! ([`crate::solvers::lsq`], Levenberg–Marquardt) in variables
 //! scaled by the heritage initial steps (1e-5 deg/ft, 1e-10 deg/ft^2),
 //! each case a residual block flown on the worker threads. The heritage
 //! Powell on the same summed cost stays available
@@ -15,7 +15,7 @@
 //!
 //! Each case's flight up to t_eo does not depend on (c1, c2): it is flown
 //! once, and every evaluation continues it from its checkpoint at t_eo
-//! (bit for bit the flight [`crate::engine::flight::fly::fly_table`] makes, which
+//! (bit for bit the flight [`crate::flight::fly::fly_table`] makes, which
 //! the tests check).
 
 use std::ops::ControlFlow;
@@ -25,17 +25,17 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::{SeparationErrors, Targets};
-use crate::engine::error::CaseError;
-use crate::engine::flight::adjust::apply_engine_out;
-use crate::engine::flight::chi_table::ChiTable;
-use crate::engine::flight::fly::{engine_out_checkpoint, fly_from_checkpoint, FlyError};
-use crate::engine::flight::sim::{Checkpoint, SeparationState};
-use crate::engine::models::case::EngineOutCase;
-use crate::engine::models::model::Model;
-use crate::engine::solvers::lsq::{
+use crate::error::CaseError;
+use crate::flight::adjust::apply_engine_out;
+use crate::flight::chi_table::ChiTable;
+use crate::flight::fly::{engine_out_checkpoint, fly_from_checkpoint, FlyError};
+use crate::flight::sim::{Checkpoint, SeparationState};
+use crate::models::case::EngineOutCase;
+use crate::models::model::Model;
+use crate::solvers::lsq::{
     self, Differences, LeastSquaresProblem, LsqReport, LsqSettings, LsqStatus,
 };
-use crate::engine::solvers::optim::{self, CostFunction, PowellSettings, PowellStatus, INFEASIBLE};
+use crate::solvers::optim::{self, CostFunction, PowellSettings, PowellStatus, INFEASIBLE};
 
 /// The heritage initial steps of the fit (MODEL.md §9), also the scale of
 /// the least-squares variables: (1e-5 deg/ft, 1e-10 deg/ft^2).
@@ -470,7 +470,7 @@ pub fn fit_engine_out(
         let checkpoint = cp.map_err(|error| FitError::Flight { t_eo_s, error })?;
         cases.push(Case {
             t_eo_s,
-            dh_eo_ft: checkpoint.delta_altitude_m() / crate::engine::constants::M_PER_FT,
+            dh_eo_ft: checkpoint.delta_altitude_m() / crate::constants::M_PER_FT,
             checkpoint,
         });
     }
@@ -592,7 +592,7 @@ pub fn fit_engine_out(
         evaluations,
         flights: problem.flights.load(Ordering::Relaxed),
         wall_s: t0.elapsed().as_secs_f64(),
-        table_flown: crate::engine::flight::fly::EngineOutTable::Modified
+        table_flown: crate::flight::fly::EngineOutTable::Modified
             .as_str()
             .to_string(),
         cases,

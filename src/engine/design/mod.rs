@@ -1,7 +1,7 @@
 //! The design problem (MODEL.md §6) and the design result (§7, §12).
 //!
 //! The cost over (launch azimuth, pitch rate) knows nothing of Powell; the
-//! minimiser in [`crate::engine::solvers::optim`] knows nothing of rockets. An
+//! minimiser in [`crate::solvers::optim`] knows nothing of rockets. An
 //! observer passed in by the caller sees every Powell iteration (progress,
 //! cancellation) and, optionally, every evaluated point.
 
@@ -14,15 +14,15 @@ use thiserror::Error;
 
 use super::constants::wrap180_deg;
 use super::error::{CaseError, SimError};
-use crate::engine::flight::chi_table::{ChiTable, ChiTableRecorder};
-use crate::engine::flight::sim::{
+use crate::flight::chi_table::{ChiTable, ChiTableRecorder};
+use crate::flight::sim::{
     simulate, EventTime, Guidance, NoRecorder, Recorder, RunOptions, RunOutput, SeparationState,
     VerticalRise,
 };
-use crate::engine::models::case::{Case, DesignPoint};
-use crate::engine::models::model::Model;
-use crate::engine::solvers::newton::{self, NewtonSettings, NewtonStatus};
-use crate::engine::solvers::optim::{
+use crate::models::case::{Case, DesignPoint};
+use crate::models::model::Model;
+use crate::solvers::newton::{self, NewtonSettings, NewtonStatus};
+use crate::solvers::optim::{
     self, CostFunction, IterationReport, Observer, PowellSettings, PowellStatus, INFEASIBLE,
 };
 
@@ -250,7 +250,7 @@ pub enum NotConverged {
 
 /// Which minimiser designs: the heritage Powell (MODEL.md §6, the default
 /// for every day-of-launch design) or the Newton–Broyden root finder on
-/// the two targets (docs/MODEL.md §13.1; [`crate::engine::solvers::newton`]).
+/// the two targets (docs/MODEL.md §13.1; [`crate::solvers::newton`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolverKind {
@@ -796,8 +796,8 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::flight::sim::Sample;
-    use crate::engine::reference::MissionData;
+    use crate::flight::sim::Sample;
+    use crate::reference::MissionData;
 
     /// What a Powell design keeps instead of flying again (the costs of
     /// points it is asked for again, the shared vertical rise, the

@@ -45,7 +45,7 @@ use super::measured::{
     TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
 };
 use super::sounding::{parse_sounding_text, parse_wyoming_text};
-use crate::engine::constants::{M_PER_FT, M_S_PER_KT};
+use crate::constants::{M_PER_FT, M_S_PER_KT};
 
 /// Smallest IEM pressure that is the missing-value sentinel, hPa.
 pub const IEM_MISSING_PRESSURE_HPA: f64 = 9999.0;

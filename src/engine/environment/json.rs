@@ -34,9 +34,9 @@ use super::measured::{
     LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile, PressureUnit, SpeedUnit,
     TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
 };
-use crate::engine::constants::{M_PER_FT, M_S_PER_KT};
-use crate::engine::error::CaseError;
-use crate::engine::models::case::parse_json;
+use crate::constants::{M_PER_FT, M_S_PER_KT};
+use crate::error::CaseError;
+use crate::models::case::parse_json;
 
 /// One level of the JSON body. Every field is optional here so that
 /// [`MeasuredProfileJson::to_profile`] can name what is missing or mixed.

@@ -28,8 +28,8 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::engine::constants::{M_PER_FT, M_S_PER_KT};
-use crate::engine::data::ussa76::GEOPOTENTIAL_EARTH_RADIUS_M;
+use crate::constants::{M_PER_FT, M_S_PER_KT};
+use crate::data::ussa76::GEOPOTENTIAL_EARTH_RADIUS_M;
 
 /// Largest accepted wind speed, m/s (MODEL.md is silent; 150 m/s is above
 /// any jet-stream core ever measured, about 110 m/s, so a larger value is a

@@ -46,8 +46,8 @@
 use super::measured::{
     origin_of, short_number, GivenUnits, HeightKind, MeasuredError, MeasuredProfile,
 };
-use crate::engine::constants::{G0_M_S2, GAMMA_AIR, R_AIR_J_KG_K};
-use crate::engine::data::ussa76::{ussa76, GEOPOTENTIAL_EARTH_RADIUS_M};
+use crate::constants::{G0_M_S2, GAMMA_AIR, R_AIR_J_KG_K};
+use crate::data::ussa76::{ussa76, GEOPOTENTIAL_EARTH_RADIUS_M};
 
 /// Lowest plausible air temperature, K: the coldest air measured anywhere
 /// in the atmosphere below 100 km is the summer polar mesopause (about

@@ -60,15 +60,15 @@ use serde_json::json;
 use thiserror::Error;
 
 use super::measured::{ellipsoidal_height_m, MeasuredError, MeasuredProfile, MIN_COMPLETE_LEVELS};
-use crate::engine::constants::R_AIR_J_KG_K;
-use crate::engine::data::rra::{MeanProfileError, MAX_GEOID_UNDULATION_M};
-use crate::engine::data::ussa76::{ussa76, MAX_ALTITUDE_M, MIN_ALTITUDE_M};
-use crate::engine::error::CaseError;
-use crate::engine::models::atmosphere::{Atmosphere, Wind};
-use crate::engine::models::case::{
+use crate::constants::R_AIR_J_KG_K;
+use crate::data::rra::{MeanProfileError, MAX_GEOID_UNDULATION_M};
+use crate::data::ussa76::{ussa76, MAX_ALTITUDE_M, MIN_ALTITUDE_M};
+use crate::error::CaseError;
+use crate::models::atmosphere::{Atmosphere, Wind};
+use crate::models::case::{
     AtmosphereCase, EnvironmentCase, MissionCase, MonthlyMeanCase, WindCase,
 };
-use crate::engine::table::{Table, TableError};
+use crate::table::{Table, TableError};
 
 /// Top of the grid laid above h_top, m (docs/MODEL.md §11: 100 km).
 pub const GRID_TOP_M: f64 = 100_000.0;
@@ -704,8 +704,8 @@ fn interpolate_temperature_k(
 #[cfg(test)]
 pub(super) mod tests {
     use super::*;
-    use crate::engine::environment::measured::{HeightKind, MeasuredLevel};
-    use crate::engine::environment::sounding::parse_sounding_text;
+    use crate::environment::measured::{HeightKind, MeasuredLevel};
+    use crate::environment::sounding::parse_sounding_text;
     use approx::{assert_abs_diff_eq, assert_relative_eq};
     use rstest::rstest;
 
@@ -765,7 +765,7 @@ pub(super) mod tests {
     }
 
     /// Preparation with no geoid offset, blend fraction `b` and band `band_m`.
-    pub(in crate::engine::environment) fn params(b: f64, band_m: f64) -> PrepareParams {
+    pub(in crate::environment) fn params(b: f64, band_m: f64) -> PrepareParams {
         PrepareParams {
             geoid_undulation_m: 0.0,
             blend_fraction: b,
@@ -774,7 +774,7 @@ pub(super) mod tests {
     }
 
     /// The prepared wind (north, east) on the row at height `h`.
-    pub(in crate::engine::environment) fn wind_at(env: &EnvironmentCase, h: f64) -> (f64, f64) {
+    pub(in crate::environment) fn wind_at(env: &EnvironmentCase, h: f64) -> (f64, f64) {
         let i = env
             .wind
             .altitude_m
@@ -1088,7 +1088,7 @@ pub(super) mod tests {
         let tampa = include_str!("../../../data/soundings/iem_raob_KTBW_1999050400Z.txt");
         let p = parse_sounding_text(tampa).unwrap();
         let n_g = -28.0;
-        let mm = crate::engine::data::rra::cape_canaveral_monthly_mean(5, n_g).unwrap();
+        let mm = crate::data::rra::cape_canaveral_monthly_mean(5, n_g).unwrap();
         let pr = PrepareParams {
             geoid_undulation_m: n_g,
             ..PrepareParams::default()

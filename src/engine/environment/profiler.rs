@@ -45,9 +45,9 @@ use serde_json::json;
 use super::measured::{ellipsoidal_height_m, origin_of, MeasuredError, MeasuredProfile};
 use super::plausible::{shear_too_large, MAX_WIND_SHEAR_PER_S, SHEAR_WIND_TOLERANCE_M_S};
 use super::prepare::{MeanEval, MeanSource, PrepareError, PrepareParams};
-use crate::engine::models::atmosphere::{Atmosphere, Wind};
-use crate::engine::models::case::{EnvironmentCase, WindCase};
-use crate::engine::table::Table;
+use crate::models::atmosphere::{Atmosphere, Wind};
+use crate::models::case::{EnvironmentCase, WindCase};
+use crate::table::Table;
 
 /// The join fraction at `distance_m` beyond the profiler's end: §11's
 /// s = min(1, d/H), 1 when H = 0.
@@ -270,9 +270,9 @@ pub fn prepare_profiler_environment(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::environment::measured::{HeightKind, MeasuredLevel};
-    use crate::engine::environment::prepare::tests::{params, wind_at as at};
-    use crate::engine::models::case::{AtmosphereCase, MonthlyMeanCase};
+    use crate::environment::measured::{HeightKind, MeasuredLevel};
+    use crate::environment::prepare::tests::{params, wind_at as at};
+    use crate::models::case::{AtmosphereCase, MonthlyMeanCase};
     use approx::assert_abs_diff_eq;
 
     /// The balloon's wind: w_n = 2 + h/1000, w_e = -3 + h/4000 (linear, so
@@ -479,7 +479,7 @@ mod tests {
         // profiler's, refused naming the first level with a pressure.
         let mut p = profiler();
         for i in [0, 1] {
-            let air = crate::engine::data::ussa76::ussa76(p.levels[i].height_m).unwrap();
+            let air = crate::data::ussa76::ussa76(p.levels[i].height_m).unwrap();
             p.levels[i].pressure_pa = Some(air.pressure_pa);
             p.levels[i].temperature_k = Some(air.temperature_k);
         }

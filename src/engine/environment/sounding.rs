@@ -44,7 +44,7 @@ use super::measured::{
     LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile, PressureUnit, SpeedUnit,
     TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
 };
-use crate::engine::constants::M_S_PER_KT;
+use crate::constants::M_S_PER_KT;
 
 /// The text layouts [`parse_sounding_text`] recognises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

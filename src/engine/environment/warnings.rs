@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::measured::{origin_of, MeasuredProfile};
-use crate::engine::models::case::WindCase;
+use crate::models::case::WindCase;
 
 /// Largest height gap between consecutive levels with wind before a
 /// warning, m. Radiosonde significant wind levels are chosen so that linear

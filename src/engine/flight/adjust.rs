@@ -1,15 +1,15 @@
 //! Launch-slip and engine-out adjustments of a Chi Table (MODEL.md §8–9):
 //! pure table transforms. Adjustments take a table and return a new one;
 //! the original is never changed. Where the engine-out modification is
-//! made (dh_eo, on the flight) is [`crate::engine::flight::fly`]'s business; the
+//! made (dh_eo, on the flight) is [`crate::flight::fly`]'s business; the
 //! fit of its coefficients is the design layer's
-//! ([`crate::engine::design::engine_out_fit`]).
+//! ([`crate::design::engine_out_fit`]).
 
 use super::chi_table::ChiTable;
 use super::sim::Event;
-use crate::engine::error::CaseError;
-use crate::engine::models::case::{EngineOutCase, SlipBiasCase};
-use crate::engine::table::Table1D;
+use crate::error::CaseError;
+use crate::models::case::{EngineOutCase, SlipBiasCase};
+use crate::table::Table1D;
 
 /// The row index from which the launch-slip bias applies: the
 /// pitchover_start row; or, if the 1-ft rule dropped it (or the table came

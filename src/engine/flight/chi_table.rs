@@ -1,15 +1,15 @@
 //! The Chi Table (MODEL.md §7): the open-loop attitude and throttle commands
 //! versus delta altitude, built from the final run's samples, plus its
 //! deterministic CSV and SHA-256, and the linear-in-dh interpolation that
-//! flight software (and [`crate::engine::flight::fly`]) uses.
+//! flight software (and [`crate::flight::fly`]) uses.
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use thiserror::Error;
 
 use super::sim::{Event, Recorder, Sample, TableCommand, TableGuidance};
-use crate::engine::constants::{wrap180_deg, M_PER_FT};
-use crate::engine::geometry::frames::Euler321;
+use crate::constants::{wrap180_deg, M_PER_FT};
+use crate::geometry::frames::Euler321;
 
 /// One row of the Chi Table: the flight columns and the diagnostics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

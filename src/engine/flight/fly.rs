@@ -20,10 +20,10 @@ use super::sim::{
     simulate, Checkpoint, EngineOutGuidance, Event, EventTime, Guidance, NoRecorder, Recorder,
     RunOptions, Sample, SeparationState, TableGuidance,
 };
-use crate::engine::constants::M_PER_FT;
-use crate::engine::error::{CaseError, SimError};
-use crate::engine::models::case::EngineOutCase;
-use crate::engine::models::model::Model;
+use crate::constants::M_PER_FT;
+use crate::error::{CaseError, SimError};
+use crate::models::case::EngineOutCase;
+use crate::models::model::Model;
 
 /// One history sample (every step boundary).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

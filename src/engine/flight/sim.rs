@@ -10,16 +10,16 @@
 
 use std::cell::Cell;
 
-use crate::engine::constants::{wrap180_deg, wrap360_deg, M_PER_FT, OMEGA_E_RAD_S};
-use crate::engine::error::{CaseError, FailureCause, RunFailure, SimError};
-use crate::engine::geometry::frames::{
+use crate::constants::{wrap180_deg, wrap360_deg, M_PER_FT, OMEGA_E_RAD_S};
+use crate::error::{CaseError, FailureCause, RunFailure, SimError};
+use crate::geometry::frames::{
     ecef_to_eci, rotation_from_trig, Body, Ecef, Eci, Euler321, Launch, Rotation, Vector,
 };
-use crate::engine::geometry::geodesy::{Geodetic, GeodeticTrig};
-use crate::engine::geometry::gravity::j2_gravity;
-use crate::engine::models::atmosphere::AirState;
-use crate::engine::models::model::Model;
-use crate::engine::models::propulsion::{Pad, PreLiftoffThrottle};
+use crate::geometry::geodesy::{Geodetic, GeodeticTrig};
+use crate::geometry::gravity::j2_gravity;
+use crate::models::atmosphere::AirState;
+use crate::models::model::Model;
+use crate::models::propulsion::{Pad, PreLiftoffThrottle};
 
 /// Events of a run, in the names the Chi Table uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -1656,8 +1656,8 @@ fn mark_event<R: Recorder>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::constants::MU_M3_S2;
-    use crate::engine::geometry::gravity::gravity_with_j2;
+    use crate::constants::MU_M3_S2;
+    use crate::geometry::gravity::gravity_with_j2;
     use approx::assert_relative_eq;
 
     /// A vacuum, no-thrust ballistic arc with J2 off, integrated by the
@@ -1724,7 +1724,7 @@ mod tests {
     /// round trip, so equal text is equal bits.
     #[test]
     fn a_run_from_the_shared_vertical_rise_is_the_run_from_liftoff() {
-        use crate::engine::reference::MissionData;
+        use crate::reference::MissionData;
         for month in [1, 7] {
             let case = MissionData::reference()
                 .case_for_month(month, None)
@@ -1790,7 +1790,7 @@ mod tests {
 
     #[test]
     fn pipelined_rk4_is_the_reference_rk4_to_the_bit() {
-        use crate::engine::reference::MissionData;
+        use crate::reference::MissionData;
         let case = MissionData::reference().case_for_month(1, None).unwrap();
         let model = Model::from_case(&case).unwrap();
         let g = case.mission.initial_guess;

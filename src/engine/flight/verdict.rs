@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::fly::FlightSample;
-use crate::engine::error::CaseError;
+use crate::error::CaseError;
 
 /// The flight region an indicator is checked over: exactly one of a Mach
 /// range or a delta-altitude range (above the launch site, as the Chi

@@ -221,7 +221,7 @@ pub fn r3<A, B>(a_rad: f64) -> Rotation<A, B> {
 
 /// ECEF → ECI at `dt_s` seconds after liftoff: R3(-omega_E dt) (MODEL.md §2).
 pub fn ecef_to_eci(dt_s: f64) -> Rotation<Ecef, Eci> {
-    r3(-crate::engine::constants::OMEGA_E_RAD_S * dt_s)
+    r3(-crate::constants::OMEGA_E_RAD_S * dt_s)
 }
 
 /// C_BL = R1(phi) R2(theta) R3(psi) from the (sin, cos) pairs of yaw,
@@ -423,7 +423,7 @@ mod tests {
     fn earth_rotation_direction() {
         // A point on the ECEF x axis, 6 hours later, is seen in ECI on +y
         // (the Earth turns eastward, counter-clockwise about +z).
-        let quarter_day = std::f64::consts::FRAC_PI_2 / crate::engine::constants::OMEGA_E_RAD_S;
+        let quarter_day = std::f64::consts::FRAC_PI_2 / crate::constants::OMEGA_E_RAD_S;
         let p = ecef_to_eci(quarter_day) * Vector::<Ecef>::new(1.0, 0.0, 0.0);
         assert_abs_diff_eq!(p.c(0), 0.0, epsilon = 1e-12);
         assert_abs_diff_eq!(p.c(1), 1.0, epsilon = 1e-12);

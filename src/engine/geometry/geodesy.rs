@@ -1,7 +1,7 @@
 //! WGS-84 geodesy (MODEL.md §3): geodetic ↔ ECEF and the local NED triad.
 
 use super::frames::{Ecef, Rotation, Vector};
-use crate::engine::constants::{WGS84_A_M, WGS84_E2, WGS84_F};
+use crate::constants::{WGS84_A_M, WGS84_E2, WGS84_F};
 
 /// A geodetic position.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,7 +1,7 @@
 //! J2 gravity in ECI (MODEL.md §3).
 
 use super::frames::{Eci, Vector};
-use crate::engine::constants::{J2, MU_M3_S2, WGS84_A_M};
+use crate::constants::{J2, MU_M3_S2, WGS84_A_M};
 
 /// Gravitational acceleration with the J2 term, reference radius a.
 ///
@@ -50,7 +50,7 @@ mod tests {
     #[test]
     fn pole_magnitude() {
         let a = WGS84_A_M;
-        let b = a * (1.0 - crate::engine::constants::WGS84_F);
+        let b = a * (1.0 - crate::constants::WGS84_F);
         let g = j2_gravity(&Vector::new(0.0, 0.0, b));
         let expected = MU_M3_S2 / (b * b) * (1.0 - 3.0 * J2 * (a / b).powi(2));
         assert_relative_eq!(g.norm(), expected, max_relative = 1e-14);

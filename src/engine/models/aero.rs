@@ -2,7 +2,7 @@
 
 use std::cell::Cell;
 
-use crate::engine::table::Table1D;
+use crate::table::Table1D;
 
 /// Aerodynamic model: C_A(M), base force F_base(h), C_N_alpha, C_Y_beta.
 #[derive(Debug, Clone, PartialEq)]

@@ -3,9 +3,9 @@
 
 use std::cell::Cell;
 
-use crate::engine::constants::{GAMMA_AIR, R_AIR_J_KG_K};
-use crate::engine::error::{CaseError, FailureCause};
-use crate::engine::table::Table;
+use crate::constants::{GAMMA_AIR, R_AIR_J_KG_K};
+use crate::error::{CaseError, FailureCause};
+use crate::table::Table;
 
 /// Air properties at one altitude.
 #[derive(Debug, Clone, Copy, PartialEq)]

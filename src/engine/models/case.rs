@@ -3,12 +3,12 @@
 //! shape. Readers refuse unknown fields (except inside `provenance`), so a
 //! misspelt optional field never falls back to its default in silence.
 //!
-//! These are the wire types; [`crate::engine::models::model::Model::from_case`]
+//! These are the wire types; [`crate::models::model::Model::from_case`]
 //! validates them into the engine's typed model.
 
 use serde::{Deserialize, Serialize};
 
-use crate::engine::error::CaseError;
+use crate::error::CaseError;
 
 /// A table over time since SRB ignition.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -8,10 +8,10 @@ use super::aero::Aero;
 use super::atmosphere::{Atmosphere, Wind};
 use super::case::{Case, DesignPoint};
 use super::propulsion::{Core, Liftoff, Pad, PreLiftoffThrottle, Srb};
-use crate::engine::error::CaseError;
-use crate::engine::geometry::frames::{Ecef, Eci, Launch, Rotation, Vector};
-use crate::engine::geometry::geodesy::{ned_rows, Geodetic};
-use crate::engine::table::Table1D;
+use crate::error::CaseError;
+use crate::geometry::frames::{Ecef, Eci, Launch, Rotation, Vector};
+use crate::geometry::geodesy::{ned_rows, Geodetic};
+use crate::table::Table1D;
 
 /// Mission parameters the simulation uses, in engine units.
 #[derive(Debug, Clone, PartialEq)]

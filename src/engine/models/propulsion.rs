@@ -1,11 +1,11 @@
 //! SRB and core propulsion, pre-liftoff mass, liftoff and separation times
 //! (MODEL.md §4, §5.1, §5.4).
 
-use crate::engine::constants::G0_M_S2;
-use crate::engine::error::CaseError;
+use crate::constants::G0_M_S2;
+use crate::error::CaseError;
 use std::cell::Cell;
 
-use crate::engine::table::{Table, Table1D};
+use crate::table::{Table, Table1D};
 
 /// Solid rocket boosters at the day's PMBT.
 #[derive(Debug, Clone, PartialEq)]

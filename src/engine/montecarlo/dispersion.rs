@@ -3,7 +3,7 @@
 //! bit-for-bit nominal).
 //!
 //! **Winds** (`wind`). At every node h of the nominal wind profile (the
-//! month's RRA mean, [`crate::engine::data::rra::cape_canaveral_monthly_mean`]),
+//! month's RRA mean, [`crate::data::rra::cape_canaveral_monthly_mean`]),
 //! with the Cape Canaveral RRA 2006 Table I statistics of the month at
 //! Z = h - N_g (interpolated linearly between rows, held beyond the table):
 //!
@@ -76,11 +76,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::engine::constants::R_AIR_J_KG_K;
-use crate::engine::data::rra::{self, RraThermoRow, RraWindRow};
-use crate::engine::error::CaseError;
-use crate::engine::models::case::Case;
-use crate::engine::montecarlo::rng::Rng;
+use crate::constants::R_AIR_J_KG_K;
+use crate::data::rra::{self, RraThermoRow, RraWindRow};
+use crate::error::CaseError;
+use crate::models::case::Case;
+use crate::montecarlo::rng::Rng;
 
 use super::SetSpec;
 
@@ -669,7 +669,7 @@ impl DispersionModel {
             (a2, b2)
         });
         let mean = nominal.environment.wind.clone();
-        let apply = |wind: &mut crate::engine::models::case::WindCase, a: &[f64], b: &[f64]| {
+        let apply = |wind: &mut crate::models::case::WindCase, a: &[f64], b: &[f64]| {
             for (i, s) in self.wind.iter().enumerate() {
                 wind.east_m_s[i] = mean.east_m_s[i] + s.sd_u * a[i];
                 wind.north_m_s[i] = mean.north_m_s[i]
@@ -707,10 +707,7 @@ impl DispersionModel {
 
 /// R.m.s. vector difference of two winds on the same axis, over nodes up
 /// to [`RMS_TOP_M`].
-fn rms_difference(
-    a: &crate::engine::models::case::WindCase,
-    b: &crate::engine::models::case::WindCase,
-) -> f64 {
+fn rms_difference(a: &crate::models::case::WindCase, b: &crate::models::case::WindCase) -> f64 {
     let mut sum = 0.0;
     let mut n = 0usize;
     for i in 0..a.altitude_m.len() {

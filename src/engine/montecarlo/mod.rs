@@ -4,7 +4,7 @@
 //!
 //! A set is a [`SetSpec`] (cases, seed, month, solver, dispersions). Case i
 //! draws from generators seeded by (set seed, i, stream) alone
-//! ([`crate::engine::montecarlo::rng::Rng::for_case`]), one stream per dispersion, so:
+//! ([`crate::montecarlo::rng::Rng::for_case`]), one stream per dispersion, so:
 //! - the same set gives the same cases whatever runs them, in whatever
 //!   order, on however many threads or replicas;
 //! - any case can be re-run (or written out as a case file) by its index;
@@ -34,10 +34,10 @@ use super::design::{
 };
 use super::error::CaseError;
 use super::reference::{check_month, MissionData};
-use crate::engine::flight::fly::{fly_table, peaks_of, Peak};
-use crate::engine::flight::sim::Event;
-use crate::engine::models::case::{Case, DesignPoint};
-use crate::engine::models::model::Model;
+use crate::flight::fly::{fly_table, peaks_of, Peak};
+use crate::flight::sim::Event;
+use crate::models::case::{Case, DesignPoint};
+use crate::models::model::Model;
 
 pub use dispersion::{Dispersions, Draw};
 pub use summary::{Percentiles, Summary};

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::{CaseOutcome, SetSpec};
-use crate::engine::models::case::DesignPoint;
+use crate::models::case::DesignPoint;
 
 /// Order statistics of one quantity.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

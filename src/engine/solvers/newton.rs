@@ -1,6 +1,6 @@
 //! A safeguarded Newton–Broyden root finder for two equations in two
 //! unknowns inside a box: the faster solver beside the heritage Powell
-//! (docs/MODEL.md §13.1). It knows nothing of rockets; [`crate::engine::design`] hands
+//! (docs/MODEL.md §13.1). It knows nothing of rockets; [`crate::design`] hands
 //! it the scaled separation errors.
 //!
 //! The method, for residuals e(x) (merit J = |e|^2):
