@@ -235,16 +235,18 @@ impl VersionCache {
             Some(old) => g.bytes -= old.bytes(),
         }
         while g.order.len() > self.capacity || (g.bytes > self.max_bytes && g.order.len() > 1) {
-            if let Some((launch, version)) = g.order.pop_front() {
-                if let Some(by_version) = g.bodies.get_mut(&launch) {
-                    let gone = by_version.remove(&version);
-                    if by_version.is_empty() {
-                        g.bodies.remove(&launch);
-                    }
-                    if let Some(b) = gone {
-                        g.bytes -= b.bytes();
-                    }
-                }
+            let Some((launch, version)) = g.order.pop_front() else {
+                break;
+            };
+            let Some(by_version) = g.bodies.get_mut(&launch) else {
+                continue;
+            };
+            let gone = by_version.remove(&version);
+            if by_version.is_empty() {
+                g.bodies.remove(&launch);
+            }
+            if let Some(b) = gone {
+                g.bytes -= b.bytes();
             }
         }
     }
@@ -363,12 +365,10 @@ mod tests {
         c.put("N", 2, body("N2"));
         assert_eq!(tag("M", 1), None);
         assert_eq!(tag("L", 2), None, "L's last version gone");
-        assert_eq!(
-            c.lock().bodies.len(),
-            2,
-            "and L itself with it: {:?}",
-            c.lock().bodies.keys()
-        );
+        // Read under one lock and released before asserting (a message
+        // that locked again would deadlock instead of failing).
+        let launches: Vec<String> = c.lock().bodies.keys().cloned().collect();
+        assert_eq!(launches.len(), 2, "and L itself with it: {launches:?}");
         // A launch emptied and filled again is kept as new.
         c.put("L", 3, body("L3"));
         assert_eq!(tag("L", 3).as_deref(), Some("L3"));

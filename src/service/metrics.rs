@@ -397,12 +397,11 @@ mod tests {
         assert_eq!(
             counts,
             [
-                "chango_http_request_duration_seconds_count{r,method=\"GET\",route=\"/a\",status=\"200\"} 1",
-                "chango_http_request_duration_seconds_count{r,method=\"GET\",route=\"/b\",status=\"200\"} 2",
-                "chango_http_request_duration_seconds_count{r,method=\"GET\",route=\"/b\",status=\"404\"} 1",
-                "chango_http_request_duration_seconds_count{r,method=\"POST\",route=\"/a\",status=\"202\"} 1",
+                r#"chango_http_request_duration_seconds_count{replica="r",method="GET",route="/a",status="200"} 1"#,
+                r#"chango_http_request_duration_seconds_count{replica="r",method="GET",route="/b",status="200"} 2"#,
+                r#"chango_http_request_duration_seconds_count{replica="r",method="GET",route="/b",status="404"} 1"#,
+                r#"chango_http_request_duration_seconds_count{replica="r",method="POST",route="/a",status="202"} 1"#,
             ]
-            .map(|l| l.replace("{r,", "{replica=\"r\","))
         );
     }
 
