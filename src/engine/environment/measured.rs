@@ -328,16 +328,6 @@ pub(crate) fn origin_of(origin: &[LevelOrigin], i: usize) -> LevelOrigin {
 }
 
 impl MeasuredProfile {
-    /// Check the rules of this module's documentation, then the physical
-    /// plausibility checks of [`super::plausible`].
-    ///
-    /// # Errors
-    /// The first rule broken, in level order, naming `levels[i].field`.
-    pub fn validate(&self) -> Result<(), MeasuredError> {
-        validate_levels(&self.levels, &self.origin)?;
-        super::plausible::check_plausible(self)
-    }
-
     /// Number of complete levels ([`MeasuredLevel::is_complete`]).
     pub fn complete_level_count(&self) -> usize {
         self.levels.iter().filter(|l| l.is_complete()).count()

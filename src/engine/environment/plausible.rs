@@ -8,8 +8,8 @@
 //! pressures in Pa sent as hPa, kelvin sent as °C, a stray 1e6 °C, a
 //! density of 1e6 kg/m³. Each limit is a constant below with the physics it
 //! comes from; every tolerance was checked against the real soundings
-//! shipped with the tests (`tests/data/soundings/`, and all of
-//! `../shared/data/soundings/`: none is refused) and against 125 real
+//! shipped in this repository (`tests/data/soundings/` and
+//! `data/soundings/`: none is refused) and against 125 real
 //! soundings gathered from the MetPy, siphon and SHARPpy test fixtures
 //! (no false refusal; the one refusal is a surface report at a wrong
 //! station elevation; the table is in `tests/data/soundings/README.md`).
@@ -44,7 +44,8 @@
 //!    [`SHEAR_WIND_TOLERANCE_M_S`].
 
 use super::measured::{
-    origin_of, short_number, GivenUnits, HeightKind, MeasuredError, MeasuredProfile,
+    origin_of, short_number, validate_levels, GivenUnits, HeightKind, MeasuredError,
+    MeasuredProfile,
 };
 use crate::constants::{G0_M_S2, GAMMA_AIR, R_AIR_J_KG_K};
 use crate::data::ussa76::{ussa76, GEOPOTENTIAL_EARTH_RADIUS_M};
@@ -175,6 +176,21 @@ fn geometric_m(kind: HeightKind, height_m: f64) -> f64 {
     match kind {
         HeightKind::Geopotential => super::measured::geopotential_to_geometric_m(height_m),
         HeightKind::Geometric | HeightKind::Ellipsoidal => height_m,
+    }
+}
+
+impl MeasuredProfile {
+    /// Check the per-value rules of [`super::measured`]'s documentation,
+    /// then the physical plausibility checks of this module. (Here rather
+    /// than beside the type so that the measured profile does not import
+    /// its own checks: this module depends on [`super::measured`], never
+    /// the reverse.)
+    ///
+    /// # Errors
+    /// The first rule broken, in level order, naming `levels[i].field`.
+    pub fn validate(&self) -> Result<(), MeasuredError> {
+        validate_levels(&self.levels, &self.origin)?;
+        check_plausible(self)
     }
 }
 
