@@ -41,7 +41,7 @@ fn documented() -> BTreeSet<(String, String)> {
 
 #[test]
 fn router_and_document_agree() {
-    let mounted: BTreeSet<(String, String)> = chango::service::api::routes()
+    let mounted: BTreeSet<(String, String)> = chango::service::http::api::routes()
         .into_iter()
         .map(|r| (r.method.to_string(), r.path.to_string()))
         .collect();
@@ -57,7 +57,7 @@ fn router_and_document_agree() {
 
 #[test]
 fn issue_contract_paths_are_mounted() {
-    let mounted: BTreeSet<(String, String)> = chango::service::api::routes()
+    let mounted: BTreeSet<(String, String)> = chango::service::http::api::routes()
         .into_iter()
         .map(|r| (r.method.to_string(), r.path.to_string()))
         .collect();

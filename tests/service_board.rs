@@ -611,7 +611,8 @@ async fn browser_sessions_cookies_csrf_and_revocation() {
         format!("reader {READER} display\n"),
     )
     .unwrap();
-    tokio::time::sleep(chango::service::auth::RELOAD_EVERY + Duration::from_millis(500)).await;
+    tokio::time::sleep(chango::service::http::auth::RELOAD_EVERY + Duration::from_millis(500))
+        .await;
     let r = plain
         .get(app.url(&board))
         .header("cookie", &d_session)

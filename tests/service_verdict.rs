@@ -204,7 +204,7 @@ fn bad_load_limits_stop_the_start_naming_the_field() {
         let mut m = tight_mission();
         m["load_limits"][key] = bad;
         std::fs::write(dir.path().join("m.json"), m.to_string()).unwrap();
-        let e = chango::service::missions::Missions::load(Some(dir.path()))
+        let e = chango::service::domain::missions::Missions::load(Some(dir.path()))
             .unwrap_err()
             .to_string();
         assert!(e.contains(field), "{field}: {e}");
@@ -214,7 +214,7 @@ fn bad_load_limits_stop_the_start_naming_the_field() {
     let mut m = tight_mission();
     m.as_object_mut().unwrap().remove("load_limits");
     std::fs::write(dir.path().join("m.json"), m.to_string()).unwrap();
-    let e = chango::service::missions::Missions::load(Some(dir.path()))
+    let e = chango::service::domain::missions::Missions::load(Some(dir.path()))
         .unwrap_err()
         .to_string();
     assert!(e.contains("load_limits"), "{e}");

@@ -114,7 +114,7 @@ async fn created(
 }
 
 fn now() -> String {
-    chango::service::time::now_rfc3339()
+    chango::service::base::time::now_rfc3339()
 }
 
 fn job(launch: &str, balloon: &str) -> NewJob {

@@ -6,10 +6,11 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::service::auth::Tokens;
 use crate::service::config::Settings;
-use crate::service::missions::Missions;
-use crate::service::{server, telemetry, Application};
+use crate::service::domain::missions::Missions;
+use crate::service::http::auth::Tokens;
+use crate::service::http::server;
+use crate::service::{telemetry, Application};
 
 /// Flags of `chango serve` (each also settable in the file or by `CHANGO_*`).
 #[derive(Debug, Clone, Default, clap::Args)]

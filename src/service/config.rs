@@ -135,7 +135,7 @@ impl Default for Settings {
             shutdown_grace_s: 30,
             min_profile_levels: 5,
             log_format: LogFormat::Text,
-            montecarlo_chunk_cases: crate::service::montecarlo::DEFAULT_CHUNK_CASES,
+            montecarlo_chunk_cases: crate::service::work::montecarlo::DEFAULT_CHUNK_CASES,
             header_read_timeout_s: 10.0,
             idle_timeout_s: 75.0,
             max_connections: 512,

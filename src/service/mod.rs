@@ -6,26 +6,13 @@
 //! stops accepting, lets running designs finish for the grace period and
 //! leaves the rest queued for the next start.
 
-pub mod api;
-pub mod auth;
-pub mod cache;
-pub mod checks;
+pub mod base;
 pub mod config;
-pub mod error;
-pub mod fits;
-pub mod ids;
-pub mod jobs;
-pub mod metrics;
-pub mod missions;
-pub mod montecarlo;
-pub mod profile;
-pub mod representation;
-pub mod request;
-pub mod server;
+pub mod domain;
+pub mod http;
 pub mod store;
 pub mod telemetry;
-pub mod time;
-pub mod worker;
+pub mod work;
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -36,15 +23,18 @@ use anyhow::Context;
 use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
 
-use self::api::AppState;
-use self::auth::{Auth, Tokens};
+use self::base::metrics::Metrics;
+use self::base::time;
 use self::config::Settings;
-use self::jobs::{PoolOptions, WorkerPool};
-use self::metrics::Metrics;
-use self::missions::Missions;
-use self::montecarlo::McRuntime;
+use self::domain::missions::Missions;
+use self::http::api::AppState;
+use self::http::auth::{Auth, Tokens};
+use self::http::{api, server};
 use self::store::{Store, StoreOptions};
-use self::worker::{JobQueue, QueuedJob};
+use self::work::cache;
+use self::work::jobs::{PoolOptions, WorkerPool};
+use self::work::montecarlo::McRuntime;
+use self::work::worker::{JobQueue, QueuedJob};
 
 /// A built service, bound to its port, workers running.
 pub struct Application {

@@ -19,12 +19,12 @@ use super::ids::check_id;
 use super::missions::{LoadedMission, Missions};
 pub use super::profile::AtmosphereSource;
 use super::profile::ProfileInput;
-use super::time::{format_utc, parse_rfc3339};
 use crate::engine::environment::measured::short_number;
 use crate::engine::environment::warnings::{profile_warnings, ProfileWarning};
 use crate::engine::environment::MeasuredProfileJson;
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
+use crate::service::base::time::{format_utc, parse_rfc3339};
 
 /// Lowest PMBT accepted [deg F].
 pub const MIN_PMBT_F: f64 = 0.0;

@@ -30,7 +30,7 @@ use axum::response::{IntoResponse, Redirect, Response};
 use sha2::{Digest, Sha256};
 use uuid::Uuid;
 
-use super::error::AppError;
+use crate::service::domain::error::AppError;
 
 /// What a token may do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]

@@ -42,9 +42,9 @@ use tokio::sync::{watch, OwnedSemaphorePermit, Semaphore};
 use tokio::time::Instant;
 use tower::ServiceExt;
 
-use super::config::Settings;
-use super::error::AppError;
-use super::metrics::Metrics;
+use crate::service::base::metrics::Metrics;
+use crate::service::config::Settings;
+use crate::service::domain::error::AppError;
 
 /// The routes a reserve connection answers: liveness, readiness, metrics.
 pub const PROBE_PATHS: &[&str] = &["/healthz", "/readyz", "/metrics"];

@@ -27,7 +27,7 @@ use super::{
     NewMcSet, NewSelection, NewVersion, Recorded, SelectionRecord, Store, StoreResult, StoreStats,
     StoreUnavailable, VersionRecord, VersionSelector, VersionSummary,
 };
-use crate::service::time::now_rfc3339;
+use crate::service::base::time::now_rfc3339;
 
 /// Least time between two readiness probes of the store (one write each).
 pub const PROBE_EVERY: Duration = Duration::from_secs(2);

@@ -24,7 +24,7 @@ use serde_json::Value;
 use uuid::Uuid;
 
 use super::representation::{Effort, Representation};
-use super::store::VersionRecord;
+use crate::service::store::VersionRecord;
 
 /// Versions whose bodies are kept.
 pub const VERSIONS_KEPT: usize = 256;

@@ -22,11 +22,6 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 use uuid::Uuid;
 
-use super::store::{
-    AssessmentKind, JobRecord, NewAssessment, SelectionRecord, Store, StoreResult, VersionRecord,
-    VersionSelector,
-};
-use super::time::now_rfc3339;
 use super::worker::Worker;
 use crate::engine::design::Targets;
 use crate::engine::flight::chi_table::ChiTable;
@@ -34,6 +29,11 @@ use crate::engine::flight::fly::fly_table;
 use crate::engine::flight::verdict::{load_verdict, LoadLimits, Verdict};
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
+use crate::service::base::time::now_rfc3339;
+use crate::service::store::{
+    AssessmentKind, JobRecord, NewAssessment, SelectionRecord, Store, StoreResult, VersionRecord,
+    VersionSelector,
+};
 
 /// The table that will fly on a launch, and why it is that one.
 #[derive(Debug, Clone, PartialEq)]
@@ -181,8 +181,10 @@ pub(super) enum Check {
 }
 
 fn is_fault(e: &anyhow::Error) -> bool {
-    e.chain()
-        .any(|c| c.downcast_ref::<super::store::StoreUnavailable>().is_some())
+    e.chain().any(|c| {
+        c.downcast_ref::<crate::service::store::StoreUnavailable>()
+            .is_some()
+    })
 }
 
 /// The automatic check of job `rec`'s balloon against its launch's
@@ -252,6 +254,17 @@ fn build(w: &Worker, rec: &JobRecord) -> anyhow::Result<Option<NewAssessment>> {
     .map(Some)
 }
 
+/// What [`check_earlier_balloons`] uses of the running service: the work
+/// layer is handed these, it does not reach up into the HTTP state.
+pub struct CheckDeps<'a> {
+    /// The store.
+    pub store: &'a dyn Store,
+    /// The missions on file (for their load limits).
+    pub missions: &'a crate::service::domain::missions::Missions,
+    /// The CPU limit of [`super::cpu::run_cpu`].
+    pub cpu: &'a tokio::sync::Semaphore,
+}
+
 /// After a selection: fly the newly selected version on every earlier
 /// balloon of the launch that has no verdict on it yet (not its own
 /// design's balloon, whose fly-back is that verdict), and store each as a
@@ -259,7 +272,7 @@ fn build(w: &Worker, rec: &JobRecord) -> anyhow::Result<Option<NewAssessment>> {
 /// (`run_cpu`); a balloon whose flight cannot be stored now (a store
 /// fault) stays without it, logged. How many were stored.
 pub async fn check_earlier_balloons(
-    st: &crate::service::api::AppState,
+    st: &CheckDeps<'_>,
     launch: &str,
     version: i64,
     selection_seq: i64,
@@ -297,7 +310,7 @@ pub async fn check_earlier_balloons(
         let limits = st.missions.get(&mission).map(|m| m.data.load_limits);
         let (v2, t2, balloon) = (v.clone(), table.clone(), job.balloon_id.clone());
         let env = json!(case.environment.provenance);
-        let flown = super::jobs::run_cpu(&st.cpu, move || {
+        let flown = super::cpu::run_cpu(st.cpu, move || {
             let model = Model::from_case(&case).ok()?;
             Some(fly_and_judge(&v2, &t2, &model, limits.as_ref(), &balloon))
         })

@@ -29,8 +29,6 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
 
-use super::store::{Finish, FitRecord, Store, VersionSelector};
-use super::time::now_rfc3339;
 use super::worker::{keep_lease_with, settle_later, Worker};
 use crate::engine::design::engine_out_fit::{
     checked_options, fit_engine_out, EngineOutFit, FitError, FitOptions, FitSolver,
@@ -40,6 +38,8 @@ use crate::engine::flight::adjust::apply_slip;
 use crate::engine::flight::chi_table::ChiTable;
 use crate::engine::models::case::{Case, EngineOutCase};
 use crate::engine::models::model::Model;
+use crate::service::base::time::now_rfc3339;
+use crate::service::store::{Finish, FitRecord, Store, VersionSelector};
 
 /// The body of `POST …/engine-out-fit`. Every field is optional.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]

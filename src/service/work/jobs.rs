@@ -39,27 +39,25 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 use tokio::runtime::Handle;
-use tokio::sync::Semaphore;
 use tracing::Span;
 use uuid::Uuid;
 
 use super::cache::{CachedVersion, VersionCache};
 use super::checks::Check;
-use super::error::AppError;
 use super::fits;
-use super::metrics::Metrics;
-use super::missions::Missions;
 use super::montecarlo::{self, McRuntime};
-use super::store::{
-    Finish, JobProgress, JobRecord, JobState, NewAssessment, NewVersion, Store, VersionSelector,
-};
-use super::time::now_rfc3339;
 use super::worker::{keep_lease_with, settle_later, JobQueue, LeaseKeeper, QueuedJob, Worker};
 use crate::engine::design::{design, DesignError, DesignOptions, DesignResult};
 use crate::engine::flight::fly::fly_table;
 use crate::engine::flight::verdict::{load_verdict, LoadVerdict};
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
+use crate::service::base::metrics::Metrics;
+use crate::service::base::time::now_rfc3339;
+use crate::service::domain::missions::Missions;
+use crate::service::store::{
+    Finish, JobProgress, JobRecord, JobState, NewAssessment, NewVersion, Store, VersionSelector,
+};
 
 /// Least time between two progress writes to the store.
 const PROGRESS_STORE_INTERVAL: Duration = Duration::from_millis(500);
@@ -926,20 +924,6 @@ fn version_of(
         },
         created_at: now.to_string(),
     })
-}
-
-/// Run short CPU work (an assessment, an adjusted table) off the runtime,
-/// at most `permits` at a time, in the caller's span.
-pub async fn run_cpu<T, F>(limit: &Semaphore, f: F) -> Result<T, AppError>
-where
-    T: Send + 'static,
-    F: FnOnce() -> T + Send + 'static,
-{
-    let _permit = limit.acquire().await.map_err(AppError::internal)?;
-    let span = Span::current();
-    tokio::task::spawn_blocking(move || span.in_scope(f))
-        .await
-        .map_err(AppError::internal)
 }
 
 #[cfg(test)]

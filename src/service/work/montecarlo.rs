@@ -39,12 +39,12 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
 
-use super::store::{ChunkStep, Finish, McCase, McChunk, McSetRecord, McWork, Recorded};
-use super::time::{now_rfc3339, parse_rfc3339};
 use super::worker::{keep_lease_with, Worker};
 use crate::engine::design::SolverKind;
 use crate::engine::models::case::DesignPoint;
 use crate::engine::montecarlo::{CaseOutcome, Dispersions, MonteCarlo, SetSpec, Summary};
+use crate::service::base::time::{now_rfc3339, parse_rfc3339};
+use crate::service::store::{ChunkStep, Finish, McCase, McChunk, McSetRecord, McWork, Recorded};
 
 /// Cases per chunk unless configured. Small enough that a set of a few
 /// hundred cases spreads over every worker of every replica and that a
@@ -573,7 +573,7 @@ pub enum OutcomesError {
 
 /// Read a set's outcomes, in index order.
 pub async fn load_outcomes(
-    store: &dyn super::store::Store,
+    store: &dyn crate::service::store::Store,
     id: Uuid,
 ) -> Result<Vec<CaseOutcome>, OutcomesError> {
     let mut out = Vec::new();

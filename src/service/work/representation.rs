@@ -21,8 +21,8 @@ use axum::response::{IntoResponse, Response};
 use bytes::Bytes;
 use tokio::sync::{OnceCell, Semaphore};
 
-use super::error::AppError;
-use super::jobs::run_cpu;
+use super::cpu::run_cpu;
+use crate::service::domain::error::AppError;
 
 /// A content coding this service writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

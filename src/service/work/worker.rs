@@ -15,9 +15,9 @@ use tokio::runtime::Handle;
 use tracing::Span;
 use uuid::Uuid;
 
-use super::metrics::Metrics;
-use super::missions::Missions;
-use super::store::{JobRecord, Store, StoreResult};
+use crate::service::base::metrics::Metrics;
+use crate::service::domain::missions::Missions;
+use crate::service::store::{JobRecord, Store, StoreResult};
 
 /// A job handed to the workers, with the tracing span it runs in.
 #[derive(Debug)]

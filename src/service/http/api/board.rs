@@ -24,21 +24,21 @@ use axum::Extension;
 use bytes::Bytes;
 use serde_json::Value;
 
-use super::ops::data_uri;
-use super::selection::append_selection;
+use super::embed::data_uri;
+use super::selecting::append_selection;
 use super::{require_launch, AppState};
 use crate::engine::models::case::{Case, EnvironmentCase};
 use crate::plot::svg::esc;
 use crate::plot::{self, WindProfile, WindSource};
-use crate::service::auth::{cookie, over_tls, Auth, Caller, SESSION_COOKIE, SESSION_TTL};
-use crate::service::checks::{selected, Selected};
-use crate::service::error::{ApiPath, AppError};
-use crate::service::ids::check_id;
-use crate::service::jobs::run_cpu;
+use crate::service::domain::error::{ApiPath, AppError};
+use crate::service::domain::ids::check_id;
+use crate::service::http::auth::{cookie, over_tls, Auth, Caller, SESSION_COOKIE, SESSION_TTL};
 use crate::service::store::{
     AssessmentKind, AssessmentRecord, JobRecord, JobState, SelectionRecord, VersionSelector,
     VersionSummary,
 };
+use crate::service::work::checks::{selected, Selected};
+use crate::service::work::cpu::run_cpu;
 
 /// Seconds between two polls of the board's live part.
 pub const POLL_S: u32 = 5;
@@ -650,7 +650,7 @@ async fn live_html(st: &AppState, d: &BoardData) -> Result<String, AppError> {
     let _ = write!(
         h,
         "</section><p class=\"muted\" id=\"as-of\">as of {} · versions: {}</p>",
-        esc(&crate::service::time::now_rfc3339()),
+        esc(&crate::service::base::time::now_rfc3339()),
         d.versions.len()
     );
     Ok(h)
@@ -704,7 +704,7 @@ pub async fn board(
     let d = board_data(&st, &launch).await?;
     let live = live_html(&st, &d).await?;
     let l = esc(&launch);
-    let form = if caller.role >= crate::service::auth::Role::Designer {
+    let form = if caller.role >= crate::service::http::auth::Role::Designer {
         let newest = d.versions.first().map(|v| v.version).unwrap_or(1);
         format!(
             "<section id=\"select\"><h2>Select the table that will fly</h2>\
@@ -806,7 +806,7 @@ pub async fn select_form(
         // A cookie session (or auth off): the form must carry its token.
         Some(want) => f
             .get("csrf")
-            .is_some_and(|got| crate::service::auth::same_secret(got, want)),
+            .is_some_and(|got| crate::service::http::auth::same_secret(got, want)),
         // A bearer token is not sent by a browser on its own.
         None => true,
     };
@@ -940,7 +940,7 @@ pub async fn logout(State(st): State<AppState>, headers: HeaderMap, body: Bytes)
                 if f.get("csrf").is_some_and(|got| {
                     c.csrf
                         .as_deref()
-                        .is_some_and(|w| crate::service::auth::same_secret(got, w))
+                        .is_some_and(|w| crate::service::http::auth::same_secret(got, w))
                 }) =>
             {
                 st.auth.logout(&id);

@@ -2,34 +2,31 @@
 //! the light JSON view, or the flight table CSV whose SHA-256 the listing
 //! gives) and what it was designed on (`…/environment`).
 
-use std::sync::Arc;
-
 use axum::extract::State;
-use axum::http::{header, HeaderMap, HeaderName, HeaderValue, StatusCode};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
 use uuid::Uuid;
 
-use super::{no_such_version, require_launch, AppState};
+use super::version_body::{
+    cached_version, respond_version, version_headers, wants_csv, FormatQuery,
+};
+use super::versions::{load_version, table_and_case};
+use super::{require_launch, AppState};
 use crate::engine::design::Targets;
 use crate::engine::error::SimError;
 use crate::engine::flight::adjust::apply_slip;
-use crate::engine::flight::chi_table::ChiTable;
 use crate::engine::flight::fly::{engine_out_table, fly_table, EngineOut, FlyError};
 use crate::engine::flight::verdict::load_verdict;
-use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
-use crate::service::cache::CachedVersion;
-use crate::service::error::{ApiJson, ApiPath, ApiQuery, AppError};
-use crate::service::ids::check_id;
-use crate::service::jobs::run_cpu;
-use crate::service::representation::Extra;
-use crate::service::request::DesignRequest;
-use crate::service::store::{VersionRecord, VersionSelector};
-
-pub use crate::service::cache::version_url;
+use crate::service::domain::error::{ApiJson, ApiPath, ApiQuery, AppError};
+use crate::service::domain::ids::check_id;
+use crate::service::domain::request::DesignRequest;
+use crate::service::work::cache::version_url;
+use crate::service::work::cpu::run_cpu;
+use crate::service::work::representation::Extra;
 
 /// `GET /v1/launches/{launch}/chi-tables`: versions, newest first.
 pub async fn list(
@@ -60,158 +57,6 @@ pub async fn list(
     Ok(Json(json!({ "launch": launch, "versions": out })).into_response())
 }
 
-/// `latest` or a version number.
-pub fn parse_version(s: &str) -> Result<VersionSelector, AppError> {
-    if s == "latest" {
-        return Ok(VersionSelector::Latest);
-    }
-    match s.parse::<i64>() {
-        Ok(n) if n >= 1 => Ok(VersionSelector::Number(n)),
-        _ => Err(AppError::bad_request(format!(
-            "version must be `latest` or a whole number from 1 (got {s:?})"
-        ))
-        .with_field("version")),
-    }
-}
-
-/// Load a version or answer 404 naming the launch or the version.
-pub async fn load_version(
-    st: &AppState,
-    launch: &str,
-    version: &str,
-) -> Result<VersionRecord, AppError> {
-    check_id("launch", launch)?;
-    let which = parse_version(version)?;
-    match st.store.get_version(launch, which).await? {
-        Some(v) => Ok(v),
-        None => Err(no_such_version(
-            st,
-            launch,
-            &match which {
-                VersionSelector::Latest => "no chi table yet".to_string(),
-                VersionSelector::Number(n) => format!("no chi table version {n}"),
-            },
-        )
-        .await),
-    }
-}
-
-/// Output format and view query.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FormatQuery {
-    /// `json` or `csv`.
-    #[serde(default)]
-    pub format: Option<String>,
-    /// `full` (the default) or `light` (JSON only: no request, no environment).
-    #[serde(default)]
-    pub view: Option<String>,
-}
-
-/// Which JSON view of a version.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum View {
-    Full,
-    Light,
-}
-
-fn parse_view(q: &FormatQuery) -> Result<View, AppError> {
-    match q.view.as_deref() {
-        None | Some("full") => Ok(View::Full),
-        Some("light") => Ok(View::Light),
-        Some(other) => Err(AppError::invalid(
-            "view",
-            format!("must be `full` or `light` (got {other:?})"),
-        )),
-    }
-}
-
-fn wants_csv(headers: &HeaderMap, q: &FormatQuery) -> Result<bool, AppError> {
-    match q.format.as_deref() {
-        Some("csv") => return Ok(true),
-        Some("json") => return Ok(false),
-        Some(other) => {
-            return Err(AppError::invalid(
-                "format",
-                format!("must be `json` or `csv` (got {other:?})"),
-            ));
-        }
-        None => {}
-    }
-    let accept = headers
-        .get(header::ACCEPT)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("");
-    Ok(accept
-        .split(',')
-        .map(|m| m.split(';').next().unwrap_or("").trim())
-        .any(|m| m.eq_ignore_ascii_case("text/csv")))
-}
-
-/// The number `latest` means now. The cache's number is exact only while
-/// this process is the one writer (SQLite); replicas sharing a database
-/// each write versions, so then the store answers (one index lookup).
-async fn latest_number(st: &AppState, launch: &str) -> Result<Option<i64>, AppError> {
-    if st.store.shared() {
-        let n = st.store.latest_version(launch).await?;
-        if let Some(n) = n {
-            st.versions.note_version(launch, n);
-        }
-        Ok(n)
-    } else {
-        Ok(st.versions.latest(launch))
-    }
-}
-
-/// A version's finished bodies: from the cache, or built from the store
-/// and kept.
-async fn cached_version(
-    st: &AppState,
-    launch: &str,
-    version: &str,
-) -> Result<Arc<CachedVersion>, AppError> {
-    check_id("launch", launch)?;
-    let number = match parse_version(version)? {
-        VersionSelector::Number(n) => Some(n),
-        VersionSelector::Latest => latest_number(st, launch).await?,
-    };
-    if let Some(c) = number.and_then(|n| st.versions.get(launch, n)) {
-        return Ok(c);
-    }
-    let Some(n) = number else {
-        // The launch's latest is not known yet (first use): one store read.
-        let v = load_version(st, launch, version).await?;
-        return keep(st, v).await;
-    };
-    // Concurrent misses of one version share one store read and one build
-    // (200 readers of a new `latest` would otherwise each make both).
-    let cell = st.versions.fill_cell(launch, n);
-    let out = cell
-        .get_or_try_init(|| async {
-            match st.versions.get(launch, n) {
-                Some(c) => Ok(c),
-                None => keep(st, load_version(st, launch, &n.to_string()).await?).await,
-            }
-        })
-        .await
-        .cloned();
-    st.versions.fill_done(launch, n, &cell);
-    out
-}
-
-/// Build a loaded version's bodies off the runtime and keep them.
-async fn keep(st: &AppState, v: VersionRecord) -> Result<Arc<CachedVersion>, AppError> {
-    let (launch, number) = (v.launch.clone(), v.head.version);
-    let cv = Arc::new(
-        run_cpu(&st.cpu, move || CachedVersion::build(&v))
-            .await?
-            .map_err(AppError::internal)?,
-    );
-    st.versions.note_version(&launch, number);
-    st.versions.put(&launch, number, cv.clone());
-    Ok(cv)
-}
-
 /// `GET /v1/launches/{launch}/chi-tables/{version|latest}`: the full JSON
 /// view, `?view=light`, or the CSV (`Accept: text/csv`, `?format=csv`).
 /// Bodies come from the version cache once built, in the coding the client
@@ -223,26 +68,6 @@ pub async fn get_one(
     headers: HeaderMap,
 ) -> Result<Response, AppError> {
     respond_version(&st, &launch, &version, &q, &headers).await
-}
-
-/// A version's JSON view or CSV as `get_one` answers it (also the
-/// selected table's route).
-pub async fn respond_version(
-    st: &AppState,
-    launch: &str,
-    version: &str,
-    q: &FormatQuery,
-    headers: &HeaderMap,
-) -> Result<Response, AppError> {
-    let csv = wants_csv(headers, q)?;
-    let view = parse_view(q)?;
-    let cv = cached_version(st, launch, version).await?;
-    let rep = match (csv, view) {
-        (true, _) => &cv.csv,
-        (false, View::Full) => &cv.full,
-        (false, View::Light) => &cv.light,
-    };
-    rep.respond(&st.cpu, headers, version_headers(&cv)).await
 }
 
 /// `GET /v1/launches/{launch}/chi-tables/{version|latest}/environment`:
@@ -259,30 +84,6 @@ pub async fn environment(
         ..version_headers(&cv)
     };
     cv.environment.respond(&st.cpu, &headers, extra).await
-}
-
-fn version_headers(cv: &CachedVersion) -> Extra<'_> {
-    Extra {
-        vary_accept: true,
-        cache_control: None,
-        header: Some((HeaderName::from_static("x-chi-table-sha256"), &cv.sha256)),
-    }
-}
-
-/// The stored table and the case it was designed on.
-pub(crate) async fn table_and_case(
-    st: &AppState,
-    v: &VersionRecord,
-) -> Result<(ChiTable, Case), AppError> {
-    let table = crate::service::checks::table_of(v).map_err(AppError::internal)?;
-    let job = st.store.get_job(v.head.job_id).await?.ok_or_else(|| {
-        AppError::internal(anyhow::anyhow!(
-            "version's job {} is missing",
-            v.head.job_id
-        ))
-    })?;
-    let case: Case = serde_json::from_str(&job.case_json).map_err(AppError::internal)?;
-    Ok((table, case))
 }
 
 fn finite_param(field: &str, v: Option<f64>) -> Result<Option<f64>, AppError> {
@@ -348,7 +149,7 @@ pub async fn adjusted(
     }
     let v = load_version(&st, &launch, &version).await?;
     let fit = match &q.fit {
-        Some(id) => Some(super::fits::usable_fit(&st, &v.launch, id).await?),
+        Some(id) => Some(super::fit_lookup::usable_fit(&st, &v.launch, id).await?),
         None => None,
     };
     let (table, case) = table_and_case(&st, &v).await?;
@@ -406,7 +207,7 @@ pub async fn adjusted(
             "engine_out_coefficients_source": t_eo.map(|_| if fit.is_some() { "fit" } else { "mission" }),
             "engine_out_fit": fit.as_ref().map(|(rec, _)| json!({
                 "id": rec.id,
-                "url": super::fits::fit_url(rec.id),
+                "url": super::fit_lookup::fit_url(rec.id),
                 "version": rec.version,
                 "chi_table_sha256": rec.chi_table_sha256,
             })),
@@ -456,7 +257,7 @@ pub async fn assess(
     }
     let v = load_version(&st, &launch, &version).await?;
     let fit = match &q.fit {
-        Some(id) => Some(super::fits::usable_fit(&st, &v.launch, id).await?),
+        Some(id) => Some(super::fit_lookup::usable_fit(&st, &v.launch, id).await?),
         None => None,
     };
     let designed: Value = serde_json::from_str(&v.provenance).map_err(AppError::internal)?;
@@ -482,7 +283,7 @@ pub async fn assess(
     let fit_used = fit.as_ref().map(|(rec, _)| {
         json!({
             "id": rec.id,
-            "url": super::fits::fit_url(rec.id),
+            "url": super::fit_lookup::fit_url(rec.id),
             "version": rec.version,
             "chi_table_sha256": rec.chi_table_sha256,
         })
@@ -492,7 +293,7 @@ pub async fn assess(
     let balloon_id = req.balloon.id.clone();
     // A wind profiler's winds fly on a balloon version's atmosphere, as in
     // a design post.
-    let atmosphere = super::designs::atmosphere_lookup(&st, &v.launch, &req)
+    let atmosphere = super::atmosphere::atmosphere_lookup(&st, &v.launch, &req)
         .await?
         .atmosphere;
     // The limits of the request's mission (the version's own, checked above).
@@ -560,7 +361,7 @@ pub async fn assess(
         })
         .await??;
     let plot_id = st.plots.put_assessment(&v.launch, v.head.version, svg);
-    let mut body = crate::service::checks::assessment_head(&v, &balloon_id);
+    let mut body = crate::service::work::checks::assessment_head(&v, &balloon_id);
     let flight = json!({
         "peaks": report.peaks,
         "load_verdict": verdict,
@@ -584,7 +385,8 @@ pub async fn assess(
     body["id"] = json!(id);
     body["kind"] = json!("posted");
     body["url"] = json!(format!("/v1/launches/{}/assessments/{id}", v.launch));
-    let verdict_word = crate::service::checks::verdict_word(verdict.as_ref().map(|x| x.verdict));
+    let verdict_word =
+        crate::service::work::checks::verdict_word(verdict.as_ref().map(|x| x.verdict));
     st.store
         .store_assessment(crate::service::store::NewAssessment {
             id,
@@ -596,7 +398,7 @@ pub async fn assess(
             kind: crate::service::store::AssessmentKind::Posted,
             verdict: verdict_word.to_string(),
             body: serde_json::to_string(&body).map_err(AppError::internal)?,
-            created_at: crate::service::time::now_rfc3339(),
+            created_at: crate::service::base::time::now_rfc3339(),
         })
         .await?;
     if q.history {

@@ -12,19 +12,15 @@ use serde_json::value::RawValue;
 use tracing::Instrument;
 use uuid::Uuid;
 
-use super::chi_tables::{load_version, table_and_case, version_url};
+use super::fit_lookup::{fit_url, load};
+use super::versions::{load_version, table_and_case};
 use super::AppState;
-use crate::engine::design::engine_out_fit::EngineOutFit;
-use crate::service::error::{ApiJson, ApiPath, AppError};
-use crate::service::fits::{check_request, parse_id, result_of, spec_of, FitRequest};
-use crate::service::jobs::run_cpu;
+use crate::service::base::time::now_rfc3339;
+use crate::service::domain::error::{ApiJson, ApiPath, AppError};
 use crate::service::store::{FitRecord, JobState, NewFit};
-use crate::service::time::now_rfc3339;
-
-/// The URL of a fit.
-pub fn fit_url(id: Uuid) -> String {
-    format!("/v1/engine-out-fits/{id}")
-}
+use crate::service::work::cache::version_url;
+use crate::service::work::cpu::run_cpu;
+use crate::service::work::fits::{check_request, FitRequest};
 
 /// A fit as clients see it.
 #[derive(Serialize)]
@@ -124,58 +120,4 @@ pub async fn get_fit(
 ) -> Result<Response, AppError> {
     let rec = load(&st, &id).await?;
     fit_response(StatusCode::OK, rec)
-}
-
-/// A stored fit, or 404.
-pub async fn load(st: &AppState, id: &str) -> Result<FitRecord, AppError> {
-    let unknown = || AppError::not_found(format!("no engine-out fit {id:?}"));
-    let uuid = parse_id(id).ok_or_else(unknown)?;
-    st.store.get_fit(uuid).await?.ok_or_else(unknown)
-}
-
-/// The result of fit `id` for a table of `launch`: 404 for an unknown id,
-/// 422 (field `fit`) for a fit of another launch or one not succeeded.
-pub async fn usable_fit(
-    st: &AppState,
-    launch: &str,
-    id: &str,
-) -> Result<(FitRecord, EngineOutFit), AppError> {
-    let rec = load(st, id).await?;
-    if rec.launch != launch {
-        return Err(AppError::invalid(
-            "fit",
-            format!(
-                "fit {} was fitted on launch {:?}, not {launch:?}",
-                rec.id, rec.launch
-            ),
-        ));
-    }
-    if rec.state != JobState::Succeeded {
-        let why = match rec.state {
-            JobState::Queued | JobState::Running => "has not finished".to_string(),
-            state => format!(
-                "is {}{}",
-                state.as_str(),
-                rec.error
-                    .as_deref()
-                    .map(|e| format!(": {e}"))
-                    .unwrap_or_default()
-            ),
-        };
-        return Err(AppError::invalid(
-            "fit",
-            format!(
-                "fit {} {why}; only a succeeded fit has coefficients",
-                rec.id
-            ),
-        ));
-    }
-    // Read back to check the stored request too.
-    spec_of(&rec).map_err(AppError::internal)?;
-    let fit = result_of(&rec)
-        .map_err(AppError::internal)?
-        .ok_or_else(|| {
-            AppError::internal(anyhow::anyhow!("succeeded fit {} has no result", rec.id))
-        })?;
-    Ok((rec, fit))
 }

@@ -7,8 +7,8 @@ use axum::Json;
 use serde_json::json;
 
 use super::AppState;
-use crate::service::error::AppError;
-use crate::service::metrics::Gauges;
+use crate::service::base::metrics::Gauges;
+use crate::service::domain::error::AppError;
 
 /// `GET /healthz`: the process answers.
 pub async fn healthz() -> Json<serde_json::Value> {

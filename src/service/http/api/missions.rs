@@ -6,7 +6,7 @@ use axum::Json;
 use serde_json::{json, Value};
 
 use super::AppState;
-use crate::service::error::{ApiPath, AppError};
+use crate::service::domain::error::{ApiPath, AppError};
 
 /// The missions, with where each came from.
 pub async fn list(State(st): State<AppState>) -> Json<Value> {

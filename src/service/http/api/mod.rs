@@ -2,17 +2,25 @@
 //! passes (trace span keyed by the matched route, response compression,
 //! latency metrics, timeout, body limit, JSON errors, bearer auth on `/v1`).
 
+mod atmosphere;
 mod board;
 mod chi_tables;
 mod designs;
+mod embed;
+mod fit_lookup;
 mod fits;
 mod health;
+mod job_view;
 mod jobs;
 mod missions;
 mod montecarlo;
 mod ops;
 pub mod plots;
+mod selecting;
 mod selection;
+mod table_figure;
+mod version_body;
+mod versions;
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -31,14 +39,14 @@ use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
 use super::auth::{require_page, require_token, Auth};
-use super::cache::VersionCache;
-use super::config::Settings;
-use super::error::AppError;
-use super::jobs::WorkerPool;
-use super::metrics::Metrics;
-use super::missions::Missions;
-use super::montecarlo::McRuntime;
-use super::store::Store;
+use crate::service::base::metrics::Metrics;
+use crate::service::config::Settings;
+use crate::service::domain::error::AppError;
+use crate::service::domain::missions::Missions;
+use crate::service::store::Store;
+use crate::service::work::cache::VersionCache;
+use crate::service::work::jobs::WorkerPool;
+use crate::service::work::montecarlo::McRuntime;
 
 /// Shared state, behind one `Arc`: axum clones the state for every layer
 /// and handler a request passes through, so a clone is one reference count
@@ -67,7 +75,7 @@ pub struct Shared {
     /// Jobs and versions.
     pub store: Arc<dyn Store>,
     /// The same store's guard: readiness probes and fault state.
-    pub store_health: Arc<super::store::guard::Guarded>,
+    pub store_health: Arc<crate::service::store::guard::Guarded>,
     /// Configured missions.
     pub missions: Arc<Missions>,
     /// Design workers and their queue.

@@ -20,13 +20,15 @@ use uuid::Uuid;
 use super::AppState;
 use crate::engine::montecarlo::{MonteCarlo, PrepareSetError, SetSpec, Summary};
 use crate::engine::reference::REFERENCE_MISSION_ID;
-use crate::service::error::{ApiJson, ApiPath, AppError};
-use crate::service::ids::check_id;
-use crate::service::jobs::run_cpu;
-use crate::service::montecarlo::{load_outcomes, spec_of, MonteCarloRequest, SetPlot, CASES_PAGE};
-use crate::service::representation::{self, Effort, Extra, Representation};
+use crate::service::base::time::now_rfc3339;
+use crate::service::domain::error::{ApiJson, ApiPath, AppError};
+use crate::service::domain::ids::check_id;
 use crate::service::store::{JobState, McCreated, McSetRecord, NewMcSet};
-use crate::service::time::now_rfc3339;
+use crate::service::work::cpu::run_cpu;
+use crate::service::work::montecarlo::{
+    load_outcomes, spec_of, MonteCarloRequest, SetPlot, CASES_PAGE,
+};
+use crate::service::work::representation::{self, Effort, Extra, Representation};
 
 /// The URL of a set.
 pub fn set_url(id: Uuid) -> String {

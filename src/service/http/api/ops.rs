@@ -12,36 +12,16 @@ use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use serde_json::Value;
 
-use super::chi_tables::version_url;
-use super::plots::table_svg;
+use super::embed::data_uri;
+use super::table_figure::table_svg;
 use super::AppState;
 use crate::plot::svg::esc;
-use crate::service::error::AppError;
+use crate::service::domain::error::AppError;
 use crate::service::store::JobState;
+use crate::service::work::cache::version_url;
 
 /// Seconds between the page's reloads.
 pub const REFRESH_S: u32 = 10;
-
-/// An SVG as a `data:` URI (percent-encoded; no base64 dependency).
-pub(super) fn data_uri(svg: &str) -> String {
-    let mut o = String::with_capacity(svg.len() + svg.len() / 4 + 32);
-    o.push_str("data:image/svg+xml;charset=utf-8,");
-    for b in svg.bytes() {
-        match b {
-            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' | b' ' => {
-                if b == b' ' {
-                    o.push_str("%20");
-                } else {
-                    o.push(b as char);
-                }
-            }
-            _ => {
-                let _ = write!(o, "%{b:02X}");
-            }
-        }
-    }
-    o
-}
 
 fn fmt_num(v: &Value, decimals: usize) -> String {
     v.as_f64()

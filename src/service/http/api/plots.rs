@@ -16,19 +16,20 @@ use serde::Deserialize;
 use tokio::sync::OnceCell;
 use uuid::Uuid;
 
-use super::chi_tables::{load_version, table_and_case, version_url};
+use super::table_figure::{table_svg, version_label};
+use super::versions::{load_version, table_and_case};
 use super::AppState;
 use crate::engine::design::{design, DesignOptions};
 use crate::engine::environment::PrepareParams;
 use crate::engine::models::case::EnvironmentCase;
 use crate::engine::models::model::Model;
-use crate::plot::{self, LabelledTable, WindProfile};
-use crate::service::error::{ApiPath, ApiQuery, AppError};
-use crate::service::jobs::run_cpu;
-use crate::service::profile::ProfileInput;
-use crate::service::representation::{Effort, Extra, Representation};
-use crate::service::request::DesignRequest;
-use crate::service::store::VersionRecord;
+use crate::plot::{self, WindProfile};
+use crate::service::domain::error::{ApiPath, ApiQuery, AppError};
+use crate::service::domain::profile::ProfileInput;
+use crate::service::domain::request::DesignRequest;
+use crate::service::work::cache::version_url;
+use crate::service::work::cpu::run_cpu;
+use crate::service::work::representation::{Effort, Extra, Representation};
 
 /// Grid points per axis of the service's design-space plot.
 pub const DESIGN_SPACE_GRID: usize = 25;
@@ -110,10 +111,6 @@ async fn svg_response(
     rep.respond(&st.cpu, headers, PLOT_HEADERS).await
 }
 
-fn version_label(v: &VersionRecord) -> String {
-    format!("v{} ({})", v.head.version, v.head.balloon_id)
-}
-
 /// Query of the table plot.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -121,44 +118,6 @@ pub struct CompareQuery {
     /// Another version of the same launch (or `latest`) drawn dashed.
     #[serde(default)]
     pub compare: Option<String>,
-}
-
-/// The Chi Table plot of a version, optionally over another one.
-pub async fn table_svg(
-    st: &AppState,
-    launch: &str,
-    version: &str,
-    compare: Option<&str>,
-) -> Result<String, AppError> {
-    let v = load_version(st, launch, version).await?;
-    let (table, _) = table_and_case(st, &v).await?;
-    let other = match compare {
-        Some(c) => {
-            let o = load_version(st, launch, c)
-                .await
-                .map_err(|e| e.with_field("compare"))?;
-            let (t, _) = table_and_case(st, &o).await?;
-            Some((version_label(&o), t))
-        }
-        None => None,
-    };
-    let title = match &other {
-        Some((l, _)) => format!("Chi Table: {launch} {} over {l}", version_label(&v)),
-        None => format!("Chi Table: {launch} {}", version_label(&v)),
-    };
-    let main_label = version_label(&v);
-    run_cpu(&st.cpu, move || {
-        let main = LabelledTable {
-            label: main_label,
-            table: &table,
-        };
-        let cmp = other.as_ref().map(|(l, t)| LabelledTable {
-            label: l.clone(),
-            table: t,
-        });
-        plot::chi_table_svg(&title, &main, cmp.as_ref())
-    })
-    .await
 }
 
 /// `GET /v1/launches/{launch}/chi-tables/{version}/plot.svg`.

@@ -19,20 +19,17 @@ use axum::response::{IntoResponse, Response};
 use axum::{Extension, Json};
 use serde::Deserialize;
 use serde_json::{json, Value};
-use tracing::Instrument;
 use uuid::Uuid;
 
-use super::chi_tables::{respond_version, version_url, FormatQuery};
+use super::selecting::append_selection;
+use super::version_body::{respond_version, FormatQuery};
 use super::{no_such_version, require_launch, AppState};
-use crate::service::auth::Caller;
-use crate::service::checks::{selected, Selected};
-use crate::service::error::{ApiJson, ApiPath, ApiQuery, AppError};
-use crate::service::ids::check_id;
-use crate::service::store::{AssessmentRecord, NewSelection, SelectionRecord};
-use crate::service::time::now_rfc3339;
-
-/// Longest note kept with a selection [characters].
-pub const MAX_NOTE_CHARS: usize = 2000;
+use crate::service::domain::error::{ApiJson, ApiPath, ApiQuery, AppError};
+use crate::service::domain::ids::check_id;
+use crate::service::http::auth::Caller;
+use crate::service::store::{AssessmentRecord, SelectionRecord};
+use crate::service::work::cache::version_url;
+use crate::service::work::checks::{selected, Selected};
 
 /// The body of a selection.
 #[derive(Debug, Deserialize)]
@@ -56,78 +53,6 @@ pub fn selection_json(s: &SelectionRecord) -> Value {
         "selected_by": { "label": s.selected_by, "role": s.role },
         "selected_at": s.created_at,
     })
-}
-
-/// Check a selection's fields and append it: the stored entry, or the
-/// error naming the field (nothing stored).
-pub async fn append_selection(
-    st: &AppState,
-    launch: &str,
-    caller: &Caller,
-    version: i64,
-    note: &str,
-) -> Result<SelectionRecord, AppError> {
-    check_id("launch", launch)?;
-    if version < 1 {
-        return Err(AppError::invalid(
-            "version",
-            format!("must be a version number from 1 (got {version})"),
-        ));
-    }
-    if note.chars().count() > MAX_NOTE_CHARS {
-        return Err(AppError::invalid(
-            "note",
-            format!("must be at most {MAX_NOTE_CHARS} characters"),
-        ));
-    }
-    if note
-        .chars()
-        .any(|c| c.is_control() && c != '\n' && c != '\t')
-    {
-        return Err(AppError::invalid(
-            "note",
-            "must not contain control characters other than newline and tab",
-        ));
-    }
-    require_launch(st, launch).await?;
-    let stored = st
-        .store
-        .select_version(NewSelection {
-            launch: launch.to_string(),
-            version,
-            note: note.to_string(),
-            selected_by: caller.label.clone(),
-            role: caller.role.name().to_string(),
-            created_at: now_rfc3339(),
-        })
-        .await?;
-    let Some(s) = stored else {
-        return Err(AppError::invalid(
-            "version",
-            format!("launch {launch:?} has no chi table version {version}"),
-        ));
-    };
-    tracing::info!(
-        launch,
-        version = s.version,
-        seq = s.seq,
-        sha256 = %s.chi_table_sha256,
-        by = %s.selected_by,
-        "chi table selected"
-    );
-    // Every earlier balloon gets a verdict on the selected table.
-    let (st2, l2, seq, version) = (st.clone(), launch.to_string(), s.seq, s.version);
-    let span = tracing::info_span!("selection_checks", launch = %l2, version, seq);
-    tokio::spawn(
-        async move {
-            match crate::service::checks::check_earlier_balloons(&st2, &l2, version, seq).await {
-                Ok(n) => tracing::info!(stored = n, "earlier balloons checked against the selection"),
-                Err(e) => tracing::warn!(error = %e, "earlier balloons not all checked against the selection"),
-            }
-        }
-        .instrument(span),
-    );
-    Ok(s)
 }
 
 /// `POST /v1/launches/{launch}/selection`.

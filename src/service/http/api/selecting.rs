@@ -1,0 +1,92 @@
+//! Appending a selection to a launch's audit log, whichever way it comes
+//! (the JSON route or the board's form), and starting the fly-back of the
+//! selected table on the launch's earlier balloons.
+
+use tracing::Instrument;
+
+use super::{require_launch, AppState};
+use crate::service::base::time::now_rfc3339;
+use crate::service::domain::error::AppError;
+use crate::service::domain::ids::check_id;
+use crate::service::http::auth::Caller;
+use crate::service::store::{NewSelection, SelectionRecord};
+
+/// Longest note kept with a selection [characters].
+pub const MAX_NOTE_CHARS: usize = 2000;
+
+/// Check a selection's fields and append it: the stored entry, or the
+/// error naming the field (nothing stored).
+pub async fn append_selection(
+    st: &AppState,
+    launch: &str,
+    caller: &Caller,
+    version: i64,
+    note: &str,
+) -> Result<SelectionRecord, AppError> {
+    check_id("launch", launch)?;
+    if version < 1 {
+        return Err(AppError::invalid(
+            "version",
+            format!("must be a version number from 1 (got {version})"),
+        ));
+    }
+    if note.chars().count() > MAX_NOTE_CHARS {
+        return Err(AppError::invalid(
+            "note",
+            format!("must be at most {MAX_NOTE_CHARS} characters"),
+        ));
+    }
+    if note
+        .chars()
+        .any(|c| c.is_control() && c != '\n' && c != '\t')
+    {
+        return Err(AppError::invalid(
+            "note",
+            "must not contain control characters other than newline and tab",
+        ));
+    }
+    require_launch(st, launch).await?;
+    let stored = st
+        .store
+        .select_version(NewSelection {
+            launch: launch.to_string(),
+            version,
+            note: note.to_string(),
+            selected_by: caller.label.clone(),
+            role: caller.role.name().to_string(),
+            created_at: now_rfc3339(),
+        })
+        .await?;
+    let Some(s) = stored else {
+        return Err(AppError::invalid(
+            "version",
+            format!("launch {launch:?} has no chi table version {version}"),
+        ));
+    };
+    tracing::info!(
+        launch,
+        version = s.version,
+        seq = s.seq,
+        sha256 = %s.chi_table_sha256,
+        by = %s.selected_by,
+        "chi table selected"
+    );
+    // Every earlier balloon gets a verdict on the selected table.
+    let (st2, l2, seq, version) = (st.clone(), launch.to_string(), s.seq, s.version);
+    let span = tracing::info_span!("selection_checks", launch = %l2, version, seq);
+    tokio::spawn(
+        async move {
+            let deps = crate::service::work::checks::CheckDeps {
+                store: &*st2.store,
+                missions: &st2.missions,
+                cpu: &st2.cpu,
+            };
+            match crate::service::work::checks::check_earlier_balloons(&deps, &l2, version, seq).await {
+                Ok(n) => tracing::info!(stored = n, "earlier balloons checked against the selection"),
+                Err(e) => tracing::warn!(error = %e, "earlier balloons not all checked against the selection"),
+            }
+        }
+        .instrument(span),
+    );
+    Ok(s)
+}
