@@ -288,9 +288,12 @@ fn plot_commands_write_svg_files() {
 }
 
 /// `chango montecarlo`: a small set writes one JSON line per case and a
-/// summary that agrees with them; `--case i` re-runs line i exactly; the
-/// written case files design (Newton, from the initial guess) to the set's
-/// solution within the solvers' agreement (1e-4 deg, 1e-5 deg/s).
+/// summary that agrees with them, and says where, each path whole;
+/// `--case i` re-runs line i exactly, and `--set DIR --case i` with the
+/// set's own solver (Newton here, where the flags' default is Powell);
+/// `--write-case` prints the outcome too; the written case files design
+/// (Newton, from the initial guess) to the set's solution within the
+/// solvers' agreement (1e-4 deg, 1e-5 deg/s).
 #[test]
 fn montecarlo_writes_cases_summary_and_reruns_a_case() {
     let d = tempdir("montecarlo");
@@ -308,9 +311,23 @@ fn montecarlo_writes_cases_summary_and_reruns_a_case() {
         "--threads",
         "2",
         "-o",
-        &s("set"),
+        &s("set/"),
     ]);
     assert!(out.contains("converged: "), "{out}");
+    let written: Vec<String> = [
+        "cases.jsonl",
+        "summary.json",
+        "iterations.svg",
+        "separation_errors.svg",
+        "alpha_peaks.svg",
+    ]
+    .iter()
+    .map(|f| s(&format!("set/{f}")))
+    .collect();
+    assert!(
+        out.contains(&format!("wrote {}\n", written.join(", "))),
+        "{out}"
+    );
     assert!(out.contains("iterations histogram: "), "{out}");
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(d.join("set/cases.jsonl"))
         .unwrap()
@@ -363,20 +380,72 @@ fn montecarlo_writes_cases_summary_and_reruns_a_case() {
         "case 3 re-run alone differs from the set's line"
     );
 
-    run_ok(&[
-        "montecarlo",
-        "--cases",
-        "6",
-        "--seed",
-        "42",
-        "--month",
-        "2",
-        "--case",
-        "3",
-        "--write-case",
-        "-o",
-        &s("one"),
-    ]);
+    // The set's own case with its own solver: --set reads the spec from
+    // the set's summary.json (no --solver given) and checks the re-run
+    // against its cases.jsonl; --write-case prints the outcome too.
+    let again = chango()
+        .args([
+            "montecarlo",
+            "--set",
+            &s("set"),
+            "--case",
+            "3",
+            "--write-case",
+            "-o",
+            &s("one/"),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    let again_out = String::from_utf8_lossy(&again.stdout);
+    let json_end = again_out.rfind("}\nwall time").unwrap() + 1;
+    let rerun: serde_json::Value = serde_json::from_str(&again_out[..json_end]).unwrap();
+    assert_eq!(rerun["design"]["solver"], "newton");
+    assert_eq!(
+        rerun, lines[3],
+        "--set's case 3 differs from the set's line"
+    );
+    assert!(
+        String::from_utf8_lossy(&again.stderr).contains("the same outcome as in"),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    assert!(
+        again_out.contains(&format!(
+            "wrote {}, {} (case 3 of seed 42)\n",
+            s("one/design_case.json"),
+            s("one/flight_case.json")
+        )),
+        "{again_out}"
+    );
+    // The flags without --solver name a Powell set: given the Newton set's
+    // own directory, that is refused, naming --set.
+    let err = chango()
+        .args([
+            "montecarlo",
+            "--cases",
+            "6",
+            "--seed",
+            "42",
+            "--month",
+            "2",
+            "--case",
+            "3",
+            "-o",
+            &s("set"),
+        ])
+        .output()
+        .unwrap();
+    assert!(!err.status.success());
+    let err = String::from_utf8_lossy(&err.stderr);
+    assert!(
+        err.contains("solver newton") && err.contains("--set"),
+        "{err}"
+    );
     run_ok(&[
         "design",
         &s("one/design_case.json"),
@@ -473,5 +542,341 @@ fn case_refuses_a_sounding_in_the_wrong_units() {
         "{err}"
     );
     assert!(err.contains("line 3 (levels[1])"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The help of `chango` and of every subcommand under it, as the binary
+/// prints it (`--help`), by walking each help's `Commands:` list.
+fn every_help(path: &mut Vec<String>, out: &mut Vec<(String, String)>) {
+    let help = run_ok(
+        &path
+            .iter()
+            .map(String::as_str)
+            .chain(["--help"])
+            .collect::<Vec<_>>(),
+    );
+    let subcommands: Vec<String> = help
+        .split_once("Commands:\n")
+        .map(|(_, rest)| {
+            rest.lines()
+                .take_while(|l| l.starts_with("  "))
+                .filter_map(|l| l.split_whitespace().next())
+                .filter(|name| *name != "help")
+                .map(str::to_string)
+                .collect()
+        })
+        .unwrap_or_default();
+    out.push((format!("chango {}", path.join(" ")), help));
+    for s in subcommands {
+        path.push(s);
+        every_help(path, out);
+        path.pop();
+    }
+}
+
+/// No `--help` of the binary shows a backslash (clap printed rustdoc's
+/// `\[deg F\]` escapes verbatim), each ends with examples, one at least
+/// of its own command, and `chango --help` says what a Chi Table is.
+#[test]
+fn help_texts_have_no_backslash_and_end_with_examples() {
+    let mut helps = Vec::new();
+    every_help(&mut Vec::new(), &mut helps);
+    let names: Vec<&str> = helps.iter().map(|(p, _)| p.trim()).collect();
+    for want in [
+        "chango design",
+        "chango plot winds",
+        "chango montecarlo",
+        "chango serve",
+    ] {
+        assert!(names.contains(&want), "{want} not walked: {names:?}");
+    }
+    assert!(helps.len() >= 14, "{names:?}");
+    for (path, help) in &helps {
+        let path = path.trim();
+        assert!(
+            !help.contains('\\'),
+            "`{path} --help` shows a backslash:\n{help}"
+        );
+        let (_, examples) = help
+            .rsplit_once("\nExamples:\n")
+            .unwrap_or_else(|| panic!("`{path} --help` ends with no example:\n{help}"));
+        assert!(
+            examples.lines().any(|l| l.trim().starts_with(path)),
+            "`{path} --help` has no example of its own: {examples}"
+        );
+    }
+    assert!(
+        helps[0]
+            .1
+            .contains("\nA Chi Table is the roll, pitch, yaw and throttle"),
+        "{}",
+        helps[0].1
+    );
+}
+
+/// The error of a failed run: not a success, nothing on stdout, and stderr.
+fn run_err(args: &[&str]) -> String {
+    let out = chango().args(args).output().unwrap();
+    assert!(!out.status.success(), "chango {args:?} succeeded");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Errors that say what to do: the file and the kind expected and given,
+/// the argument order, each sentence once; and negative numbers are values.
+#[test]
+fn errors_name_the_file_the_kind_and_the_order() {
+    let d = tempdir("errors");
+    let s = |p: &str| d.join(p).display().to_string();
+    let out = run_ok(&["design", "--month", "1", "-o", &s("out/")]);
+    // Every path whole, each with its folder, once.
+    assert!(
+        out.contains(&format!(
+            "wrote {}, {}, {}\n",
+            s("out/result.json"),
+            s("out/chi_table.csv"),
+            s("out/case.json")
+        )),
+        "{out}"
+    );
+
+    // A case file where a table is wanted.
+    let err = run_err(&["plot", "table", &s("out/case.json")]);
+    assert!(
+        err.contains(&s("out/case.json"))
+            && err.contains("expected a Chi Table: a design result (result.json)")
+            && err.contains("got a case file"),
+        "{err}"
+    );
+    assert!(!err.contains("invalid type"), "{err}");
+
+    // fly RESULT CASE, the wrong way round: the order, and the command to run.
+    for table in ["out/result.json", "out/chi_table.csv"] {
+        let err = run_err(&["fly", &s(table), &s("out/case.json")]);
+        assert!(
+            err.contains("wrong way round")
+                && err.contains("takes CASE.json first, then TABLE")
+                && err.contains(&format!("chango fly {} {}", s("out/case.json"), s(table))),
+            "{err}"
+        );
+    }
+    let err = run_err(&[
+        "plot",
+        "assessment",
+        &s("out/result.json"),
+        &s("out/case.json"),
+        "--newer",
+        &s("out/case.json"),
+    ]);
+    assert!(err.contains("takes CASE.json first, then TABLE"), "{err}");
+    // The right order still flies.
+    run_ok(&["fly", &s("out/case.json"), &s("out/result.json")]);
+
+    // Each sentence once.
+    let err = run_err(&[
+        "fly",
+        &s("out/case.json"),
+        &s("out/result.json"),
+        "--engine-out-s",
+        "500",
+    ]);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    let first = err.trim_start_matches("error: ");
+    let sentence = first.rsplit(": ").next().unwrap();
+    assert_eq!(err.matches(sentence).count(), 1, "{err}");
+    assert!(err.contains("engine_out_s"), "{err}");
+    let err = run_err(&["montecarlo", "--cases", "0", "-o", &s("mc0")]);
+    assert_eq!(err.matches("must be 1..=").count(), 1, "{err}");
+    assert!(err.contains("cases"), "{err}");
+
+    // A negative number after a numeric flag is its value: the value
+    // reaches the case (or its own check), not clap's "unexpected argument".
+    let out = chango()
+        .args(["case", "--month", "1", "--pmbt", "-200"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("unexpected argument"), "{err}");
+    if out.status.success() {
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["environment"]["pmbt_f"].as_f64(), Some(-200.0));
+    } else {
+        assert!(err.contains("pmbt"), "{err}");
+    }
+    let out = run_ok(&["simulate", "--month", "1", "--azimuth", "-0.5", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["launch_azimuth_deg"].as_f64(), Some(-0.5));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A README block the tests run: `<!-- readme-test: run -->` (every
+/// command line must succeed) or `<!-- readme-test: output -->` (`$ `
+/// lines are commands, the lines after each its stdout) on the line above
+/// the fence.
+struct ReadmeBlock {
+    output: bool,
+    /// Line index of the block's first line inside the fence.
+    start: usize,
+    /// Its lines.
+    lines: Vec<String>,
+}
+
+const README_MARK: &str = "<!-- readme-test: ";
+
+fn readme_blocks(text: &str) -> Vec<ReadmeBlock> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut blocks = Vec::new();
+    let mut i = 0;
+    while i < lines.len() {
+        if let Some(rest) = lines[i].strip_prefix(README_MARK) {
+            let output = match rest.trim_end_matches(" -->") {
+                "run" => false,
+                "output" => true,
+                other => panic!("README line {}: unknown readme-test {other:?}", i + 1),
+            };
+            assert!(
+                lines[i + 1].starts_with("```"),
+                "README line {}: no fence",
+                i + 2
+            );
+            let start = i + 2;
+            let end = start
+                + lines[start..]
+                    .iter()
+                    .position(|l| l.starts_with("```"))
+                    .unwrap();
+            blocks.push(ReadmeBlock {
+                output,
+                start,
+                lines: lines[start..end].iter().map(|l| l.to_string()).collect(),
+            });
+            i = end;
+        }
+        i += 1;
+    }
+    blocks
+}
+
+/// A line with its timing fields (wall times, which no two runs share)
+/// cut: everything after "wall time: " and "flew the table twice in ".
+fn without_times(line: &str) -> String {
+    for mark in ["wall time: ", "flew the table twice in "] {
+        if let Some(at) = line.find(mark) {
+            return format!("{}…", &line[..at + mark.len()]);
+        }
+    }
+    line.to_string()
+}
+
+/// Run `command` in the shell in `dir`, where `chango` and
+/// `target/release/chango` are this build's binary and `data/` the
+/// repository's; its stdout.
+fn run_in_shell(dir: &std::path::Path, command: &str) -> String {
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(format!("set -e; {command}"))
+        .current_dir(dir)
+        .env(
+            "PATH",
+            format!(
+                "{}:{}",
+                dir.join("bin").display(),
+                std::env::var("PATH").unwrap_or_default()
+            ),
+        )
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "README command failed: {command}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The README's command-line walk-through runs as written, in order, in a
+/// fresh folder (the quick start, then the Command line, Plots and Monte
+/// Carlo sections' marked blocks), and its example outputs are this
+/// binary's, timings aside. `CHANGO_UPDATE_README=1 cargo test --test cli
+/// readme` rewrites the example outputs from the binary.
+#[test]
+fn readme_examples_run_as_written_and_show_the_binarys_output() {
+    let readme_path = concat!(env!("CARGO_MANIFEST_DIR"), "/README.md");
+    let readme = std::fs::read_to_string(readme_path).unwrap();
+    let blocks = readme_blocks(&readme);
+    assert!(blocks.iter().filter(|b| b.output).count() >= 2);
+    assert!(blocks.iter().any(|b| !b.output));
+
+    let dir = tempdir("readme");
+    let bin = env!("CARGO_BIN_EXE_chango");
+    std::fs::create_dir_all(dir.join("bin")).unwrap();
+    std::fs::create_dir_all(dir.join("target/release")).unwrap();
+    std::os::unix::fs::symlink(bin, dir.join("bin/chango")).unwrap();
+    std::os::unix::fs::symlink(bin, dir.join("target/release/chango")).unwrap();
+    std::os::unix::fs::symlink(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/data"),
+        dir.join("data"),
+    )
+    .unwrap();
+
+    let update = std::env::var_os("CHANGO_UPDATE_README").is_some();
+    let mut new_lines: Vec<String> = readme.lines().map(str::to_string).collect();
+    // Blocks rewritten last first, so that earlier line numbers hold.
+    let mut rewrites: Vec<(usize, usize, Vec<String>)> = Vec::new();
+    let mut ran = 0;
+    for b in &blocks {
+        if !b.output {
+            for line in &b.lines {
+                let command = line.split(" # ").next().unwrap().trim();
+                // The build and the service are not the command line's:
+                // the service's walk-through has its own test.
+                if command.is_empty()
+                    || command.starts_with("cargo ")
+                    || command.split_whitespace().nth(1) == Some("serve")
+                {
+                    continue;
+                }
+                run_in_shell(&dir, command);
+                ran += 1;
+            }
+            continue;
+        }
+        let mut generated = Vec::new();
+        let mut i = 0;
+        while i < b.lines.len() {
+            let command = b.lines[i]
+                .strip_prefix("$ ")
+                .unwrap_or_else(|| panic!("README line {}: not a `$ ` command", b.start + i + 1));
+            let want_end = b.lines[i + 1..]
+                .iter()
+                .position(|l| l.starts_with("$ "))
+                .map_or(b.lines.len(), |p| i + 1 + p);
+            let want: Vec<String> = b.lines[i + 1..want_end]
+                .iter()
+                .map(|l| without_times(l))
+                .collect();
+            let got_text = run_in_shell(&dir, command);
+            ran += 1;
+            let got: Vec<String> = got_text.lines().map(without_times).collect();
+            if !update {
+                assert_eq!(
+                    got.join("\n"),
+                    want.join("\n"),
+                    "README line {}: `{command}` prints otherwise (CHANGO_UPDATE_README=1 cargo test --test cli readme regenerates)",
+                    b.start + i + 1
+                );
+            }
+            generated.push(b.lines[i].clone());
+            generated.extend(got_text.lines().map(str::to_string));
+            i = want_end;
+        }
+        rewrites.push((b.start, b.start + b.lines.len(), generated));
+    }
+    assert!(ran >= 6, "{ran} README commands ran");
+    if update {
+        for (start, end, lines) in rewrites.into_iter().rev() {
+            new_lines.splice(start..end, lines);
+        }
+        std::fs::write(readme_path, new_lines.join("\n") + "\n").unwrap();
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

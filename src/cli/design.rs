@@ -68,11 +68,18 @@ pub fn run(args: DesignArgs) -> Result<()> {
     std::fs::write(out.join("chi_table.csv"), r.chi_table.to_csv())?;
     std::fs::write(out.join("case.json"), case.to_json_pretty())?;
     print_design_summary(r, wall);
-    println!(
-        "wrote {}/result.json, chi_table.csv, case.json",
-        out.display()
-    );
+    println!("wrote {}", output_paths(&out, &OUTPUT_FILES));
     Ok(())
+}
+
+/// The paths of `files` in `dir`, each whole, comma-separated (`-o out/`
+/// gives out/result.json, not out//result.json).
+pub(super) fn output_paths(dir: &std::path::Path, files: &[&str]) -> String {
+    files
+        .iter()
+        .map(|f| dir.join(f).display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// Print the complete case file that `design` with the same flags runs.

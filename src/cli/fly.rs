@@ -24,7 +24,7 @@ use crate::engine::models::case::{Case, EngineOutCase};
 use crate::engine::models::model::Model;
 use crate::engine::reference::MissionData;
 
-use super::{read_case, read_table, CaseSource};
+use super::{check_case_then_table, read_case, read_table, CaseSource};
 
 // The flags of `chango fly` (its help text is on the subcommand).
 #[derive(Args)]
@@ -33,16 +33,16 @@ pub struct FlyArgs {
     case: PathBuf,
     /// Table: a design result JSON or a flight-table CSV.
     table: PathBuf,
-    /// Apply the launch-slip yaw bias for this slip \[min\] first
+    /// Apply the launch-slip yaw bias for this slip in minutes first
     /// (docs/MODEL.md §8); the engine-out flight then starts from that table.
-    #[arg(long = "slip-min")]
+    #[arg(long = "slip-min", allow_negative_numbers = true)]
     slip_min: Option<f64>,
-    /// One core engine lost at this time since liftoff \[s\]: flies the
+    /// One core engine lost at this time since liftoff in s: flies the
     /// engine-out flight of docs/MODEL.md §9 — the table as given up to then;
     /// from then on the table modified at the flight's delta altitude there
     /// (throttle n/(n-1) capped at the maximum, pitch + c1 x + c2 x^2 with
     /// the case's coefficients, or --fit's).
-    #[arg(long = "engine-out-s")]
+    #[arg(long = "engine-out-s", allow_negative_numbers = true)]
     engine_out_s: Option<f64>,
     /// With --engine-out-s: a what-if that loses the engine but flies the
     /// table unmodified after it (no throttle or pitch I-Loads).
@@ -66,15 +66,15 @@ pub struct FlyArgs {
 pub struct AdjustArgs {
     /// Table: a design result JSON or a flight-table CSV.
     table: PathBuf,
-    /// Launch slip \[min\].
-    #[arg(long = "slip-min")]
+    /// Launch slip in minutes.
+    #[arg(long = "slip-min", allow_negative_numbers = true)]
     slip_min: Option<f64>,
-    /// Engine out at this time since liftoff \[s\]: prints the table as the
+    /// Engine out at this time since liftoff in s: prints the table as the
     /// flight software holds it after the engine out (modified at the dh of
     /// the flight of the — slip-adjusted — table at that time). Flying that
     /// table from liftoff is NOT the engine-out flight; `chango fly
     /// --engine-out-s` is.
-    #[arg(long = "engine-out-s")]
+    #[arg(long = "engine-out-s", allow_negative_numbers = true)]
     engine_out_s: Option<f64>,
     /// With --engine-out-s: (c1, c2) from this `chango fit-engine-out
     /// --json` output instead of the case's.
@@ -101,9 +101,9 @@ pub struct FitEngineOutArgs {
     /// the summed cost; slow).
     #[arg(long, default_value = "lm")]
     solver: FitSolver,
-    /// Engine-out times since liftoff \[s\], comma-separated (default: every
+    /// Engine-out times since liftoff in s, comma-separated (default: every
     /// 10 s from 10 s after liftoff to 10 s before separation).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     times: Option<Vec<f64>>,
     /// Worker threads flying the cases (default: available cores).
     #[arg(long)]
@@ -130,6 +130,7 @@ fn coefficients(case: &Case, fit: Option<&Path>) -> Result<EngineOutCase> {
 
 /// Fly a table under a case's environment and print its peaks and separation.
 pub fn run_fly(args: FlyArgs) -> Result<()> {
+    check_case_then_table("chango fly", &args.case, &args.table)?;
     let case = read_case(&args.case)?;
     let model = Model::from_case(&case)?;
     let mut table = read_table(&args.table)?;

@@ -1,7 +1,7 @@
 //! `chango montecarlo`: a Monte Carlo set on the reference mission, with a
 //! progress line, its cases, summary and plots.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -16,7 +16,7 @@ use crate::plot;
 #[derive(Args)]
 pub struct MonteCarloArgs {
     /// Number of cases.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, allow_negative_numbers = true)]
     cases: u32,
     /// Set seed: case i draws from (seed, i) alone.
     #[arg(long, default_value_t = 1)]
@@ -34,13 +34,23 @@ pub struct MonteCarloArgs {
     /// Threads (default: available cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// Run (and print) only this case; with --write-case, write its two
-    /// case files instead.
+    /// Run (and print) only this case of the set; with --write-case, also
+    /// write its two case files.
     #[arg(long = "case")]
     case_index: Option<u32>,
-    /// With --case: write design_case.json and flight_case.json to the
+    /// With --case: the set is the one a run wrote into this directory (or
+    /// this summary.json): its cases, seed, month, solver and dispersions,
+    /// in place of those flags; the re-run is checked against the set's
+    /// cases.jsonl when it is there.
+    #[arg(
+        long = "set",
+        requires = "case_index",
+        conflicts_with_all = ["cases", "seed", "month", "solver", "dispersions"]
+    )]
+    set: Option<PathBuf>,
+    /// With --case: also write design_case.json and flight_case.json to the
     /// output directory.
-    #[arg(long = "write-case")]
+    #[arg(long = "write-case", requires = "case_index")]
     write_case: bool,
     /// Output directory.
     #[arg(short = 'o', long = "out", default_value = "montecarlo")]
@@ -109,8 +119,61 @@ impl ProgressBar {
     }
 }
 
-/// Run the set (or one case of it) and write its outputs.
-pub fn run(args: MonteCarloArgs) -> Result<()> {
+/// The set a run wrote into `path` (a directory or its summary.json): the
+/// `spec` of its summary, and the directory.
+fn read_set(path: &Path) -> Result<(SetSpec, PathBuf)> {
+    let (summary, dir) = if path.is_dir() {
+        (path.join("summary.json"), path.to_path_buf())
+    } else {
+        let dir = path.parent().map_or_else(PathBuf::new, Path::to_path_buf);
+        (path.to_path_buf(), dir)
+    };
+    let text = std::fs::read_to_string(&summary).with_context(|| {
+        format!(
+            "--set {}: reading {} (a set's directory holds the summary.json its run wrote)",
+            path.display(),
+            summary.display()
+        )
+    })?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("--set: {} is not JSON", summary.display()))?;
+    let spec = v.get("spec").cloned().with_context(|| {
+        format!(
+            "--set: {} has no spec; expected a Monte Carlo summary.json",
+            summary.display()
+        )
+    })?;
+    let spec: SetSpec = serde_json::from_value(spec)
+        .with_context(|| format!("--set: the spec of {}", summary.display()))?;
+    Ok((spec, dir))
+}
+
+/// Compare a re-run case's outcome with its line in the set's cases.jsonl
+/// (when the set's directory holds one), on stderr.
+fn check_against_set(dir: &Path, index: u32, outcome: &serde_json::Value) -> Result<()> {
+    let path = dir.join("cases.jsonl");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(());
+    };
+    let line = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|v| v.get("index").and_then(serde_json::Value::as_u64) == Some(u64::from(index)));
+    match line {
+        Some(l) if &l == outcome => {
+            eprintln!("case {index}: the same outcome as in {}", path.display());
+        }
+        Some(_) => bail!(
+            "case {index}: the re-run's outcome differs from {}'s line (the set was run by another build or spec)",
+            path.display()
+        ),
+        None => eprintln!("case {index}: not in {}", path.display()),
+    }
+    Ok(())
+}
+
+/// The set the flags name.
+fn set_spec(args: &MonteCarloArgs) -> Result<SetSpec> {
     let dispersions = match &args.dispersions {
         Some(p) => {
             let text =
@@ -120,44 +183,25 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
         }
         None => Dispersions::default(),
     };
-    let spec = SetSpec {
+    Ok(SetSpec {
         cases: args.cases,
         seed: args.seed,
         month: args.month,
         solver: args.solver,
         dispersions,
-    };
+    })
+}
+
+/// Run the set (or one case of it) and write its outputs.
+pub fn run(args: MonteCarloArgs) -> Result<()> {
+    if let Some(i) = args.case_index {
+        return run_one(&args, i);
+    }
+    let spec = set_spec(&args)?;
     let t_prep = Instant::now();
     let mc = MonteCarlo::prepare(&MissionData::reference(), spec.clone())?;
     let prep_s = t_prep.elapsed().as_secs_f64();
     std::fs::create_dir_all(&args.out)?;
-    if let Some(i) = args.case_index {
-        if i >= spec.cases {
-            bail!("--case {i}: must be below --cases ({})", spec.cases);
-        }
-        if args.write_case {
-            let (design_case, flight_case, _) = mc.cases_of(i);
-            std::fs::write(
-                args.out.join("design_case.json"),
-                design_case.to_json_pretty(),
-            )?;
-            std::fs::write(
-                args.out.join("flight_case.json"),
-                flight_case.to_json_pretty(),
-            )?;
-            println!(
-                "wrote {}/design_case.json and flight_case.json (case {i} of seed {})",
-                args.out.display(),
-                spec.seed
-            );
-        } else {
-            let t0 = Instant::now();
-            let outcome = mc.run_case(i);
-            println!("{}", serde_json::to_string_pretty(&outcome)?);
-            println!("wall time: {:.3} s", t0.elapsed().as_secs_f64());
-        }
-        return Ok(());
-    }
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -216,9 +260,91 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
     )?;
     print_montecarlo_summary(&summary, wall_s);
     println!(
-        "wrote {}/cases.jsonl, summary.json, iterations.svg, separation_errors.svg, alpha_peaks.svg",
-        args.out.display()
+        "wrote {}",
+        super::design::output_paths(
+            &args.out,
+            &[
+                "cases.jsonl",
+                "summary.json",
+                "iterations.svg",
+                "separation_errors.svg",
+                "alpha_peaks.svg"
+            ]
+        )
     );
+    Ok(())
+}
+
+/// Re-run case `i` of the set (the flags' or `--set`'s) and print its
+/// outcome; with --write-case, also write its two case files.
+fn run_one(args: &MonteCarloArgs, i: u32) -> Result<()> {
+    let (spec, set_dir) = match &args.set {
+        Some(p) => {
+            let (spec, dir) = read_set(p)?;
+            (spec, Some(dir))
+        }
+        None => {
+            let spec = set_spec(args)?;
+            // A set's own directory given as -o with flags that name
+            // another set (e.g. no --solver for a Newton set): that case
+            // would not be the set's.
+            if let Ok((theirs, _)) = read_set(&args.out) {
+                if theirs != spec {
+                    bail!(
+                        "{} holds a set of {} cases, seed {}, month {}, solver {}, which the flags do not name: \
+                         pass --set {} to re-run its case {i}, or -o another directory",
+                        args.out.display(),
+                        theirs.cases,
+                        theirs.seed,
+                        theirs.month,
+                        theirs.solver.as_str(),
+                        args.out.display()
+                    );
+                }
+            }
+            (spec, None)
+        }
+    };
+    if i >= spec.cases {
+        bail!("--case {i}: must be below the set's cases ({})", spec.cases);
+    }
+    eprintln!(
+        "case {i} of the set of {} cases, seed {}, month {}, solver {}{}",
+        spec.cases,
+        spec.seed,
+        spec.month,
+        spec.solver.as_str(),
+        match &args.set {
+            Some(p) => format!(" (from --set {})", p.display()),
+            None => " (from the flags; --set DIR takes a run's own)".to_string(),
+        }
+    );
+    let mc = MonteCarlo::prepare(&MissionData::reference(), spec.clone())?;
+    let t0 = Instant::now();
+    let outcome = mc.run_case(i);
+    let wall_s = t0.elapsed().as_secs_f64();
+    println!("{}", serde_json::to_string_pretty(&outcome)?);
+    println!("wall time: {wall_s:.3} s");
+    if let Some(dir) = &set_dir {
+        check_against_set(dir, i, &serde_json::to_value(&outcome)?)?;
+    }
+    if args.write_case {
+        let (design_case, flight_case, _) = mc.cases_of(i);
+        std::fs::create_dir_all(&args.out)?;
+        std::fs::write(
+            args.out.join("design_case.json"),
+            design_case.to_json_pretty(),
+        )?;
+        std::fs::write(
+            args.out.join("flight_case.json"),
+            flight_case.to_json_pretty(),
+        )?;
+        println!(
+            "wrote {} (case {i} of seed {})",
+            super::design::output_paths(&args.out, &["design_case.json", "flight_case.json"]),
+            spec.seed
+        );
+    }
     Ok(())
 }
 

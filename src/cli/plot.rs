@@ -19,6 +19,9 @@ use super::{read_case, read_table, CaseSource};
 #[derive(Subcommand)]
 pub enum PlotCommand {
     /// Roll, pitch, yaw and throttle against delta altitude, events marked.
+    #[command(after_help = "Examples:
+  chango plot table out/result.json -o table.svg
+  chango plot table out/result.json --compare tampa/chi_table.csv -o compare.svg")]
     Table {
         /// Table: a design result JSON or a flight-table CSV.
         table: PathBuf,
@@ -31,6 +34,9 @@ pub enum PlotCommand {
     },
     /// alpha_t and q*alpha_t against time: the table flown on its design
     /// case and on a newer balloon's case.
+    #[command(after_help = "Examples:
+  chango case --month 1 --sounding data/soundings/iem_raob_KTBW_1999050400Z.txt > newer_case.json
+  chango plot assessment out/case.json out/result.json --newer newer_case.json -o assessment.svg")]
     Assessment {
         /// The case the table was designed on.
         case: PathBuf,
@@ -45,6 +51,9 @@ pub enum PlotCommand {
     },
     /// Design with the evaluated points recorded, then J over a grid
     /// around the solution: filled log contours with the Powell path.
+    #[command(after_help = "Examples:
+  chango plot design-space --month 1 --grid 11 -o ds.svg
+  chango plot design-space out/case.json -o ds.svg")]
     DesignSpace {
         #[command(flatten)]
         source: CaseSource,
@@ -59,14 +68,17 @@ pub enum PlotCommand {
         out: PathBuf,
     },
     /// North and east wind against altitude: measured, monthly mean, prepared.
+    #[command(after_help = "Examples:
+  chango plot winds out/case.json -o winds.svg
+  chango plot winds tampa/case.json --sounding data/soundings/iem_raob_KTBW_1999050400Z.txt --top-km 30 -o winds.svg")]
     Winds {
         /// Case file (its prepared wind and the mission's monthly mean).
         case: PathBuf,
         /// The balloon sounding the case was prepared from (measured levels).
         #[arg(long)]
         sounding: Option<PathBuf>,
-        /// Top of the plot \[km\].
-        #[arg(long = "top-km", default_value_t = 60.0)]
+        /// Top of the plot in km.
+        #[arg(long = "top-km", default_value_t = 60.0, allow_negative_numbers = true)]
         top_km: f64,
         /// Output SVG.
         #[arg(short = 'o', long = "out", default_value = "winds.svg")]
@@ -136,6 +148,7 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
             newer,
             out,
         } => {
+            super::check_case_then_table("chango plot assessment", &case, &table)?;
             let design_case = read_case(&case)?;
             let newer_case = read_case(&newer)?;
             let t = read_table(&table)?;

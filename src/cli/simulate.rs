@@ -15,11 +15,11 @@ use super::CaseSource;
 pub struct SimulateArgs {
     #[command(flatten)]
     source: CaseSource,
-    /// Launch azimuth \[deg\] (default: the case's initial guess).
-    #[arg(long)]
+    /// Launch azimuth in deg (default: the case's initial guess).
+    #[arg(long, allow_negative_numbers = true)]
     azimuth: Option<f64>,
-    /// Initial pitchover rate \[deg/s\] (default: the case's initial guess).
-    #[arg(long = "pitch-rate")]
+    /// Initial pitchover rate in deg/s (default: the case's initial guess).
+    #[arg(long = "pitch-rate", allow_negative_numbers = true)]
     pitch_rate: Option<f64>,
     /// Print JSON.
     #[arg(long)]
