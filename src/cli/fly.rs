@@ -103,7 +103,9 @@ pub struct FitEngineOutArgs {
     solver: FitSolver,
     /// Engine-out times since liftoff in s, comma-separated (default: every
     /// 10 s from 10 s after liftoff to 10 s before separation).
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    // A list such as -10,20 is not a negative number, so it needs hyphen
+    // values to be taken as the flag's value (the range check is the fit's).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     times: Option<Vec<f64>>,
     /// Worker threads flying the cases (default: available cores).
     #[arg(long)]

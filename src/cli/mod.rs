@@ -531,6 +531,19 @@ mod tests {
         }
     }
 
+    /// `--set` takes the whole set from its summary: a set flag beside it
+    /// is refused, and it needs `--case`.
+    #[test]
+    fn montecarlo_set_stands_alone() {
+        let ok = ["chango", "montecarlo", "--set", "mc", "--case", "3"];
+        assert!(Cli::try_parse_from(ok).is_ok());
+        for extra in [["--solver", "powell"], ["--seed", "7"], ["--cases", "50"]] {
+            let args: Vec<&str> = ok.iter().copied().chain(extra).collect();
+            assert!(Cli::try_parse_from(&args).is_err(), "{args:?}");
+        }
+        assert!(Cli::try_parse_from(["chango", "montecarlo", "--set", "mc"]).is_err());
+    }
+
     #[derive(Debug, thiserror::Error)]
     #[error("engine_out_s: must be in the flight")]
     struct Leaf;
