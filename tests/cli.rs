@@ -592,11 +592,14 @@ fn help_texts_have_no_backslash_and_end_with_examples() {
     }
     assert!(helps.len() >= 14, "{names:?}");
     for (path, help) in &helps {
-        let path = path.trim();
         assert!(
             !help.contains('\\'),
-            "`{path} --help` shows a backslash:\n{help}"
+            "`{} --help` shows a backslash:\n{help}",
+            path.trim()
         );
+    }
+    for (path, help) in &helps {
+        let path = path.trim();
         let (_, examples) = help
             .rsplit_once("\nExamples:\n")
             .unwrap_or_else(|| panic!("`{path} --help` ends with no example:\n{help}"));
@@ -621,14 +624,26 @@ fn run_err(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
-/// Errors that say what to do: the file and the kind expected and given,
-/// the argument order, each sentence once; and negative numbers are values.
+/// A January design in a fresh folder `name` (as `-o NAME/out/`, with the
+/// slash), and the folder.
+fn designed(name: &str) -> (PathBuf, String) {
+    let d = tempdir(name);
+    let out = run_ok(&[
+        "design",
+        "--month",
+        "1",
+        "-o",
+        &format!("{}/out/", d.display()),
+    ]);
+    (d, out)
+}
+
+/// `design` says where it wrote, each path whole (not "out//result.json,
+/// chi_table.csv, case.json").
 #[test]
-fn errors_name_the_file_the_kind_and_the_order() {
-    let d = tempdir("errors");
+fn design_prints_every_path_whole() {
+    let (d, out) = designed("paths");
     let s = |p: &str| d.join(p).display().to_string();
-    let out = run_ok(&["design", "--month", "1", "-o", &s("out/")]);
-    // Every path whole, each with its folder, once.
     assert!(
         out.contains(&format!(
             "wrote {}, {}, {}\n",
@@ -638,8 +653,16 @@ fn errors_name_the_file_the_kind_and_the_order() {
         )),
         "{out}"
     );
+    let _ = std::fs::remove_dir_all(&d);
+}
 
-    // A case file where a table is wanted.
+/// A case file where a table is wanted: the error names the file, the
+/// kinds a table comes in and the kind given (not serde's "invalid type:
+/// map, expected a sequence").
+#[test]
+fn a_table_error_names_the_file_and_the_kinds() {
+    let (d, _) = designed("kinds");
+    let s = |p: &str| d.join(p).display().to_string();
     let err = run_err(&["plot", "table", &s("out/case.json")]);
     assert!(
         err.contains(&s("out/case.json"))
@@ -648,8 +671,15 @@ fn errors_name_the_file_the_kind_and_the_order() {
         "{err}"
     );
     assert!(!err.contains("invalid type"), "{err}");
+    let _ = std::fs::remove_dir_all(&d);
+}
 
-    // fly RESULT CASE, the wrong way round: the order, and the command to run.
+/// `fly RESULT CASE`, the wrong way round: the error says the order and
+/// the command to run; `plot assessment` the same; the right order flies.
+#[test]
+fn swapped_case_and_table_say_the_order() {
+    let (d, _) = designed("order");
+    let s = |p: &str| d.join(p).display().to_string();
     for table in ["out/result.json", "out/chi_table.csv"] {
         let err = run_err(&["fly", &s(table), &s("out/case.json")]);
         assert!(
@@ -668,10 +698,16 @@ fn errors_name_the_file_the_kind_and_the_order() {
         &s("out/case.json"),
     ]);
     assert!(err.contains("takes CASE.json first, then TABLE"), "{err}");
-    // The right order still flies.
     run_ok(&["fly", &s("out/case.json"), &s("out/result.json")]);
+    let _ = std::fs::remove_dir_all(&d);
+}
 
-    // Each sentence once.
+/// Each error sentence once: `fly --engine-out-s 500` printed its three
+/// times, `montecarlo --cases 0` twice.
+#[test]
+fn an_error_says_each_sentence_once() {
+    let (d, _) = designed("once");
+    let s = |p: &str| d.join(p).display().to_string();
     let err = run_err(&[
         "fly",
         &s("out/case.json"),
@@ -680,16 +716,18 @@ fn errors_name_the_file_the_kind_and_the_order() {
         "500",
     ]);
     assert_eq!(err.lines().count(), 1, "{err}");
-    let first = err.trim_start_matches("error: ");
-    let sentence = first.rsplit(": ").next().unwrap();
+    let sentence = "engine_out_s: must lie after liftoff and before SRB separation";
     assert_eq!(err.matches(sentence).count(), 1, "{err}");
-    assert!(err.contains("engine_out_s"), "{err}");
     let err = run_err(&["montecarlo", "--cases", "0", "-o", &s("mc0")]);
-    assert_eq!(err.matches("must be 1..=").count(), 1, "{err}");
-    assert!(err.contains("cases"), "{err}");
+    assert_eq!(err.matches("cases: must be 1..=").count(), 1, "{err}");
+    assert!(!d.join("mc0").exists());
+    let _ = std::fs::remove_dir_all(&d);
+}
 
-    // A negative number after a numeric flag is its value: the value
-    // reaches the case (or its own check), not clap's "unexpected argument".
+/// A negative number after a numeric flag is its value (clap read `-200`
+/// as a flag): the value reaches the case (or its own range check).
+#[test]
+fn negative_numbers_after_a_flag_are_its_value() {
     let out = chango()
         .args(["case", "--month", "1", "--pmbt", "-200"])
         .output()
@@ -705,7 +743,6 @@ fn errors_name_the_file_the_kind_and_the_order() {
     let out = run_ok(&["simulate", "--month", "1", "--azimuth", "-0.5", "--json"]);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["launch_azimuth_deg"].as_f64(), Some(-0.5));
-    let _ = std::fs::remove_dir_all(&d);
 }
 
 /// A README block the tests run: `<!-- readme-test: run -->` (every
