@@ -15,8 +15,20 @@ info:
     is the dotted path of the request field at fault. Write routes (POST,
     DELETE) need a bearer token with the `designer` role, read routes a
     `reader` or `designer` token. With no tokens configured there is no
-    auth and the service listens on loopback only. `/healthz`, `/readyz`
-    and `/metrics` are open.
+    auth and the service listens on loopback only; then the `Host` must be
+    `localhost`, a loopback address or the listen address (else 403
+    `host_not_allowed`), and a write whose `Origin` is not this origin is
+    403 `origin_not_allowed`. `/healthz`, `/readyz` and `/metrics` are open.
+    A body that must be a JSON object and is another kind of JSON is 422
+    with `field: "body"`. Failed bearer tokens and logins are counted per
+    client address: after 5, the address is blocked for 1 s, doubling with
+    each further failure up to 60 s, answered 429 `too_many_failures` with
+    `Retry-After`. An unknown route's 404 names the nearest route; a
+    browser (`Accept: text/html`) gets its 404s as an HTML page. JSON
+    bodies end with a newline. HTML and SVG answers carry
+    `X-Frame-Options: DENY` and a Content-Security-Policy allowing only
+    their own inline script and style; every answer `X-Content-Type-Options:
+    nosniff`.
 
     Connections: at most `max_connections` (512) are served at once. Past
     the cap a small reserve (`connection_reserve`, 16) answers `/healthz`,
@@ -112,7 +124,7 @@ paths:
       description: |
         `chango_jobs{state}` (the shared database, the same on every
         replica); labelled `replica`: `chango_replica_info{backend}`,
-        `chango_store_size_bytes{backend}`, `chango_store_rows{table}` (left out while the store is down); `chango_queue_depth`, `chango_workers`, `chango_workers_busy`,
+        `chango_store_size_bytes{backend}`, `chango_store_rows{table}` (left out while the store is down, when `chango_store_up{replica,backend}` is 0); `chango_auth_failures_total{replica,kind}`, `chango_auth_throttled_total{replica}`; `chango_queue_depth`, `chango_workers`, `chango_workers_busy`,
         `chango_jobs_finished_total{outcome}`,
         `chango_design_duration_seconds` and `chango_design_iterations`
         (histograms), `chango_http_request_duration_seconds{method,route,status}`,
@@ -969,11 +981,16 @@ paths:
                 next: { type: string }
       responses:
         "303":
-          description: Logged in; to `next`.
+          description: "Logged in; to `next` when it is a path of this site (after percent-decoding once: one leading `/`, no `//`, no backslash, only visible ASCII), else to `/`."
           headers:
             Set-Cookie: { schema: { type: string } }
-        "401": { description: "Unknown token: the form again, saying so." }
+        "401": { description: "Unknown token: the form again, saying so (no cookie)." }
         "403": { description: "Posted from another origin." }
+        "429":
+          description: "Too many failed tokens from this address (code `too_many_failures`); no token is looked at until `Retry-After` seconds pass."
+          headers:
+            Retry-After: { schema: { type: integer } }
+          content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
   /logout:
     post:
       tags: [board]
@@ -1065,7 +1082,7 @@ components:
       description: A field of the wrong type or outside its rule (code `invalid`); `field` names it.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     Unauthorized:
-      description: No or unknown bearer token.
+      description: No or unknown bearer token (failures counted per address; see 429 `too_many_failures` in the description above).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     Forbidden:
       description: The token's role may not use this route (a reader on a write route).
@@ -1098,7 +1115,7 @@ components:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     NotReady:
-      description: Not ready (code `not_ready`, `Retry-After: 5`); the message and a `problems` list name what is missing (the store cannot write, its schema is not this binary's, a worker died, no mission), with the `database` object of the 200.
+      description: "Not ready (code `not_ready`, `Retry-After: 5`); the message and a `problems` list name what is missing (the store cannot write, its schema is not this binary's, a worker died, no mission), with the `database` object of the 200."
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
   schemas:
     Error:

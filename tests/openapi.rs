@@ -101,3 +101,58 @@ fn issue_contract_paths_are_mounted() {
         );
     }
 }
+
+/// Issue 25 #7: the document is YAML (PyYAML and schemathesis refused it:
+/// an unquoted `: ` in a description) and an OpenAPI 3 document whose paths
+/// are the router's, each with at least one answer described.
+#[test]
+fn the_document_is_valid_yaml_and_openapi_3() {
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/openapi.yaml")).unwrap();
+    let value: serde_json::Value =
+        serde_yaml::from_str(&text).unwrap_or_else(|e| panic!("openapi.yaml is not YAML: {e}"));
+    let version = value["openapi"].as_str().unwrap_or_default();
+    assert!(version.starts_with("3."), "openapi: {version:?}");
+    let spec: oas3::OpenApiV3Spec = serde_json::from_value(value.clone())
+        .unwrap_or_else(|e| panic!("openapi.yaml is not an OpenAPI 3 document: {e}"));
+    let paths = spec.paths.as_ref().expect("paths");
+    for r in chango::service::api::routes() {
+        let item = paths
+            .get(r.path)
+            .unwrap_or_else(|| panic!("{} is not in paths", r.path));
+        let op = match r.method {
+            "GET" => item.get.as_ref(),
+            "POST" => item.post.as_ref(),
+            "DELETE" => item.delete.as_ref(),
+            m => panic!("method {m}"),
+        }
+        .unwrap_or_else(|| panic!("{} {} is not in the document", r.method, r.path));
+        let answers = op.responses.as_ref().map_or(0, |x| x.len());
+        assert!(answers > 0, "{} {} has no responses", r.method, r.path);
+    }
+    // Every `$ref` names a component that exists.
+    let mut refs = Vec::new();
+    collect_refs(&value, &mut refs);
+    for r in refs {
+        let ptr = r.strip_prefix('#').unwrap_or_else(|| panic!("external $ref {r}"));
+        assert!(value.pointer(ptr).is_some(), "dangling $ref {r}");
+    }
+}
+
+fn collect_refs(v: &serde_json::Value, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                if k == "$ref" {
+                    if let Some(s) = x.as_str() {
+                        out.push(s.to_string());
+                    }
+                } else {
+                    collect_refs(x, out);
+                }
+            }
+        }
+        serde_json::Value::Array(a) => a.iter().for_each(|x| collect_refs(x, out)),
+        _ => {}
+    }
+}

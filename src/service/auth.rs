@@ -183,8 +183,11 @@ pub const RELOAD_EVERY: Duration = Duration::from_secs(2);
 /// How long a browser session lasts after login (a launch-day shift).
 pub const SESSION_TTL: Duration = Duration::from_secs(12 * 3600);
 
-/// Most sessions kept at once (the oldest is dropped beyond).
-const MAX_SESSIONS: usize = 4096;
+/// Most sessions one token keeps at once: a login beyond ends that
+/// token's own oldest session, never another token's (so a reader logging
+/// in over and over cannot log the designer out). Memory stays bounded by
+/// the tokens file: at most this many sessions per token.
+pub const MAX_SESSIONS_PER_TOKEN: usize = 32;
 
 /// The session cookie's name.
 pub const SESSION_COOKIE: &str = "chango_session";
@@ -221,6 +224,8 @@ pub struct Auth {
     sessions: Mutex<HashMap<String, Session>>,
     /// With auth off: the one CSRF token of the page's forms.
     open_csrf: String,
+    /// Failed logins and bearer tokens per client address.
+    pub throttle: super::throttle::Throttle,
 }
 
 fn random_hex() -> String {
@@ -243,6 +248,7 @@ impl Auth {
             looked: Mutex::new((Instant::now(), mtime)),
             sessions: Mutex::new(HashMap::new()),
             open_csrf: random_hex(),
+            throttle: super::throttle::Throttle::default(),
         }
     }
 
@@ -317,11 +323,14 @@ impl Auth {
         let id = random_hex();
         let csrf = random_hex();
         let now = Instant::now();
+        let mine = digest(token);
         let mut map = self.sessions();
         map.retain(|_, s| s.expires > now);
-        if map.len() >= MAX_SESSIONS {
+        let own = map.values().filter(|s| ct_eq(&s.digest, &mine)).count();
+        if own >= MAX_SESSIONS_PER_TOKEN {
             if let Some(oldest) = map
                 .iter()
+                .filter(|(_, s)| ct_eq(&s.digest, &mine))
                 .min_by_key(|(_, s)| s.expires)
                 .map(|(k, _)| k.clone())
             {
@@ -331,7 +340,7 @@ impl Auth {
         map.insert(
             id.clone(),
             Session {
-                digest: digest(token),
+                digest: mine,
                 csrf: csrf.clone(),
                 expires: now + SESSION_TTL,
             },
@@ -440,16 +449,9 @@ pub async fn require_page(State(auth): State<Arc<Auth>>, mut req: Request, next:
     let caller = if !auth.enabled() {
         Some(auth.open_caller())
     } else if let Some(token) = bearer_of(req.headers()) {
-        match auth.bearer(token) {
-            Some(c) => Some(c),
-            None => {
-                return AppError::new(
-                    StatusCode::UNAUTHORIZED,
-                    "unauthorized",
-                    "unknown bearer token",
-                )
-                .into_response()
-            }
+        match checked_bearer(&auth, token, peer_ip(req.extensions())) {
+            Ok(c) => Some(c),
+            Err(answer) => return answer,
         }
     } else {
         cookie(req.headers(), SESSION_COOKIE).and_then(|id| auth.session(&id))
@@ -484,6 +486,58 @@ pub async fn require_page(State(auth): State<Arc<Auth>>, mut req: Request, next:
     tracing::Span::current().record("token", caller.label.as_str());
     req.extensions_mut().insert(caller);
     next.run(req).await
+}
+
+/// The client's address (the TCP peer), when the server recorded it.
+pub fn peer_ip(headers_of: &axum::http::Extensions) -> Option<std::net::IpAddr> {
+    headers_of
+        .get::<axum::extract::ConnectInfo<std::net::SocketAddr>>()
+        .map(|c| c.0.ip())
+}
+
+/// 429 + Retry-After for an address still blocked after failed tokens.
+pub fn throttled(left: Duration) -> Response {
+    let mut e = AppError::new(
+        StatusCode::TOO_MANY_REQUESTS,
+        "too_many_failures",
+        "too many failed tokens from this address: wait for Retry-After seconds",
+    );
+    e.retry_after_s = Some(super::throttle::retry_after_s(left));
+    e.into_response()
+}
+
+/// Look up a bearer token of a request from `peer`: `Err` with the answer
+/// (429 while the address is blocked, 401 for an unknown token, counted
+/// and logged with the address), else its caller.
+fn checked_bearer(auth: &Auth, token: &str, peer: Option<std::net::IpAddr>) -> Result<Caller, Response> {
+    if let Some(left) = peer.and_then(|ip| auth.throttle.blocked(ip)) {
+        return Err(throttled(left));
+    }
+    match auth.bearer(token) {
+        Some(c) => {
+            if let Some(ip) = peer {
+                auth.throttle.succeeded(ip);
+            }
+            Ok(c)
+        }
+        None => {
+            let (failures, block) = peer.map_or((0, None), |ip| {
+                auth.throttle.failed(ip, super::throttle::Kind::Bearer)
+            });
+            tracing::warn!(
+                address = ?peer,
+                failures,
+                blocked_s = block.map(|b| b.as_secs_f64()),
+                "unknown bearer token refused"
+            );
+            Err(AppError::new(
+                StatusCode::UNAUTHORIZED,
+                "unauthorized",
+                "unknown bearer token",
+            )
+            .into_response())
+        }
+    }
 }
 
 /// The role a method needs.
@@ -530,14 +584,9 @@ pub async fn require_token(
         )
         .into_response();
     };
-    match auth.bearer(token) {
-        None => AppError::new(
-            StatusCode::UNAUTHORIZED,
-            "unauthorized",
-            "unknown bearer token",
-        )
-        .into_response(),
-        Some(caller) => {
+    match checked_bearer(&auth, token, peer_ip(req.extensions())) {
+        Err(answer) => answer,
+        Ok(caller) => {
             if let Some(refused) = too_weak(&caller, needed) {
                 return refused;
             }
@@ -604,6 +653,36 @@ mod tests {
         std::thread::sleep(RELOAD_EVERY + Duration::from_millis(100));
         assert!(auth.bearer(d).is_none());
         assert!(auth.enabled());
+    }
+
+    /// Issue 25 #4: 4 200 logins of a reader (more than the old global
+    /// cap of 4 096) end only the reader's own oldest sessions; the
+    /// designer's session lives on.
+    #[test]
+    fn a_readers_logins_never_end_another_tokens_session() {
+        let d = "dddddddddddddddd";
+        let r = "rrrrrrrrrrrrrrrr";
+        let auth = Auth::new(
+            Tokens::parse(&format!("designer {d} console\nreader {r} wall\n")).unwrap(),
+            None,
+        );
+        let (designer, _) = auth.login(d).unwrap();
+        let (first_reader, _) = auth.login(r).unwrap();
+        let mut last = String::new();
+        for _ in 0..4200 {
+            last = auth.login(r).unwrap().0;
+        }
+        assert_eq!(
+            auth.session(&designer).map(|c| c.role),
+            Some(Role::Designer),
+            "the designer was logged out by a reader's logins"
+        );
+        assert!(auth.session(&last).is_some(), "the newest session lives");
+        assert!(
+            auth.session(&first_reader).is_none(),
+            "the reader's oldest session went"
+        );
+        assert!(auth.sessions().len() <= 2 * MAX_SESSIONS_PER_TOKEN);
     }
 
     #[test]

@@ -236,7 +236,7 @@ pub fn parse_json_body<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError>
         match inner.classify() {
             serde_json::error::Category::Data => {
                 let path = named_field(&path, &inner.to_string());
-                AppError::invalid(path, inner.to_string())
+                AppError::invalid(path, plain_rule(&inner.to_string()))
             }
             _ => {
                 let where_ = if path.is_empty() {
@@ -252,6 +252,64 @@ pub fn parse_json_body<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError>
     de.end()
         .map_err(|e| AppError::bad_json(format!("body is not valid JSON: {e}")))?;
     Ok(value)
+}
+
+/// serde's type words said as the rule: `invalid type: string "3",
+/// expected i64 at line 1 column 14` → `must be an integer (got string
+/// "3")`; any other message as it is.
+fn plain_rule(message: &str) -> String {
+    const KINDS: &[(&[&str], &str)] = &[
+        (
+            &[
+                "i8", "i16", "i32", "i64", "i128", "u8", "u16", "u32", "u64", "u128", "isize",
+                "usize",
+            ],
+            "must be an integer",
+        ),
+        (&["f32", "f64"], "must be a number"),
+        (&["a boolean"], "must be true or false"),
+        (&["a string"], "must be a string"),
+    ];
+    let Some((head, expected)) = message.split_once(", expected ") else {
+        return message.to_string();
+    };
+    let expected = expected.split(" at line ").next().unwrap_or(expected);
+    let Some(rule) = KINDS
+        .iter()
+        .find(|(names, _)| names.contains(&expected))
+        .map(|(_, rule)| *rule)
+    else {
+        return message.to_string();
+    };
+    match head.strip_prefix("invalid type: ") {
+        Some(got) => format!("{rule} (got {got})"),
+        None => match head.strip_prefix("invalid value: ") {
+            Some(got) => format!("{rule} in range (got {got})"),
+            None => rule.to_string(),
+        },
+    }
+}
+
+/// A JSON body must be an object: anything else is 422 naming the body
+/// (serde would read a struct from an array, `[1]` or `[]`, by position).
+/// Not JSON at all is left to the parser (400).
+fn require_object(bytes: &[u8]) -> Result<(), AppError> {
+    let first = bytes.iter().find(|b| !b.is_ascii_whitespace()).copied();
+    let kind = match first {
+        Some(b'{') | None => return Ok(()),
+        Some(b'[') => "an array",
+        Some(b'"') => "a string",
+        Some(b't' | b'f') => "a boolean",
+        Some(b'n') => "null",
+        Some(_) => "a number",
+    };
+    if serde_json::from_slice::<serde::de::IgnoredAny>(bytes).is_err() {
+        return Ok(());
+    }
+    Err(AppError::invalid(
+        "body",
+        format!("must be a JSON object, not {kind}"),
+    ))
 }
 
 /// The field an unknown-field or missing-field error is about: serde puts
@@ -306,6 +364,7 @@ where
         let bytes = Bytes::from_request(req, state)
             .await
             .map_err(bytes_rejection)?;
+        require_object(&bytes)?;
         parse_json_body(&bytes).map(ApiJson)
     }
 }
@@ -389,6 +448,39 @@ mod tests {
     fn field_of(body: &str) -> (u16, String) {
         let e = parse_json_body::<Outer>(body.as_bytes()).unwrap_err();
         (e.status.as_u16(), e.field.unwrap_or_default())
+    }
+
+    /// Issue 23: serde's `expected i64` is said as the rule, naming the field.
+    #[test]
+    fn type_errors_say_the_rule() {
+        let e = parse_json_body::<Outer>(br#"{"inner":{"a":"3"},"b":1}"#).unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("inner.a"));
+        assert_eq!(e.message, "inner.a: must be an integer (got string \"3\")");
+        assert!(!e.message.contains("u32"), "{}", e.message);
+        let e = parse_json_body::<Outer>(br#"{"inner":{"a":1},"b":-1}"#).unwrap_err();
+        assert_eq!(e.message, "b: must be an integer in range (got integer `-1`)");
+    }
+
+    /// Issue 25 #8: only an object is a body; valid JSON of another kind is
+    /// 422 naming the body, broken JSON stays the parser's 400.
+    #[test]
+    fn only_objects_are_bodies() {
+        for (body, kind) in [
+            ("[1]", "an array"),
+            (" [2,\"note\"]", "an array"),
+            ("[]", "an array"),
+            ("\"x\"", "a string"),
+            ("3", "a number"),
+            ("null", "null"),
+            ("true", "a boolean"),
+        ] {
+            let e = require_object(body.as_bytes()).unwrap_err();
+            assert_eq!(e.status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+            assert_eq!(e.field.as_deref(), Some("body"), "{body}");
+            assert!(e.message.contains(kind), "{body}: {}", e.message);
+        }
+        assert!(require_object(b"{\"a\":1}").is_ok());
+        assert!(require_object(b"[1,").is_ok(), "left to the parser");
     }
 
     /// Unknown and missing fields are named, at their depth.

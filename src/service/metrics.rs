@@ -199,6 +199,11 @@ pub struct Gauges {
     pub store_size_bytes: Option<i64>,
     /// Rows per table.
     pub store_rows: Vec<(&'static str, i64)>,
+    /// The store answered this scrape's questions in time.
+    pub store_up: bool,
+    /// Failed logins, failed bearer tokens, and requests answered 429 for
+    /// them (totals since the start).
+    pub auth_failures: (u64, u64, u64),
 }
 
 impl Metrics {
@@ -271,6 +276,19 @@ impl Metrics {
             "chango_replica_info{{{r},backend=\"{}\"}} 1",
             g.backend
         );
+        out.push_str("# HELP chango_store_up 1 when the store answered this scrape in time, 0 when it is down (its gauges are then left out).\n# TYPE chango_store_up gauge\n");
+        let _ = writeln!(
+            out,
+            "chango_store_up{{{r},backend=\"{}\"}} {}",
+            g.backend,
+            u8::from(g.store_up)
+        );
+        out.push_str("# HELP chango_auth_failures_total Tokens refused (kind: login form or bearer), from any address.\n# TYPE chango_auth_failures_total counter\n");
+        let (logins, bearers, throttled) = g.auth_failures;
+        let _ = writeln!(out, "chango_auth_failures_total{{{r},kind=\"login\"}} {logins}");
+        let _ = writeln!(out, "chango_auth_failures_total{{{r},kind=\"bearer\"}} {bearers}");
+        out.push_str("# HELP chango_auth_throttled_total Requests answered 429 because their address failed too many tokens.\n# TYPE chango_auth_throttled_total counter\n");
+        let _ = writeln!(out, "chango_auth_throttled_total{{{r}}} {throttled}");
         out.push_str("# HELP chango_jobs Jobs in the store by state (the shared database: the same on every replica).\n# TYPE chango_jobs gauge\n");
         for (state, n) in &g.jobs_by_state {
             let _ = writeln!(out, "chango_jobs{{state=\"{state}\"}} {n}");

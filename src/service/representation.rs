@@ -181,6 +181,16 @@ pub struct Extra<'a> {
 impl Representation {
     /// `body`, tagged by its SHA-256.
     pub fn hashed(content_type: &'static str, body: Bytes, effort: Effort) -> Representation {
+        // JSON bodies end with a newline, as every other JSON answer does
+        // (`edge::finish`); the tag is of the bytes sent.
+        let body = if content_type == "application/json" && !body.ends_with(b"\n") {
+            let mut v = Vec::with_capacity(body.len() + 1);
+            v.extend_from_slice(&body);
+            v.push(b'\n');
+            Bytes::from(v)
+        } else {
+            body
+        };
         let tag = crate::engine::flight::chi_table::sha256_hex(&body);
         Representation::tagged(content_type, tag, body, effort)
     }

@@ -474,7 +474,10 @@ async fn serve_connection(c: Conn) {
     let svc = {
         let activity = activity.clone();
         let metrics = metrics.clone();
-        hyper::service::service_fn(move |req: Request<Incoming>| {
+        hyper::service::service_fn(move |mut req: Request<Incoming>| {
+            // The client's address, for the handlers (failed-token throttling).
+            req.extensions_mut()
+                .insert(axum::extract::ConnectInfo(peer));
             let guard = activity.request_started();
             let router = router.clone();
             let metrics = metrics.clone();

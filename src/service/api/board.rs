@@ -840,12 +840,11 @@ pub async fn select_form(
     }
 }
 
-/// A `next` that stays on this site.
+/// A `next` that stays on this site: a same-origin path
+/// ([`crate::service::redirect::same_origin_path`]), else `/`.
 fn safe_next(next: Option<&String>) -> String {
-    match next {
-        Some(n) if n.starts_with('/') && !n.starts_with("//") && !n.contains('\\') => n.clone(),
-        _ => "/".to_string(),
-    }
+    next.and_then(|n| crate::service::redirect::same_origin_path(n))
+        .unwrap_or_else(|| "/".to_string())
 }
 
 fn login_page(auth: &Auth, next: &str, message: Option<&str>) -> String {
@@ -896,11 +895,17 @@ fn session_cookie(value: &str, max_age_s: u64, tls: bool) -> HeaderValue {
 }
 
 /// `POST /login` (form: `token`, `next`).
-pub async fn login(State(st): State<AppState>, headers: HeaderMap, body: Bytes) -> Response {
+pub async fn login(
+    State(st): State<AppState>,
+    peer: Option<Extension<axum::extract::ConnectInfo<std::net::SocketAddr>>>,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Response {
+    let peer = peer.map(|p| p.0 .0.ip());
     let f = form_fields(&body);
     let next = safe_next(f.get("next"));
     if !st.auth.enabled() {
-        return Redirect::to(&next).into_response();
+        return crate::service::redirect::see_other(&next);
     }
     if !same_origin(&headers) {
         return refused_page(
@@ -910,11 +915,18 @@ pub async fn login(State(st): State<AppState>, headers: HeaderMap, body: Bytes) 
             "/login",
         );
     }
+    if let Some(left) = peer.and_then(|ip| st.auth.throttle.blocked(ip)) {
+        tracing::warn!(address = ?peer, "browser login refused: too many failed tokens from this address");
+        return crate::service::auth::throttled(left);
+    }
     let token = f.get("token").map(|t| t.trim()).unwrap_or("");
     match st.auth.login(token) {
         Some((id, caller)) => {
+            if let Some(ip) = peer {
+                st.auth.throttle.succeeded(ip);
+            }
             tracing::info!(token = %caller.label, role = caller.role.name(), "browser session opened");
-            let mut r = Redirect::to(&next).into_response();
+            let mut r = crate::service::redirect::see_other(&next);
             r.headers_mut().insert(
                 header::SET_COOKIE,
                 session_cookie(&id, SESSION_TTL.as_secs(), over_tls(&headers)),
@@ -922,7 +934,17 @@ pub async fn login(State(st): State<AppState>, headers: HeaderMap, body: Bytes) 
             r
         }
         None => {
-            tracing::info!("browser login refused: unknown token");
+            let (failures, block) = peer.map_or((0, None), |ip| {
+                st.auth
+                    .throttle
+                    .failed(ip, crate::service::throttle::Kind::Login)
+            });
+            tracing::warn!(
+                address = ?peer,
+                failures,
+                blocked_s = block.map(|b| b.as_secs_f64()),
+                "browser login refused: unknown token"
+            );
             html_response(
                 StatusCode::UNAUTHORIZED,
                 login_page(&st.auth, &next, Some("unknown token")),

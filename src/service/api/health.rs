@@ -23,12 +23,34 @@ pub async fn healthz() -> Json<serde_json::Value> {
 pub async fn readyz(State(st): State<AppState>) -> Response {
     let mut problems = Vec::new();
     let backend = st.store.backend();
-    let store = st.store_health.readiness().await;
+    let store = match tokio::time::timeout(READY_STORE_TIMEOUT, st.store_health.readiness()).await
+    {
+        Ok(r) => r,
+        Err(_) => crate::service::store::guard::StoreReadiness {
+            write: Err(format!(
+                "the store did not answer the probe within {} ms",
+                READY_STORE_TIMEOUT.as_millis()
+            )),
+            schema: None,
+            schema_expected: st.store.schema_expected(),
+            probe_ms: READY_STORE_TIMEOUT.as_secs_f64() * 1e3,
+            age_s: 0.0,
+        },
+    };
     let store_problems = store.problems(backend);
     if !store_problems.is_empty() {
         tracing::warn!(backend = backend.as_str(), problems = ?store_problems, "readiness: store");
     }
     problems.extend(store_problems);
+    // The breaker's word is fresher than a cached probe: a server found
+    // gone makes the replica not ready at once.
+    if let Some((reason, down_for)) = st.store_health.down() {
+        problems.push(format!(
+            "store ({}) is down ({reason}) for {:.1} s",
+            backend.as_str(),
+            down_for.as_secs_f64()
+        ));
+    }
     let alive = st.pool.alive();
     let workers = st.pool.workers();
     if alive < workers {
@@ -80,14 +102,37 @@ pub async fn readyz(State(st): State<AppState>) -> Response {
     }
 }
 
+/// Longest `/metrics` waits for the store's gauges.
+const METRICS_STORE_TIMEOUT: std::time::Duration = std::time::Duration::from_millis(800);
+
+/// Longest `/readyz` waits for the store's probe before answering that
+/// the store did not answer.
+const READY_STORE_TIMEOUT: std::time::Duration = std::time::Duration::from_millis(900);
+
 /// `GET /metrics`: Prometheus text.
 pub async fn metrics(State(st): State<AppState>) -> Result<Response, AppError> {
     // The process's own metrics are served while the store is down; the
-    // store's gauges are left out then.
-    let counts = st.store.job_counts().await.unwrap_or_default();
-    let sets = st.store.mc_set_counts().await.unwrap_or_default();
-    let stats = st.store.stats().await.unwrap_or_default();
+    // store's gauges are left out then, and `chango_store_up` says 0. The
+    // store's part is bounded: a scrape never waits on a store that hangs.
+    let store_part = async {
+        let counts = st.store.job_counts().await?;
+        let sets = st.store.mc_set_counts().await?;
+        let stats = st.store.stats().await?;
+        anyhow::Ok((counts, sets, stats))
+    };
+    let (store_up, (counts, sets, stats)) =
+        match tokio::time::timeout(METRICS_STORE_TIMEOUT, store_part).await {
+            Ok(Ok(part)) => (true, part),
+            _ => (false, Default::default()),
+        };
+    let t = &st.auth.throttle;
     let g = Gauges {
+        store_up,
+        auth_failures: (
+            t.failed_logins.load(std::sync::atomic::Ordering::Relaxed),
+            t.failed_bearers.load(std::sync::atomic::Ordering::Relaxed),
+            t.throttled.load(std::sync::atomic::Ordering::Relaxed),
+        ),
         store_size_bytes: (!stats.rows.is_empty()).then_some(stats.size_bytes),
         store_rows: stats.rows,
         montecarlo_sets_by_state: sets.into_iter().map(|(s, n)| (s.as_str(), n)).collect(),

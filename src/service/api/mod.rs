@@ -282,11 +282,19 @@ pub fn router(state: AppState) -> Router {
         .merge(pages)
         .fallback(fallback)
         .layer(DefaultBodyLimit::max(settings.body_limit_bytes))
-        .layer(middleware::map_response(json_error_bodies))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::SERVICE_UNAVAILABLE,
             Duration::from_secs(settings.request_timeout_s),
         ))
+        // Outside the timeout, so its bare 503 gets the JSON `timeout` body
+        // and Retry-After too.
+        .layer(middleware::map_response(json_error_bodies))
+        .layer(middleware::from_fn(super::edge::browser_not_found))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            super::edge::check_host,
+        ))
+        .layer(middleware::from_fn(super::edge::finish))
         .layer(middleware::from_fn_with_state(
             state.clone(),
             record_latency,
@@ -336,15 +344,28 @@ async fn no_such_version(st: &AppState, launch: &str, what: &str) -> AppError {
 }
 
 async fn fallback(req: Request) -> AppError {
-    AppError::not_found(format!("no route {} {}", req.method(), req.uri().path()))
+    let (method, path) = (req.method().as_str(), req.uri().path());
+    match super::edge::nearest_route(method, path, &routes()) {
+        Some(near) => AppError::not_found(format!(
+            "no route {method} {path}; did you mean {near}?"
+        )),
+        None => AppError::not_found(format!("no route {method} {path}")),
+    }
 }
 
 /// Give the bodies axum and tower write themselves (405, timeouts) the
 /// service's JSON error shape.
 async fn json_error_bodies(resp: Response) -> Response {
     let status = resp.status();
+    // axum's own rejections (a form route's 413, a body it cannot read)
+    // are text/plain: they get the JSON shape too.
+    let plain = resp
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("text/plain"));
     if !(status.is_client_error() || status.is_server_error())
-        || resp.headers().contains_key(header::CONTENT_TYPE)
+        || (resp.headers().contains_key(header::CONTENT_TYPE) && !plain)
     {
         return resp;
     }

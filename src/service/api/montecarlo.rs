@@ -299,7 +299,9 @@ pub async fn cases(
             }
         }
     });
-    let mut resp = Body::from_stream(pages).into_response();
+    // Fused: a consumer may poll again after the end (the compression
+    // layer's reader does), and `unfold` panics when polled after it ended.
+    let mut resp = Body::from_stream(futures_util::StreamExt::fuse(pages)).into_response();
     resp.headers_mut().insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static("application/x-ndjson"),

@@ -13,6 +13,7 @@
 //! holding the job, so a replica whose lease ran out (and whose job another
 //! replica took over) cannot write a second version.
 
+pub mod breaker;
 pub mod guard;
 pub mod postgres;
 pub mod sql;
@@ -112,7 +113,7 @@ pub async fn connect_guarded(url: &str, options: StoreOptions) -> StoreResult<Ar
             anyhow::bail!("database_url {url:?}: must be postgres://…, sqlite://… or a file path")
         }
     };
-    Ok(Arc::new(guard::Guarded::new(inner)))
+    Ok(Arc::new(guard::Guarded::new(inner).with_breaker(url)))
 }
 
 /// A job's life.

@@ -21,7 +21,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use async_trait::async_trait;
-use sqlx::postgres::{PgConnection, PgPoolOptions, PgQueryResult};
+use sqlx::postgres::{PgConnectOptions, PgConnection, PgPoolOptions, PgQueryResult};
 use sqlx::Postgres;
 
 use super::sql::{self, Dialect, RowsAffected, SqlStore};
@@ -59,6 +59,17 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
 /// Connections per replica: HTTP reads, worker claims and finishes,
 /// progress and lease writes.
 const POOL_SIZE: u32 = 10;
+
+/// Longest wait for a pooled connection (all busy, or a new one being
+/// opened; sqlx bounds the connection attempts by this deadline too). An
+/// outage is not waited for this long: the guard's breaker
+/// (`store::breaker`) answers it within 0.75 s.
+pub const ACQUIRE_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// The server cancels a statement running longer than this
+/// (`statement_timeout`, set on every connection): the longest statement
+/// of a request or a worker is a version's insert, milliseconds.
+pub const STATEMENT_TIMEOUT: &str = "15s";
 
 /// PostgreSQL's words for [`SqlStore`].
 #[derive(Debug, Clone, Copy)]
@@ -139,11 +150,15 @@ impl SqlStore<PgDialect> {
     /// Connect a pool to `url` and run the migrations.
     pub async fn connect(url: &str, options: StoreOptions) -> StoreResult<PgStore> {
         let shown = redacted(url);
+        let connect = url
+            .parse::<PgConnectOptions>()
+            .with_context(|| format!("database_url {shown:?}"))?
+            .options([("statement_timeout", STATEMENT_TIMEOUT)]);
         let pool = PgPoolOptions::new()
             .max_connections(POOL_SIZE)
             .after_release(|conn, _| Box::pin(sql::reusable(conn)))
-            .acquire_timeout(Duration::from_secs(10))
-            .connect(url)
+            .acquire_timeout(ACQUIRE_TIMEOUT)
+            .connect_with(connect)
             .await
             .with_context(|| format!("connecting to the database {shown:?}"))?;
         sql::migrator(MIGRATIONS)
