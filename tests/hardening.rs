@@ -78,7 +78,10 @@ async fn compressed_monte_carlo_cases_are_read_whole() {
             .unwrap();
         assert_eq!(r.status(), 200);
         let enc = header(&r, "content-encoding").unwrap_or_default();
-        let body = r.bytes().await.expect("the whole body, not a cut connection");
+        let body = r
+            .bytes()
+            .await
+            .expect("the whole body, not a cut connection");
         let decoded = match enc.as_str() {
             "gzip" => {
                 let mut out = Vec::new();
@@ -281,7 +284,11 @@ async fn a_postgres_outage_is_answered_within_a_second_on_every_route() {
     let url = db
         .url
         .replace("127.0.0.1:5432", &format!("127.0.0.1:{port}"));
-    assert!(url.contains(&format!(":{port}/")), "the relay cannot stand in for {}", db.url);
+    assert!(
+        url.contains(&format!(":{port}/")),
+        "the relay cannot stand in for {}",
+        db.url
+    );
     std::env::set_var("CHANGO_HARDENING_PG_URL", &url);
     let app = TestApp::spawn_with(Options {
         tweak: Some(|s| {
@@ -364,7 +371,10 @@ async fn a_postgres_outage_is_answered_within_a_second_on_every_route() {
         if s == 200 {
             break;
         }
-        assert!(back.elapsed() < Duration::from_secs(30), "not ready again: {r}");
+        assert!(
+            back.elapsed() < Duration::from_secs(30),
+            "not ready again: {r}"
+        );
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
     let (s, v) = app.get_json("/v1/launches/PG1/chi-tables").await;
@@ -532,7 +542,11 @@ async fn failed_tokens_are_throttled_per_address() {
         .send()
         .await
         .unwrap();
-    assert_eq!(r.status(), 429, "blocked: not even the right token is looked at");
+    assert_eq!(
+        r.status(),
+        429,
+        "blocked: not even the right token is looked at"
+    );
     let retry: u64 = header(&r, "retry-after").unwrap().parse().unwrap();
     assert!((1..=60).contains(&retry), "{retry}");
     let e: Value = r.json().await.unwrap();
@@ -606,7 +620,10 @@ async fn errors_say_what_to_do() {
     assert_eq!(s, 422, "{e}");
     assert_eq!(e["error"]["field"], "version");
     let m = e["error"]["message"].as_str().unwrap();
-    assert!(m.contains("must be an integer") && !m.contains("i64"), "{m}");
+    assert!(
+        m.contains("must be an integer") && !m.contains("i64"),
+        "{m}"
+    );
     // The nearest route.
     let (s, e) = app
         .post_json("/v1/launches/L1/design", &design_body("B1"))
@@ -643,14 +660,14 @@ async fn errors_say_what_to_do() {
 #[tokio::test]
 async fn pages_and_plots_carry_the_security_headers() {
     let app = designed_app("S1", &["B1"]).await;
-    for path in [
-        "/",
-        "/launches/S1",
-        "/v1/launches/S1/chi-tables/1/plot.svg",
-    ] {
+    for path in ["/", "/launches/S1", "/v1/launches/S1/chi-tables/1/plot.svg"] {
         let r = app.get(path).await;
         assert_eq!(r.status(), 200, "{path}");
-        assert_eq!(header(&r, "x-frame-options").as_deref(), Some("DENY"), "{path}");
+        assert_eq!(
+            header(&r, "x-frame-options").as_deref(),
+            Some("DENY"),
+            "{path}"
+        );
         assert_eq!(
             header(&r, "x-content-type-options").as_deref(),
             Some("nosniff"),

@@ -134,7 +134,9 @@ fn the_document_is_valid_yaml_and_openapi_3() {
     let mut refs = Vec::new();
     collect_refs(&value, &mut refs);
     for r in refs {
-        let ptr = r.strip_prefix('#').unwrap_or_else(|| panic!("external $ref {r}"));
+        let ptr = r
+            .strip_prefix('#')
+            .unwrap_or_else(|| panic!("external $ref {r}"));
         assert!(value.pointer(ptr).is_some(), "dangling $ref {r}");
     }
 }

@@ -509,7 +509,11 @@ pub fn throttled(left: Duration) -> Response {
 /// Look up a bearer token of a request from `peer`: `Err` with the answer
 /// (429 while the address is blocked, 401 for an unknown token, counted
 /// and logged with the address), else its caller.
-fn checked_bearer(auth: &Auth, token: &str, peer: Option<std::net::IpAddr>) -> Result<Caller, Response> {
+fn checked_bearer(
+    auth: &Auth,
+    token: &str,
+    peer: Option<std::net::IpAddr>,
+) -> Result<Caller, Response> {
     if let Some(left) = peer.and_then(|ip| auth.throttle.blocked(ip)) {
         return Err(throttled(left));
     }

@@ -229,7 +229,7 @@ fn inline_hashes(html: &str, tag: &str) -> Vec<String> {
         let Some(j) = after.find(&close) else { break };
         let src = format!(
             "'sha256-{}'",
-            base64(&Sha256::digest(after[..j].as_bytes()))
+            base64(&Sha256::digest(&after.as_bytes()[..j]))
         );
         if !out.contains(&src) {
             out.push(src);
@@ -260,7 +260,8 @@ pub fn page_policy(html: &str) -> String {
 
 /// The policy of an SVG document: it loads nothing, runs nothing, is
 /// framed by no one.
-pub const SVG_POLICY: &str = "default-src 'none'; style-src 'unsafe-inline'; frame-ancestors 'none'";
+pub const SVG_POLICY: &str =
+    "default-src 'none'; style-src 'unsafe-inline'; frame-ancestors 'none'";
 
 /// Middleware (inside the compression layer): JSON bodies end with a
 /// newline; HTML and SVG get anti-framing and their policy; everything
@@ -446,6 +447,9 @@ mod tests {
             nearest_route("GET", "/v1/launches/l1/chi-table/3", &routes).as_deref(),
             Some("/v1/launches/l1/chi-tables/3")
         );
-        assert_eq!(nearest_route("GET", "/completely/elsewhere/x/y", &routes), None);
+        assert_eq!(
+            nearest_route("GET", "/completely/elsewhere/x/y", &routes),
+            None
+        );
     }
 }

@@ -458,7 +458,10 @@ mod tests {
         assert_eq!(e.message, "inner.a: must be an integer (got string \"3\")");
         assert!(!e.message.contains("u32"), "{}", e.message);
         let e = parse_json_body::<Outer>(br#"{"inner":{"a":1},"b":-1}"#).unwrap_err();
-        assert_eq!(e.message, "b: must be an integer in range (got integer `-1`)");
+        assert_eq!(
+            e.message,
+            "b: must be an integer in range (got integer `-1`)"
+        );
     }
 
     /// Issue 25 #8: only an object is a body; valid JSON of another kind is

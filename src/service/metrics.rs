@@ -285,8 +285,14 @@ impl Metrics {
         );
         out.push_str("# HELP chango_auth_failures_total Tokens refused (kind: login form or bearer), from any address.\n# TYPE chango_auth_failures_total counter\n");
         let (logins, bearers, throttled) = g.auth_failures;
-        let _ = writeln!(out, "chango_auth_failures_total{{{r},kind=\"login\"}} {logins}");
-        let _ = writeln!(out, "chango_auth_failures_total{{{r},kind=\"bearer\"}} {bearers}");
+        let _ = writeln!(
+            out,
+            "chango_auth_failures_total{{{r},kind=\"login\"}} {logins}"
+        );
+        let _ = writeln!(
+            out,
+            "chango_auth_failures_total{{{r},kind=\"bearer\"}} {bearers}"
+        );
         out.push_str("# HELP chango_auth_throttled_total Requests answered 429 because their address failed too many tokens.\n# TYPE chango_auth_throttled_total counter\n");
         let _ = writeln!(out, "chango_auth_throttled_total{{{r}}} {throttled}");
         out.push_str("# HELP chango_jobs Jobs in the store by state (the shared database: the same on every replica).\n# TYPE chango_jobs gauge\n");

@@ -58,7 +58,12 @@ mod tests {
 
     #[test]
     fn only_plain_paths_of_this_site_pass() {
-        for ok in ["/", "/launches/l1", "/launches/l1?x=1&y=2", "/%252F%252Fevil"] {
+        for ok in [
+            "/",
+            "/launches/l1",
+            "/launches/l1?x=1&y=2",
+            "/%252F%252Fevil",
+        ] {
             assert_eq!(same_origin_path(ok).as_deref(), Some(ok), "{ok}");
         }
         for bad in [

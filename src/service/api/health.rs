@@ -23,8 +23,7 @@ pub async fn healthz() -> Json<serde_json::Value> {
 pub async fn readyz(State(st): State<AppState>) -> Response {
     let mut problems = Vec::new();
     let backend = st.store.backend();
-    let store = match tokio::time::timeout(READY_STORE_TIMEOUT, st.store_health.readiness()).await
-    {
+    let store = match tokio::time::timeout(READY_STORE_TIMEOUT, st.store_health.readiness()).await {
         Ok(r) => r,
         Err(_) => crate::service::store::guard::StoreReadiness {
             write: Err(format!(

@@ -346,9 +346,9 @@ async fn no_such_version(st: &AppState, launch: &str, what: &str) -> AppError {
 async fn fallback(req: Request) -> AppError {
     let (method, path) = (req.method().as_str(), req.uri().path());
     match super::edge::nearest_route(method, path, &routes()) {
-        Some(near) => AppError::not_found(format!(
-            "no route {method} {path}; did you mean {near}?"
-        )),
+        Some(near) => {
+            AppError::not_found(format!("no route {method} {path}; did you mean {near}?"))
+        }
         None => AppError::not_found(format!("no route {method} {path}")),
     }
 }

@@ -155,11 +155,8 @@ impl Inner {
                         break;
                     }
                     Err(reason) => {
-                        if let Some(d) = this
-                            .down
-                            .lock()
-                            .unwrap_or_else(|e| e.into_inner())
-                            .as_mut()
+                        if let Some(d) =
+                            this.down.lock().unwrap_or_else(|e| e.into_inner()).as_mut()
                         {
                             d.reason = reason;
                         }

@@ -299,16 +299,27 @@ impl Store for Guarded {
         job: NewJob,
         max_queued: i64,
     ) -> StoreResult<Option<Created>> {
-        let r = self.breaker.run(self.inner.create_job_capped(job, max_queued)).await;
+        let r = self
+            .breaker
+            .run(self.inner.create_job_capped(job, max_queued))
+            .await;
         self.watch("create_job", r, false)
     }
 
     async fn probe_write(&self, now: &str) -> StoreResult<()> {
-        self.watch("probe_write", self.breaker.run(self.inner.probe_write(now)).await, true)
+        self.watch(
+            "probe_write",
+            self.breaker.run(self.inner.probe_write(now)).await,
+            true,
+        )
     }
 
     async fn schema_version(&self) -> StoreResult<Option<i64>> {
-        self.watch("schema_version", self.breaker.run(self.inner.schema_version()).await, false)
+        self.watch(
+            "schema_version",
+            self.breaker.run(self.inner.schema_version()).await,
+            false,
+        )
     }
 
     fn schema_expected(&self) -> i64 {
@@ -324,29 +335,51 @@ impl Store for Guarded {
     }
 
     async fn prune_requests(&self, finished_before: &str, now: &str) -> StoreResult<u64> {
-        let r = self.breaker.run(self.inner.prune_requests(finished_before, now)).await;
+        let r = self
+            .breaker
+            .run(self.inner.prune_requests(finished_before, now))
+            .await;
         self.watch("prune_requests", r, false)
     }
 
     async fn get_job(&self, id: Uuid) -> StoreResult<Option<JobRecord>> {
-        self.watch("get_job", self.breaker.run(self.inner.get_job(id)).await, false)
+        self.watch(
+            "get_job",
+            self.breaker.run(self.inner.get_job(id)).await,
+            false,
+        )
     }
 
     async fn find_job(&self, launch: &str, balloon_id: &str) -> StoreResult<Option<JobRecord>> {
-        let r = self.breaker.run(self.inner.find_job(launch, balloon_id)).await;
+        let r = self
+            .breaker
+            .run(self.inner.find_job(launch, balloon_id))
+            .await;
         self.watch("find_job", r, false)
     }
 
     async fn claim_job(&self, id: Uuid, now: &str) -> StoreResult<Option<JobRecord>> {
-        self.watch("claim_job", self.breaker.run(self.inner.claim_job(id, now)).await, false)
+        self.watch(
+            "claim_job",
+            self.breaker.run(self.inner.claim_job(id, now)).await,
+            false,
+        )
     }
 
     async fn claim_next(&self, now: &str) -> StoreResult<Option<JobRecord>> {
-        self.watch("claim_next", self.breaker.run(self.inner.claim_next(now)).await, false)
+        self.watch(
+            "claim_next",
+            self.breaker.run(self.inner.claim_next(now)).await,
+            false,
+        )
     }
 
     async fn renew_lease(&self, id: Uuid) -> StoreResult<bool> {
-        self.watch("renew_lease", self.breaker.run(self.inner.renew_lease(id)).await, false)
+        self.watch(
+            "renew_lease",
+            self.breaker.run(self.inner.renew_lease(id)).await,
+            false,
+        )
     }
 
     async fn latest_version(&self, launch: &str) -> StoreResult<Option<i64>> {
@@ -355,7 +388,10 @@ impl Store for Guarded {
     }
 
     async fn set_progress(&self, id: Uuid, progress: JobProgress, now: &str) -> StoreResult<()> {
-        let r = self.breaker.run(self.inner.set_progress(id, progress, now)).await;
+        let r = self
+            .breaker
+            .run(self.inner.set_progress(id, progress, now))
+            .await;
         self.watch("set_progress", r, false)
     }
 
@@ -368,27 +404,51 @@ impl Store for Guarded {
     }
 
     async fn fail_job(&self, id: Uuid, error: &str, now: &str) -> StoreResult<Finish> {
-        self.watch("fail_job", self.breaker.run(self.inner.fail_job(id, error, now)).await, false)
+        self.watch(
+            "fail_job",
+            self.breaker.run(self.inner.fail_job(id, error, now)).await,
+            false,
+        )
     }
 
     async fn cancel_job(&self, id: Uuid, now: &str) -> StoreResult<Option<JobState>> {
-        self.watch("cancel_job", self.breaker.run(self.inner.cancel_job(id, now)).await, false)
+        self.watch(
+            "cancel_job",
+            self.breaker.run(self.inner.cancel_job(id, now)).await,
+            false,
+        )
     }
 
     async fn requeue_job(&self, id: Uuid, now: &str) -> StoreResult<()> {
-        self.watch("requeue_job", self.breaker.run(self.inner.requeue_job(id, now)).await, false)
+        self.watch(
+            "requeue_job",
+            self.breaker.run(self.inner.requeue_job(id, now)).await,
+            false,
+        )
     }
 
     async fn recover_jobs(&self, now: &str) -> StoreResult<Vec<JobRecord>> {
-        self.watch("recover_jobs", self.breaker.run(self.inner.recover_jobs(now)).await, false)
+        self.watch(
+            "recover_jobs",
+            self.breaker.run(self.inner.recover_jobs(now)).await,
+            false,
+        )
     }
 
     async fn job_counts(&self) -> StoreResult<Vec<(JobState, i64)>> {
-        self.watch("job_counts", self.breaker.run(self.inner.job_counts()).await, false)
+        self.watch(
+            "job_counts",
+            self.breaker.run(self.inner.job_counts()).await,
+            false,
+        )
     }
 
     async fn list_jobs(&self, launch: &str) -> StoreResult<Vec<JobRecord>> {
-        self.watch("list_jobs", self.breaker.run(self.inner.list_jobs(launch)).await, false)
+        self.watch(
+            "list_jobs",
+            self.breaker.run(self.inner.list_jobs(launch)).await,
+            false,
+        )
     }
 
     async fn launch_exists(&self, launch: &str) -> StoreResult<bool> {
@@ -397,7 +457,11 @@ impl Store for Guarded {
     }
 
     async fn list_launches(&self) -> StoreResult<Vec<String>> {
-        self.watch("list_launches", self.breaker.run(self.inner.list_launches()).await, false)
+        self.watch(
+            "list_launches",
+            self.breaker.run(self.inner.list_launches()).await,
+            false,
+        )
     }
 
     async fn list_versions(&self, launch: &str) -> StoreResult<Vec<VersionSummary>> {
@@ -410,28 +474,50 @@ impl Store for Guarded {
         launch: &str,
         which: VersionSelector,
     ) -> StoreResult<Option<VersionRecord>> {
-        let r = self.breaker.run(self.inner.get_version(launch, which)).await;
+        let r = self
+            .breaker
+            .run(self.inner.get_version(launch, which))
+            .await;
         self.watch("get_version", r, false)
     }
 
     async fn create_mc_set(&self, set: NewMcSet) -> StoreResult<McCreated> {
-        self.watch("create_mc_set", self.breaker.run(self.inner.create_mc_set(set)).await, false)
+        self.watch(
+            "create_mc_set",
+            self.breaker.run(self.inner.create_mc_set(set)).await,
+            false,
+        )
     }
 
     async fn get_mc_set(&self, id: Uuid) -> StoreResult<Option<McSetRecord>> {
-        self.watch("get_mc_set", self.breaker.run(self.inner.get_mc_set(id)).await, false)
+        self.watch(
+            "get_mc_set",
+            self.breaker.run(self.inner.get_mc_set(id)).await,
+            false,
+        )
     }
 
     async fn find_mc_set(&self, key: &str) -> StoreResult<Option<McSetRecord>> {
-        self.watch("find_mc_set", self.breaker.run(self.inner.find_mc_set(key)).await, false)
+        self.watch(
+            "find_mc_set",
+            self.breaker.run(self.inner.find_mc_set(key)).await,
+            false,
+        )
     }
 
     async fn claim_mc_work(&self, now: &str) -> StoreResult<Option<McWork>> {
-        self.watch("claim_mc_work", self.breaker.run(self.inner.claim_mc_work(now)).await, false)
+        self.watch(
+            "claim_mc_work",
+            self.breaker.run(self.inner.claim_mc_work(now)).await,
+            false,
+        )
     }
 
     async fn renew_mc_chunk(&self, set: Uuid, chunk: u32) -> StoreResult<bool> {
-        let r = self.breaker.run(self.inner.renew_mc_chunk(set, chunk)).await;
+        let r = self
+            .breaker
+            .run(self.inner.renew_mc_chunk(set, chunk))
+            .await;
         self.watch("renew_mc_chunk", r, false)
     }
 
@@ -444,7 +530,12 @@ impl Store for Guarded {
         step: ChunkStep,
         now: &str,
     ) -> StoreResult<Recorded> {
-        let r = self.breaker.run(self.inner.record_mc_cases(set, chunk, cases, next_case, step, now))
+        let r = self
+            .breaker
+            .run(
+                self.inner
+                    .record_mc_cases(set, chunk, cases, next_case, step, now),
+            )
             .await;
         self.watch("record_mc_cases", r, false)
     }
@@ -455,12 +546,18 @@ impl Store for Guarded {
     }
 
     async fn complete_mc_set(&self, set: Uuid, summary: &str, now: &str) -> StoreResult<Finish> {
-        let r = self.breaker.run(self.inner.complete_mc_set(set, summary, now)).await;
+        let r = self
+            .breaker
+            .run(self.inner.complete_mc_set(set, summary, now))
+            .await;
         self.watch("complete_mc_set", r, false)
     }
 
     async fn fail_mc_set(&self, set: Uuid, error: &str, now: &str) -> StoreResult<Finish> {
-        let r = self.breaker.run(self.inner.fail_mc_set(set, error, now)).await;
+        let r = self
+            .breaker
+            .run(self.inner.fail_mc_set(set, error, now))
+            .await;
         self.watch("fail_mc_set", r, false)
     }
 
@@ -473,36 +570,66 @@ impl Store for Guarded {
     }
 
     async fn list_mc_cases(&self, set: Uuid, from: u32, limit: u32) -> StoreResult<Vec<McCase>> {
-        let r = self.breaker.run(self.inner.list_mc_cases(set, from, limit)).await;
+        let r = self
+            .breaker
+            .run(self.inner.list_mc_cases(set, from, limit))
+            .await;
         self.watch("list_mc_cases", r, false)
     }
 
     async fn mc_set_counts(&self) -> StoreResult<Vec<(JobState, i64)>> {
-        self.watch("mc_set_counts", self.breaker.run(self.inner.mc_set_counts()).await, false)
+        self.watch(
+            "mc_set_counts",
+            self.breaker.run(self.inner.mc_set_counts()).await,
+            false,
+        )
     }
 
     async fn recover_mc(&self, now: &str) -> StoreResult<u64> {
-        self.watch("recover_mc", self.breaker.run(self.inner.recover_mc(now)).await, false)
+        self.watch(
+            "recover_mc",
+            self.breaker.run(self.inner.recover_mc(now)).await,
+            false,
+        )
     }
 
     async fn create_fit(&self, fit: NewFit) -> StoreResult<FitRecord> {
-        self.watch("create_fit", self.breaker.run(self.inner.create_fit(fit)).await, false)
+        self.watch(
+            "create_fit",
+            self.breaker.run(self.inner.create_fit(fit)).await,
+            false,
+        )
     }
 
     async fn get_fit(&self, id: Uuid) -> StoreResult<Option<FitRecord>> {
-        self.watch("get_fit", self.breaker.run(self.inner.get_fit(id)).await, false)
+        self.watch(
+            "get_fit",
+            self.breaker.run(self.inner.get_fit(id)).await,
+            false,
+        )
     }
 
     async fn claim_fit(&self, now: &str) -> StoreResult<Option<FitRecord>> {
-        self.watch("claim_fit", self.breaker.run(self.inner.claim_fit(now)).await, false)
+        self.watch(
+            "claim_fit",
+            self.breaker.run(self.inner.claim_fit(now)).await,
+            false,
+        )
     }
 
     async fn renew_fit(&self, id: Uuid) -> StoreResult<bool> {
-        self.watch("renew_fit", self.breaker.run(self.inner.renew_fit(id)).await, false)
+        self.watch(
+            "renew_fit",
+            self.breaker.run(self.inner.renew_fit(id)).await,
+            false,
+        )
     }
 
     async fn complete_fit(&self, id: Uuid, result: &str, now: &str) -> StoreResult<Finish> {
-        let r = self.breaker.run(self.inner.complete_fit(id, result, now)).await;
+        let r = self
+            .breaker
+            .run(self.inner.complete_fit(id, result, now))
+            .await;
         self.watch("complete_fit", r, false)
     }
 
@@ -512,11 +639,19 @@ impl Store for Guarded {
     }
 
     async fn release_fit(&self, id: Uuid, now: &str) -> StoreResult<()> {
-        self.watch("release_fit", self.breaker.run(self.inner.release_fit(id, now)).await, false)
+        self.watch(
+            "release_fit",
+            self.breaker.run(self.inner.release_fit(id, now)).await,
+            false,
+        )
     }
 
     async fn recover_fits(&self, now: &str) -> StoreResult<u64> {
-        self.watch("recover_fits", self.breaker.run(self.inner.recover_fits(now)).await, false)
+        self.watch(
+            "recover_fits",
+            self.breaker.run(self.inner.recover_fits(now)).await,
+            false,
+        )
     }
     async fn store_assessment(&self, a: NewAssessment) -> StoreResult<AssessmentRecord> {
         self.watch(
@@ -533,7 +668,9 @@ impl Store for Guarded {
     ) -> StoreResult<Option<AssessmentRecord>> {
         self.watch(
             "get_assessment",
-            self.breaker.run(self.inner.get_assessment(launch, id)).await,
+            self.breaker
+                .run(self.inner.get_assessment(launch, id))
+                .await,
             false,
         )
     }
@@ -547,7 +684,11 @@ impl Store for Guarded {
     }
 
     async fn select_version(&self, s: NewSelection) -> StoreResult<Option<SelectionRecord>> {
-        self.watch("select_version", self.breaker.run(self.inner.select_version(s)).await, false)
+        self.watch(
+            "select_version",
+            self.breaker.run(self.inner.select_version(s)).await,
+            false,
+        )
     }
 
     async fn list_selections(&self, launch: &str) -> StoreResult<Vec<SelectionRecord>> {
