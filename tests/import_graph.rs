@@ -458,6 +458,7 @@ fn allowed(from: &str) -> &'static [&'static str] {
 const API_SHARED: &[&str] = &[
     "src/service/http/api/mod.rs",
     "src/service/http/api/atmosphere.rs",
+    "src/service/http/api/edge.rs",
     "src/service/http/api/embed.rs",
     "src/service/http/api/fit_lookup.rs",
     "src/service/http/api/job_view.rs",
