@@ -199,6 +199,10 @@ pub struct VerticalRise {
     /// Every sample the rise recorded (a run gives its recorder those an
     /// event's or a whole second's, and the rest if it wants every step).
     samples: Vec<Sample>,
+    /// The terms of the dynamics that depend on time alone, at every
+    /// step's midpoint and end on the grid from pitchover to separation:
+    /// the same for every run of the model that starts from this rise.
+    grid: Vec<GridTerms>,
 }
 
 impl VerticalRise {
@@ -225,6 +229,7 @@ impl VerticalRise {
         ) {
             Ok(Flown::Rise(mut rise)) => {
                 rise.samples = capture.samples;
+                rise.grid = time_grid(model, guidance, &rise);
                 Some(rise)
             }
             _ => None,
@@ -481,9 +486,21 @@ impl RollProgram {
     /// small, sin/cos come from the final roll's by the angle-difference
     /// identity with the small-angle series (the same values to an ulp,
     /// without a libm call on most of the flight).
-    #[inline]
+    #[cfg(test)]
     fn roll_sin_cos(&self, t: f64) -> (f64, [f64; 2]) {
-        let e = (-(t - self.t_po) / self.tau).exp();
+        self.roll_from_decay(self.decay(t))
+    }
+
+    /// exp(-(t - t_po)/tau): the part of the roll program that depends on
+    /// time alone (the same for every launch azimuth).
+    #[inline]
+    fn decay(&self, t: f64) -> f64 {
+        (-(t - self.t_po) / self.tau).exp()
+    }
+
+    /// phi and its (sin, cos) from the decay e = [`RollProgram::decay`].
+    #[inline]
+    fn roll_from_decay(&self, e: f64) -> (f64, [f64; 2]) {
         let phi = self.phi_s + self.d * (1.0 - e);
         let delta = self.d * e;
         if delta.abs() < 0.02 {
@@ -524,10 +541,6 @@ struct Dynamics<'a> {
     roll: Option<RollProgram>,
     t1_abs: f64,
     t2_abs: f64,
-    /// Two cached time-term entries, keyed by the bits of t (NaN = empty).
-    cache_key: [Cell<u64>; 2],
-    cache: [Cell<TimeTerms>; 2],
-    cache_next: Cell<usize>,
     /// Segment hint of the throttle schedule.
     throttle_hint: Cell<usize>,
     /// Segment hints of the SRB thrust/flow and core thrust/flow tables.
@@ -539,6 +552,62 @@ struct Dynamics<'a> {
     hints: [Cell<usize>; 2],
     /// Segment hints of the C_A and base-force tables.
     aero_hints: [Cell<usize>; 2],
+    /// The shared vertical rise's time grid (empty when there is none),
+    /// and the index of the entry last taken from it.
+    grid: &'a [GridTerms],
+    grid_cursor: Cell<usize>,
+}
+
+/// The terms of the dynamics that depend on time alone and not on the
+/// design point, at one time `key` (the bits of t): what a
+/// [`VerticalRise`] tabulates on the grid once for all the runs of its model.
+#[derive(Debug, Clone, Copy)]
+struct GridTerms {
+    key: u64,
+    /// sin, cos of omega_E (t - t_lo).
+    earth: [f64; 2],
+    /// The roll program's exp(-(t - t_po)/tau) (NaN before pitchover).
+    roll_decay: f64,
+    srb_thrust_vac_n: f64,
+    srb_flow_kg_s: f64,
+    throttle_pct: f64,
+    core_thrust_vac_n: f64,
+    core_flow_kg_s: f64,
+}
+
+/// The grid entries of a rise: the end of the step it ended in, then for
+/// every whole step to separation (t_k = t_lo + k h) its midpoint
+/// t_k + (t_{k+1} - t_k)/2 and its end t_{k+1}, computed as a run computes
+/// them (the same expressions on the same times, so a run reading them gets
+/// the bits it would compute).
+fn time_grid(model: &Model, guidance: Guidance<'_>, rise: &VerticalRise) -> Vec<GridTerms> {
+    let mission = &model.mission;
+    let t_lo = model.liftoff.time_s;
+    let mut d = Dynamics::new(model, guidance, t_lo, 0.0, 0.0);
+    // The roll program's decay depends only on t_po and tau.
+    d.roll = Some(RollProgram::new(
+        rise.pitchover_time_s,
+        0.0,
+        0.0,
+        mission.roll_time_constant_s,
+    ));
+    let h = mission.step_s;
+    let t_sep = model.separation_time_s;
+    let mut k = rise.grid_index + 1;
+    // The end of the step the rise ended in (the run flies its rest).
+    let mut out = vec![d.shared_terms(t_lo + k as f64 * h)];
+    loop {
+        let t = t_lo + k as f64 * h;
+        if t >= t_sep {
+            break;
+        }
+        let t_end = t_lo + (k + 1) as f64 * h;
+        let dt = t_end - t;
+        out.push(d.shared_terms(t + 0.5 * dt));
+        out.push(d.shared_terms(t_end));
+        k += 1;
+    }
+    out
 }
 
 /// sin and cos of an angle; the Earth's rotation since liftoff is below
@@ -556,9 +625,6 @@ fn small_angle_sin_cos(x: f64) -> (f64, f64) {
         x.sin_cos()
     }
 }
-
-/// An empty cache slot (a NaN bit pattern never produced by a step time).
-const EMPTY_KEY: u64 = u64::MAX;
 
 /// Terms of the dynamics that depend on time alone.
 #[derive(Debug, Clone, Copy, Default)]
@@ -773,43 +839,30 @@ impl<'a> Dynamics<'a> {
             roll: None,
             t1_abs: t_lo + mission.ramp_start_s,
             t2_abs: t_lo + mission.gravity_turn_start_s,
-            cache_key: [Cell::new(EMPTY_KEY), Cell::new(EMPTY_KEY)],
-            cache: [
-                Cell::new(TimeTerms::default()),
-                Cell::new(TimeTerms::default()),
-            ],
-            cache_next: Cell::new(0),
             throttle_hint: Cell::new(0),
             srb_hints: Default::default(),
             core_hints: Default::default(),
             hints: Default::default(),
             aero_hints: Default::default(),
             in_pitchover: Cell::new(false),
+            grid: &[],
+            grid_cursor: Cell::new(0),
         }
     }
 }
 
 impl Dynamics<'_> {
-    /// Forget cached time terms (the roll program or pitchover changed).
-    fn invalidate(&self) {
-        for k in &self.cache_key {
-            k.set(EMPTY_KEY);
-        }
-    }
-
+    /// The terms at time `t` under the roll program and law now set: from
+    /// the shared rise's grid where it has t, computed otherwise. A step
+    /// asks once for its midpoint and once for its end (which is the next
+    /// step's start, handed on by [`Dynamics::rk4`]), so nothing is cached.
     #[inline]
     fn time_terms(&self, t: f64) -> TimeTerms {
         let key = t.to_bits();
-        for i in 0..2 {
-            if self.cache_key[i].get() == key {
-                return self.cache[i].get();
-            }
-        }
-        let m = self.model;
-        let mission = &m.mission;
-        let (se, ce) = small_angle_sin_cos(OMEGA_E_RAD_S * (t - self.t_lo));
+        let mission = &self.model.mission;
+        let g = self.grid_terms(key).unwrap_or_else(|| self.shared_terms(t));
         let (roll, roll_sc) = match self.roll {
-            Some(r) => r.roll_sin_cos(t),
+            Some(r) => r.roll_from_decay(g.roll_decay),
             None => (
                 mission.liftoff_roll_rad,
                 mission.liftoff_roll_rad.sin_cos().into(),
@@ -823,29 +876,60 @@ impl Dynamics<'_> {
             }
             None => (std::f64::consts::FRAC_PI_2, [1.0, 0.0]),
         };
-        let throttle = mission
-            .throttle_schedule
-            .eval_hinted(t, &self.throttle_hint)[0];
-        let (srb_f, srb_mdot) = m.srb.thrust_and_flow(t, &self.srb_hints);
-        let (core_f, core_mdot) = m.core.thrust_and_flow(throttle, &self.core_hints);
-        let terms = TimeTerms {
+        TimeTerms {
             t,
-            earth: [se, ce],
+            earth: g.earth,
             roll,
             roll_sc,
             pitch,
             pitch_sc,
+            srb_thrust_vac_n: g.srb_thrust_vac_n,
+            srb_flow_kg_s: g.srb_flow_kg_s,
+            throttle_pct: g.throttle_pct,
+            core_thrust_vac_n: g.core_thrust_vac_n,
+            core_flow_kg_s: g.core_flow_kg_s,
+        }
+    }
+
+    /// The grid entry for the time with bits `key`, if the shared rise's
+    /// grid has it within the next few entries (the cursor only moves
+    /// forward; a time off the grid, e.g. inside a step split at an event,
+    /// is computed instead).
+    #[inline(always)]
+    fn grid_terms(&self, key: u64) -> Option<GridTerms> {
+        let c = self.grid_cursor.get();
+        let end = self.grid.len().min(c + 4);
+        for i in c..end {
+            if self.grid[i].key == key {
+                self.grid_cursor.set(i);
+                return Some(self.grid[i]);
+            }
+        }
+        None
+    }
+
+    /// The time terms that do not depend on the design point (see
+    /// [`GridTerms`]).
+    #[inline]
+    fn shared_terms(&self, t: f64) -> GridTerms {
+        let m = self.model;
+        let (se, ce) = small_angle_sin_cos(OMEGA_E_RAD_S * (t - self.t_lo));
+        let throttle = m
+            .mission
+            .throttle_schedule
+            .eval_hinted(t, &self.throttle_hint)[0];
+        let (srb_f, srb_mdot) = m.srb.thrust_and_flow(t, &self.srb_hints);
+        let (core_f, core_mdot) = m.core.thrust_and_flow(throttle, &self.core_hints);
+        GridTerms {
+            key: t.to_bits(),
+            earth: [se, ce],
+            roll_decay: self.roll.map_or(f64::NAN, |r| r.decay(t)),
             srb_thrust_vac_n: srb_f,
             srb_flow_kg_s: srb_mdot,
             throttle_pct: throttle,
             core_thrust_vac_n: core_f,
             core_flow_kg_s: core_mdot,
-        };
-        let i = self.cache_next.get();
-        self.cache[i].set(terms);
-        self.cache_key[i].set(key);
-        self.cache_next.set(1 - i);
-        terms
+        }
     }
 
     /// The model at (t, s) under `law`: [`Dynamics::position_terms`] then
@@ -978,7 +1062,7 @@ impl Dynamics<'_> {
         t_next: f64,
         law: Law,
         engines: u32,
-    ) -> Result<(State, Result<PosTerms, FailureCause>), FailureCause> {
+    ) -> Result<(State, Result<PosTerms, FailureCause>, TimeTerms), FailureCause> {
         let half = 0.5 * dt;
         let tt_half = self.time_terms(t + half);
         let tt_full = self.time_terms(t + dt);
@@ -1008,7 +1092,13 @@ impl Dynamics<'_> {
         let sixth = dt / 6.0;
         // k1.r_dot = s.v, k2.r_dot = s2.v, k3.r_dot = s3.v, k4.r_dot = s4.v.
         let r_new = s.r + (k1.r_dot + (s2.v + s3.v) * 2.0 + s4.v) * sixth;
-        let p_new = self.position_terms(&self.time_terms(t_next), &r_new);
+        // t + dt is t_next but for rounding (a split step).
+        let tt_next = if (t + dt).to_bits() == t_next.to_bits() {
+            tt_full
+        } else {
+            self.time_terms(t_next)
+        };
+        let p_new = self.position_terms(&tt_next, &r_new);
         let k4 = self
             .velocity_terms(&tt_full, &p4?, &s4, law, engines)?
             .deriv;
@@ -1017,22 +1107,21 @@ impl Dynamics<'_> {
             v: s.v + (k1.v_dot + (k2.v_dot + k3.v_dot) * 2.0 + k4.v_dot) * sixth,
             mass_kg: s.mass_kg + (k1.m_dot + 2.0 * (k2.m_dot + k3.m_dot) + k4.m_dot) * sixth,
         };
-        Ok((new_state, p_new))
+        Ok((new_state, p_new, tt_next))
     }
 
-    /// The evaluation at the end of a step from the position terms
-    /// [`Dynamics::rk4`] returned with it.
+    /// The evaluation at the end of a step from the time and position
+    /// terms [`Dynamics::rk4`] returned with it.
     #[inline(always)]
     fn eval_after(
         &self,
-        t: f64,
+        tt: &TimeTerms,
         pos: Result<PosTerms, FailureCause>,
         s: &State,
         law: Law,
         engines: u32,
     ) -> Result<Eval, FailureCause> {
-        let tt = self.time_terms(t);
-        self.velocity_terms(&tt, &pos?, s, law, engines)
+        self.velocity_terms(tt, &pos?, s, law, engines)
     }
 
     /// The commanded attitude, throttle and per-engine core thrust and flow
@@ -1336,7 +1425,6 @@ fn run<R: Recorder>(
             mission.roll_time_constant_s,
         ));
         dynamics.in_pitchover.set(true);
-        dynamics.invalidate();
     };
 
     if stop == Stop::AtPitchover && tower <= 0.0 {
@@ -1356,6 +1444,7 @@ fn run<R: Recorder>(
         k = rise.grid_index;
         events.clone_from(&rise.events);
         n_eval = rise.derivative_evaluations;
+        dynamics.grid = &rise.grid;
         start_pitchover(&mut dynamics, t);
         law = Law::Pitchover;
         ev = dynamics
@@ -1417,13 +1506,13 @@ fn run<R: Recorder>(
         }
         let dt = t_end - t;
         n_eval += 3;
-        let (mut new_state, pos_new) = dynamics
+        let (mut new_state, pos_new, tt_new) = dynamics
             .rk4(t, &state, &ev.deriv, dt, t_end, law, engines)
             .map_err(|c| fail(t, c))?;
         let mut t_new = t_end;
         check_state(&new_state).map_err(|c| fail(t_new, c))?;
         let mut ev_new = dynamics
-            .eval_after(t_new, pos_new, &new_state, law, engines)
+            .eval_after(&tt_new, pos_new, &new_state, law, engines)
             .map_err(|c| fail(t_new, c))?;
         n_eval += 1;
 
@@ -1434,12 +1523,12 @@ fn run<R: Recorder>(
             while hi - lo > EVENT_SNAP_S {
                 let mid = 0.5 * (lo + hi);
                 n_eval += 3;
-                let (s_mid, pos_mid) = dynamics
+                let (s_mid, pos_mid, tt_mid) = dynamics
                     .rk4(t, &state, &ev.deriv, mid, t + mid, law, engines)
                     .map_err(|c| fail(t + mid, c))?;
                 check_state(&s_mid).map_err(|c| fail(t + mid, c))?;
                 let probe = dynamics
-                    .eval_after(t + mid, pos_mid, &s_mid, law, engines)
+                    .eval_after(&tt_mid, pos_mid, &s_mid, law, engines)
                     .map_err(|c| fail(t + mid, c))?;
                 n_eval += 1;
                 if probe.dh_m >= tower {
@@ -1467,6 +1556,7 @@ fn run<R: Recorder>(
                     derivative_evaluations: n_eval,
                     events,
                     samples: Vec::new(),
+                    grid: Vec::new(),
                 }));
             }
             start_pitchover(&mut dynamics, t_po);
@@ -1534,12 +1624,10 @@ fn run<R: Recorder>(
                     };
                     dynamics.t1_abs = t;
                     dynamics.in_pitchover.set(false);
-                    dynamics.invalidate();
                 }
                 Event::GravityTurnStart => {
                     law = Law::GravityTurn;
                     dynamics.t2_abs = t;
-                    dynamics.invalidate();
                 }
                 Event::EngineOut => {
                     engines -= 1;
@@ -1788,6 +1876,50 @@ mod tests {
         }
     }
 
+    /// The rise's time grid is what a run from it reads: it covers every
+    /// step from pitchover to separation (two entries a step), and a grid
+    /// with its SRB thrust changed flies differently, so the equality of
+    /// the test above is that of the grid's terms with the computed ones,
+    /// not of two computations.
+    #[test]
+    fn a_run_from_the_rise_reads_its_time_grid() {
+        use crate::reference::MissionData;
+        let case = MissionData::reference().case_for_month(1, None).unwrap();
+        let model = Model::from_case(&case).unwrap();
+        let rise = VerticalRise::fly(&model).unwrap();
+        let h = model.mission.step_s;
+        let steps = (model.separation_time_s - rise.pitchover_time_s) / h;
+        let n = rise.grid.len() as f64;
+        assert!(
+            (n - 2.0 * steps).abs() <= 3.0,
+            "{n} entries for {steps} steps"
+        );
+        let g = case.mission.initial_guess;
+        let guidance = Guidance::Phases {
+            launch_azimuth_deg: g.launch_azimuth_deg,
+            pitch_rate_deg_s: g.pitch_rate_deg_s,
+        };
+        let fly = |rise: &VerticalRise| {
+            let options = RunOptions {
+                vertical_rise: Some(rise),
+                ..RunOptions::default()
+            };
+            simulate(&model, guidance, &options, &mut NoRecorder).unwrap()
+        };
+        let mut tampered = rise.clone();
+        for e in &mut tampered.grid {
+            e.srb_thrust_vac_n *= 1.01;
+        }
+        let (a, b) = (fly(&rise), fly(&tampered));
+        // 1 % more SRB thrust for two minutes climbs visibly faster.
+        assert!(
+            b.separation.altitude_m > a.separation.altitude_m + 100.0,
+            "{} vs {}",
+            b.separation.altitude_m,
+            a.separation.altitude_m
+        );
+    }
+
     #[test]
     fn pipelined_rk4_is_the_reference_rk4_to_the_bit() {
         use crate::reference::MissionData;
@@ -1855,10 +1987,10 @@ mod tests {
                     d.eval(t, s, law, engines).map(|e| e.deriv)
                 })
                 .unwrap();
-                let (got, pos) = d.rk4(t, &s, &k1, t_next - t, t_next, law, engines).unwrap();
+                let (got, pos, tt) = d.rk4(t, &s, &k1, t_next - t, t_next, law, engines).unwrap();
                 assert_eq!(bits(&got), bits(&want), "{law:?} step {k}");
                 let end = d.eval(t_next, &want, law, engines).unwrap().deriv;
-                let end_got = d.eval_after(t_next, pos, &got, law, engines).unwrap().deriv;
+                let end_got = d.eval_after(&tt, pos, &got, law, engines).unwrap().deriv;
                 assert_eq!(dbits(&end_got), dbits(&end), "{law:?} step {k} end");
                 s = got;
                 k1 = end_got;
