@@ -70,7 +70,7 @@ impl Atmosphere {
     }
 
     /// [`Atmosphere::at`] with a caller-held table hint.
-    #[inline]
+    #[inline(always)]
     pub fn at_hinted(&self, altitude_m: f64, hint: &Cell<usize>) -> Result<AirState, FailureCause> {
         match self.table.eval_covering_hinted(altitude_m, hint) {
             Some([p, rho, t]) => Ok(AirState {
@@ -136,7 +136,7 @@ impl Wind {
     }
 
     /// [`Wind::at`] with a caller-held table hint.
-    #[inline]
+    #[inline(always)]
     pub fn at_hinted(
         &self,
         altitude_m: f64,
