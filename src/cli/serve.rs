@@ -26,6 +26,14 @@ pub struct ServeArgs {
     /// Design workers, overriding the file and `CHANGO_WORKERS`.
     #[arg(long)]
     pub workers: Option<usize>,
+    /// Bearer tokens file, overriding the file and `CHANGO_TOKENS_FILE`:
+    /// one `ROLE TOKEN [LABEL]` a line, ROLE `designer` (may post: designs,
+    /// assessments, selections, Monte Carlo sets, fits) or `reader` (may
+    /// read), tokens of 16 characters or more; read again when it changes.
+    /// Clients send `Authorization: Bearer TOKEN`. Without a tokens file
+    /// the service has no auth and listens on loopback only.
+    #[arg(long)]
+    pub tokens_file: Option<PathBuf>,
     /// Check the settings and missions, print the settings in force, and exit.
     #[arg(long)]
     pub check: bool,
@@ -43,6 +51,9 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     }
     if let Some(w) = args.workers {
         settings.workers = w;
+    }
+    if let Some(t) = args.tokens_file {
+        settings.tokens_file = Some(t);
     }
     settings.validate()?;
     telemetry::init(settings.log_format);
