@@ -262,19 +262,27 @@ fn check_with(svg: &str, marks: &[&str]) -> Checked {
     }
 }
 
+/// The SHA-256 of a table's CSV, as a design result carries it.
+fn sha_of(t: &ChiTable) -> String {
+    chango::engine::flight::chi_table::sha256_hex(t.to_csv().as_bytes())
+}
+
 fn table_svg(compare: bool) -> String {
     let a = synthetic_table(0.0);
     let b = synthetic_table(1.0);
     let main = LabelledTable {
         label: "v2 (B-0412)".into(),
+        sha256: sha_of(&a),
         table: &a,
     };
     let other = LabelledTable {
         label: "v1 (B-0400)".into(),
+        sha256: sha_of(&b),
         table: &b,
     };
     plot::chi_table_svg(
         "Chi Table: artemis-2 v2",
+        "mission sls-block1-reference · month 5 · balloon B-0412",
         &main,
         if compare { Some(&other) } else { None },
     )
@@ -295,7 +303,32 @@ fn chi_table_plot_has_four_panels_events_and_one_series_per_version() {
         assert!(one.axis_labels.iter().any(|a| a == l), "missing {l}");
     }
     assert_eq!(one.series.len(), 4);
-    assert_eq!(one.legend, vec!["v2 (B-0412)"]);
+    // The heading names the mission, month and balloon and the table's
+    // SHA-256 head; the legend what each curve is, and the event lines.
+    let sha_a = sha_of(&synthetic_table(0.0));
+    let sha_b = sha_of(&synthetic_table(1.0));
+    let single = table_svg(false);
+    let doc = Document::parse(&single).expect("xml");
+    let subtitle = doc
+        .descendants()
+        .find(|n| n.has_tag_name("text") && has_class(n, "subtitle"))
+        .map(|n| text_of(&n))
+        .expect("a subtitle");
+    assert_eq!(
+        subtitle,
+        format!(
+            "mission sls-block1-reference · month 5 · balloon B-0412 · table sha256 {}",
+            &sha_a[..12]
+        )
+    );
+    let event_entry = "event (named above the top panels)";
+    assert_eq!(
+        one.legend,
+        vec![
+            format!("v2 (B-0412) · sha256 {}", &sha_a[..12]),
+            event_entry.to_string()
+        ]
+    );
     let two = check(&table_svg(true));
     assert_eq!(two.series.len(), 8);
     for panel in ["roll", "pitch", "yaw", "throttle"] {
@@ -307,7 +340,14 @@ fn chi_table_plot_has_four_panels_events_and_one_series_per_version() {
             .collect();
         assert_eq!(names, vec!["v2 (B-0412)", "v1 (B-0400)"], "panel {panel}");
     }
-    assert_eq!(two.legend.len(), 2);
+    assert_eq!(
+        two.legend,
+        vec![
+            format!("v2 (B-0412) · sha256 {}", &sha_a[..12]),
+            format!("v1 (B-0400) · sha256 {}", &sha_b[..12]),
+            event_entry.to_string()
+        ]
+    );
     let svg = table_svg(true);
     let doc = Document::parse(&svg).expect("xml");
     let events: Vec<&str> = doc
@@ -352,35 +392,171 @@ struct LabelBox {
 }
 
 /// The boxes of every event label (`<text class="event-label">` in a
-/// `<g class="event">`), estimated independently of the plotting code's
-/// own estimate: 0.6 em a character (DejaVu Sans, the renderer's usual
-/// sans-serif, averages about 0.55 em on these labels), ascent 0.8 em and
-/// descent 0.2 em about the baseline.
+/// `<g class="event">`), by the plot's own estimate of text width
+/// ([`plot::svg::text_width`], 0.62 em a character, more than DejaVu Sans,
+/// the renderer's usual sans-serif, averages on these labels: about 0.55
+/// em), ascent 0.8 em and descent 0.2 em about the baseline.
 fn label_boxes(doc: &Document<'_>) -> Vec<LabelBox> {
     doc.descendants()
         .filter(|n| n.has_tag_name("text") && has_class(n, "event-label"))
         .map(|t| {
             let g = t.parent().expect("in its event group");
             assert!(has_class(&g, "event"));
-            let size = attr_f64(&t, "font-size");
-            let text = text_of(&t);
-            let w = 0.6 * size * text.chars().count() as f64;
-            let (x, y) = (attr_f64(&t, "x"), attr_f64(&t, "y"));
-            let (x0, x1) = match t.attribute("text-anchor") {
-                Some("end") => (x - w, x),
-                Some("middle") => (x - w / 2.0, x + w / 2.0),
-                _ => (x, x + w),
-            };
-            LabelBox {
-                panel: g.attribute("data-panel").unwrap_or("").to_string(),
-                text,
-                x0,
-                x1,
-                y0: y - 0.8 * size,
-                y1: y + 0.2 * size,
-            }
+            let mut b = text_box(&t);
+            b.panel = g.attribute("data-panel").unwrap_or("").to_string();
+            b
         })
         .collect()
+}
+
+/// The estimated box of a `<text>` (font size 12 unless it says), as
+/// [`label_boxes`] estimates it.
+fn text_box(t: &Node<'_, '_>) -> LabelBox {
+    let size = t
+        .attribute("font-size")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(12.0);
+    let text = text_of(t);
+    let w = plot::svg::text_width(&text, size);
+    let (x, y) = (attr_f64(t, "x"), attr_f64(t, "y"));
+    let (x0, x1) = match t.attribute("text-anchor") {
+        Some("end") => (x - w, x),
+        Some("middle") => (x - w / 2.0, x + w / 2.0),
+        _ => (x, x + w),
+    };
+    LabelBox {
+        panel: String::new(),
+        text,
+        x0,
+        x1,
+        y0: y - 0.8 * size,
+        y1: y + 0.2 * size,
+    }
+}
+
+fn boxes_meet(a: &LabelBox, b: &LabelBox) -> bool {
+    !(a.x1 <= b.x0 || b.x1 <= a.x0 || a.y1 <= b.y0 || b.y1 <= a.y0)
+}
+
+/// The points of a series' polylines in document coordinates.
+fn polyline_points(series: &Node<'_, '_>) -> Vec<(f64, f64)> {
+    series
+        .descendants()
+        .filter(|n| n.has_tag_name("polyline"))
+        .flat_map(|p| {
+            p.attribute("points")
+                .unwrap_or("")
+                .split_whitespace()
+                .map(|xy| {
+                    let (x, y) = xy.split_once(',').expect("x,y");
+                    (x.parse::<f64>().unwrap(), y.parse::<f64>().unwrap())
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// Every event label of `svg` clear of: the other labels, the curves of its
+/// panel (above the highest point of each curve under it), every other
+/// event's line in its panel (which ends below it), and every other text
+/// of the page (title, subtitle, legend, panel titles, ticks).
+fn assert_labels_clear(svg: &str) {
+    let doc = Document::parse(svg).expect("xml");
+    let labels = label_boxes(&doc);
+    assert!(!labels.is_empty());
+    for (i, a) in labels.iter().enumerate() {
+        for b in &labels[i + 1..] {
+            assert!(
+                !boxes_meet(a, b),
+                "{:?} meets {:?} ({})",
+                a.text,
+                b.text,
+                a.panel
+            );
+        }
+    }
+    for l in &labels {
+        for s in doc
+            .descendants()
+            .filter(|n| has_class(n, "series") && n.attribute("data-panel") == Some(&l.panel))
+        {
+            let under: Vec<(f64, f64)> = polyline_points(&s)
+                .into_iter()
+                .filter(|(x, _)| *x >= l.x0 && *x <= l.x1)
+                .collect();
+            let highest = under.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+            assert!(
+                l.y1 <= highest,
+                "{:?} ({}) reaches y {:.1}, the curve {:?} under it y {highest:.1}",
+                l.text,
+                l.panel,
+                l.y1,
+                s.attribute("data-series")
+            );
+        }
+        for g in doc.descendants().filter(|n| {
+            has_class(n, "event")
+                && n.attribute("data-panel") == Some(&l.panel)
+                && n.attribute("data-event") != Some(&l.text)
+        }) {
+            for line in g.children().filter(|n| n.has_tag_name("line")) {
+                let x = attr_f64(&line, "x1");
+                let top = attr_f64(&line, "y1").min(attr_f64(&line, "y2"));
+                assert!(
+                    x < l.x0 || x > l.x1 || top >= l.y1,
+                    "the line of {:?} crosses the label {:?} ({})",
+                    g.attribute("data-event"),
+                    l.text,
+                    l.panel
+                );
+            }
+        }
+        for t in doc
+            .descendants()
+            .filter(|n| n.has_tag_name("text") && !has_class(n, "event-label"))
+        {
+            let b = text_box(&t);
+            assert!(
+                !boxes_meet(l, &b),
+                "{:?} meets the text {:?}",
+                l.text,
+                b.text
+            );
+        }
+    }
+}
+
+#[test]
+fn event_labels_clear_each_other_the_curves_the_lines_and_the_text() {
+    assert_labels_clear(&table_svg(false));
+    assert_labels_clear(&table_svg(true));
+    // Before: the labels stood inside the top panels in rows from the top
+    // of the frame, over the roll curve's rise and the pitch curve's start.
+    // A table whose curves reach the top of their panels where the events
+    // crowd, and events spread over the whole axis, some near its right end.
+    let mut t = synthetic_table(0.0);
+    for (i, r) in t.rows.iter_mut().enumerate() {
+        r.event = match i {
+            0 => "liftoff",
+            1 => "roll_start",
+            2 => "pitchover_start",
+            3 => "roll_end",
+            20 => "max_q",
+            36 => "throttle_up",
+            38 => "srb_burnout",
+            39 => "srb_separation",
+            _ => "",
+        }
+        .to_string();
+        r.roll_deg = 180.0;
+        r.pitch_deg = 90.0 - 0.1 * i as f64;
+    }
+    let lt = LabelledTable {
+        label: "spread".into(),
+        sha256: sha_of(&t),
+        table: &t,
+    };
+    assert_labels_clear(&plot::chi_table_svg("spread", "", &lt, None));
 }
 
 /// No two labels of a panel overlap.
@@ -429,12 +605,14 @@ fn event_labels_do_not_overlap_even_when_the_events_crowd() {
     }
     let t = LabelledTable {
         label: "crowded".into(),
+        sha256: sha_of(&crowded),
         table: &crowded,
     };
-    let svg = plot::chi_table_svg("crowded", &t, None);
+    let svg = plot::chi_table_svg("crowded", "", &t, None);
     let boxes = label_boxes(&Document::parse(&svg).expect("xml"));
     assert_eq!(boxes.len(), 2 * 11);
     assert_no_overlap(&boxes);
+    assert_labels_clear(&svg);
 }
 
 #[test]

@@ -9,6 +9,7 @@ use clap::Subcommand;
 
 use crate::engine::design::{design, DesignOptions};
 use crate::engine::environment;
+use crate::engine::flight::chi_table::{sha256_hex, ChiTable};
 use crate::engine::flight::fly::fly_table;
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
@@ -106,6 +107,35 @@ fn case_label(case: &Case) -> String {
         .unwrap_or_else(|| "case".to_string())
 }
 
+/// The case `chango design` wrote beside a result or table (`case.json` in
+/// the same folder), if there is one that parses.
+fn case_beside(table: &Path) -> Option<Case> {
+    let dir = table.parent()?;
+    let text = std::fs::read_to_string(dir.join("case.json")).ok()?;
+    Case::from_json(&text).ok()
+}
+
+/// The SHA-256 of a table's flight-table CSV: the design result's
+/// `chi_table_sha256`, the file's own bytes for a CSV, else the CSV of the
+/// table as read.
+fn table_sha256(p: &Path, t: &ChiTable) -> Result<String> {
+    let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+    let text = String::from_utf8_lossy(&bytes);
+    let head = text.trim_start();
+    if head.starts_with('{') || head.starts_with('[') {
+        let v: Option<serde_json::Value> = serde_json::from_str(&text).ok();
+        if let Some(s) = v
+            .as_ref()
+            .and_then(|v| v.get("chi_table_sha256"))
+            .and_then(|s| s.as_str())
+        {
+            return Ok(s.to_string());
+        }
+        return Ok(sha256_hex(t.to_csv().as_bytes()));
+    }
+    Ok(sha256_hex(&bytes))
+}
+
 /// Write the plot the subcommand names.
 pub fn run(cmd: PlotCommand) -> Result<()> {
     match cmd {
@@ -116,18 +146,29 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
         } => {
             let t = read_table(&table)?;
             let c = compare.as_deref().map(read_table).transpose()?;
+            let case = case_beside(&table);
+            let about = case
+                .as_ref()
+                .map(|c| plot::case_about(c, None))
+                .unwrap_or_default();
+            let label = |c: Option<&Case>, none: &str| {
+                c.and_then(plot::case_label)
+                    .unwrap_or_else(|| none.to_string())
+            };
             let main = plot::LabelledTable {
-                label: table.display().to_string(),
+                label: label(case.as_ref(), "the table"),
+                sha256: table_sha256(&table, &t)?,
                 table: &t,
             };
             let other = match (&compare, &c) {
                 (Some(p), Some(ct)) => Some(plot::LabelledTable {
-                    label: p.display().to_string(),
+                    label: label(case_beside(p).as_ref(), "the --compare table"),
+                    sha256: table_sha256(p, ct)?,
                     table: ct,
                 }),
                 _ => None,
             };
-            let svg = plot::chi_table_svg("Chi Table", &main, other.as_ref());
+            let svg = plot::chi_table_svg("Chi Table", &about, &main, other.as_ref());
             write_svg(&out, &svg)?;
         }
         PlotCommand::Assessment {

@@ -25,7 +25,7 @@ use crate::engine::design::DesignCost;
 use crate::engine::environment::measured::{ellipsoidal_height_m, MeasuredProfile};
 use crate::engine::flight::chi_table::ChiTable;
 use crate::engine::flight::fly::FlightReport;
-use crate::engine::models::case::{MonthlyMeanCase, WindCase};
+use crate::engine::models::case::{Case, MonthlyMeanCase, WindCase};
 use crate::engine::models::model::Model;
 use crate::engine::solvers::optim::INFEASIBLE;
 
@@ -50,19 +50,100 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo, hi)
 }
 
-/// A Chi Table to plot and its legend label (e.g. "v3 (B-0412)").
+/// A Chi Table to plot, what it is and its SHA-256.
 pub struct LabelledTable<'a> {
-    /// Legend label.
+    /// What the table is, for the legend (e.g. "v3, balloon B-0412");
+    /// the plot adds the head of its SHA-256.
     pub label: String,
+    /// SHA-256 of the table's flight-table CSV (hex), as the design result
+    /// and the version listing carry it.
+    pub sha256: String,
     /// The table.
     pub table: &'a ChiTable,
 }
 
+/// Hex digits of a SHA-256 shown in a plot: enough to tell tables apart
+/// and to read aloud against another copy.
+pub const SHA256_HEAD: usize = 12;
+
+/// The first [`SHA256_HEAD`] characters of a SHA-256.
+pub fn sha256_head(sha256: &str) -> &str {
+    sha256.get(..SHA256_HEAD).unwrap_or(sha256)
+}
+
+/// The mission, month and balloon of a case's environment, from its
+/// provenance (what `chango case` and the service record), as "mission
+/// sls-block1-reference · month 5 · balloon KTBW 101209/1200"; the parts
+/// the provenance lacks are left out, and `balloon` (e.g. the service's
+/// balloon id) stands in for the measured profile's own name (its station
+/// and time, or its file's name).
+pub fn case_about(case: &Case, balloon: Option<&str>) -> String {
+    let (mission, month, named) = case_parts(case, balloon);
+    [mission.map(|m| format!("mission {m}")), month, named]
+        .into_iter()
+        .flatten()
+        .collect::<Vec<_>>()
+        .join(" · ")
+}
+
+/// What a case's table is, for a legend: its balloon ("balloon KTBW
+/// 101209/1200"), else its month ("month 5 mean"), if the provenance says.
+pub fn case_label(case: &Case) -> Option<String> {
+    let (_, month, named) = case_parts(case, None);
+    named.or(month.map(|m| format!("{m} mean")))
+}
+
+/// The mission id, "month N" and "balloon …" of a case's provenance.
+fn case_parts(
+    case: &Case,
+    balloon: Option<&str>,
+) -> (Option<String>, Option<String>, Option<String>) {
+    let p = case.environment.provenance.as_ref();
+    let text = |v: Option<&serde_json::Value>| {
+        v.and_then(|v| match v {
+            serde_json::Value::String(s) if !s.is_empty() => Some(s.clone()),
+            serde_json::Value::Number(n) => Some(n.to_string()),
+            _ => None,
+        })
+    };
+    let mission = text(p.and_then(|p| p.get("mission")));
+    let month = text(p.and_then(|p| p.get("month"))).map(|m| format!("month {m}"));
+    let measured = p.and_then(|p| p.get("measured"));
+    let station = measured.and_then(|m| m.get("station"));
+    let named = balloon.map(str::to_string).or_else(|| {
+        let file = text(measured.and_then(|m| m.get("file"))).map(|f| {
+            std::path::Path::new(&f)
+                .file_name()
+                .map_or(f.clone(), |n| n.to_string_lossy().into_owned())
+        });
+        let id = text(station.and_then(|s| s.get("identifier")))
+            .or_else(|| text(station))
+            .or(file)?;
+        Some(
+            match text(station.and_then(|s| s.get("observation_time"))) {
+                Some(t) => format!("{id} {t}"),
+                None => id,
+            },
+        )
+    });
+    (mission, month, named.map(|b| format!("balloon {b}")))
+}
+
+/// Height of a row of event labels above the top panels \[px\].
+const EVENT_ROW: f64 = 12.0;
+
 /// The Chi Table plot: roll, pitch, yaw \[deg\] and throttle \[%\] against
-/// delta altitude \[kft\] in four panels, events (rows with an event name)
-/// as vertical lines; `compare` is drawn dashed over it.
+/// delta altitude \[kft\] in four panels, `compare` dashed over `table`.
+/// The heading is `title`, then `about` (the mission, month and balloon,
+/// e.g. from [`case_about`]) with the head of the table's SHA-256; the
+/// legend says what each curve is (its label and SHA-256 head) and what
+/// the dotted lines are. Events (rows with an event name) are dotted
+/// vertical lines in every panel; in the top two they rise out of the
+/// frame into a band of labels ([`event_label_rows`]), so that no label
+/// lies over a curve, over another label or across another event's line.
 pub fn chi_table_svg(
     title: &str,
+    about: &str,
     table: &LabelledTable<'_>,
     compare: Option<&LabelledTable<'_>>,
 ) -> String {
@@ -70,12 +151,6 @@ pub fn chi_table_svg(
     if let Some(c) = compare {
         tables.push(c);
     }
-    let mut svg = Svg::page(960.0, 780.0, title, "");
-    series_legend(
-        &mut svg,
-        tables.iter().map(|t| t.label.as_str()),
-        &SOLID_THEN_DASHED,
-    );
     type Column = fn(&crate::engine::flight::chi_table::ChiRow) -> f64;
     let columns: [(&str, &str, Column); 4] = [
         ("Roll", "roll [deg]", |r| r.roll_deg),
@@ -91,19 +166,86 @@ pub fn chi_table_svg(
     }));
     let xa = Axis::linear("delta altitude [kft]", xlo.min(0.0), xhi);
     let (pw, ph) = (370.0, 240.0);
-    let origins = [(90.0, 100.0), (560.0, 100.0), (90.0, 450.0), (560.0, 450.0)];
+    let lefts = [90.0, 560.0];
+    // The events inside the x axis, and their label rows (the same in
+    // both top panels: they share the x axis and the width).
+    let events: Vec<(f64, &str)> = table
+        .table
+        .rows
+        .iter()
+        .filter(|r| !r.event.is_empty())
+        .map(|r| (r.delta_altitude_ft / FT_PER_KFT, r.event.as_str()))
+        .filter(|(x, _)| *x >= xa.min && *x <= xa.max)
+        .collect();
+    let probe = Panel {
+        x: lefts[0],
+        y: 0.0,
+        w: pw,
+        h: ph,
+        xa: xa.clone(),
+        ya: Axis::exact("", 0.0, 1.0),
+        id: String::new(),
+    };
+    let rows = event_label_rows(&event_spans(&probe, &events));
+    let band = rows
+        .iter()
+        .max()
+        .map_or(0.0, |r| (r + 1) as f64 * EVENT_ROW)
+        + 4.0;
+    // Heading, legend, the label band, then the panels.
+    let legend_y = 70.0;
+    let top = legend_y + 34.0 + band;
+    let bottom = top + ph + 84.0;
+    let height = bottom + ph + 52.0;
+    let mut svg = Svg::page(960.0, height, title, "");
+    let sha = format!("table sha256 {}", sha256_head(&table.sha256));
+    let about = if about.is_empty() {
+        sha
+    } else {
+        format!("{about} · {sha}")
+    };
+    svg.text(
+        480.0,
+        46.0,
+        "middle",
+        r##" class="subtitle" font-size="13" fill="#333333""##,
+        &about,
+    );
+    let labels: Vec<String> = tables
+        .iter()
+        .map(|t| format!("{} · sha256 {}", t.label, sha256_head(&t.sha256)))
+        .collect();
+    let mut entries: Vec<LegendEntry<'_>> = labels
+        .iter()
+        .enumerate()
+        .map(|(i, l)| LegendEntry::line(l, Style::nth(i, &SOLID_THEN_DASHED)))
+        .collect();
+    if !events.is_empty() {
+        entries.push(LegendEntry::line(
+            "event (named above the top panels)",
+            EVENT_LINE_STYLE,
+        ));
+    }
+    legend(&mut svg, svg::LEGEND_X, legend_y, &entries);
     for (k, (name, ylabel, f)) in columns.iter().enumerate() {
         let (ylo, yhi) = range(tables.iter().flat_map(|t| t.table.rows.iter().map(f)));
         let panel = Panel {
-            x: origins[k].0,
-            y: origins[k].1,
+            x: lefts[k % 2],
+            y: if k < 2 { top } else { bottom },
             w: pw,
             h: ph,
             xa: xa.clone(),
             ya: Axis::linear(ylabel, ylo, yhi),
             id: name.to_lowercase(),
         };
-        panel.frame(&mut svg, name);
+        panel.frame(&mut svg, "");
+        svg.text(
+            panel.x + panel.w / 2.0,
+            panel.y - if k < 2 { band } else { 0.0 } - 10.0,
+            "middle",
+            r#" class="panel-title" font-size="13" font-weight="bold""#,
+            name,
+        );
         for (i, t) in tables.iter().enumerate() {
             let pts: Vec<(f64, f64)> = t
                 .table
@@ -113,17 +255,147 @@ pub fn chi_table_svg(
                 .collect();
             panel.series(&mut svg, &t.label, Style::nth(i, &SOLID_THEN_DASHED), &pts);
         }
-        // Over the data, labelled in the top panels only.
-        let events: Vec<(f64, &str)> = table
-            .table
-            .rows
-            .iter()
-            .filter(|r| !r.event.is_empty())
-            .map(|r| (r.delta_altitude_ft / FT_PER_KFT, r.event.as_str()))
-            .collect();
-        panel.vmarks(&mut svg, &events, k < 2);
+        if k < 2 {
+            // The rows were laid out on the left panel; the spans shift
+            // with the panel, the rows do not change.
+            let spans = event_spans(&panel, &events);
+            event_marks(&mut svg, &panel, &events, &spans, &rows);
+        } else {
+            panel.vmarks(&mut svg, &events, false);
+        }
     }
     svg.finish()
+}
+
+/// Style of an event's dotted line (and its legend key).
+const EVENT_LINE_STYLE: Style = Style {
+    color: "#888888",
+    dash: "2,3",
+    width: 1.0,
+    opacity: 1.0,
+};
+
+/// Attributes of an event label above a top panel: grey, 10 px.
+const EVENT_LABEL_ATTRS: &str = r##" class="event-label" font-size="10" fill="#444444""##;
+
+/// Gap between an event's line and its label \[px\].
+const EVENT_LABEL_GAP: f64 = 3.0;
+
+/// An event's line and label across a panel: document x of the line, the
+/// label's horizontal extent (the text, without margin) and its anchor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EventSpan {
+    /// Document x of the line \[px\].
+    pub x: f64,
+    /// Left end of the label \[px\].
+    pub x0: f64,
+    /// Right end of the label \[px\].
+    pub x1: f64,
+    /// The label is on the line's left (anchored at its end).
+    pub left: bool,
+}
+
+/// Where each event's label goes across `panel`: on the right of its
+/// line, or on its left where the right would leave the panel.
+fn event_spans(panel: &Panel, events: &[(f64, &str)]) -> Vec<EventSpan> {
+    events
+        .iter()
+        .map(|(v, name)| {
+            let x = panel.map(*v, panel.ya.min).0;
+            let w = svg::text_width(name, svg::EVENT_FONT);
+            let left = x + EVENT_LABEL_GAP + w > panel.x + panel.w;
+            let (x0, x1) = if left {
+                (x - EVENT_LABEL_GAP - w, x - EVENT_LABEL_GAP)
+            } else {
+                (x + EVENT_LABEL_GAP, x + EVENT_LABEL_GAP + w)
+            };
+            EventSpan { x, x0, x1, left }
+        })
+        .collect()
+}
+
+/// Rows (0 nearest the panel, upward) of the event labels in the band
+/// above a panel, each label at the top of its own line: a label goes
+/// above every other event whose line passes under it (within
+/// [`svg::LABEL_MARGIN`] of its ends), so that no line crosses a label,
+/// and no two labels in a row meet (each widened by the margin). The
+/// labels are placed lowest first: at each step the one whose span holds
+/// no unplaced line (the rightmost such one), in the lowest row that
+/// satisfies both rules; where lines hold each other's labels (two labels
+/// facing across their lines), the one with the fewest unplaced lines
+/// under it goes first. A pure function of the spans.
+pub fn event_label_rows(spans: &[EventSpan]) -> Vec<usize> {
+    let m = svg::LABEL_MARGIN;
+    let under = |i: usize, j: usize| {
+        i != j && spans[j].x >= spans[i].x0 - m && spans[j].x <= spans[i].x1 + m
+    };
+    let meet = |i: usize, j: usize| {
+        !(spans[i].x1 + m <= spans[j].x0 - m || spans[j].x1 + m <= spans[i].x0 - m)
+    };
+    let n = spans.len();
+    let mut row: Vec<Option<usize>> = vec![None; n];
+    for _ in 0..n {
+        let unplaced_under = |i: usize| (0..n).filter(|&j| row[j].is_none() && under(i, j)).count();
+        let Some(i) = (0..n).filter(|&i| row[i].is_none()).min_by(|&a, &b| {
+            unplaced_under(a)
+                .cmp(&unplaced_under(b))
+                .then(spans[b].x.total_cmp(&spans[a].x))
+                .then(a.cmp(&b))
+        }) else {
+            break;
+        };
+        let lowest = (0..n)
+            .filter(|&j| under(i, j))
+            .filter_map(|j| row[j])
+            .map(|r| r + 1)
+            .max()
+            .unwrap_or(0);
+        let r = (lowest..)
+            .find(|&r| (0..n).all(|j| row[j] != Some(r) || !meet(i, j)))
+            .unwrap_or(lowest);
+        row[i] = Some(r);
+    }
+    row.into_iter().map(|r| r.unwrap_or(0)).collect()
+}
+
+/// The events of a top panel: each a dotted line from the panel's bottom
+/// up into the band above it, to its label's row, and the label beside
+/// its top (`<g class="event" data-event data-panel data-row>`).
+fn event_marks(
+    svg: &mut Svg,
+    panel: &Panel,
+    events: &[(f64, &str)],
+    spans: &[EventSpan],
+    rows: &[usize],
+) {
+    for (((_, name), s), row) in events.iter().zip(spans).zip(rows) {
+        let x = s.x;
+        // Row r's text sits between these two heights, 3 px above the frame.
+        let bottom = panel.y - 3.0 - EVENT_ROW * *row as f64;
+        let top = bottom - EVENT_ROW;
+        svg.open_g(
+            "event",
+            &format!(
+                r#" data-event="{}" data-panel="{}" data-row="{row}""#,
+                esc(name),
+                esc(&panel.id)
+            ),
+        );
+        svg.line(
+            x,
+            panel.y + panel.h,
+            x,
+            top + 2.0,
+            &EVENT_LINE_STYLE.stroke_attrs(0.0),
+        );
+        let (tx, anchor) = if s.left {
+            (x - EVENT_LABEL_GAP, "end")
+        } else {
+            (x + EVENT_LABEL_GAP, "start")
+        };
+        svg.text(tx, bottom - 2.5, anchor, EVENT_LABEL_ATTRS, name);
+        svg.close_g();
+    }
 }
 
 /// A flight to plot in an assessment and its legend label.

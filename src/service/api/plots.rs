@@ -131,32 +131,36 @@ pub async fn table_svg(
     compare: Option<&str>,
 ) -> Result<String, AppError> {
     let v = load_version(st, launch, version).await?;
-    let (table, _) = table_and_case(st, &v).await?;
+    let (table, case) = table_and_case(st, &v).await?;
     let other = match compare {
         Some(c) => {
             let o = load_version(st, launch, c)
                 .await
                 .map_err(|e| e.with_field("compare"))?;
             let (t, _) = table_and_case(st, &o).await?;
-            Some((version_label(&o), t))
+            Some((version_label(&o), o.head.sha256, t))
         }
         None => None,
     };
     let title = match &other {
-        Some((l, _)) => format!("Chi Table: {launch} {} over {l}", version_label(&v)),
+        Some((l, _, _)) => format!("Chi Table: {launch} {} over {l}", version_label(&v)),
         None => format!("Chi Table: {launch} {}", version_label(&v)),
     };
+    let about = plot::case_about(&case, Some(&v.head.balloon_id));
     let main_label = version_label(&v);
+    let main_sha = v.head.sha256.clone();
     run_cpu(&st.cpu, move || {
         let main = LabelledTable {
             label: main_label,
+            sha256: main_sha,
             table: &table,
         };
-        let cmp = other.as_ref().map(|(l, t)| LabelledTable {
+        let cmp = other.as_ref().map(|(l, s, t)| LabelledTable {
             label: l.clone(),
+            sha256: s.clone(),
             table: t,
         });
-        plot::chi_table_svg(&title, &main, cmp.as_ref())
+        plot::chi_table_svg(&title, &about, &main, cmp.as_ref())
     })
     .await
 }
