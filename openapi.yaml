@@ -644,6 +644,10 @@ paths:
     get:
       tags: [plots]
       summary: The Chi Table as an SVG plot (roll, pitch, yaw, throttle against delta altitude in kft, events marked).
+      description: |
+        The heading names the launch, the version and its balloon, the
+        mission and month, and the first 12 characters of the table's
+        SHA-256; the legend names each version with its SHA-256 head.
       parameters:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"

@@ -145,7 +145,11 @@ fn assert_files(run: &Run, tmp: &Path) {
         run.took, run.stdout, run.stderr
     );
     let dir = folder(run);
-    assert!(dir.starts_with(tmp), "{} is not under TMPDIR", dir.display());
+    assert!(
+        dir.starts_with(tmp),
+        "{} is not under TMPDIR",
+        dir.display()
+    );
     let job = json(&dir, "job.json");
     assert_eq!(job["state"], "succeeded", "{job}");
     let version = job["version"].as_i64().expect("the job's version");

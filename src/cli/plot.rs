@@ -149,10 +149,10 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
             let case = case_beside(&table);
             let about = case
                 .as_ref()
-                .map(|c| plot::case_about(c, None))
+                .map(|c| plot::provenance_about(c.environment.provenance.as_ref(), None))
                 .unwrap_or_default();
             let label = |c: Option<&Case>, none: &str| {
-                c.and_then(plot::case_label)
+                c.and_then(|c| plot::provenance_label(c.environment.provenance.as_ref()))
                     .unwrap_or_else(|| none.to_string())
             };
             let main = plot::LabelledTable {

@@ -25,7 +25,7 @@ use crate::engine::design::DesignCost;
 use crate::engine::environment::measured::{ellipsoidal_height_m, MeasuredProfile};
 use crate::engine::flight::chi_table::ChiTable;
 use crate::engine::flight::fly::FlightReport;
-use crate::engine::models::case::{Case, MonthlyMeanCase, WindCase};
+use crate::engine::models::case::{MonthlyMeanCase, WindCase};
 use crate::engine::models::model::Model;
 use crate::engine::solvers::optim::INFEASIBLE;
 
@@ -71,14 +71,14 @@ pub fn sha256_head(sha256: &str) -> &str {
     sha256.get(..SHA256_HEAD).unwrap_or(sha256)
 }
 
-/// The mission, month and balloon of a case's environment, from its
-/// provenance (what `chango case` and the service record), as "mission
-/// sls-block1-reference · month 5 · balloon KTBW 101209/1200"; the parts
-/// the provenance lacks are left out, and `balloon` (e.g. the service's
-/// balloon id) stands in for the measured profile's own name (its station
-/// and time, or its file's name).
-pub fn case_about(case: &Case, balloon: Option<&str>) -> String {
-    let (mission, month, named) = case_parts(case, balloon);
+/// The mission, month and balloon a provenance names (a case
+/// environment's, as `chango case` writes it, or a stored version's), as
+/// "mission sls-block1-reference · month 5 · balloon KTBW 101209/1200"; the
+/// parts it lacks are left out, and `balloon` (e.g. the service's balloon
+/// id) stands in for the measured profile's own name (its station and
+/// time, or its file's name).
+pub fn provenance_about(provenance: Option<&serde_json::Value>, balloon: Option<&str>) -> String {
+    let (mission, month, named) = provenance_parts(provenance, balloon);
     [mission.map(|m| format!("mission {m}")), month, named]
         .into_iter()
         .flatten()
@@ -86,19 +86,19 @@ pub fn case_about(case: &Case, balloon: Option<&str>) -> String {
         .join(" · ")
 }
 
-/// What a case's table is, for a legend: its balloon ("balloon KTBW
-/// 101209/1200"), else its month ("month 5 mean"), if the provenance says.
-pub fn case_label(case: &Case) -> Option<String> {
-    let (_, month, named) = case_parts(case, None);
+/// What a table designed on a provenance's environment is, for a legend:
+/// its balloon ("balloon KTBW 101209/1200"), else its month ("month 5
+/// mean"), if the provenance says.
+pub fn provenance_label(provenance: Option<&serde_json::Value>) -> Option<String> {
+    let (_, month, named) = provenance_parts(provenance, None);
     named.or(month.map(|m| format!("{m} mean")))
 }
 
-/// The mission id, "month N" and "balloon …" of a case's provenance.
-fn case_parts(
-    case: &Case,
+/// The mission id, "month N" and "balloon …" of a provenance.
+fn provenance_parts(
+    p: Option<&serde_json::Value>,
     balloon: Option<&str>,
 ) -> (Option<String>, Option<String>, Option<String>) {
-    let p = case.environment.provenance.as_ref();
     let text = |v: Option<&serde_json::Value>| {
         v.and_then(|v| match v {
             serde_json::Value::String(s) if !s.is_empty() => Some(s.clone()),
@@ -135,7 +135,7 @@ const EVENT_ROW: f64 = 12.0;
 /// The Chi Table plot: roll, pitch, yaw \[deg\] and throttle \[%\] against
 /// delta altitude \[kft\] in four panels, `compare` dashed over `table`.
 /// The heading is `title`, then `about` (the mission, month and balloon,
-/// e.g. from [`case_about`]) with the head of the table's SHA-256; the
+/// e.g. from [`provenance_about`]) with the head of the table's SHA-256; the
 /// legend says what each curve is (its label and SHA-256 head) and what
 /// the dotted lines are. Events (rows with an event name) are dotted
 /// vertical lines in every panel; in the top two they rise out of the

@@ -131,7 +131,7 @@ pub async fn table_svg(
     compare: Option<&str>,
 ) -> Result<String, AppError> {
     let v = load_version(st, launch, version).await?;
-    let (table, case) = table_and_case(st, &v).await?;
+    let (table, _) = table_and_case(st, &v).await?;
     let other = match compare {
         Some(c) => {
             let o = load_version(st, launch, c)
@@ -146,7 +146,8 @@ pub async fn table_svg(
         Some((l, _, _)) => format!("Chi Table: {launch} {} over {l}", version_label(&v)),
         None => format!("Chi Table: {launch} {}", version_label(&v)),
     };
-    let about = plot::case_about(&case, Some(&v.head.balloon_id));
+    let provenance = serde_json::from_str::<serde_json::Value>(&v.provenance).ok();
+    let about = plot::provenance_about(provenance.as_ref(), Some(&v.head.balloon_id));
     let main_label = version_label(&v);
     let main_sha = v.head.sha256.clone();
     run_cpu(&st.cpu, move || {
