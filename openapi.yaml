@@ -1367,13 +1367,20 @@ components:
             (and in the version listing's `warnings`): `wind_gap` (more than
             1500 m between levels with wind), `balloon_top_below_max_q` (top
             complete level below the reference flight's max-q altitude,
-            13 682 m above the lowest level), `release_time_far_from_planned`
+            13 682 m above the surface, the lowest level with a temperature
+            and a pressure), `release_time_far_from_planned`
             (more than 6 h from `planned_launch_time`),
             `wind_change_from_previous_version` (r.m.s. wind change from the
             launch's latest version over 5-20 km above 10 m/s; the value is
             in the version's provenance `wind_change_from_previous`),
             `atmosphere_far_from_winds` (a wind profiler's scan more than 6 h
-            from the release of the balloon whose atmosphere it uses).
+            from the release of the balloon whose atmosphere it uses), and
+            what the sounding's reader did: `dropped_below_surface` (levels
+            below the surface with neither a temperature nor a wind),
+            `dropped_surface_row` (a lone hydrostatically inconsistent
+            surface row), `duplicate_rows_merged` (a row printed twice),
+            `half_missing_wind` (a direction without a speed or the reverse,
+            read as no wind).
           items:
             type: object
             properties:

@@ -64,6 +64,16 @@ fn every_real_sounding() -> Vec<(String, &'static str, Option<&'static str>)> {
     for h in ["2010 06 01 00", "2010 06 01 12"] {
         out.push((format!("IGRA2 USM00070026 {h}"), IGRA, Some(h)));
     }
+    // Issue 26: raw reports refused before (KREV: rows below the surface;
+    // CYZS, KLKN: a surface offset) and the SPC format.
+    for s in ["CYZS", "KLKN", "KREV"] {
+        out.push((format!("IEM {s} (raw report)"), REFUSAL_CASES, Some(s)));
+    }
+    out.push((
+        "Nashville BNA (SPC %RAW%, SHARPpy)".to_string(),
+        SPC_BNA,
+        None,
+    ));
     out
 }
 
@@ -100,7 +110,7 @@ fn no_real_sounding_is_refused() {
         }
     }
     assert!(refused.is_empty(), "false refusals: {refused:#?}");
-    assert_eq!(prepared_count, 14);
+    assert_eq!(prepared_count, 18);
 }
 
 #[test]
@@ -326,7 +336,15 @@ fn wyoming_html_with_its_station_block_equals_the_same_levels_as_json() {
     let levels = wyoming_rows_as_json(&page);
     assert_eq!(levels.len(), 105, "105 rows, every one with a height");
     let from_format = parse_profile_text(&page, None).unwrap();
-    assert_eq!(from_format.levels.len(), 104);
+    // 105 rows, the 44.0 hPa pair merged, and the 1000 hPa row (a height
+    // only, below the 345 m surface) dropped (issue 26).
+    assert_eq!(from_format.levels.len(), 103);
+    assert_eq!(
+        from_format.provenance["dropped_below_surface"]
+            .as_array()
+            .map(Vec::len),
+        Some(1)
+    );
     assert_eq!(
         from_format.provenance["same_pressure_merged"],
         json!([{"kept": 73, "folded": 72}])
@@ -352,9 +370,14 @@ fn wyoming_text_equals_the_same_levels_as_json() {
     let levels = wyoming_rows_as_json(&text);
     assert_eq!(levels.len(), 71);
     let from_format = parse_profile_text(&text, None).unwrap();
-    assert_eq!(from_format.levels.len(), 71);
-    assert!((from_format.levels[0].height_m - 36.0).abs() < 1e-9);
-    assert_eq!(from_format.levels[0].temperature_k, None);
+    // The 36 m row is dropped (issue 26): the profile starts at the surface.
+    assert_eq!(from_format.levels.len(), 70);
+    assert_eq!(
+        from_format.provenance["dropped_below_surface"][0]["height_m"],
+        json!(36.0)
+    );
+    assert!((from_format.levels[0].height_m - 345.0).abs() < 1e-9);
+    assert!(from_format.levels[0].temperature_k.is_some());
     assert_same_environment(
         &prepared(&from_format).unwrap(),
         &prepared(&from_json_levels(levels)).unwrap(),
@@ -743,4 +766,426 @@ fn errors_in_feet_stay_in_feet() {
     .to_string();
     assert!(e.contains("].altitude_ft: ") && e.contains(" ft"), "{e}");
     assert!(!e.contains(" m "), "{e}");
+}
+
+// ---------------------------------------------------------------------
+// Issue 26: real reports refused falsely, and the refusals that stay.
+// ---------------------------------------------------------------------
+
+const REFUSAL_CASES: &str = "tests/data/soundings/iem_raob_19990504_00Z_refusal_cases.json";
+const SPC_BNA: &str = "tests/data/soundings/spc_raw_BNA_723270_2014072800Z.txt";
+
+fn warnings_of(p: &MeasuredProfile) -> Vec<(String, String)> {
+    chango::engine::environment::warnings::profile_warnings(p)
+        .into_iter()
+        .map(|w| (w.code, w.message))
+        .collect()
+}
+
+#[test]
+fn krev_rows_below_the_surface_are_dropped_with_a_warning() {
+    // KREV 1999-05-04 00Z: 1000, 925 and 850 hPa with heights only (31,
+    // 693, 1401 m) below the 1516 m surface (838.3 hPa, 9.4 °C). Measured
+    // from the 31 m row, the afternoon superadiabatic layer just above the
+    // surface fell outside the near-ground layer and was refused
+    // ("levels[5].temperature_k ... superadiabatic"); measured from the
+    // surface it is inside it.
+    let p = parse_profile_text(&read(REFUSAL_CASES), Some("KREV")).unwrap();
+    assert!((p.levels[0].height_m - 1516.0).abs() < 1e-9);
+    let dropped = p.provenance["dropped_below_surface"].as_array().unwrap();
+    let heights: Vec<f64> = dropped
+        .iter()
+        .map(|d| d["height_m"].as_f64().unwrap())
+        .collect();
+    assert_eq!(heights, vec![31.0, 693.0, 1401.0]);
+    let w = warnings_of(&p);
+    let below = w
+        .iter()
+        .find(|(c, _)| c == "dropped_below_surface")
+        .unwrap_or_else(|| panic!("{w:?}"));
+    for name in [
+        "levels[0] at 31 m",
+        "levels[1] at 693 m",
+        "levels[2] at 1401 m",
+        "at 1516 m",
+    ] {
+        assert!(below.1.contains(name), "{}", below.1);
+    }
+    prepared(&p).unwrap();
+}
+
+#[test]
+fn a_surface_offset_is_not_a_refusal() {
+    // CYZS: 1002 hPa at 57 m under 1000 hPa at 83 m, -3.5 and -3.7 °C:
+    // the hypsometric thickness is (R T_mean / g0) ln(1002/1000) = 15.8 m,
+    // the heights differ by 26 m: 10.2 m, 1.3 hPa-equivalent (7.9 m per
+    // hPa). KLKN: 827 hPa at 1608 m under 819.9 hPa at 1662 m. Both
+    // within two 1 hPa sensor errors (the floor, 16.65 m); accepted.
+    let scale = |t_c: f64| 287.05287 * (t_c + 273.15) / 9.80665;
+    let cyzs = scale(-3.6) * (1002.0_f64 / 1000.0).ln();
+    assert!((26.0 - cyzs - 10.2).abs() < 0.1, "{cyzs}");
+    for s in ["CYZS", "KLKN"] {
+        let p = parse_profile_text(&read(REFUSAL_CASES), Some(s))
+            .unwrap_or_else(|e| panic!("{s}: {e}"));
+        prepared(&p).unwrap_or_else(|e| panic!("{s}: {e}"));
+    }
+}
+
+#[test]
+fn ksic_names_the_cold_250_hpa_temperature_first() {
+    // KSIC: -84.3 °C at 250 hPa in a tropical sounding. The layers on
+    // either side of it fail the hypsometric check, and the cooling into
+    // it is superadiabatic; its temperature is in every failure, so it is
+    // named first, and every failure is listed.
+    let e = parse_profile_text(&read(REFUSAL_CASES), Some("KSIC"))
+        .unwrap_err()
+        .to_string();
+    let first = e.lines().next().unwrap();
+    assert!(first.contains("temperature_k"), "{e}");
+    assert!(e.contains("likely cause: the temperature of"), "{e}");
+    assert!(e.contains("(-84.3 °C)"), "{e}");
+    assert!(
+        e.lines().filter(|l| l.starts_with("  - ")).count() >= 1,
+        "{e}"
+    );
+}
+
+#[test]
+fn ksya_names_the_45_k_per_km_cooling_first() {
+    // KSYA: 45.6 K/km of cooling near 500 hPa; the refusal starts with it,
+    // not with a marginal mismatch at the surface.
+    let e = parse_profile_text(&read(REFUSAL_CASES), Some("KSYA"))
+        .unwrap_err()
+        .to_string();
+    let first = e.lines().next().unwrap();
+    assert!(
+        first.contains("temperature_k") && first.contains("lapse rate"),
+        "{e}"
+    );
+}
+
+/// Geometric height of a geopotential height (docs/MODEL.md §11).
+fn geometric(h_gp: f64) -> f64 {
+    6_356_766.0 * h_gp / (6_356_766.0 - h_gp)
+}
+
+/// JSON levels of the standard atmosphere at geopotential heights
+/// `heights` (USSA-76 p and T at each, so every layer is hydrostatic), with
+/// a wind of `wind_kt(i)` from 270 deg.
+fn standard_levels(heights: &[f64], wind_kt: impl Fn(usize) -> f64) -> Vec<Value> {
+    heights
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| {
+            let air = chango::engine::data::ussa76::ussa76(geometric(h)).unwrap();
+            json!({ "altitude_m": h, "pressure_pa": air.pressure_pa,
+                    "temperature_k": air.temperature_k,
+                    "wind_speed_kt": wind_kt(i), "wind_direction_deg": 270.0 })
+        })
+        .collect()
+}
+
+fn levels_body(levels: Vec<Value>) -> String {
+    json!({ "height_kind": "geopotential", "levels": levels }).to_string()
+}
+
+#[test]
+fn a_1413_m_height_blunder_in_one_level_is_refused_naming_it() {
+    let heights: Vec<f64> = (0..11).map(|k| k as f64 * 2000.0).collect();
+    let good = standard_levels(&heights, |_| 10.0);
+    assert!(parse_measured_json(&levels_body(good.clone())).is_ok());
+    let mut bad = good;
+    bad[5]["altitude_m"] = json!(10_000.0 + 1413.0);
+    let e = parse_measured_json(&levels_body(bad))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("levels[5].altitude_m: at 11413 m: hydrostatic consistency"),
+        "{e}"
+    );
+    assert!(
+        e.contains("likely cause: the height of levels[5] at 11413 m"),
+        "{e}"
+    );
+}
+
+#[test]
+fn pressures_rising_with_height_are_refused() {
+    let heights: Vec<f64> = (0..6).map(|k| k as f64 * 2000.0).collect();
+    let mut levels = standard_levels(&heights, |_| 10.0);
+    levels[3]["pressure_pa"] = json!(levels[2]["pressure_pa"].as_f64().unwrap() + 100.0);
+    let e = parse_measured_json(&levels_body(levels))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("levels[3].pressure_pa: pressure must not increase with height"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_100_kt_spike_between_10_kt_neighbours_is_refused() {
+    // 300 m apart: the shear limit is 0.1 1/s x 300 m + 5 m/s = 35 m/s;
+    // 100 kt against 10 kt is 46.3 m/s.
+    let heights: Vec<f64> = (0..8).map(|k| 1000.0 + k as f64 * 300.0).collect();
+    let levels = standard_levels(&heights, |i| if i == 4 { 100.0 } else { 10.0 });
+    let e = parse_measured_json(&levels_body(levels))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("levels[4].wind_speed_kt: at 2200 m: wind shear") || e.contains("wind shear"),
+        "{e}"
+    );
+    assert!(e.contains("likely cause: the wind of levels[4]"), "{e}");
+}
+
+/// Three standard-atmosphere levels 2 hPa apart near 900 hPa above a
+/// consistent surface, the middle layer's top moved up by `extra_m`.
+fn thin_layer_body(extra_m: f64) -> String {
+    // Geopotential heights of 904, 902, 900 and 898 hPa in USSA-76 found
+    // by bisection on the standard's pressure.
+    let height_of = |p_pa: f64| {
+        let (mut lo, mut hi) = (0.0_f64, 3000.0_f64);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            let p = chango::engine::data::ussa76::ussa76(geometric(mid))
+                .unwrap()
+                .pressure_pa;
+            if p > p_pa {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    let heights: Vec<f64> = [90_400.0, 90_200.0, 90_000.0, 89_800.0]
+        .iter()
+        .map(|&p| height_of(p))
+        .collect();
+    let mut levels = standard_levels(&heights, |_| 10.0);
+    for (l, p) in levels.iter_mut().zip([904.0, 902.0, 900.0, 898.0]) {
+        l.as_object_mut().unwrap().remove("pressure_pa");
+        l["pressure_hpa"] = json!(p);
+    }
+    for l in &mut levels[2..] {
+        let h = l["altitude_m"].as_f64().unwrap();
+        l["altitude_m"] = json!(h + extra_m);
+    }
+    levels_body(levels)
+}
+
+#[test]
+fn the_thin_layer_floor_holds_at_its_edge() {
+    // The floor: two independent 1 hPa pressure errors at sea level in the
+    // standard atmosphere, 2 (R T0 / g0)(100 Pa / 101325 Pa) = 16.65 m
+    // (docs/MODEL.md §11). Across 2 hPa near 900 hPa the other terms give
+    // 5 % of 17.8 m plus the whole-hPa rounding (R T / g0)(50/90200 +
+    // 50/90000) = 8.9 m plus 1 m: 10.8 m, below it. So a layer 16.5 m off
+    // passes and one 16.8 m off is refused (the bisection heights carry
+    // about 1e-9 m; the T-mean approximation of the hypsometric equation
+    // 1e-4 m over 18 m).
+    let floor: f64 = 2.0 * 287.05287 * 288.15 / 9.80665 * 100.0 / 101_325.0;
+    assert!((floor - 16.65).abs() < 0.01, "{floor}");
+    assert!(parse_measured_json(&thin_layer_body(floor - 0.15)).is_ok());
+    let e = parse_measured_json(&thin_layer_body(floor + 0.15))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("levels[2].altitude_m:") && e.contains("tolerance 16.6"),
+        "{e}"
+    );
+}
+
+#[test]
+fn whole_hpa_printing_widens_the_tolerance_aloft() {
+    // 33 and 29 hPa, printed whole: each may be off by 0.5 hPa, so the
+    // layer's allowance is (R T / g0)(50/3300 + 50/2900) beyond 5 %; the
+    // same pressures printed with a decimal (33.0 reads as 33) are not
+    // distinguishable, so the test compares whole hPa with Pa to one
+    // decimal (3300.0 Pa -> 0 decimals of Pa: the coding rounding,
+    // 0.05 hPa). A departure between the two allowances passes only
+    // printed in whole hPa.
+    let t = 220.0;
+    let scale = 287.05287 * t / 9.80665;
+    let hyp = scale * (33.0_f64 / 29.0).ln();
+    let rel = 0.05 * hyp + 1.0;
+    let whole = rel + scale * (50.0 / 3300.0 + 50.0 / 2900.0);
+    let tenth = rel + scale * (5.0 / 3300.0 + 5.0 / 2900.0);
+    assert!(tenth > 16.65, "{tenth}");
+    let off = 0.5 * (whole + tenth);
+    let body = |p1: Value, p2: Value, field: &str| {
+        let h1 = 24_000.0;
+        let mk = |h: f64, p: Value| {
+            let mut l = json!({ "altitude_m": h, "temperature_k": t,
+                                "wind_speed_kt": 10.0, "wind_direction_deg": 270.0 });
+            l[field] = p;
+            l
+        };
+        // A surface-like level below, consistent with the first (so the
+        // inconsistent layer is not a surface row).
+        let p0 = if field == "pressure_hpa" {
+            json!(35)
+        } else {
+            json!(3500)
+        };
+        let h0 = h1 - scale * (35.0_f64 / 33.0).ln();
+        levels_body(vec![mk(h0, p0), mk(h1, p1), mk(h1 + hyp + off, p2)])
+    };
+    assert!(parse_measured_json(&body(json!(33), json!(29), "pressure_hpa")).is_ok());
+    let e = parse_measured_json(&body(json!(3300), json!(2900), "pressure_pa")).unwrap_err();
+    assert!(e.to_string().contains("hydrostatic consistency"), "{e}");
+}
+
+#[test]
+fn a_lone_inconsistent_surface_row_is_dropped_two_are_refused() {
+    // A standard profile whose surface row sits 30 m too low (3.6 hPa-
+    // equivalent): dropped with a warning naming it, the rest accepted.
+    let heights: Vec<f64> = (0..8).map(|k| 100.0 + k as f64 * 500.0).collect();
+    let mut levels = standard_levels(&heights, |_| 10.0);
+    // 80 m too low: the layer's tolerance is 5 % of 500 m plus the coding
+    // rounding (R T / g0)(2 x 50 Pa / 1000 hPa) = 8 m plus 1 m, 34 m.
+    levels[0]["altitude_m"] = json!(20.0);
+    let p = parse_measured_json(&levels_body(levels.clone())).unwrap();
+    assert_eq!(p.levels.len(), 7);
+    assert_eq!(p.provenance["dropped_surface_row"]["index"], 0);
+    let w = warnings_of(&p);
+    assert!(
+        w.iter()
+            .any(|(c, m)| c == "dropped_surface_row" && m.contains("levels[0] at 20 m")),
+        "{w:?}"
+    );
+    // A second inconsistent row higher up: refused, both listed.
+    levels[4]["altitude_m"] = json!(heights[4] + 400.0);
+    let e = parse_measured_json(&levels_body(levels))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("hydrostatic consistency"), "{e}");
+    assert!(e.contains("at 20 m") && e.contains("at 2500 m"), "{e}");
+}
+
+#[test]
+fn half_a_wind_is_a_level_without_a_wind() {
+    // An IEM row with a direction and no speed: read as no wind, warned.
+    let text = read(TAMPA);
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let k = lines
+        .iter()
+        .position(|l| l.trim_start().starts_with("500.0 "))
+        .unwrap();
+    let mut f: Vec<String> = lines[k].split_whitespace().map(str::to_string).collect();
+    f[5] = "NaN".into();
+    lines[k] = f.join(" ");
+    let p = parse_profile_text(&lines.join("\n"), None).unwrap();
+    let w = warnings_of(&p);
+    assert!(
+        w.iter()
+            .any(|(c, m)| c == "half_missing_wind" && m.contains(&format!("{}", k + 1))),
+        "{w:?}"
+    );
+    let at = p
+        .levels
+        .iter()
+        .find(|l| l.pressure_pa == Some(50_000.0))
+        .unwrap();
+    assert!(!at.has_wind());
+}
+
+#[test]
+fn a_row_printed_twice_is_merged_with_a_warning() {
+    // The IEM cassette prints some wind-only rows twice (same height and
+    // values): one level, a warning.
+    let heights: Vec<f64> = (0..5).map(|k| 100.0 + k as f64 * 500.0).collect();
+    let mut levels = standard_levels(&heights, |_| 10.0);
+    let wind_only =
+        json!({ "altitude_m": 1400.0, "wind_speed_kt": 12.0, "wind_direction_deg": 260.0 });
+    levels.insert(3, wind_only.clone());
+    levels.insert(3, wind_only);
+    let p = parse_measured_json(&levels_body(levels)).unwrap();
+    assert_eq!(p.levels.len(), 6);
+    let w = warnings_of(&p);
+    assert!(
+        w.iter().any(|(c, m)| c == "duplicate_rows_merged"
+            && m.contains("levels[4] at 1400 m repeats levels[3] at 1400 m")),
+        "{w:?}"
+    );
+}
+
+#[test]
+fn the_spc_raw_format_reads_sharppys_bna_example() {
+    // SHARPpy's examples/data/14072800.BNA: Nashville 2014-07-28 00Z. Its
+    // first row (1000 hPa at 82 m, everything else -9999) lies below the
+    // 989 hPa surface at 210 m and is dropped with a warning.
+    let text = read(SPC_BNA);
+    assert_eq!(detect_format(&text), ProfileFormat::SpcRaw);
+    let p = parse_profile_text(&text, None).unwrap();
+    assert_eq!(p.provenance["station"], "BNA");
+    assert_eq!(p.provenance["observation_time"], "140728/0000");
+    assert_eq!(chango::engine::environment::release_month(&p), Some(7));
+    assert!((p.levels[0].height_m - 210.0).abs() < 1e-9);
+    assert_eq!(p.levels[0].pressure_pa, Some(98_900.0));
+    // 87 data rows (lines 6-92), one dropped.
+    assert_eq!(p.levels.len(), 86, "{}", p.provenance);
+    // 10 kt from 265 deg: toward 85 deg, 5.144 m/s.
+    let (n, e) = (
+        p.levels[0].wind_north_m_s.unwrap(),
+        p.levels[0].wind_east_m_s.unwrap(),
+    );
+    assert!((n.hypot(e) - 10.0 * 1852.0 / 3600.0).abs() < 1e-9);
+    assert!(e > 0.0);
+    prepared(&p).unwrap();
+}
+
+/// The false-refusal run over a corpus of real soundings (issue 26), not a
+/// test: `CHANGO_SOUNDING_CORPUS=DIR cargo test --test soundings -- --ignored
+/// corpus --nocapture` reads every file in DIR (an IEM document with several
+/// stations: each station), and prints each refusal and the counts.
+#[test]
+#[ignore = "a measurement over files not in the repository"]
+fn corpus_false_refusal_run() {
+    let Ok(dir) = std::env::var("CHANGO_SOUNDING_CORPUS") else {
+        panic!("set CHANGO_SOUNDING_CORPUS to a directory of soundings");
+    };
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .collect();
+    files.sort();
+    let (mut tried, mut ok, mut incomplete) = (0, 0, 0);
+    let mut refused = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let picks: Vec<Option<String>> = if detect_format(&text) == ProfileFormat::IemRaobJson {
+            let doc: Value = serde_json::from_str(&text.replace("NaN", "null")).unwrap();
+            doc["profiles"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| p["station"].as_str().map(str::to_string))
+                .collect()
+        } else {
+            vec![None]
+        };
+        for pick in picks {
+            tried += 1;
+            let name = format!("{} {}", f.display(), pick.clone().unwrap_or_default());
+            match parse_profile_text(&text, pick.as_deref()) {
+                Ok(p) if p.complete_level_count() >= 2 => match prepared(&p) {
+                    Ok(_) => ok += 1,
+                    Err(e) => refused.push(format!("{name}: prepare: {e}")),
+                },
+                Ok(_) | Err(MeasuredError::TooFewCompleteLevels { .. }) => incomplete += 1,
+                Err(e) => refused.push(format!("{name}: {e}")),
+            }
+        }
+    }
+    for r in &refused {
+        eprintln!("REFUSED {r}\n");
+    }
+    eprintln!(
+        "corpus: {tried} soundings, {ok} accepted and prepared, {incomplete} with fewer than two \
+         complete levels, {} refused",
+        refused.len()
+    );
 }

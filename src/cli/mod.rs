@@ -29,9 +29,10 @@ use crate::engine::reference::MissionData;
 pub struct CaseSource {
     /// Case file (docs/MODEL.md §12). Without it: the embedded reference mission.
     case: Option<PathBuf>,
-    /// Month (1-12) of the reference mission's mean environment.
-    #[arg(long, default_value_t = 1)]
-    month: u8,
+    /// Month (1-12) of the reference mission's mean environment (default:
+    /// the sounding's release month, else 1).
+    #[arg(long)]
+    month: Option<u8>,
     /// PMBT \[deg F\] (default: the case's, or the reference month's).
     #[arg(long)]
     pmbt: Option<f64>,
@@ -59,6 +60,7 @@ pub struct CaseSource {
 impl CaseSource {
     /// The case these flags name.
     pub fn load(&self) -> Result<Case> {
+        self.check()?;
         let mut case = match (&self.case, &self.sounding) {
             (Some(_), Some(_)) => bail!("--sounding prepares an environment for the reference mission; a case file already has one"),
             (Some(p), None) => read_case(p)?,
@@ -72,18 +74,55 @@ impl CaseSource {
                 if let serde_json::Value::Object(p) = &mut measured.provenance {
                     p.insert("file".into(), serde_json::json!(s.display().to_string()));
                 }
-                let mut case = MissionData::reference().case_for_profile(self.month, &measured, self.pmbt, None)?;
+                let month = sounding_month(self.month, &measured);
+                let mut case = MissionData::reference().case_for_profile(month, &measured, self.pmbt, None)?;
                 if let Some(pf) = &self.profiler {
                     case.environment = profiler_environment(pf, &case)?;
                 }
                 case
             }
-            (None, None) => MissionData::reference().case_for_month(self.month, None)?,
+            (None, None) => MissionData::reference().case_for_month(self.month.unwrap_or(1), None)?,
         };
         if let Some(p) = self.pmbt {
             case.environment.pmbt_f = p;
         }
         Ok(case)
+    }
+
+    /// Check the flags the service checks too, with the same functions
+    /// (the PMBT's range: `engine::reference::check_pmbt_f`).
+    pub fn check(&self) -> Result<()> {
+        if let Some(p) = self.pmbt {
+            crate::engine::reference::check_pmbt_f(p)?;
+        }
+        Ok(())
+    }
+}
+
+/// The month a sounding is prepared on: `--month` if given (with a warning
+/// when it is not the sounding's release month), else the release month
+/// (said on stderr), else 1 when the file does not say.
+fn sounding_month(given: Option<u8>, measured: &environment::MeasuredProfile) -> u8 {
+    let released = environment::release_month(measured);
+    match (given, released) {
+        (Some(m), Some(r)) if m != r => {
+            eprintln!(
+                "warning (month): --month {m}, but the sounding was released in month {r}: \
+                 it is prepared on month {m}'s mean"
+            );
+            m
+        }
+        (Some(m), _) => m,
+        (None, Some(r)) => {
+            eprintln!("month: {r}, the sounding's release month (--month to choose another)");
+            r
+        }
+        (None, None) => {
+            eprintln!(
+                "month: 1 (the sounding does not say when it was released; --month to choose)"
+            );
+            1
+        }
     }
 }
 

@@ -68,6 +68,9 @@ pub enum PlotCommand {
         /// Top of the plot \[km\].
         #[arg(long = "top-km", default_value_t = 60.0)]
         top_km: f64,
+        /// Draw --sounding even if the case was not prepared from it.
+        #[arg(long, requires = "sounding")]
+        force: bool,
         /// Output SVG.
         #[arg(short = 'o', long = "out", default_value = "winds.svg")]
         out: PathBuf,
@@ -78,6 +81,38 @@ fn read_sounding(s: &Path) -> Result<environment::MeasuredProfile> {
     let text = std::fs::read_to_string(s).with_context(|| format!("reading {}", s.display()))?;
     environment::parse_profile_text(&text, None)
         .with_context(|| format!("sounding {}", s.display()))
+}
+
+/// Refuse to draw sounding `m` (read from `path`) on a case whose
+/// environment was prepared from another file: the environment's
+/// provenance records the SHA-256 of the sounding it was prepared from
+/// (`measured.sha256`).
+fn check_case_sounding(case: &Case, m: &environment::MeasuredProfile, path: &Path) -> Result<()> {
+    let expected = case
+        .environment
+        .provenance
+        .as_ref()
+        .and_then(|p| p.get("measured"))
+        .and_then(|p| p.get("sha256"))
+        .and_then(serde_json::Value::as_str);
+    let actual = m
+        .provenance
+        .get("sha256")
+        .and_then(serde_json::Value::as_str);
+    match (expected, actual) {
+        (Some(e), Some(a)) if e == a => Ok(()),
+        (Some(e), a) => bail!(
+            "--sounding {}: the case was prepared from a sounding with SHA-256 {e}, this file's is {} \
+             (--force draws it anyway)",
+            path.display(),
+            a.unwrap_or("unknown")
+        ),
+        (None, _) => bail!(
+            "--sounding {}: the case's environment records no sounding it was prepared from \
+             (prepared on a mean, or before sounding hashes were recorded); --force draws it anyway",
+            path.display()
+        ),
+    }
 }
 
 fn write_svg(out: &Path, svg: &str) -> Result<()> {
@@ -214,6 +249,7 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
             case,
             sounding,
             top_km,
+            force,
             out,
         } => {
             if !(top_km.is_finite() && top_km > 0.0) {
@@ -223,6 +259,9 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
             let mut profiles = Vec::new();
             if let Some(s) = &sounding {
                 let m = read_sounding(s)?;
+                if !force {
+                    check_case_sounding(&c, &m, s)?;
+                }
                 let n_g = environment::PrepareParams::from_mission(&c.mission).geoid_undulation_m;
                 profiles.push(plot::WindProfile::measured("measured (balloon)", &m, n_g));
             }

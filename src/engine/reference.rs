@@ -11,6 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::constants::R_AIR_J_KG_K;
+use super::environment::measured::short_number;
 use super::environment::{
     prepare_environment, MeanSource, MeasuredProfile, PrepareError, PrepareParams,
 };
@@ -42,6 +43,38 @@ pub struct MissionData {
     pub mission: MissionCase,
     /// The load-indicator limits every flight is judged against (the launch-day board).
     pub load_limits: LoadLimits,
+}
+
+/// Lowest PMBT a request may give \[deg F\] (the service's and the CLI's
+/// check, [`check_pmbt_f`]).
+pub const MIN_PMBT_F: f64 = 0.0;
+
+/// Highest PMBT a request may give \[deg F\]: above any propellant bulk
+/// temperature a Florida launch day reaches (the reference mission's
+/// monthly defaults span 62-81 °F).
+pub const MAX_PMBT_F: f64 = 120.0;
+
+/// Check a requested PMBT \[deg F\]: finite and within
+/// [`MIN_PMBT_F`, `MAX_PMBT_F`]. The service and the CLI both call this.
+pub fn check_pmbt_f(pmbt_f: f64) -> Result<f64, CaseError> {
+    if !pmbt_f.is_finite() {
+        return Err(CaseError::invalid(
+            "pmbt_f",
+            format!("must be a finite number (got {pmbt_f})"),
+        ));
+    }
+    if !(MIN_PMBT_F..=MAX_PMBT_F).contains(&pmbt_f) {
+        return Err(CaseError::invalid(
+            "pmbt_f",
+            format!(
+                "must be within {}..{} deg F (got {})",
+                short_number(MIN_PMBT_F),
+                short_number(MAX_PMBT_F),
+                short_number(pmbt_f)
+            ),
+        ));
+    }
+    Ok(pmbt_f)
 }
 
 /// Check a month number.

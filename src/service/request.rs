@@ -246,7 +246,10 @@ impl DesignRequest {
             None => release.to_offset(time::UtcOffset::UTC).month() as u8,
         };
         let pmbt_given = match self.pmbt_f {
-            Some(p) => Some(finite_in("pmbt_f", p, MIN_PMBT_F, MAX_PMBT_F, "deg F")?),
+            Some(p) => Some(
+                crate::engine::reference::check_pmbt_f(p)
+                    .map_err(|e| AppError::from_case("", &e))?,
+            ),
             None => None,
         };
         let blend = match self.blend_fraction {

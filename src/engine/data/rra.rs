@@ -18,9 +18,9 @@
 //! Altitudes: RRA Z is geometric height above mean sea level. The mission's
 //! tables are in ellipsoidal height h (MODEL.md section 3), so the profile
 //! uses h = Z + N_g with the mission's `geoid_undulation_m` N_g (MODEL.md
-//! section 11), and USSA-76 is evaluated at h (section 3: "the US Standard
-//! Atmosphere's geometric altitude is used as h"). Parsed rows keep Z
-//! (`altitude_msl_m`), unshifted.
+//! section 11), and USSA-76 is evaluated at Z = h - N_g (sections 3 and 11
+//! as revised: the standard's geometric altitude is above mean sea level).
+//! Parsed rows keep Z (`altitude_msl_m`), unshifted.
 //!
 //! Quirks of the files, handled here and nowhere else:
 //! - Altitudes print as `.003` or `0.004` (km, three decimals); they are
@@ -886,9 +886,11 @@ fn interpolate(xs: &[f64], ys: &[f64], x: f64) -> f64 {
 }
 
 /// Temperature and pressure above the RRA thermodynamic top (MODEL.md
-/// section 11): with s = min(1, (h - h_top)/band) (s = 1 when band = 0),
-/// T = T_us(h) + (1 - s) dT and p = p_us(h) k^(1 - s), where
-/// dT = T_rra(top) - T_us(h_top) and k = p_rra(top) / p_us(h_top).
+/// section 11): with s = min(1, (Z - Z_top)/band) (s = 1 when band = 0),
+/// T = T_us(Z) + (1 - s) dT and p = p_us(Z) k^(1 - s), where
+/// dT = T_rra(top) - T_us(Z_top) and k = p_rra(top) / p_us(Z_top). The
+/// altitudes are above mean sea level (Z = h - N_g), where USSA-76 is
+/// evaluated (MODEL.md section 11 as revised); s is the same in h.
 fn faded_thermo(
     altitude_m: f64,
     top_altitude_m: f64,
@@ -1002,7 +1004,6 @@ pub fn monthly_mean_profile(
     let thermo_z: Vec<f64> = thermo.rows.iter().map(|r| r.altitude_msl_m).collect();
     let thermo_t: Vec<f64> = thermo.rows.iter().map(|r| r.mean_temperature_k).collect();
     let thermo_p: Vec<f64> = thermo.rows.iter().map(|r| r.mean_pressure_pa).collect();
-    let top_h_m = thermo_top_z_m + geoid_undulation_m;
 
     let n = axis_z_m.len();
     let mut profile = MeanProfile {
@@ -1028,7 +1029,7 @@ pub fn monthly_mean_profile(
                 interpolate(&thermo_z, &thermo_p, z_m),
             )
         } else {
-            faded_thermo(h_m, top_h_m, thermo_top, band_m)?
+            faded_thermo(z_m, thermo_top_z_m, thermo_top, band_m)?
         };
         profile.altitude_m.push(h_m);
         profile.wind_north_m_s.push(north);
@@ -1578,7 +1579,10 @@ mod tests {
             .rows()
             .last()
             .expect("rows");
-        let top_h_m = top.altitude_msl_m + CAPE_GEOID_M;
+        // The profile's axis is h = Z + N_g; USSA-76 is evaluated at Z
+        // (MODEL.md section 11: z = h - N_g).
+        let top_z_m = top.altitude_msl_m;
+        let top_h_m = top_z_m + CAPE_GEOID_M;
         let i = index_of(&profile, top_h_m);
         assert_relative_eq!(
             profile.temperature_k[i],
@@ -1593,15 +1597,15 @@ mod tests {
 
         // The continuation tends to the RRA values from above.
         let (t, p) =
-            faded_thermo(top_h_m + 1e-6, top_h_m, &top, RRA_JOINT_BAND_M).expect("in domain");
+            faded_thermo(top_z_m + 1e-6, top_z_m, &top, RRA_JOINT_BAND_M).expect("in domain");
         assert_relative_eq!(t, top.mean_temperature_k, max_relative = 1e-9);
         assert_relative_eq!(p, top.mean_pressure_pa, max_relative = 1e-9);
 
         // Half-way through the band, half the offset and the square root of
         // the ratio remain.
-        let us_top = ussa76(top_h_m).expect("in domain");
+        let us_top = ussa76(top_z_m).expect("in domain");
         let mid = index_of(&profile, top_h_m + 1_500.0);
-        let us_mid = ussa76(top_h_m + 1_500.0).expect("in domain");
+        let us_mid = ussa76(top_z_m + 1_500.0).expect("in domain");
         assert_relative_eq!(
             profile.temperature_k[mid],
             us_mid.temperature_k + 0.5 * (top.mean_temperature_k - us_top.temperature_k),
@@ -1616,7 +1620,7 @@ mod tests {
         // From h_top + H up the profile is USSA-76 itself.
         let band_end = index_of(&profile, top_h_m + RRA_JOINT_BAND_M);
         for j in band_end..profile.altitude_m.len() {
-            let us = ussa76(profile.altitude_m[j]).expect("in domain");
+            let us = ussa76(profile.altitude_m[j] - CAPE_GEOID_M).expect("in domain");
             assert_relative_eq!(
                 profile.temperature_k[j],
                 us.temperature_k,

@@ -4,9 +4,10 @@
 //! This module owns one function of altitude, [`ussa76`], giving pressure,
 //! density and temperature. It is the reference atmosphere "where no monthly
 //! mean is given" (MODEL.md section 11) and the continuation of the RRA
-//! monthly means above their tops (see `rra`). MODEL.md section 3 fixes the
-//! altitude: the standard's geometric altitude is used as the ellipsoidal
-//! height h, so callers pass h directly.
+//! monthly means above their tops (see `rra`). The standard's geometric
+//! altitude is height above mean sea level: MODEL.md section 11 (as revised)
+//! evaluates it at z = h - N_g, so callers holding an ellipsoidal height h
+//! pass h minus the mission's geoid undulation ([`ussa76_at_ellipsoidal`]).
 //!
 //! Implemented from the standard's definition (NOAA/NASA/USAF, *U.S.
 //! Standard Atmosphere, 1976*, Part 1, the defining equations below 86 km):
@@ -20,14 +21,16 @@
 //! - density rho = p M0 / (R* T_M).
 //!
 //! Choices where the standard or MODEL.md leaves room, all deliberate:
-//! - **Temperature is T_M, the molecular-scale temperature.** Between 80 and
-//!   86 km the standard's kinetic temperature is T = T_M M/M0, with M/M0
-//!   falling from 1 to 0.999579; that correction is ignored here. Pressure
-//!   and density are unaffected by it (the standard computes both from T_M
-//!   and M0), and T_M is the temperature the standard itself uses for the
-//!   speed of sound, so a_s = sqrt(gamma R T) stays right. At 86 km this
-//!   returns 186.946 K where the standard's kinetic-temperature table prints
-//!   186.87 K.
+//! - **Temperature is the kinetic temperature T** (MODEL.md section 11, as
+//!   revised): T = T_M M/M0, equal to T_M below 80 km; between 80 and 86 km
+//!   M/M0 is the standard's Table 8 (every 500 m of geometric altitude, from
+//!   1 at 80 km to 0.999579 at 86 km), interpolated linearly in z between
+//!   its entries, as the standard's tables are read. At 86 km this returns
+//!   186.867 K (the standard's kinetic-temperature table prints 186.87 K;
+//!   T_M is 186.946 K, 0.079 K higher). Pressure and density do not depend
+//!   on it: the standard computes both from T_M and M0 (p from the
+//!   hydrostatic equation in T_M, rho = p M0 / (R* T_M), which is
+//!   p M / (R* T)), and so does this module.
 //! - **Gas constant.** R*/M0 = 287.053 07 J/(kg K), the standard's value;
 //!   MODEL.md section 1's R = 287.052 87 J/(kg K) is ICAO's rounding of it and
 //!   differs by 0.7 ppm. This module uses R* and M0 so that its layer-base
@@ -35,8 +38,10 @@
 //!   11 km', 0.373 383 6 Pa at 84.852 km') to all printed digits; the
 //!   environment preparation recomputes rho = p / (R T) with MODEL.md's R.
 //! - **Above 86 km** (H above 84 852 m', the standard's top at Z = 86 km):
-//!   isothermal at T_M = 186.946 K with the hydrostatic pressure of the
-//!   geopotential form, p = p_86 exp(-g0 M0 (H - H_86) / (R* T_86)). That is
+//!   isothermal at the 86 km kinetic temperature T = 186.867 K (M/M0 held at
+//!   0.999579, so T_M = 186.946 K) with the hydrostatic pressure of the
+//!   geopotential form, p = p_86 exp(-g0 M0 (H - H_86) / (R* T_M,86)), the
+//!   same as p_86 exp(-g0 M (H - H_86) / (R* T_86)). That is
 //!   gravity falling off as g0 (r0 / (r0 + z))^2, the standard's own gravity
 //!   model below 86 km, so pressure and its slope are continuous at the
 //!   joint. It is not the standard's upper atmosphere (which warms above
@@ -95,6 +100,37 @@ const LAYERS: [(f64, f64); 8] = [
     (84_852.0, 0.0),
 ];
 
+/// First geometric altitude of the standard's Table 8 (M/M0), m.
+const TABLE_8_START_M: f64 = 80_000.0;
+/// Spacing of Table 8, m.
+const TABLE_8_STEP_M: f64 = 500.0;
+/// The standard's Table 8: M/M0 at geometric altitudes 80.0, 80.5, ...,
+/// 86.0 km (U.S. Standard Atmosphere, 1976, Part 1, p. 9). Below 80 km the
+/// ratio is 1; above 86 km it is held at its 86 km value (the isothermal
+/// continuation).
+const TABLE_8_MOLAR_MASS_RATIO: [f64; 13] = [
+    1.000_000, 0.999_996, 0.999_989, 0.999_971, 0.999_941, 0.999_909, 0.999_870, 0.999_829,
+    0.999_786, 0.999_741, 0.999_694, 0.999_641, 0.999_579,
+];
+
+/// M/M0 at geometric altitude `altitude_m` (Table 8, linear between its
+/// entries; 1 below 80 km, the 86 km value above 86 km).
+pub fn molar_mass_ratio(altitude_m: f64) -> f64 {
+    if altitude_m <= TABLE_8_START_M {
+        return 1.0;
+    }
+    let last = TABLE_8_MOLAR_MASS_RATIO.len() - 1;
+    let position = (altitude_m - TABLE_8_START_M) / TABLE_8_STEP_M;
+    if position >= last as f64 {
+        return TABLE_8_MOLAR_MASS_RATIO[last];
+    }
+    // 0 <= position < 12 here, so the cast cannot truncate out of range.
+    let j = position.floor() as usize;
+    let f = position - j as f64;
+    TABLE_8_MOLAR_MASS_RATIO[j]
+        + f * (TABLE_8_MOLAR_MASS_RATIO[j + 1] - TABLE_8_MOLAR_MASS_RATIO[j])
+}
+
 /// Pressure, density and temperature at one altitude.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AtmospherePoint {
@@ -102,9 +138,12 @@ pub struct AtmospherePoint {
     pub pressure_pa: f64,
     /// Density, kg/m^3 (rho = p M0 / (R* T_M)).
     pub density_kg_m3: f64,
-    /// Molecular-scale temperature T_M, K (equal to the kinetic temperature
-    /// below 80 km; see the module docs for 80-86 km).
+    /// Kinetic temperature T = T_M M/M0, K (equal to the molecular-scale
+    /// temperature T_M below 80 km; see the module docs for 80-86 km).
     pub temperature_k: f64,
+    /// Molecular-scale temperature T_M, K (the standard's defining
+    /// temperature; pressure and density follow from it).
+    pub molecular_temperature_k: f64,
 }
 
 /// Why [`ussa76`] refused an altitude.
@@ -191,7 +230,7 @@ fn geopotential_altitude_m(geometric_altitude_m: f64) -> f64 {
 }
 
 /// The US Standard Atmosphere 1976 at geometric altitude `altitude_m`
-/// (metres; MODEL.md section 3 uses it as the ellipsoidal height h),
+/// (metres above mean sea level, the standard's Z),
 /// continued isothermally above 86 km and extended below sea level to -5 km
 /// as the module docs describe.
 ///
@@ -218,12 +257,26 @@ pub fn ussa76(altitude_m: f64) -> Result<AtmospherePoint, Ussa76Error> {
         .rev()
         .find(|b| b.geopotential_m <= geopotential_m)
         .unwrap_or(&bases[0]);
-    let (temperature_k, pressure_pa) = within_layer(layer, geopotential_m);
+    let (molecular_temperature_k, pressure_pa) = within_layer(layer, geopotential_m);
     Ok(AtmospherePoint {
         pressure_pa,
-        density_kg_m3: pressure_pa / (GAS_CONSTANT_J_KG_K * temperature_k),
-        temperature_k,
+        density_kg_m3: pressure_pa / (GAS_CONSTANT_J_KG_K * molecular_temperature_k),
+        temperature_k: molecular_temperature_k * molar_mass_ratio(altitude_m),
+        molecular_temperature_k,
     })
+}
+
+/// USSA-76 at ellipsoidal height `height_m` for a site whose geoid lies
+/// `geoid_undulation_m` above the ellipsoid (N_g): the standard at
+/// z = h - N_g, its altitude above mean sea level (MODEL.md section 11).
+///
+/// # Errors
+/// As [`ussa76`], for z outside its domain.
+pub fn ussa76_at_ellipsoidal(
+    height_m: f64,
+    geoid_undulation_m: f64,
+) -> Result<AtmospherePoint, Ussa76Error> {
+    ussa76(height_m - geoid_undulation_m)
 }
 
 #[cfg(test)]
@@ -252,9 +305,9 @@ mod tests {
     /// Tolerance: 1e-4 relative on p and rho — the printed five digits carry
     /// a rounding error of at most 5e-5 relative, and the implementation is
     /// the standard's own arithmetic, so anything above that is a bug. T is
-    /// compared to 1.5e-3 K (printed to 1e-3 K). At 86 km the T compared is
-    /// the molecular-scale 186.946 K, which is what this module returns; the
-    /// table's kinetic 186.87 K differs by the ignored M/M0 factor.
+    /// compared to 1.5e-3 K (printed to 1e-3 K), except at 86 km where the
+    /// table prints the kinetic temperature to 0.01 K (186.87 K; this module
+    /// gives 186.946 K x 0.999579 = 186.867 K), compared to 5e-3 K.
     #[rstest]
     #[case(-5_000.0, 320.676, 1.7776e5, 1.9311)]
     #[case(0.0, 288.150, 1.01325e5, 1.2250)]
@@ -266,7 +319,7 @@ mod tests {
     #[case(51_000.0, 270.650, 7.0458e1, 9.0690e-4)]
     #[case(71_000.0, 216.846, 4.4796, 7.1965e-5)]
     #[case(80_000.0, 198.639, 1.0524, 1.8458e-5)]
-    #[case(86_000.0, 186.946, 3.7338e-1, 6.958e-6)]
+    #[case(86_000.0, 186.87, 3.7338e-1, 6.958e-6)]
     fn matches_published_geometric_table(
         #[case] altitude_m: f64,
         #[case] temperature_k: f64,
@@ -274,8 +327,9 @@ mod tests {
         #[case] density_kg_m3: f64,
     ) {
         let point = ussa76(altitude_m).expect("inside domain");
+        let tolerance_k = if altitude_m > 85_000.0 { 5e-3 } else { 1.5e-3 };
         assert!(
-            (point.temperature_k - temperature_k).abs() < 1.5e-3,
+            (point.temperature_k - temperature_k).abs() < tolerance_k,
             "T at {altitude_m} m: {} vs {temperature_k}",
             point.temperature_k
         );
@@ -303,7 +357,7 @@ mod tests {
         #[case] pressure_pa: f64,
     ) {
         let point = ussa76(geometric_m(geopotential_m)).expect("inside domain");
-        assert!((point.temperature_k - temperature_k).abs() < 1e-6);
+        assert!((point.molecular_temperature_k - temperature_k).abs() < 1e-6);
         assert_relative_eq!(point.pressure_pa, pressure_pa, max_relative = 2e-6);
     }
 
@@ -333,7 +387,12 @@ mod tests {
         let top = ussa76(geometric_m(84_852.0)).expect("inside domain");
         for altitude_m in [90_000.0, 100_000.0, 150_000.0, 1_000_000.0] {
             let point = ussa76(altitude_m).expect("inside domain");
-            assert_relative_eq!(point.temperature_k, 186.946, max_relative = 1e-12);
+            assert_relative_eq!(point.molecular_temperature_k, 186.946, max_relative = 1e-12);
+            assert_relative_eq!(
+                point.temperature_k,
+                186.946 * 0.999_579,
+                max_relative = 1e-12
+            );
             let expected_pa = top.pressure_pa
                 * (-HYDROSTATIC_K_PER_M * (geopotential_altitude_m(altitude_m) - 84_852.0)
                     / 186.946)
@@ -344,6 +403,54 @@ mod tests {
         // Not the standard above 91 km, but close at 100 km (0.032011 Pa).
         let p100 = ussa76(100_000.0).expect("inside domain").pressure_pa;
         assert!((p100 / 0.032011 - 1.0).abs() < 0.05, "p(100 km) = {p100}");
+    }
+
+    /// The kinetic temperature between 80 and 86 km: T / T_M is Table 8's
+    /// M/M0 at its 500 m nodes (to 1e-12, round-off of one product), linear
+    /// between them, 1 at and below 80 km; so T_M - T grows from 0 at 80 km
+    /// to 186.946 K x 4.21e-4 = 0.0787 K at 86 km (the "up to 0.079 K" the
+    /// revised MODEL.md section 11 removes).
+    #[rstest]
+    #[case(79_000.0, 1.0)]
+    #[case(80_000.0, 1.0)]
+    #[case(81_000.0, 0.999_989)]
+    #[case(82_250.0, 0.5 * (0.999_941 + 0.999_909))]
+    #[case(84_000.0, 0.999_786)]
+    #[case(85_500.0, 0.999_641)]
+    #[case(86_000.0, 0.999_579)]
+    #[case(90_000.0, 0.999_579)]
+    fn kinetic_temperature_follows_table_8(#[case] altitude_m: f64, #[case] ratio: f64) {
+        let point = ussa76(altitude_m).expect("inside domain");
+        assert_relative_eq!(
+            point.temperature_k / point.molecular_temperature_k,
+            ratio,
+            max_relative = 1e-12
+        );
+    }
+
+    #[test]
+    fn kinetic_and_molecular_temperatures_differ_by_0_079_k_at_86_km() {
+        let point = ussa76(86_000.0).expect("inside domain");
+        let gap_k = point.molecular_temperature_k - point.temperature_k;
+        // 186.946 * (1 - 0.999579) = 0.07870 K; 1e-4 K covers T_M's own
+        // last printed digit.
+        assert!((gap_k - 0.0787).abs() < 1e-4, "gap {gap_k} K");
+        let below = ussa76(79_999.0).expect("inside domain");
+        assert_eq!(
+            below.temperature_k.to_bits(),
+            below.molecular_temperature_k.to_bits()
+        );
+    }
+
+    /// USSA-76 at an ellipsoidal height is the standard at z = h - N_g: at
+    /// the Cape (N_g = -28 m) h = 0 is 28 m above mean sea level.
+    #[test]
+    fn ellipsoidal_height_is_shifted_by_the_geoid() {
+        let at_h = ussa76_at_ellipsoidal(0.0, -28.0).expect("inside domain");
+        let at_z = ussa76(28.0).expect("inside domain");
+        assert_eq!(at_h, at_z);
+        // -6.5 K/km' over 28 m (27.9999 m') is -0.182 K.
+        assert!((at_h.temperature_k - (288.15 - 0.182)).abs() < 1e-3);
     }
 
     #[test]

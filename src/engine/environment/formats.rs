@@ -30,6 +30,13 @@
 //!   direction degree, deg) or refused by name; a needed column without a
 //!   unit is refused; an empty or `NaN` field is missing. The height column
 //!   must say `geopotential height` or `geometric height`;
+//! - the SPC / SHARPpy sounding text ([`parse_spc_raw`], the format
+//!   SHARPpy reads and its users trade, as in its SARS database and
+//!   examples): a `%TITLE%` line, a title line (station, `YYMMDD/HHMM`),
+//!   a header naming `LEVEL HGHT TEMP DWPT WDIR WSPD`, `%RAW%`, one
+//!   comma-separated row per level in the header's order, `%END%` (what
+//!   follows is ignored). Units are SHARPpy's: hPa, geopotential m, °C,
+//!   deg from, kt; -9999 is missing;
 //! - the two text layouts of [`super::sounding`] (Wyoming TEXT:LIST and
 //!   whitespace columns).
 //!
@@ -40,9 +47,9 @@ use serde_json::{json, Map, Value};
 
 use super::json::parse_measured_json;
 use super::measured::{
-    direction_rule, speed_rule, wind_components_m_s, GivenUnits, HeightKind, HeightUnit,
-    LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile, PressureUnit, SpeedUnit,
-    TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
+    direction_rule, printed_decimals, push_reader_warning, speed_rule, wind_components_m_s,
+    GivenUnits, HeightKind, HeightUnit, LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile,
+    PressureUnit, SpeedUnit, TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
 };
 use super::sounding::{parse_sounding_text, parse_wyoming_text};
 use crate::constants::{M_PER_FT, M_S_PER_KT};
@@ -63,6 +70,8 @@ pub enum ProfileFormat {
     Igra2,
     /// CSV with `name_unit` headers.
     Csv,
+    /// The SPC / SHARPpy `%TITLE%` ... `%RAW%` ... `%END%` text.
+    SpcRaw,
     /// Wyoming TEXT:LIST text or whitespace columns.
     SoundingText,
 }
@@ -76,6 +85,7 @@ impl ProfileFormat {
             ProfileFormat::WyomingHtml => "wyoming_text_list_html",
             ProfileFormat::Igra2 => "igra2",
             ProfileFormat::Csv => "csv",
+            ProfileFormat::SpcRaw => "spc_raw",
             ProfileFormat::SoundingText => "sounding_text",
         }
     }
@@ -104,6 +114,8 @@ pub fn detect_format(text: &str) -> ProfileFormat {
         ProfileFormat::WyomingHtml
     } else if is_igra_header(first) {
         ProfileFormat::Igra2
+    } else if first.trim() == "%TITLE%" || t.lines().any(|l| l.trim() == "%RAW%") {
+        ProfileFormat::SpcRaw
     } else if !first.starts_with('#') && first.matches(',').count() >= 2 {
         ProfileFormat::Csv
     } else {
@@ -128,12 +140,25 @@ pub fn parse_profile_text(
         ProfileFormat::WyomingHtml => parse_wyoming_html(text),
         ProfileFormat::Igra2 => parse_igra2(text, pick),
         ProfileFormat::Csv => parse_csv(text),
+        ProfileFormat::SpcRaw => parse_spc_raw(text),
         ProfileFormat::SoundingText => parse_sounding_text(text),
     }?;
     if let Value::Object(m) = &mut p.provenance {
         m.insert("detected_format".into(), format.name().into());
+        m.insert("sha256".into(), text_sha256(text).into());
     }
     Ok(p)
+}
+
+/// The SHA-256 of a sounding's text (its bytes as read), lowercase hex:
+/// recorded in the provenance as `sha256`, so that a prepared environment
+/// names the file it was prepared from.
+pub fn text_sha256(text: &str) -> String {
+    use sha2::{Digest, Sha256};
+    Sha256::digest(text.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// One raw level in the units of its source, for [`finish`].
@@ -159,6 +184,8 @@ fn finish(
     mut provenance: Map<String, Value>,
 ) -> Result<MeasuredProfile, MeasuredError> {
     let mut without_height = Vec::new();
+    let mut half_wind: Vec<String> = Vec::new();
+    let mut half_wind_index: Vec<usize> = Vec::new();
     let mut rows: Vec<(MeasuredLevel, LevelOrigin)> = Vec::with_capacity(raws.len());
     for r in raws {
         let err = |field: &str, rule: String| MeasuredError::level(r.index, r.line, field, rule);
@@ -198,17 +225,13 @@ fn finish(
                 let (n, e) = wind_components_m_s(speed_m_s, dir);
                 (Some(n), Some(e))
             }
-            (Some(_), None) => {
-                return Err(err(
-                    "wind_speed",
-                    "missing while the direction is given".into(),
-                ))
-            }
-            (None, Some(_)) => {
-                return Err(err(
-                    "wind_direction",
-                    "missing while the speed is given".into(),
-                ))
+            (Some(_), None) | (None, Some(_)) => {
+                half_wind.push(
+                    r.line
+                        .map_or_else(|| format!("level {}", r.index), |l| format!("line {l}")),
+                );
+                half_wind_index.push(r.index);
+                (None, None)
             }
             (None, None) => (None, None),
         };
@@ -225,6 +248,8 @@ fn finish(
                 index: r.index,
                 line: r.line,
                 units,
+                pressure_decimals: r.pressure.map(printed_decimals),
+                height_decimals: Some(printed_decimals(height)),
             },
         ));
     }
@@ -235,8 +260,23 @@ fn finish(
         provenance.insert("sorted_by_height".into(), moved.into());
     }
     provenance.insert("levels_without_height".into(), json!(without_height));
+    let mut provenance = Value::Object(provenance);
+    if !half_wind.is_empty() {
+        if let Value::Object(m) = &mut provenance {
+            m.insert("levels_with_half_a_wind".into(), json!(half_wind_index));
+        }
+        push_reader_warning(
+            &mut provenance,
+            "half_missing_wind",
+            format!(
+                "{} give a wind direction without a speed or a speed without a direction: read as \
+                 levels without a wind",
+                half_wind.join(", ")
+            ),
+        );
+    }
     let (levels, origin): (Vec<_>, Vec<_>) = rows.into_iter().unzip();
-    MeasuredProfile::from_parsed(kind, levels, origin, Value::Object(provenance))
+    MeasuredProfile::from_parsed(kind, levels, origin, provenance)
 }
 
 /// A JSON number, or `None` for null / NaN.
@@ -424,6 +464,155 @@ pub fn parse_wyoming_html(html: &str) -> Result<MeasuredProfile, MeasuredError> 
         m.insert("format".into(), ProfileFormat::WyomingHtml.name().into());
     }
     Ok(p)
+}
+
+/// The SPC / SHARPpy `%RAW%` columns read.
+const SPC_COLUMNS: [&str; 5] = ["LEVEL", "HGHT", "TEMP", "WDIR", "WSPD"];
+
+/// The SPC / SHARPpy missing value (printed -9999.00).
+const SPC_MISSING: f64 = -9999.0;
+
+/// Parse SPC / SHARPpy sounding text (see the module docs).
+///
+/// # Errors
+/// No `%RAW%` line, a header without a needed column, a row with too few
+/// values or an unreadable one (naming the line), or a profile rule.
+pub fn parse_spc_raw(text: &str) -> Result<MeasuredProfile, MeasuredError> {
+    let lines: Vec<&str> = text.lines().collect();
+    let raw_at = lines
+        .iter()
+        .position(|l| l.trim() == "%RAW%")
+        .ok_or_else(|| MeasuredError::UnknownLayout {
+            rule: "SPC / SHARPpy text without a %RAW% line".into(),
+        })?;
+    // The header: the last line before %RAW% naming LEVEL and HGHT;
+    // without one, SHARPpy's own order.
+    let header = lines[..raw_at].iter().enumerate().rev().find(|(_, l)| {
+        let t: Vec<&str> = l.split_whitespace().collect();
+        t.contains(&"LEVEL") && t.contains(&"HGHT")
+    });
+    let names: Vec<String> = match header {
+        Some((_, l)) => l.split_whitespace().map(str::to_string).collect(),
+        None => ["LEVEL", "HGHT", "TEMP", "DWPT", "WDIR", "WSPD"]
+            .iter()
+            .map(|s| (*s).to_string())
+            .collect(),
+    };
+    let mut at = [0usize; 5];
+    for (k, col) in SPC_COLUMNS.iter().enumerate() {
+        at[k] = names
+            .iter()
+            .position(|n| n == col)
+            .ok_or_else(|| MeasuredError::Layout {
+                line: header.map_or(raw_at + 1, |(i, _)| i + 1),
+                rule: format!(
+                    "the header names no {col} column (needs {})",
+                    SPC_COLUMNS.join(", ")
+                ),
+            })?;
+    }
+    let title = lines[..raw_at].iter().map(|l| l.trim()).find(|l| {
+        !l.is_empty() && !l.starts_with('%') && !l.starts_with('-') && !l.contains("LEVEL")
+    });
+    let mut raws = Vec::new();
+    let mut end_line = None;
+    for (j, line) in lines.iter().enumerate().skip(raw_at + 1) {
+        let number = j + 1;
+        let t = line.trim();
+        if t == "%END%" {
+            end_line = Some(number);
+            break;
+        }
+        if t.is_empty() {
+            continue;
+        }
+        let values: Vec<&str> = t.split(',').map(str::trim).collect();
+        if values.len() < names.len() {
+            return Err(MeasuredError::Layout {
+                line: number,
+                rule: format!(
+                    "{} values, but the header names {} columns",
+                    values.len(),
+                    names.len()
+                ),
+            });
+        }
+        let mut v = [None; 5];
+        for (k, &c) in at.iter().enumerate() {
+            let x: f64 = values[c].parse().map_err(|_| {
+                MeasuredError::level(
+                    raws.len(),
+                    Some(number),
+                    SPC_COLUMNS[k],
+                    format!("not a number: '{}'", values[c]),
+                )
+            })?;
+            // -9999 (or a value printed from it) is missing.
+            v[k] = (x.is_finite() && (x - SPC_MISSING).abs() > 0.5).then_some(x);
+        }
+        raws.push(Raw {
+            index: raws.len(),
+            line: Some(number),
+            pressure: v[0],
+            height: v[1],
+            temperature: v[2],
+            direction_deg: v[3],
+            speed: v[4],
+        });
+    }
+    let mut prov = Map::new();
+    prov.insert("format".into(), ProfileFormat::SpcRaw.name().into());
+    if let Some(t) = title {
+        prov.insert("title".into(), json!(t));
+        let mut words = t.split_whitespace();
+        if let Some(station) = words.next() {
+            prov.insert("station".into(), json!(station));
+        }
+        if let Some(time) = words.find(|w| w.len() == 11 && w.as_bytes()[6] == b'/') {
+            prov.insert("observation_time".into(), json!(time));
+        }
+    }
+    prov.insert("raw_line".into(), json!(raw_at + 1));
+    prov.insert("end_line".into(), json!(end_line));
+    let units = GivenUnits {
+        height: HeightUnit::M,
+        pressure: PressureUnit::HPa,
+        temperature: TemperatureUnit::C,
+        speed: SpeedUnit::Kt,
+    };
+    finish(raws, units, HeightKind::Geopotential, false, prov)
+}
+
+/// The month (1-12, UTC) a profile was released in, from what its reader
+/// recorded: IEM's `valid` (ISO time), IGRA2's header (`YYYY MM DD HH`),
+/// the `YYMMDD/HHMM` observation time of a Wyoming station block or an
+/// SPC title, or a JSON body's supplied `release_time` (ISO). `None` when
+/// the file does not say.
+pub fn release_month(p: &MeasuredProfile) -> Option<u8> {
+    let prov = &p.provenance;
+    let month = |m: &str| m.parse::<u8>().ok().filter(|m| (1..=12).contains(m));
+    let iso = |s: &str| s.get(5..7).and_then(month);
+    if let Some(v) = prov.get("valid").and_then(Value::as_str) {
+        return iso(v);
+    }
+    if prov.get("format").and_then(Value::as_str) == Some(ProfileFormat::Igra2.name()) {
+        return prov
+            .get("header")
+            .and_then(Value::as_str)
+            .and_then(|h| h.get(18..20))
+            .and_then(month);
+    }
+    let yymmdd = prov
+        .get("observation_time")
+        .or_else(|| prov.get("station").and_then(|s| s.get("observation_time")))
+        .and_then(Value::as_str);
+    if let Some(t) = yymmdd {
+        return t.get(2..4).and_then(month);
+    }
+    prov.get("supplied")
+        .and_then(|s| s.get("release_time"))
+        .and_then(Value::as_str)
+        .and_then(iso)
 }
 
 /// A fixed-column IGRA2 field (1-based inclusive columns), `None` when

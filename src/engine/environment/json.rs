@@ -30,9 +30,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::measured::{
-    direction_rule, speed_rule, wind_components_m_s, GivenUnits, HeightKind, HeightUnit,
-    LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile, PressureUnit, SpeedUnit,
-    TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
+    direction_rule, printed_decimals, speed_rule, wind_components_m_s, GivenUnits, HeightKind,
+    HeightUnit, LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile, PressureUnit,
+    SpeedUnit, TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
 };
 use crate::constants::{M_PER_FT, M_S_PER_KT};
 use crate::error::CaseError;
@@ -195,6 +195,8 @@ impl MeasuredProfileJson {
                         SpeedUnit::MS
                     },
                 },
+                pressure_decimals: l.pressure_hpa.or(l.pressure_pa).map(printed_decimals),
+                height_decimals: l.altitude_m.or(l.altitude_ft).map(printed_decimals),
             });
             used.push(fields);
         }

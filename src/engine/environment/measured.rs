@@ -307,7 +307,8 @@ impl GivenUnits {
 }
 
 /// Where one level came from: its index as given (`levels[i]`, or the i-th
-/// data row), its source line for text, and the units of its quantities.
+/// data row), its source line for text, the units of its quantities, and
+/// the precision its pressure and height were printed with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct LevelOrigin {
     /// 0-based index as given.
@@ -316,14 +317,36 @@ pub struct LevelOrigin {
     pub line: Option<usize>,
     /// The units given.
     pub units: GivenUnits,
+    /// Decimals the pressure was given with, in its unit
+    /// ([`printed_decimals`]); `None` when unknown.
+    pub pressure_decimals: Option<u8>,
+    /// Decimals the height was given with, in its unit; `None` when unknown.
+    pub height_decimals: Option<u8>,
+}
+
+/// Most decimals [`printed_decimals`] reports (a value printed with more is
+/// a computed one, not a report's rounding).
+pub const MAX_PRINTED_DECIMALS: u8 = 6;
+
+/// The decimals of a value as given: those of its shortest decimal form
+/// (the digits a file prints, trailing zeros carrying none: `1002.0` and
+/// `1002` have 0, `819.9` has 1), at most [`MAX_PRINTED_DECIMALS`].
+pub fn printed_decimals(value: f64) -> u8 {
+    if !value.is_finite() {
+        return 0;
+    }
+    let s = format!("{value}");
+    let decimals = s.split_once('.').map_or(0, |(_, frac)| frac.len());
+    u8::try_from(decimals)
+        .unwrap_or(MAX_PRINTED_DECIMALS)
+        .min(MAX_PRINTED_DECIMALS)
 }
 
 /// The origin of level `i`: `origin[i]`, or levels\[i\] in SI units.
 pub(crate) fn origin_of(origin: &[LevelOrigin], i: usize) -> LevelOrigin {
     origin.get(i).copied().unwrap_or(LevelOrigin {
         index: i,
-        line: None,
-        units: GivenUnits::default(),
+        ..LevelOrigin::default()
     })
 }
 
@@ -765,21 +788,139 @@ pub fn merge_same_pressure(
     (out, out_origin, merged)
 }
 
+/// Largest height difference between two rows that are the same report
+/// printed twice, m: heights are printed to whole metres, so one level
+/// copied with another rounding differs by at most 1 m.
+pub const DUPLICATE_HEIGHT_M: f64 = 1.0;
+
+/// Add a reader's warning (`code`, `message`) to a provenance object under
+/// `reader_warnings`; [`super::warnings::profile_warnings`] reports them.
+pub fn push_reader_warning(provenance: &mut serde_json::Value, code: &str, message: String) {
+    if let serde_json::Value::Object(m) = provenance {
+        let list = m
+            .entry("reader_warnings")
+            .or_insert_with(|| serde_json::Value::Array(Vec::new()));
+        if let serde_json::Value::Array(a) = list {
+            a.push(serde_json::json!({"code": code, "message": message}));
+        }
+    }
+}
+
+/// Where a level is, for messages: `levels[i]` (line L) at its height in
+/// the unit given.
+pub(crate) fn level_name(levels: &[MeasuredLevel], origin: &[LevelOrigin], i: usize) -> String {
+    let o = origin_of(origin, i);
+    let line = o.line.map(|l| format!(" (line {l})")).unwrap_or_default();
+    format!(
+        "levels[{}]{line} at {}",
+        o.index,
+        o.units.height(levels[i].height_m)
+    )
+}
+
+/// Consecutive rows that are one report printed twice: heights within
+/// [`DUPLICATE_HEIGHT_M`] and every other value identical. The first is
+/// kept. Returns the levels, their origins and the (kept, dropped) pairs,
+/// as indices into the input.
+// Identical values are the same printed numbers, converted to the same f64
+// bit for bit: exact comparison is the rule.
+#[allow(clippy::float_cmp)]
+fn merge_duplicate_rows(
+    levels: Vec<MeasuredLevel>,
+    origin: Vec<LevelOrigin>,
+) -> (Vec<MeasuredLevel>, Vec<LevelOrigin>, Vec<(usize, usize)>) {
+    let mut out: Vec<MeasuredLevel> = Vec::with_capacity(levels.len());
+    let mut out_origin: Vec<LevelOrigin> = Vec::with_capacity(levels.len());
+    let mut kept_at: Vec<usize> = Vec::with_capacity(levels.len());
+    let mut pairs = Vec::new();
+    for (i, (l, o)) in levels.into_iter().zip(origin).enumerate() {
+        if let Some(prev) = out.last() {
+            let same = (l.height_m - prev.height_m).abs() <= DUPLICATE_HEIGHT_M
+                && l.pressure_pa == prev.pressure_pa
+                && l.temperature_k == prev.temperature_k
+                && l.density_kg_m3 == prev.density_kg_m3
+                && l.wind_north_m_s == prev.wind_north_m_s
+                && l.wind_east_m_s == prev.wind_east_m_s;
+            if same {
+                pairs.push((kept_at[kept_at.len() - 1], i));
+                continue;
+            }
+        }
+        out.push(l);
+        out_origin.push(o);
+        kept_at.push(i);
+    }
+    (out, out_origin, pairs)
+}
+
+/// The surface: the lowest level with a temperature and a pressure (its
+/// index), or `None` when no level has both.
+pub fn surface_index(levels: &[MeasuredLevel]) -> Option<usize> {
+    levels.iter().position(MeasuredLevel::has_thermodynamics)
+}
+
+/// The height the near-ground layer and every "above the lowest level"
+/// figure are measured from: the surface's ([`surface_index`]), else the
+/// first level's.
+pub fn ground_height_m(levels: &[MeasuredLevel]) -> Option<f64> {
+    surface_index(levels)
+        .or_else(|| (!levels.is_empty()).then_some(0))
+        .map(|i| levels[i].height_m)
+}
+
 impl MeasuredProfile {
-    /// A profile from parsed levels: the same-pressure merge
-    /// ([`merge_same_pressure`], recorded in the provenance as
-    /// `same_pressure_merged`), the profile rules and the physical
-    /// plausibility checks ([`super::plausible`]).
+    /// A profile from parsed levels, in this order:
+    /// - rows that are one report printed twice merged
+    ///   ([`DUPLICATE_HEIGHT_M`]; provenance `duplicate_rows_merged`, a
+    ///   warning);
+    /// - the same-pressure merge ([`merge_same_pressure`], provenance
+    ///   `same_pressure_merged`);
+    /// - levels below the surface ([`surface_index`]) with neither a
+    ///   temperature nor a wind dropped (mandatory levels extrapolated
+    ///   below the station; provenance `dropped_below_surface`, a warning);
+    /// - the profile rules;
+    /// - a lone hydrostatically inconsistent surface row dropped when the
+    ///   rest is consistent without it
+    ///   ([`super::plausible::lone_surface_mismatch`]; provenance
+    ///   `dropped_surface_row`, a warning);
+    /// - the physical plausibility checks ([`super::plausible`]).
     ///
     /// # Errors
-    /// The first rule broken, naming the level as given.
+    /// The first profile rule broken, or every plausibility failure
+    /// (most likely cause first), naming the level as given.
     pub fn from_parsed(
         height_kind: HeightKind,
         levels: Vec<MeasuredLevel>,
         origin: Vec<LevelOrigin>,
         mut provenance: serde_json::Value,
     ) -> Result<MeasuredProfile, MeasuredError> {
+        let origin: Vec<LevelOrigin> = (0..levels.len()).map(|i| origin_of(&origin, i)).collect();
+        let before = levels.clone();
+        let before_origin = origin.clone();
+        let (levels, origin, duplicates) = merge_duplicate_rows(levels, origin);
+        if !duplicates.is_empty() {
+            let names: Vec<String> = duplicates
+                .iter()
+                .map(|&(k, d)| {
+                    format!(
+                        "{} repeats {}",
+                        level_name(&before, &before_origin, d),
+                        level_name(&before, &before_origin, k)
+                    )
+                })
+                .collect();
+            push_reader_warning(
+                &mut provenance,
+                "duplicate_rows_merged",
+                format!(
+                    "identical rows merged (one report printed twice, heights within {} m): {}",
+                    DUPLICATE_HEIGHT_M,
+                    names.join("; ")
+                ),
+            );
+        }
         let (levels, origin, merged) = merge_same_pressure(levels, origin);
+        let (levels, origin, below) = drop_below_surface(levels, origin);
         if let serde_json::Value::Object(m) = &mut provenance {
             m.insert(
                 "same_pressure_merged".into(),
@@ -790,16 +931,138 @@ impl MeasuredProfile {
                         .collect(),
                 ),
             );
+            if !duplicates.is_empty() {
+                m.insert(
+                    "duplicate_rows_merged".into(),
+                    serde_json::Value::Array(
+                        duplicates
+                            .iter()
+                            .map(|&(k, d)| {
+                                serde_json::json!({
+                                    "kept": before_origin[k].index,
+                                    "dropped": before_origin[d].index,
+                                })
+                            })
+                            .collect(),
+                    ),
+                );
+            }
         }
-        let profile = MeasuredProfile {
+        if !below.dropped.is_empty() {
+            if let serde_json::Value::Object(m) = &mut provenance {
+                m.insert(
+                    "dropped_below_surface".into(),
+                    serde_json::Value::Array(
+                        below
+                            .dropped
+                            .iter()
+                            .map(|(o, h)| {
+                                serde_json::json!({"index": o.index, "line": o.line, "height_m": h})
+                            })
+                            .collect(),
+                    ),
+                );
+            }
+            let names: Vec<String> = below
+                .dropped
+                .iter()
+                .map(|(o, h)| {
+                    let line = o.line.map(|l| format!(" (line {l})")).unwrap_or_default();
+                    format!("levels[{}]{line} at {}", o.index, o.units.height(*h))
+                })
+                .collect();
+            push_reader_warning(
+                &mut provenance,
+                "dropped_below_surface",
+                format!(
+                    "dropped {}: below the surface ({}, the lowest level with a temperature and a \
+                     pressure) with neither a temperature nor a wind (levels extrapolated below the station)",
+                    names.join(", "),
+                    below.surface
+                ),
+            );
+        }
+        let mut profile = MeasuredProfile {
             height_kind,
             levels,
             provenance,
             origin,
         };
+        validate_levels(&profile.levels, &profile.origin)?;
+        if let Some((i, why)) = super::plausible::lone_surface_mismatch(&profile) {
+            let name = level_name(&profile.levels, &profile.origin, i);
+            let o = origin_of(&profile.origin, i);
+            let h = profile.levels[i].height_m;
+            profile.levels.remove(i);
+            if i < profile.origin.len() {
+                profile.origin.remove(i);
+            }
+            if let serde_json::Value::Object(m) = &mut profile.provenance {
+                m.insert(
+                    "dropped_surface_row".into(),
+                    serde_json::json!({"index": o.index, "line": o.line, "height_m": h}),
+                );
+            }
+            push_reader_warning(
+                &mut profile.provenance,
+                "dropped_surface_row",
+                format!(
+                    "dropped the surface row {name}: it is hydrostatically inconsistent with the level \
+                     above ({why}) while the rest of the profile is consistent without it (a station \
+                     barometer or elevation offset)"
+                ),
+            );
+        }
         profile.validate()?;
         Ok(profile)
     }
+}
+
+/// What [`drop_below_surface`] dropped.
+struct BelowSurface {
+    /// The surface, named for messages.
+    surface: String,
+    /// Origin and height of each dropped level.
+    dropped: Vec<(LevelOrigin, f64)>,
+}
+
+/// Drop the levels below the surface ([`surface_index`]) that carry
+/// neither a temperature nor a wind: a pressure and a height alone below
+/// the lowest level with p and T are mandatory levels extrapolated below
+/// the station (KREV's 1000, 925 and 850 hPa under its 1516 m surface).
+/// Below-surface levels with a wind are kept.
+fn drop_below_surface(
+    levels: Vec<MeasuredLevel>,
+    origin: Vec<LevelOrigin>,
+) -> (Vec<MeasuredLevel>, Vec<LevelOrigin>, BelowSurface) {
+    let Some(s) = surface_index(&levels) else {
+        return (
+            levels,
+            origin,
+            BelowSurface {
+                surface: String::new(),
+                dropped: Vec::new(),
+            },
+        );
+    };
+    let surface = level_name(&levels, &origin, s);
+    let mut out = Vec::with_capacity(levels.len());
+    let mut out_origin = Vec::with_capacity(levels.len());
+    let mut dropped = Vec::new();
+    for (i, (l, o)) in levels.into_iter().zip(origin).enumerate() {
+        if i < s
+            && l.temperature_k.is_none()
+            && l.density_kg_m3.is_none()
+            && l.wind_north_m_s.is_none()
+            && l.wind_east_m_s.is_none()
+        {
+            dropped.push((o, l.height_m));
+        } else {
+            out.push(l);
+            out_origin.push(o);
+        }
+    }
+    (out, out_origin, BelowSurface { surface, dropped })
 }
 
 #[cfg(test)]

@@ -35,7 +35,7 @@ pub mod profiler;
 pub mod sounding;
 pub mod warnings;
 
-pub use formats::{detect_format, parse_profile_text, ProfileFormat};
+pub use formats::{detect_format, parse_profile_text, parse_spc_raw, release_month, ProfileFormat};
 pub use json::{parse_measured_json, MeasuredLevelJson, MeasuredProfileJson};
 pub use measured::{
     ellipsoidal_height_m, geopotential_to_geometric_m, wind_components_m_s, HeightKind,

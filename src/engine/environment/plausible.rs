@@ -14,6 +14,16 @@
 //! (no false refusal; the one refusal is a surface report at a wrong
 //! station elevation; the table is in `tests/data/soundings/README.md`).
 //!
+//! Every rule is run over every level; a refusal lists every failure,
+//! most likely cause first: each value a failure could be explained by
+//! (a hypsometric layer: both levels' heights, temperatures and pressures;
+//! a lapse rate: both temperatures; an envelope or density: that value,
+//! weighted as three) scores the failures it explains, and the failures of
+//! the best-scoring value come first (KSIC's -84.3 °C at 250 hPa before
+//! the 200 hPa height it makes inconsistent). Before the checks,
+//! [`lone_surface_mismatch`] lets a reader drop a lone inconsistent surface
+//! row.
+//!
 //! Rules (a failure names the level as given, its height in the unit given,
 //! and the rule):
 //! 1. **Temperature envelope**: [`MIN_TEMPERATURE_K`] ≤ T ≤
@@ -26,9 +36,14 @@
 //!    (geopotential metres, T̄ the mean of the two temperatures) matches the
 //!    reported height difference within
 //!    [`HYPSOMETRIC_RELATIVE_TOLERANCE`] ΔH plus what the printed precision
-//!    allows: (R T̄ / g0)(δp1/p1 + δp2/p2) with δp the pressure rounding of
-//!    radiosonde reports ([`pressure_rounding_pa`]) and
-//!    2 [`HEIGHT_ROUNDING_M`].
+//!    allows, (R T̄ / g0)(δp1/p1 + δp2/p2) + δz1 + δz2, and never less than
+//!    [`HYPSOMETRIC_FLOOR_M`] ([`hypsometric_tolerance_m`]). δp is per
+//!    level: the WMO coding rounding ([`pressure_rounding_pa`]), or half
+//!    the step of the digits the report printed if that is larger (a file
+//!    printing whole hPa at 30 hPa), except at a mandatory level
+//!    ([`MANDATORY_LEVELS_HPA`], exact by definition); δz is
+//!    [`HEIGHT_ROUNDING_M`] or half the printed step if larger. The
+//!    derivation is in docs/MODEL.md §11 (chango's choices).
 //! 4. **Lapse rate**: between consecutive levels with T, the cooling
 //!    -ΔT is at most Γ Δz + [`LAPSE_TEMPERATURE_TOLERANCE_K`], with Γ the
 //!    dry-adiabatic lapse rate g0/c_p ([`DRY_ADIABATIC_LAPSE_K_PER_M`])
@@ -44,7 +59,8 @@
 //!    [`SHEAR_WIND_TOLERANCE_M_S`].
 
 use super::measured::{
-    origin_of, short_number, GivenUnits, HeightKind, MeasuredError, MeasuredProfile,
+    ground_height_m, origin_of, short_number, surface_index, GivenUnits, HeightKind, HeightUnit,
+    LevelOrigin, MeasuredError, MeasuredProfile, PressureUnit,
 };
 use crate::constants::{G0_M_S2, GAMMA_AIR, R_AIR_J_KG_K};
 use crate::data::ussa76::{ussa76, GEOPOTENTIAL_EARTH_RADIUS_M};
@@ -92,6 +108,34 @@ pub const WHOLE_HPA_ABOVE_PA: f64 = 10_000.0;
 /// Half the coarsest rounding step of a real report's height, m (whole
 /// metres).
 pub const HEIGHT_ROUNDING_M: f64 = 0.5;
+
+/// Accuracy of a radiosonde's (or a station barometer's) pressure near the
+/// ground, Pa: about 1 hPa (WMO CIMO Guide, radiosonde pressure
+/// uncertainty in the lower troposphere; Vaisala RS92 1 hPa from 1080 to
+/// 100 hPa). A sounding's surface row takes its pressure from the station
+/// barometer and its height from the station elevation, the level above
+/// from the sonde's sensor: two independent errors of that size.
+pub const NEAR_GROUND_PRESSURE_ACCURACY_PA: f64 = 100.0;
+
+/// Floor of the hypsometric tolerance, m: the thickness that two
+/// independent [`NEAR_GROUND_PRESSURE_ACCURACY_PA`] errors make at sea
+/// level in the standard atmosphere, 2 (R T0 / g0) δp / p0 with
+/// T0 = 288.15 K, p0 = 1013.25 hPa (16.65 m; 8.3 m per hPa). In thin
+/// layers (a surface row 2 hPa under the next level) the relative term and
+/// the rounding allow only a few metres, less than a sensor's accuracy;
+/// aloft the sonde's levels share one sensor and one integration, so their
+/// errors do not add and the floor need not grow with height. Height
+/// blunders and unit errors are hundreds of metres or tens of per cent.
+pub const HYPSOMETRIC_FLOOR_M: f64 =
+    2.0 * R_AIR_J_KG_K * 288.15 / G0_M_S2 * NEAR_GROUND_PRESSURE_ACCURACY_PA / 101_325.0;
+
+/// WMO mandatory pressure levels, hPa: a level at one of these is at that
+/// pressure exactly (the report's digits carry no rounding), so only the
+/// coding rounding of [`pressure_rounding_pa`] applies to it.
+pub const MANDATORY_LEVELS_HPA: [f64; 21] = [
+    1000.0, 925.0, 850.0, 700.0, 500.0, 400.0, 300.0, 250.0, 200.0, 150.0, 100.0, 70.0, 50.0, 30.0,
+    20.0, 10.0, 7.0, 5.0, 3.0, 2.0, 1.0,
+];
 
 /// Half the rounding step of a report's pressure, Pa: 0.5 hPa at and above
 /// [`WHOLE_HPA_ABOVE_PA`], 0.05 hPa below.
@@ -178,17 +222,124 @@ fn geometric_m(kind: HeightKind, height_m: f64) -> f64 {
     }
 }
 
-/// Check rules 1–6 of the module docs.
-///
-/// # Errors
-/// [`MeasuredError::Level`] naming the first level (as given) that breaks
-/// a rule, at its height in the unit given.
-pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
+/// What a failure points at: a quantity of one level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Quantity {
+    // The order breaks ties between quantities of one level: a height is
+    // derived from the others (the hypsometric integration), so it is the
+    // likeliest to be wrong when only hydrostatics fail.
+    Height,
+    Temperature,
+    Pressure,
+    Density,
+    Wind,
+}
+
+impl Quantity {
+    fn name(self) -> &'static str {
+        match self {
+            Quantity::Height => "height",
+            Quantity::Temperature => "temperature",
+            Quantity::Pressure => "pressure",
+            Quantity::Density => "density",
+            Quantity::Wind => "wind",
+        }
+    }
+}
+
+/// Fewest failures of one rule that, when they are more than half the
+/// levels with a temperature, make a refusal systematic (a unit error)
+/// rather than one bad value.
+const SYSTEMATIC_MIN_FAILURES: usize = 5;
+
+/// Weight of a failure that one value explains alone (an envelope, a
+/// density off p / (R T)): it counts as much as the three failures a bad
+/// value can cause between levels (two hypsometric layers and a lapse
+/// rate), so an impossible value is named before its knock-ons.
+const SINGLE_VALUE_WEIGHT: f64 = 3.0;
+
+/// One broken rule.
+#[derive(Debug, Clone)]
+struct Failure {
+    /// The level the message names (index into `levels`).
+    at: usize,
+    /// Its field.
+    field: &'static str,
+    /// The message, "at {height}: {rule}".
+    text: String,
+    /// The values that could explain it, with their weight.
+    implicates: Vec<(usize, Quantity, f64)>,
+    /// Departure over tolerance (how far beyond the limit).
+    excess: f64,
+    /// A hypsometric layer (lower, upper level).
+    layer: Option<(usize, usize)>,
+    /// The rule's name.
+    rule: &'static str,
+}
+
+/// Half the printing step of level `i`'s pressure `p`, Pa: the WMO coding
+/// rounding [`pressure_rounding_pa`], enlarged to half the step of the
+/// digits the report printed (its `pressure_decimals`) unless `p` is a
+/// mandatory level (exact by definition).
+fn pressure_half_step_pa(origin: &LevelOrigin, p: f64) -> f64 {
+    let wmo = pressure_rounding_pa(p);
+    let hpa = p / 100.0;
+    if MANDATORY_LEVELS_HPA
+        .iter()
+        .any(|m| (hpa - m).abs() <= 1e-9 * m)
+    {
+        return wmo;
+    }
+    let Some(d) = origin.pressure_decimals else {
+        return wmo;
+    };
+    let unit_pa = match origin.units.pressure {
+        PressureUnit::Pa => 1.0,
+        PressureUnit::HPa => 100.0,
+    };
+    wmo.max(0.5 * unit_pa * 10f64.powi(-i32::from(d)))
+}
+
+/// Half the printing step of level `i`'s height, m: [`HEIGHT_ROUNDING_M`],
+/// enlarged to half the step of the digits printed (`height_decimals`).
+fn height_half_step_m(origin: &LevelOrigin) -> f64 {
+    let Some(d) = origin.height_decimals else {
+        return HEIGHT_ROUNDING_M;
+    };
+    let unit_m = match origin.units.height {
+        HeightUnit::M => 1.0,
+        HeightUnit::Ft => crate::constants::M_PER_FT,
+        HeightUnit::Km => 1000.0,
+    };
+    HEIGHT_ROUNDING_M.max(0.5 * unit_m * 10f64.powi(-i32::from(d)))
+}
+
+/// The hypsometric tolerance of a layer (module docs, rule 3): with
+/// `scale_m` = R T̄ / g0 and `hyp_m` the hypsometric thickness,
+/// max(rel |ΔH| + scale (δp1/p1 + δp2/p2) + δz1 + δz2, floor).
+pub fn hypsometric_tolerance_m(
+    scale_m: f64,
+    hyp_m: f64,
+    (p1_pa, dp1_pa): (f64, f64),
+    (p2_pa, dp2_pa): (f64, f64),
+    dz1_m: f64,
+    dz2_m: f64,
+) -> f64 {
+    (HYPSOMETRIC_RELATIVE_TOLERANCE * hyp_m.abs()
+        + scale_m * (dp1_pa / p1_pa + dp2_pa / p2_pa)
+        + dz1_m
+        + dz2_m)
+        .max(HYPSOMETRIC_FLOOR_M)
+}
+
+/// Every rule of the module docs, run over every level and layer.
+fn failures(profile: &MeasuredProfile) -> Vec<Failure> {
     let levels = &profile.levels;
     let kind = profile.height_kind;
     let origin = &profile.origin;
-    let Some(ground_m) = levels.first().map(|l| l.height_m) else {
-        return Ok(());
+    let mut out = Vec::new();
+    let Some(ground_m) = ground_height_m(levels) else {
+        return out;
     };
     let at = |i: usize| -> (GivenUnits, String) {
         let o = origin_of(origin, i);
@@ -198,29 +349,39 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
             format!("levels[{}] at {}", o.index, u.height(levels[i].height_m)),
         )
     };
-    let fail = |i: usize, field: &str, rule: String| {
+    let here = |i: usize, rule: String| {
         let o = origin_of(origin, i);
-        let here = o.units.height(levels[i].height_m);
-        MeasuredError::level(o.index, o.line, field, format!("at {here}: {rule}"))
+        format!("at {}: {rule}", o.units.height(levels[i].height_m))
     };
 
-    // 1: the temperature envelope (first, so that one wild temperature is
-    // named as such rather than as a hydrostatic mismatch).
+    // 1: the temperature envelope.
     for (i, l) in levels.iter().enumerate() {
         let (u, _) = at(i);
         if let Some(t) = l.temperature_k {
             if !(MIN_TEMPERATURE_K..=MAX_TEMPERATURE_K).contains(&t) {
-                return Err(fail(
-                    i,
-                    "temperature_k",
-                    format!(
-                        "temperature envelope: {} lies outside [{}, {}] (the coldest mesopause to the hottest surface air; \
-                         kelvin sent as °C, or the reverse?)",
-                        u.temperature(t),
-                        u.temperature(MIN_TEMPERATURE_K),
-                        u.temperature(MAX_TEMPERATURE_K)
+                let excess = if t < MIN_TEMPERATURE_K {
+                    MIN_TEMPERATURE_K / t.max(1e-9)
+                } else {
+                    t / MAX_TEMPERATURE_K
+                };
+                out.push(Failure {
+                    at: i,
+                    field: "temperature_k",
+                    text: here(
+                        i,
+                        format!(
+                            "temperature envelope: {} lies outside [{}, {}] (the coldest mesopause to the hottest surface air; \
+                             kelvin sent as °C, or the reverse?)",
+                            u.temperature(t),
+                            u.temperature(MIN_TEMPERATURE_K),
+                            u.temperature(MAX_TEMPERATURE_K)
+                        ),
                     ),
-                ));
+                    implicates: vec![(i, Quantity::Temperature, SINGLE_VALUE_WEIGHT)],
+                    excess,
+                    layer: None,
+                    rule: "temperature envelope",
+                });
             }
         }
     }
@@ -240,31 +401,54 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
         ) else {
             continue;
         };
+        let (oa, ob) = (origin_of(origin, a), origin_of(origin, b));
         let scale_m = R_AIR_J_KG_K * 0.5 * (ta + tb) / G0_M_S2;
         let hyp_m = scale_m * (pa / pb).ln();
         let reported_m = geopotential_m(kind, lb.height_m) - geopotential_m(kind, la.height_m);
-        let tol_m = HYPSOMETRIC_RELATIVE_TOLERANCE * hyp_m.abs()
-            + scale_m * (pressure_rounding_pa(pa) / pa + pressure_rounding_pa(pb) / pb)
-            + 2.0 * HEIGHT_ROUNDING_M;
-        if (reported_m - hyp_m).abs() > tol_m {
+        let tol_m = hypsometric_tolerance_m(
+            scale_m,
+            hyp_m,
+            (pa, pressure_half_step_pa(&oa, pa)),
+            (pb, pressure_half_step_pa(&ob, pb)),
+            height_half_step_m(&oa),
+            height_half_step_m(&ob),
+        );
+        let departure_m = (reported_m - hyp_m).abs();
+        if departure_m > tol_m {
             let (u, _) = at(b);
             let (ua, from) = at(a);
-            return Err(fail(
-                b,
-                "height_m",
-                format!(
-                    "hydrostatic consistency: from {from} ({}, {}) to here ({}, {}) the hypsometric thickness \
-                     (R T_mean / g) ln(p1/p2) is {}, but the heights differ by {} (tolerance {}); \
-                     heights in another unit (ft, km) or pressures misread?",
-                    ua.pressure(pa),
-                    ua.temperature(ta),
-                    u.pressure(pb),
-                    u.temperature(tb),
-                    u.length(hyp_m),
-                    u.length(reported_m),
-                    u.length(tol_m)
+            out.push(Failure {
+                at: b,
+                field: "height_m",
+                text: here(
+                    b,
+                    format!(
+                        "hydrostatic consistency: from {from} ({}, {}) to here ({}, {}) the hypsometric thickness \
+                         (R T_mean / g) ln(p1/p2) is {}, but the heights differ by {} (tolerance {}); \
+                         heights in another unit (ft, km) or pressures misread?",
+                        ua.pressure(pa),
+                        ua.temperature(ta),
+                        u.pressure(pb),
+                        u.temperature(tb),
+                        u.length(hyp_m),
+                        u.length(reported_m),
+                        u.length(tol_m)
+                    ),
                 ),
-            ));
+                implicates: [a, b]
+                    .iter()
+                    .flat_map(|&k| {
+                        [
+                            (k, Quantity::Height, 1.0),
+                            (k, Quantity::Temperature, 1.0),
+                            (k, Quantity::Pressure, 1.0),
+                        ]
+                    })
+                    .collect(),
+                excess: departure_m / tol_m,
+                layer: Some((a, b)),
+                rule: "hydrostatic consistency",
+            });
         }
     }
 
@@ -275,33 +459,48 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
             if let Ok(std) = ussa76(geometric_m(kind, l.height_m)) {
                 let ratio = p / std.pressure_pa;
                 if !(MIN_PRESSURE_RATIO..=MAX_PRESSURE_RATIO).contains(&ratio) {
-                    return Err(fail(
-                        i,
-                        "pressure_pa",
-                        format!(
-                            "pressure envelope: {} is {} times the standard atmosphere's {} at this height \
-                             (accepted {MIN_PRESSURE_RATIO}..{MAX_PRESSURE_RATIO}; pressure or height in another unit?)",
-                            u.pressure(p),
-                            short_number(ratio),
-                            u.pressure(std.pressure_pa)
+                    out.push(Failure {
+                        at: i,
+                        field: "pressure_pa",
+                        text: here(
+                            i,
+                            format!(
+                                "pressure envelope: {} is {} times the standard atmosphere's {} at this height \
+                                 (accepted {MIN_PRESSURE_RATIO}..{MAX_PRESSURE_RATIO}; pressure or height in another unit?)",
+                                u.pressure(p),
+                                short_number(ratio),
+                                u.pressure(std.pressure_pa)
+                            ),
                         ),
-                    ));
+                        implicates: vec![(i, Quantity::Pressure, SINGLE_VALUE_WEIGHT)],
+                        excess: (ratio / MAX_PRESSURE_RATIO).max(MIN_PRESSURE_RATIO / ratio),
+                        layer: None,
+                        rule: "pressure envelope",
+                    });
                 }
             }
         }
         if let (Some(rho), Some(p), Some(t)) = (l.density_kg_m3, l.pressure_pa, l.temperature_k) {
             let ideal = p / (R_AIR_J_KG_K * t);
-            if ((rho - ideal) / ideal).abs() > DENSITY_RELATIVE_TOLERANCE {
-                return Err(fail(
-                    i,
-                    "density_kg_m3",
-                    format!(
-                        "density {} kg/m^3 disagrees with p / (R T) = {} kg/m^3 by more than {} %",
-                        short_number(rho),
-                        short_number(ideal),
-                        short_number(DENSITY_RELATIVE_TOLERANCE * 100.0)
+            let rel = ((rho - ideal) / ideal).abs();
+            if rel > DENSITY_RELATIVE_TOLERANCE {
+                out.push(Failure {
+                    at: i,
+                    field: "density_kg_m3",
+                    text: here(
+                        i,
+                        format!(
+                            "density {} kg/m^3 disagrees with p / (R T) = {} kg/m^3 by more than {} %",
+                            short_number(rho),
+                            short_number(ideal),
+                            short_number(DENSITY_RELATIVE_TOLERANCE * 100.0)
+                        ),
                     ),
-                ));
+                    implicates: vec![(i, Quantity::Density, SINGLE_VALUE_WEIGHT)],
+                    excess: rel / DENSITY_RELATIVE_TOLERANCE,
+                    layer: None,
+                    rule: "density",
+                });
             }
         }
     }
@@ -325,35 +524,77 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
         let (u, _) = at(b);
         let (_, from) = at(a);
         let cooling = ta - tb;
-        if cooling > lapse * dz + LAPSE_TEMPERATURE_TOLERANCE_K {
+        // A temperature colder or warmer than both its neighbours (a spike)
+        // explains a lapse failure better than its sound neighbour.
+        let spike = |k: usize| -> bool {
+            let Some(pos) = with_t.iter().position(|&x| x == k) else {
+                return false;
+            };
+            let (Some(&lo), Some(&hi)) = (
+                pos.checked_sub(1).and_then(|q| with_t.get(q)),
+                with_t.get(pos + 1),
+            ) else {
+                return false;
+            };
+            let (Some(t), Some(t_lo), Some(t_hi)) = (
+                levels[k].temperature_k,
+                levels[lo].temperature_k,
+                levels[hi].temperature_k,
+            ) else {
+                return false;
+            };
+            (t < t_lo && t < t_hi) || (t > t_lo && t > t_hi)
+        };
+        let weight = |k: usize, other: usize| if spike(k) && !spike(other) { 1.5 } else { 1.0 };
+        let implicates = vec![
+            (a, Quantity::Temperature, weight(a, b)),
+            (b, Quantity::Temperature, weight(b, a)),
+        ];
+        let cooling_limit = lapse * dz + LAPSE_TEMPERATURE_TOLERANCE_K;
+        if cooling > cooling_limit {
             let what = if near_ground {
                 "steeper than the autoconvective lapse rate g/R (34.2 K/km) near the ground"
             } else {
                 "superadiabatic (steeper than g/c_p = 9.76 K/km) above the near-ground layer"
             };
-            return Err(fail(
-                b,
-                "temperature_k",
-                format!(
-                    "lapse rate: from {from} the temperature falls by {} over {}, {what} (tolerance {})",
-                    u.temperature_difference(cooling),
-                    u.length(dz),
-                    u.temperature_difference(LAPSE_TEMPERATURE_TOLERANCE_K)
+            out.push(Failure {
+                at: b,
+                field: "temperature_k",
+                text: here(
+                    b,
+                    format!(
+                        "lapse rate: from {from} the temperature falls by {} over {}, {what} (tolerance {})",
+                        u.temperature_difference(cooling),
+                        u.length(dz),
+                        u.temperature_difference(LAPSE_TEMPERATURE_TOLERANCE_K)
+                    ),
                 ),
-            ));
+                implicates: implicates.clone(),
+                excess: cooling / cooling_limit,
+                layer: None,
+                rule: "lapse rate",
+            });
         }
-        if !near_ground && -cooling > MAX_INVERSION_K_PER_M * dz + LAPSE_TEMPERATURE_TOLERANCE_K {
-            return Err(fail(
-                b,
-                "temperature_k",
-                format!(
-                    "lapse rate: from {from} the temperature rises by {} over {}, an inversion stronger than \
-                     100 K/km (tolerance {})",
-                    u.temperature_difference(-cooling),
-                    u.length(dz),
-                    u.temperature_difference(LAPSE_TEMPERATURE_TOLERANCE_K)
+        let warming_limit = MAX_INVERSION_K_PER_M * dz + LAPSE_TEMPERATURE_TOLERANCE_K;
+        if !near_ground && -cooling > warming_limit {
+            out.push(Failure {
+                at: b,
+                field: "temperature_k",
+                text: here(
+                    b,
+                    format!(
+                        "lapse rate: from {from} the temperature rises by {} over {}, an inversion stronger than \
+                         100 K/km (tolerance {})",
+                        u.temperature_difference(-cooling),
+                        u.length(dz),
+                        u.temperature_difference(LAPSE_TEMPERATURE_TOLERANCE_K)
+                    ),
                 ),
-            ));
+                implicates,
+                excess: -cooling / warming_limit,
+                layer: None,
+                rule: "inversion",
+            });
         }
     }
 
@@ -377,19 +618,211 @@ pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
         if shear_too_large(dw, dz) {
             let (u, _) = at(b);
             let (_, from) = at(a);
-            return Err(fail(
-                b,
-                "wind_north_m_s",
-                format!(
-                    "wind shear: from {from} the wind changes by {} over {}, more than {} per km \
-                     (tolerance {})",
-                    u.speed(dw),
-                    u.length(dz),
-                    u.speed(MAX_WIND_SHEAR_PER_S * 1000.0),
-                    u.speed(SHEAR_WIND_TOLERANCE_M_S)
+            out.push(Failure {
+                at: b,
+                field: "wind_north_m_s",
+                text: here(
+                    b,
+                    format!(
+                        "wind shear: from {from} the wind changes by {} over {}, more than {} per km \
+                         (tolerance {})",
+                        u.speed(dw),
+                        u.length(dz),
+                        u.speed(MAX_WIND_SHEAR_PER_S * 1000.0),
+                        u.speed(SHEAR_WIND_TOLERANCE_M_S)
+                    ),
                 ),
-            ));
+                implicates: vec![(a, Quantity::Wind, 1.0), (b, Quantity::Wind, 1.0)],
+                excess: dw / (MAX_WIND_SHEAR_PER_S * dz + SHEAR_WIND_TOLERANCE_M_S),
+                layer: None,
+                rule: "wind shear",
+            });
         }
     }
-    Ok(())
+    out
+}
+
+/// The value of `q` at level `i`, in the unit given, for messages.
+fn value_of(profile: &MeasuredProfile, i: usize, q: Quantity) -> String {
+    let l = &profile.levels[i];
+    let u = origin_of(&profile.origin, i).units;
+    match q {
+        Quantity::Height => u.height(l.height_m),
+        Quantity::Temperature => l
+            .temperature_k
+            .map(|t| u.temperature(t))
+            .unwrap_or_default(),
+        Quantity::Pressure => l.pressure_pa.map(|p| u.pressure(p)).unwrap_or_default(),
+        Quantity::Density => l
+            .density_kg_m3
+            .map(|r| format!("{} kg/m^3", short_number(r)))
+            .unwrap_or_default(),
+        Quantity::Wind => match (l.wind_north_m_s, l.wind_east_m_s) {
+            (Some(n), Some(e)) => u.speed(n.hypot(e)),
+            _ => String::new(),
+        },
+    }
+}
+
+/// Order failures by likely cause and make the refusal: each (level,
+/// quantity) scores the weights of the failures it could explain; the
+/// highest score (ties: the larger excess, then [`Quantity`]'s order, then
+/// the lower level) is the likely cause. Failures it explains come first
+/// (the one naming it first of all), then the others by their own best
+/// score. The error names the first failure's level and field; with more
+/// than one, its rule names the likely cause and lists every other failure
+/// with its line, level, rule and values.
+fn refusal(profile: &MeasuredProfile, failures: Vec<Failure>) -> MeasuredError {
+    use std::collections::BTreeMap;
+    let mut score: BTreeMap<(usize, Quantity), (f64, f64)> = BTreeMap::new();
+    for f in &failures {
+        for &(i, q, w) in &f.implicates {
+            let e = score.entry((i, q)).or_insert((0.0, 0.0));
+            e.0 += w;
+            e.1 = e.1.max(f.excess);
+        }
+    }
+    let better = |a: &((usize, Quantity), (f64, f64)), b: &((usize, Quantity), (f64, f64))| {
+        (b.1 .0)
+            .total_cmp(&a.1 .0)
+            .then((b.1 .1).total_cmp(&a.1 .1))
+            .then(a.0 .1.cmp(&b.0 .1))
+            .then(a.0 .0.cmp(&b.0 .0))
+    };
+    let mut ranked: Vec<((usize, Quantity), (f64, f64))> = score.into_iter().collect();
+    ranked.sort_by(better);
+    let rank_of = |f: &Failure| {
+        f.implicates
+            .iter()
+            .filter_map(|&(i, q, _)| ranked.iter().position(|r| r.0 == (i, q)))
+            .min()
+            .unwrap_or(usize::MAX)
+    };
+    let field_quantity = |field: &str| match field {
+        "height_m" => Quantity::Height,
+        "temperature_k" => Quantity::Temperature,
+        "pressure_pa" => Quantity::Pressure,
+        "density_kg_m3" => Quantity::Density,
+        _ => Quantity::Wind,
+    };
+    let cause = ranked.first().map(|r| r.0);
+    let names_cause = |f: &Failure| cause == Some((f.at, field_quantity(f.field)));
+    // A rule broken at most levels is a systematic error (a unit), not one
+    // bad value: its failures come first, in level order.
+    let thermo_levels = profile
+        .levels
+        .iter()
+        .filter(|l| l.has_thermodynamics() || l.temperature_k.is_some())
+        .count();
+    let mut by_rule: BTreeMap<&'static str, usize> = BTreeMap::new();
+    for f in &failures {
+        *by_rule.entry(f.rule).or_insert(0) += 1;
+    }
+    let systematic = by_rule
+        .iter()
+        .max_by_key(|(_, &c)| c)
+        .filter(|(_, &c)| c >= SYSTEMATIC_MIN_FAILURES && 2 * c > thermo_levels)
+        .map(|(&r, &c)| (r, c));
+    let mut ordered = failures;
+    ordered.sort_by(|x, y| {
+        let sys = |f: &Failure| systematic.is_some_and(|(r, _)| r == f.rule);
+        sys(y)
+            .cmp(&sys(x))
+            .then_with(|| {
+                if sys(x) && sys(y) {
+                    x.at.cmp(&y.at)
+                } else {
+                    std::cmp::Ordering::Equal
+                }
+            })
+            .then(rank_of(x).cmp(&rank_of(y)))
+            .then(names_cause(y).cmp(&names_cause(x)))
+            .then(y.excess.total_cmp(&x.excess))
+            .then(x.at.cmp(&y.at))
+    });
+    let as_error = |f: &Failure, rule: String| {
+        let o = origin_of(&profile.origin, f.at);
+        MeasuredError::level(o.index, o.line, f.field, rule)
+    };
+    let first = &ordered[0];
+    if ordered.len() == 1 {
+        return as_error(first, first.text.clone());
+    }
+    let mut rule = first.text.clone();
+    if let Some((r, c)) = systematic {
+        rule.push_str(&format!(
+            "\nlikely cause: a systematic error, not one bad value: the {r} rule fails {c} times over \
+             {thermo_levels} levels (a quantity in another unit?); every failure, in level order:"
+        ));
+    } else if let Some((i, q)) = cause {
+        let in_failures = ordered
+            .iter()
+            .filter(|f| f.implicates.iter().any(|&(k, p, _)| (k, p) == (i, q)))
+            .count();
+        rule.push_str(&format!(
+            "\nlikely cause: the {} of {} ({}), in {in_failures} of the {} failures; every other failure, \
+             most likely cause first:",
+            q.name(),
+            super::measured::level_name(&profile.levels, &profile.origin, i),
+            value_of(profile, i, q),
+            ordered.len()
+        ));
+    }
+    for f in &ordered[1..] {
+        rule.push_str(&format!("\n  - {}", as_error(f, f.text.clone())));
+    }
+    as_error(first, rule)
+}
+
+/// Check rules 1–6 of the module docs, every rule over every level.
+///
+/// # Errors
+/// [`MeasuredError::Level`] naming the failure of the likeliest cause (a
+/// single bad value that explains its neighbours' failures comes first;
+/// see the refusal's ordering in the module docs), at its height in the
+/// unit given, with every other failure listed after it.
+pub fn check_plausible(profile: &MeasuredProfile) -> Result<(), MeasuredError> {
+    let found = failures(profile);
+    if found.is_empty() {
+        Ok(())
+    } else {
+        Err(refusal(profile, found))
+    }
+}
+
+/// A lone inconsistent surface row: when the only failures are the
+/// hypsometric layer from the surface (the lowest level with p and T) to
+/// the next level with both, and the profile without the surface row
+/// passes every rule, the surface row's index and the layer's numbers (for
+/// the warning). A barometer or sonde offset at the surface, or a station
+/// elevation off the hypsometric one, is common in real reports (CYZS,
+/// KLKN); two inconsistent rows or more are refused.
+pub fn lone_surface_mismatch(profile: &MeasuredProfile) -> Option<(usize, String)> {
+    let found = failures(profile);
+    let s = surface_index(&profile.levels)?;
+    let [only] = found.as_slice() else {
+        return None;
+    };
+    if only.layer.map(|(a, _)| a) != Some(s) {
+        return None;
+    }
+    let mut rest = profile.clone();
+    rest.levels.remove(s);
+    if s < rest.origin.len() {
+        rest.origin.remove(s);
+    }
+    if super::measured::validate_levels(&rest.levels, &rest.origin).is_err()
+        || !failures(&rest).is_empty()
+    {
+        return None;
+    }
+    let why = only
+        .text
+        .split_once("hydrostatic consistency: ")
+        .map_or(only.text.as_str(), |(_, r)| r)
+        .split("; heights in another unit")
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    Some((s, why))
 }

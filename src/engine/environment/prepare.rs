@@ -43,9 +43,10 @@
 //!   top cannot continue it); at h_0 and h_m for the point below h_0; on the
 //!   grid. So a monthly mean starting a few metres above the lowest balloon
 //!   level is still usable with the default b = 0.
-//! - **USSA-76 as the mean** spans its own domain, -5 km to 1000 km
-//!   (`ussa76::MIN_ALTITUDE_M`): "the mean profile's lowest altitude" is
-//!   then -5 km, so the point below h_0 sits there. The pad must be covered
+//! - **USSA-76 as the mean** spans its own domain, -5 km to 1000 km above
+//!   mean sea level (`ussa76::MIN_ALTITUDE_M`), evaluated at z = h - N_g:
+//!   "the mean profile's lowest altitude" is then h = -5 km + N_g, so the
+//!   point below h_0 sits there. The pad must be covered
 //!   and its ellipsoidal height may lie at or slightly below the lowest
 //!   balloon level (the balloon is released at another site, and sea-level
 //!   sites have h < 0 at the Cape). The long segment errs little where it
@@ -62,7 +63,7 @@ use thiserror::Error;
 use super::measured::{ellipsoidal_height_m, MeasuredError, MeasuredProfile, MIN_COMPLETE_LEVELS};
 use crate::constants::R_AIR_J_KG_K;
 use crate::data::rra::{MeanProfileError, MAX_GEOID_UNDULATION_M};
-use crate::data::ussa76::{ussa76, MAX_ALTITUDE_M, MIN_ALTITUDE_M};
+use crate::data::ussa76::{ussa76_at_ellipsoidal, MAX_ALTITUDE_M, MIN_ALTITUDE_M};
 use crate::error::CaseError;
 use crate::models::atmosphere::{Atmosphere, Wind};
 use crate::models::case::{
@@ -120,22 +121,24 @@ impl MeanSource {
         }
     }
 
-    /// The mean at `altitude_m` (ellipsoidal): linear interpolation in the
-    /// profile, or USSA-76 with zero wind. (Validates the profile on every
-    /// call; [`prepare_environment`] validates once.)
+    /// The mean at `altitude_m` (ellipsoidal) for a site with geoid
+    /// undulation `geoid_undulation_m`: linear interpolation in the profile
+    /// (whose axis is already h), or USSA-76 at z = h - N_g with zero wind.
+    /// (Validates the profile on every call; [`prepare_environment`]
+    /// validates once.)
     ///
     /// # Errors
     /// An invalid profile, or [`PrepareError::MeanCoverage`] outside it.
-    pub fn at(&self, altitude_m: f64) -> Result<MeanPoint, PrepareError> {
-        MeanEval::new(self)?.at(altitude_m, "the query")
+    pub fn at(&self, altitude_m: f64, geoid_undulation_m: f64) -> Result<MeanPoint, PrepareError> {
+        MeanEval::new(self, geoid_undulation_m)?.at(altitude_m, "the query")
     }
 
-    /// Lowest and highest altitude the mean covers, m.
+    /// Lowest and highest ellipsoidal altitude the mean covers, m.
     ///
     /// # Errors
     /// An invalid profile.
-    pub fn altitude_range_m(&self) -> Result<(f64, f64), PrepareError> {
-        Ok(MeanEval::new(self)?.range_m())
+    pub fn altitude_range_m(&self, geoid_undulation_m: f64) -> Result<(f64, f64), PrepareError> {
+        Ok(MeanEval::new(self, geoid_undulation_m)?.range_m())
     }
 }
 
@@ -143,13 +146,19 @@ impl MeanSource {
 pub(super) enum MeanEval {
     /// Columns: wind north, wind east, pressure, temperature.
     Table(Table<4>),
-    Ussa76,
+    /// USSA-76 at z = h - N_g (docs/MODEL.md §11), N_g in metres.
+    Ussa76 { geoid_undulation_m: f64 },
 }
 
 impl MeanEval {
-    pub(super) fn new(source: &MeanSource) -> Result<MeanEval, PrepareError> {
+    /// `geoid_undulation_m` is the mission's N_g: USSA-76's altitude is
+    /// above mean sea level, so it is evaluated at z = h - N_g.
+    pub(super) fn new(
+        source: &MeanSource,
+        geoid_undulation_m: f64,
+    ) -> Result<MeanEval, PrepareError> {
         match source {
-            MeanSource::Ussa76Calm => Ok(MeanEval::Ussa76),
+            MeanSource::Ussa76Calm => Ok(MeanEval::Ussa76 { geoid_undulation_m }),
             MeanSource::Profile(mm) => {
                 mm.validate()?;
                 let table = Table::new(
@@ -176,7 +185,10 @@ impl MeanEval {
     fn range_m(&self) -> (f64, f64) {
         match self {
             MeanEval::Table(t) => (t.x_min(), t.x_max()),
-            MeanEval::Ussa76 => (MIN_ALTITUDE_M, MAX_ALTITUDE_M),
+            MeanEval::Ussa76 { geoid_undulation_m } => (
+                MIN_ALTITUDE_M + geoid_undulation_m,
+                MAX_ALTITUDE_M + geoid_undulation_m,
+            ),
         }
     }
 
@@ -202,8 +214,9 @@ impl MeanEval {
                     temperature_k: temp,
                 })
             }
-            MeanEval::Ussa76 => {
-                let air = ussa76(altitude_m).map_err(|_| outside)?;
+            MeanEval::Ussa76 { geoid_undulation_m } => {
+                let air =
+                    ussa76_at_ellipsoidal(altitude_m, *geoid_undulation_m).map_err(|_| outside)?;
                 Ok(MeanPoint {
                     wind_north_m_s: 0.0,
                     wind_east_m_s: 0.0,
@@ -459,7 +472,7 @@ pub fn prepare_environment(
     if measured.is_wind_only() {
         return Err(PrepareError::WindOnly);
     }
-    let mean_eval = MeanEval::new(mean)?;
+    let mean_eval = MeanEval::new(mean, params.geoid_undulation_m)?;
     let (mean_min_m, mean_max_m) = mean_eval.range_m();
 
     let levels = &measured.levels;
@@ -1055,9 +1068,10 @@ pub(super) mod tests {
             ..PrepareParams::default()
         };
         let env = prepare_environment(&p, &MeanSource::Ussa76Calm, &pr, 55.0).unwrap();
-        // The below-h_0 point at USSA-76's -5 km, then h_0 = 874 m
-        // geopotential (line 9) = 874.12 m geometric, - 17 m.
-        assert_abs_diff_eq!(env.atmosphere.altitude_m[0], -5_000.0, epsilon = 0.0);
+        // The below-h_0 point at USSA-76's -5 km above mean sea level,
+        // h = -5 km + N_g = -5017 m, then h_0 = 874 m geopotential (line 9)
+        // = 874.12 m geometric, - 17 m.
+        assert_abs_diff_eq!(env.atmosphere.altitude_m[0], -5_017.0, epsilon = 0.0);
         let h_0 = 6_356_766.0 * 874.0 / (6_356_766.0 - 874.0) - 17.0;
         assert_abs_diff_eq!(env.atmosphere.altitude_m[1], h_0, epsilon = 1e-6);
         assert_abs_diff_eq!(env.wind.altitude_m[1], h_0, epsilon = 1e-6);
@@ -1067,8 +1081,9 @@ pub(super) mod tests {
         assert_abs_diff_eq!(env.wind.north_m_s[last], 0.0, epsilon = 0.0);
         let prov = env.provenance.as_ref().unwrap();
         assert_eq!(prov["mean"], "ussa76_calm");
-        // 132 levels: 2 below h_0 (lines 7-8), 1 above h_top (line 140).
-        assert_eq!(prov["levels"]["dropped_below_h_0"], 2);
+        // 130 levels (lines 7-8, below the surface with heights only, are
+        // dropped by the reader), 1 above h_top (line 140).
+        assert_eq!(prov["levels"]["dropped_below_h_0"], 0);
         assert_eq!(prov["levels"]["dropped_above_h_top"], 1);
         assert_eq!(prov["levels"]["wind_used"], 129);
         assert_eq!(prov["measured"]["station"]["identifier"], "BOI");
@@ -1203,26 +1218,36 @@ pub(super) mod tests {
 
     #[test]
     fn the_mean_source_evaluates() {
-        let m = linear_mean().at(5000.0).unwrap();
-        // Linear mean: exact up to interpolation round-off.
+        let m = linear_mean().at(5000.0, -28.0).unwrap();
+        // Linear mean: exact up to interpolation round-off (its axis is h
+        // already, so N_g does not move it).
         assert_relative_eq!(m.pressure_pa, mean_p(5000.0), max_relative = 1e-12);
         assert_relative_eq!(m.wind_north_m_s, mean_n(5000.0), max_relative = 1e-12);
         assert!(matches!(
-            linear_mean().at(-200.0),
+            linear_mean().at(-200.0, 0.0),
             Err(PrepareError::MeanCoverage { .. })
         ));
-        let u = MeanSource::Ussa76Calm.at(11_000.0).unwrap();
+        let u = MeanSource::Ussa76Calm.at(11_000.0, 0.0).unwrap();
         // USSA-76 at 11 km geometric (10 981 m'): 22 700 Pa, 216.77 K
         // (the standard's table: 22 700 Pa, 216.774 K); 1e-3 relative.
         assert_relative_eq!(u.pressure_pa, 22_700.0, max_relative = 1e-3);
         assert_relative_eq!(u.temperature_k, 216.774, max_relative = 1e-3);
         assert_abs_diff_eq!(u.wind_north_m_s, 0.0, epsilon = 0.0);
+        // At the Cape (N_g = -28 m) h = 10 972 m is z = 11 000 m above mean
+        // sea level: the same point of the standard, to round-off.
+        let cape = MeanSource::Ussa76Calm.at(10_972.0, -28.0).unwrap();
+        assert_relative_eq!(cape.pressure_pa, u.pressure_pa, max_relative = 1e-12);
+        assert_relative_eq!(cape.temperature_k, u.temperature_k, max_relative = 1e-12);
         assert_eq!(
-            MeanSource::Ussa76Calm.altitude_range_m(),
+            MeanSource::Ussa76Calm.altitude_range_m(0.0),
             Ok((-5_000.0, 1_000_000.0))
         );
+        assert_eq!(
+            MeanSource::Ussa76Calm.altitude_range_m(-28.0),
+            Ok((-5_028.0, 999_972.0))
+        );
         assert!(matches!(
-            MeanSource::Ussa76Calm.at(2e6),
+            MeanSource::Ussa76Calm.at(2e6, 0.0),
             Err(PrepareError::MeanCoverage { .. })
         ));
     }

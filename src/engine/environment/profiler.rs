@@ -121,7 +121,7 @@ pub fn prepare_profiler_environment(
     let b = params.blend_fraction;
     let band_m = params.blend_band_m;
     let mean_eval = if b > 0.0 {
-        Some(MeanEval::new(mean)?)
+        Some(MeanEval::new(mean, params.geoid_undulation_m)?)
     } else {
         None
     };

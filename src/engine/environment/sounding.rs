@@ -33,16 +33,18 @@
 //!   mandatory level (15 237 m at 115.0 hPa). Any other height that fails
 //!   to increase is refused.
 //! - A row with a direction but no speed, or a speed but no direction, is
-//!   refused (naming the line and the missing column), as the JSON body is.
+//!   missing data, not implausible data: a level without a wind, its line
+//!   recorded as `lines_with_half_a_wind` and warned about
+//!   (`half_missing_wind`).
 //! - A row without a height is left out (it cannot be placed on the
 //!   altitude axis) and its line recorded as `lines_without_height`.
 
 use serde_json::{json, Map, Value};
 
 use super::measured::{
-    direction_rule, speed_rule, wind_components_m_s, GivenUnits, HeightKind, HeightUnit,
-    LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile, PressureUnit, SpeedUnit,
-    TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
+    direction_rule, printed_decimals, push_reader_warning, speed_rule, wind_components_m_s,
+    GivenUnits, HeightKind, HeightUnit, LevelOrigin, MeasuredError, MeasuredLevel, MeasuredProfile,
+    PressureUnit, SpeedUnit, TemperatureUnit, KELVIN_AT_ZERO_CELSIUS_K, PA_PER_HPA,
 };
 use crate::constants::M_S_PER_KT;
 
@@ -440,6 +442,7 @@ fn rows_to_profile(
     let mut levels: Vec<MeasuredLevel> = Vec::with_capacity(rows.len());
     let mut origin: Vec<LevelOrigin> = Vec::with_capacity(rows.len());
     let mut without_height = Vec::new();
+    let mut half_wind = Vec::new();
     let units = GivenUnits {
         height: HeightUnit::M,
         pressure: PressureUnit::HPa,
@@ -474,8 +477,10 @@ fn rows_to_profile(
                 let (n, e) = wind_components_m_s(speed_m_s, dir);
                 (Some(n), Some(e))
             }
-            (Some(_), None) => return Err(err(SKNT, "missing while DRCT is given".into())),
-            (None, Some(_)) => return Err(err(DRCT, "missing while SKNT is given".into())),
+            (Some(_), None) | (None, Some(_)) => {
+                half_wind.push(row.line);
+                (None, None)
+            }
             (None, None) => (None, None),
         };
         levels.push(MeasuredLevel {
@@ -490,6 +495,8 @@ fn rows_to_profile(
             index,
             line: Some(row.line),
             units,
+            pressure_decimals: value[PRES].map(printed_decimals),
+            height_decimals: Some(printed_decimals(height_m)),
         });
     }
     provenance.insert(
@@ -501,12 +508,23 @@ fn rows_to_profile(
         provenance.insert("data_lines".into(), json!([first.line, last.line]));
     }
     provenance.insert("lines_without_height".into(), json!(without_height));
-    MeasuredProfile::from_parsed(
-        HeightKind::Geopotential,
-        levels,
-        origin,
-        Value::Object(provenance),
-    )
+    let mut provenance = Value::Object(provenance);
+    if !half_wind.is_empty() {
+        if let Value::Object(m) = &mut provenance {
+            m.insert("lines_with_half_a_wind".into(), json!(half_wind));
+        }
+        let lines: Vec<String> = half_wind.iter().map(ToString::to_string).collect();
+        push_reader_warning(
+            &mut provenance,
+            "half_missing_wind",
+            format!(
+                "line(s) {} give a wind direction without a speed or a speed without a direction: \
+                 read as levels without a wind",
+                lines.join(", ")
+            ),
+        );
+    }
+    MeasuredProfile::from_parsed(HeightKind::Geopotential, levels, origin, provenance)
 }
 
 #[cfg(test)]
@@ -563,8 +581,16 @@ mod tests {
         // 15237 m, under line 76's 115.0 hPa at 15240 m = 50 000 ft) and 123
         // (20.0 hPa at 26210 m, under 26213 m = 86 000 ft) repeat a level:
         // each pair is one level at the lower report's height (rows 70 and
-        // 116, 0-based), the round-feet wind report folded in.
-        assert_eq!(p.levels.len(), 132);
+        // 116, 0-based), the round-feet wind report folded in; lines 7-8
+        // (1000 and 925 hPa, heights only, below the 874 m surface) are
+        // dropped (issue 26).
+        assert_eq!(p.levels.len(), 130);
+        assert_eq!(
+            p.provenance["dropped_below_surface"]
+                .as_array()
+                .map(Vec::len),
+            Some(2)
+        );
         assert_eq!(
             p.provenance["same_pressure_merged"],
             json!([{"kept": 70, "folded": 69}, {"kept": 116, "folded": 115}])
@@ -578,16 +604,15 @@ mod tests {
             .iter()
             .any(|l| (l.height_m - 15_240.0).abs() < 1e-9));
         assert_eq!(p.provenance["rows_read"], 134);
-        // Lines 7-8 (1000 and 925 hPa, below the 874 m station) carry only
-        // PRES and HGHT; line 140 has no wind; every other row is complete.
+        // Lines 7-8 (1000 and 925 hPa, below the 874 m station) carried only
+        // PRES and HGHT and are dropped; line 140 has no wind; every other
+        // row is complete.
         assert_eq!(p.complete_level_count(), 129);
-        let l0 = p.levels[0];
-        assert_abs_diff_eq!(l0.height_m, 185.0, epsilon = 1e-9);
-        assert_abs_diff_eq!(l0.pressure_pa.unwrap(), 100_000.0, epsilon = 1e-9);
         assert_eq!(
-            (l0.temperature_k, l0.wind_north_m_s, l0.wind_east_m_s),
-            (None, None, None)
+            p.provenance["dropped_below_surface"][0]["height_m"],
+            json!(185.0)
         );
+        assert_abs_diff_eq!(p.levels[0].height_m, 874.0, epsilon = 1e-9);
         let complete: Vec<&MeasuredLevel> = p.levels.iter().filter(|l| l.is_complete()).collect();
         // Line 9: "  919.0    874   -0.1   -0.2     99   4.12    240      3 ..."
         check_level(complete[0], 919.0, 874.0, -0.1, 240.0, 3.0);
@@ -659,6 +684,22 @@ mod tests {
 ";
 
     #[test]
+    fn half_a_wind_is_no_wind_with_a_warning() {
+        // A speed without a direction: missing data, not implausible data.
+        let text = MINI_WYOMING.replacen("    270     20", "           20", 1);
+        let p = parse_wyoming_text(&format!(
+            "{text}  800.0   1800    0.0   -4.0     70   3.00    280     30  290.0  301.0  291.0\n"
+        ))
+        .unwrap();
+        assert!(!p.levels[1].has_wind());
+        assert_eq!(p.provenance["lines_with_half_a_wind"], json!([6]));
+        let w = crate::environment::warnings::profile_warnings(&p);
+        assert!(w
+            .iter()
+            .any(|w| w.code == "half_missing_wind" && w.message.contains("line(s) 6")));
+    }
+
+    #[test]
     fn a_minimal_wyoming_list_parses() {
         let p = parse_wyoming_text(MINI_WYOMING).unwrap();
         assert_eq!(p.levels.len(), 2);
@@ -672,7 +713,6 @@ mod tests {
     #[case::garbage(("900    5.0", "900    x.0"), 6, "TEMP", "not a number")]
     #[case::fast_wind(("    270     20", "    270    400"), 6, "SKNT", "at most 150")]
     #[case::bad_direction(("    270     20", "    370     20"), 6, "DRCT", "[0, 360]")]
-    #[case::half_wind(("    270     20", "           20"), 6, "DRCT", "missing while SKNT")]
     #[case::negative_pressure(("  900.0    900", " -900.0    900"), 6, "PRES", "> 0")]
     fn wyoming_errors_name_line_and_column(
         #[case] edit: (&str, &str),

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::measured::{origin_of, MeasuredProfile};
+use super::measured::{ground_height_m, origin_of, MeasuredProfile};
 use crate::models::case::WindCase;
 
 /// Largest height gap between consecutive levels with wind before a
@@ -45,18 +45,36 @@ pub const MAX_RMS_WIND_CHANGE_M_S: f64 = 10.0;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProfileWarning {
     /// `wind_gap`, `balloon_top_below_max_q`, `release_time_far_from_planned`,
-    /// `wind_change_from_previous_version` or (a wind profiler's post)
-    /// `atmosphere_far_from_winds`.
+    /// `wind_change_from_previous_version`, (a wind profiler's post)
+    /// `atmosphere_far_from_winds`, or a reader's: `dropped_below_surface`,
+    /// `dropped_surface_row`, `duplicate_rows_merged`, `half_missing_wind`.
     pub code: String,
     /// What and where, in the units given.
     pub message: String,
 }
 
-/// The profile's own warnings: wind gaps above [`MAX_WIND_GAP_M`] and a top
-/// complete level less than [`REFERENCE_MAX_Q_ALTITUDE_M`] above the lowest
-/// level.
+/// The profile's own warnings: what its reader did to it (the provenance's
+/// `reader_warnings`: rows dropped below the surface or at an inconsistent
+/// surface, duplicated rows merged, half-missing winds), wind gaps above
+/// [`MAX_WIND_GAP_M`] and a top complete level less than
+/// [`REFERENCE_MAX_Q_ALTITUDE_M`] above the surface (the lowest level with a
+/// temperature and a pressure).
 pub fn profile_warnings(p: &MeasuredProfile) -> Vec<ProfileWarning> {
-    let mut out = Vec::new();
+    let mut out: Vec<ProfileWarning> = p
+        .provenance
+        .get("reader_warnings")
+        .and_then(serde_json::Value::as_array)
+        .map(|a| {
+            a.iter()
+                .filter_map(|w| {
+                    Some(ProfileWarning {
+                        code: w.get("code")?.as_str()?.to_owned(),
+                        message: w.get("message")?.as_str()?.to_owned(),
+                    })
+                })
+                .collect()
+        })
+        .unwrap_or_default();
     let levels = &p.levels;
     let wind: Vec<usize> = (0..levels.len())
         .filter(|&i| levels[i].has_wind())
@@ -81,7 +99,7 @@ pub fn profile_warnings(p: &MeasuredProfile) -> Vec<ProfileWarning> {
             });
         }
     }
-    let ground = levels.first().map(|l| l.height_m);
+    let ground = ground_height_m(levels);
     let top = levels.iter().rposition(|l| l.is_complete());
     if let (Some(g), Some(t)) = (ground, top) {
         let above = levels[t].height_m - g;
@@ -90,7 +108,7 @@ pub fn profile_warnings(p: &MeasuredProfile) -> Vec<ProfileWarning> {
             out.push(ProfileWarning {
                 code: "balloon_top_below_max_q".into(),
                 message: format!(
-                    "the highest complete level is {} above the lowest, below the reference flight's \
+                    "the highest complete level is {} above the surface, below the reference flight's \
                      maximum dynamic pressure at {}: the monthly mean supplies the air above",
                     u.length(above),
                     u.length(REFERENCE_MAX_Q_ALTITUDE_M)
