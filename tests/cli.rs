@@ -475,3 +475,95 @@ fn case_refuses_a_sounding_in_the_wrong_units() {
     assert!(err.contains("line 3 (levels[1])"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn manifest(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+/// Issue 26: the CLI checks the PMBT with the service's function and
+/// message (`pmbt_f: must be within 0..120 deg F (got 300)`).
+#[test]
+fn design_refuses_a_pmbt_the_service_refuses() {
+    let out = chango().args(["case", "--pmbt", "300"]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("pmbt_f: must be within 0..120 deg F (got 300)"),
+        "{err}"
+    );
+}
+
+/// Issue 26: a sounding is prepared on its release month's mean unless
+/// --month says otherwise (which warns). Tampa's IEM file is from May.
+#[test]
+fn month_defaults_to_the_soundings_release_month() {
+    let tampa = manifest("tests/data/soundings/iem_raob_19990504_00Z_six_stations.json");
+    let out = chango()
+        .args(["case", "--pick", "KTBW", "--sounding"])
+        .arg(&tampa)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("month: 5, the sounding's release month"),
+        "{err}"
+    );
+    let case: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(case["environment"]["provenance"]["month"], 5);
+    let out = chango()
+        .args(["case", "--month", "1", "--pick", "KTBW", "--sounding"])
+        .arg(&tampa)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("warning (month): --month 1, but the sounding was released in month 5"),
+        "{err}"
+    );
+}
+
+/// Issue 26: `plot winds --sounding` draws only the sounding the case was
+/// prepared from, unless --force, naming the SHA-256 expected.
+#[test]
+fn plot_winds_refuses_another_sounding() {
+    let dir = tempdir("winds");
+    let boise = manifest("data/soundings/wyoming_BOI_72681_2010120912Z.txt");
+    let bna = manifest("tests/data/soundings/spc_raw_BNA_723270_2014072800Z.txt");
+    let out = chango()
+        .args(["case", "--sounding"])
+        .arg(&boise)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let case_path = dir.join("case.json");
+    std::fs::write(&case_path, &out.stdout).unwrap();
+    let case: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let expected = case["environment"]["provenance"]["measured"]["sha256"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let svg = dir.join("w.svg");
+    let run = |sounding: &PathBuf, force: bool| {
+        let mut c = chango();
+        c.args(["plot", "winds"])
+            .arg(&case_path)
+            .arg("--sounding")
+            .arg(sounding);
+        if force {
+            c.arg("--force");
+        }
+        c.arg("-o").arg(&svg).output().unwrap()
+    };
+    assert!(run(&boise, false).status.success());
+    let other = run(&bna, false);
+    assert!(!other.status.success());
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(err.contains(&expected) && err.contains("--force"), "{err}");
+    assert!(run(&bna, true).status.success());
+}

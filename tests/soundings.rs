@@ -88,7 +88,7 @@ fn prepared(p: &MeasuredProfile) -> Result<EnvironmentCase, String> {
 #[test]
 fn no_real_sounding_is_refused() {
     // The false-refusal count over every real sounding shipped that is
-    // accepted (15 soundings in 9 files, 5 formats; Palu, the one true
+    // accepted (19 soundings in 11 files, 6 formats; Palu, the one true
     // refusal, has its own test below); it must be zero. CYCB has a single
     // complete level, so it is a usable profile (it parses and passes every
     // plausibility check) but cannot be prepared (two complete levels are
