@@ -10,6 +10,7 @@ pub mod design;
 pub mod fly;
 pub mod montecarlo;
 pub mod plot;
+pub mod protect;
 pub mod serve;
 pub mod simulate;
 
@@ -185,6 +186,8 @@ enum Command {
     /// Run a Monte Carlo set on the reference mission: dispersed designs, each
     /// table flown on a later wind; writes cases.jsonl, summary.json and plots.
     Montecarlo(montecarlo::MonteCarloArgs),
+    /// Fly a Chi Table on wind changes drawn from a balloon until launch: the statistical load check (docs/MODEL.md §10).
+    Protect(protect::ProtectArgs),
     /// Run the HTTP service (defaults: 127.0.0.1:8080, ./chango.db, the reference mission).
     Serve(serve::ServeArgs),
 }
@@ -199,6 +202,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::FitEngineOut(args) => fly::run_fit_engine_out(args),
         Command::Plot { plot } => plot::run(plot),
         Command::Montecarlo(args) => montecarlo::run(args),
+        Command::Protect(args) => protect::run(args),
         Command::Serve(args) => serve::run(args),
     }
 }

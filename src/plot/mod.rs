@@ -17,6 +17,7 @@
 //! without looking at pixels.
 
 pub mod montecarlo;
+pub mod protection;
 pub mod svg;
 
 use std::fmt::Write as _;

@@ -496,7 +496,7 @@ pub fn separation_error_scatter_svg(title: &str, outcomes: &[CaseOutcome]) -> St
 /// log2(n) + 1 when the IQR is zero; then held to `MIN_BINS..=MAX_BINS`
 /// (5..=40, and at most n). Equal values get one bin 10% of their
 /// magnitude wide (1 wide at zero).
-fn bins(v: &[f64]) -> (f64, f64, usize) {
+pub(super) fn bins(v: &[f64]) -> (f64, f64, usize) {
     let n = v.len();
     let (lo, hi) = (v[0], v[n - 1]);
     if hi - lo <= 1e-12 * (1.0 + lo.abs().max(hi.abs())) {

@@ -84,8 +84,9 @@ use crate::montecarlo::rng::Rng;
 
 use super::SetSpec;
 
-/// Stream ids of [`Rng::for_case`], one per dispersion.
-mod stream {
+/// Stream ids of [`Rng::for_case`], one per dispersion (and one for the
+/// statistical load protection's wind change, `super::protection`).
+pub(super) mod stream {
     pub const WIND: u64 = 1;
     pub const ATMOSPHERE: u64 = 2;
     pub const PMBT: u64 = 3;
@@ -93,6 +94,7 @@ mod stream {
     pub const CORE: u64 = 5;
     pub const MASS: u64 = 6;
     pub const WIND_CHANGE: u64 = 7;
+    pub const PROTECTION_WIND_CHANGE: u64 = 8;
 }
 
 /// Factor and offset draws are truncated at this many standard deviations.
@@ -397,7 +399,7 @@ const RMS_TOP_M: f64 = 50_000.0;
 
 /// A lower-triangular Cholesky factor, row-major packed.
 #[derive(Debug, Clone)]
-struct Cholesky {
+pub(super) struct Cholesky {
     n: usize,
     l: Vec<f64>,
 }
@@ -408,7 +410,7 @@ impl Cholesky {
     }
 
     /// Factor the Matérn-3/2 correlation matrix over `x` with length `len`.
-    fn matern32(x: &[f64], len: f64) -> Result<Cholesky, CaseError> {
+    pub(super) fn matern32(x: &[f64], len: f64) -> Result<Cholesky, CaseError> {
         let n = x.len();
         let k = 3f64.sqrt() / len;
         let corr = |i: usize, j: usize| {
@@ -442,7 +444,7 @@ impl Cholesky {
     }
 
     /// C n for n drawn from `rng`: a unit-variance correlated profile.
-    fn draw(&self, rng: &mut Rng) -> Vec<f64> {
+    pub(super) fn draw(&self, rng: &mut Rng) -> Vec<f64> {
         let z: Vec<f64> = (0..self.n).map(|_| rng.normal()).collect();
         (0..self.n)
             .map(|i| {
@@ -455,10 +457,26 @@ impl Cholesky {
 
 /// Wind statistics at one node.
 #[derive(Debug, Clone, Copy)]
-struct WindStats {
+pub(super) struct WindStats {
+    /// RRA mean U (east) \[m/s\].
+    pub(super) mean_u: f64,
+    /// RRA mean V (north) \[m/s\].
+    pub(super) mean_v: f64,
     sd_u: f64,
     sd_v: f64,
     r_uv: f64,
+}
+
+impl WindStats {
+    /// The (east, north) wind deviation \[m/s\] of standardised processes
+    /// a, b at this node: (sd_U a, sd_V (r_UV a + sqrt(1 - r_UV^2) b)), so
+    /// that it has the node's RRA standard deviations and U–V correlation.
+    pub(super) fn deviation(&self, a: f64, b: f64) -> (f64, f64) {
+        (
+            self.sd_u * a,
+            self.sd_v * (self.r_uv * a + (1.0 - self.r_uv * self.r_uv).sqrt() * b),
+        )
+    }
 }
 
 /// Thermodynamic statistics at one node.
@@ -496,9 +514,13 @@ fn interp_rows<R>(rows: &[R], z: f64, alt: impl Fn(&R) -> f64, f: impl Fn(&R) ->
     }
 }
 
-fn wind_stats(rows: &[RraWindRow], z: f64) -> WindStats {
+/// The RRA Table I statistics at height `z` above mean sea level
+/// (interpolated linearly between rows, held beyond the table).
+pub(super) fn wind_stats(rows: &[RraWindRow], z: f64) -> WindStats {
     let alt = |r: &RraWindRow| r.altitude_msl_m;
     WindStats {
+        mean_u: interp_rows(rows, z, alt, |r| r.mean_u_m_s),
+        mean_v: interp_rows(rows, z, alt, |r| r.mean_v_m_s),
         sd_u: interp_rows(rows, z, alt, |r| r.sd_u_m_s),
         sd_v: interp_rows(rows, z, alt, |r| r.sd_v_m_s),
         r_uv: interp_rows(rows, z, alt, |r| r.r_uv).clamp(-1.0, 1.0),
@@ -518,7 +540,7 @@ fn thermo_stats(rows: &[RraThermoRow], z: f64) -> ThermoStats {
     ThermoStats { s_t, s_rho, c }
 }
 
-fn rra_error(e: rra::RraError) -> CaseError {
+pub(super) fn rra_error(e: rra::RraError) -> CaseError {
     CaseError::invalid("month", e.to_string())
 }
 
@@ -671,9 +693,9 @@ impl DispersionModel {
         let mean = nominal.environment.wind.clone();
         let apply = |wind: &mut crate::models::case::WindCase, a: &[f64], b: &[f64]| {
             for (i, s) in self.wind.iter().enumerate() {
-                wind.east_m_s[i] = mean.east_m_s[i] + s.sd_u * a[i];
-                wind.north_m_s[i] = mean.north_m_s[i]
-                    + s.sd_v * (s.r_uv * a[i] + (1.0 - s.r_uv * s.r_uv).sqrt() * b[i]);
+                let (east, north) = s.deviation(a[i], b[i]);
+                wind.east_m_s[i] = mean.east_m_s[i] + east;
+                wind.north_m_s[i] = mean.north_m_s[i] + north;
             }
         };
         if self.wind_factor.is_some() {
@@ -707,7 +729,10 @@ impl DispersionModel {
 
 /// R.m.s. vector difference of two winds on the same axis, over nodes up
 /// to [`RMS_TOP_M`].
-fn rms_difference(a: &crate::models::case::WindCase, b: &crate::models::case::WindCase) -> f64 {
+pub(super) fn rms_difference(
+    a: &crate::models::case::WindCase,
+    b: &crate::models::case::WindCase,
+) -> f64 {
     let mut sum = 0.0;
     let mut n = 0usize;
     for i in 0..a.altitude_m.len() {

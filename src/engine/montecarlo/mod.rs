@@ -19,6 +19,7 @@
 //! [`dispersion`].
 
 pub mod dispersion;
+pub mod protection;
 pub mod rng;
 pub mod summary;
 

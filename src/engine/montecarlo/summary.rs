@@ -13,6 +13,15 @@ use serde::{Deserialize, Serialize};
 use super::{CaseOutcome, SetSpec};
 use crate::models::case::DesignPoint;
 
+/// The nearest rank of the `p`-th percentile of `n` (> 0) sorted values:
+/// ceil(p n / 100), held to 1..=n (1-based: the value is the rank-th
+/// smallest). The rule of every percentile chango reports (this summary,
+/// the statistical load protection).
+pub fn nearest_rank(n: usize, p: f64) -> usize {
+    let k = ((p / 100.0) * n as f64).ceil() as usize;
+    k.clamp(1, n.max(1))
+}
+
 /// Order statistics of one quantity.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Percentiles {
@@ -42,10 +51,7 @@ impl Percentiles {
         }
         v.sort_by(f64::total_cmp);
         let n = v.len();
-        let rank = |p: f64| -> f64 {
-            let k = ((p / 100.0) * n as f64).ceil() as usize;
-            v[k.clamp(1, n) - 1]
-        };
+        let rank = |p: f64| -> f64 { v[nearest_rank(n, p) - 1] };
         Some(Percentiles {
             count: n,
             mean: v.iter().sum::<f64>() / n as f64,
