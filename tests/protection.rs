@@ -51,10 +51,12 @@ fn tampa_case() -> &'static Case {
 
 fn design_table(case: &Case) -> ChiTable {
     let model = Model::from_case(case).expect("model");
-    design(&model, DesignOptions::default(), |_| ControlFlow::Continue(()))
-        .expect("design")
-        .result
-        .chi_table
+    design(&model, DesignOptions::default(), |_| {
+        ControlFlow::Continue(())
+    })
+    .expect("design")
+    .result
+    .chi_table
 }
 
 /// The table designed on the May mean (not on the balloon): flown on the
@@ -75,7 +77,13 @@ fn limits() -> LoadLimits {
     MissionData::reference().load_limits
 }
 
-fn run(table: &ChiTable, case: &Case, l: &LoadLimits, spec: &ProtectionSpec, threads: usize) -> ProtectionResult {
+fn run(
+    table: &ChiTable,
+    case: &Case,
+    l: &LoadLimits,
+    spec: &ProtectionSpec,
+    threads: usize,
+) -> ProtectionResult {
     protect(table, case, l, spec, threads, |_| ControlFlow::Continue(())).expect("check runs")
 }
 
@@ -183,8 +191,14 @@ fn drawn_winds_have_the_conditional_gaussian_statistics() {
     assert!((d - 2000.0).abs() < 300.0, "nodes {d} m apart");
     let rows = rra::cape_canaveral_winds_2006_month(5).unwrap().rows();
     let z = w.altitude_m[j] - case.mission.geoid_undulation_m;
-    let (mu, mv) = (rra_at(rows, z, |r| r.mean_u_m_s), rra_at(rows, z, |r| r.mean_v_m_s));
-    let (su, sv) = (rra_at(rows, z, |r| r.sd_u_m_s), rra_at(rows, z, |r| r.sd_v_m_s));
+    let (mu, mv) = (
+        rra_at(rows, z, |r| r.mean_u_m_s),
+        rra_at(rows, z, |r| r.mean_v_m_s),
+    );
+    let (su, sv) = (
+        rra_at(rows, z, |r| r.sd_u_m_s),
+        rra_at(rows, z, |r| r.sd_v_m_s),
+    );
     let r_uv = rra_at(rows, z, |r| r.r_uv);
     let ce = mu + rho * (w.east_m_s[j] - mu);
     let cn = mv + rho * (w.north_m_s[j] - mv);
@@ -204,11 +218,17 @@ fn drawn_winds_have_the_conditional_gaussian_statistics() {
     assert!((fn_ - p).abs() < tol, "north: {fn_} vs {p} ± {tol}");
     let se = |r: f64| 4.0 * (1.0 - r * r) / f64::from(n).sqrt();
     let r = corr(&east, &north);
-    assert!((r - r_uv).abs() < se(r_uv), "U-V correlation {r} vs RRA {r_uv}");
+    assert!(
+        (r - r_uv).abs() < se(r_uv),
+        "U-V correlation {r} vs RRA {r_uv}"
+    );
     let s3 = 3f64.sqrt() * d / 2000.0;
     let matern = (1.0 + s3) * (-s3).exp();
     let r = corr(&east, &east_hi);
-    assert!((r - matern).abs() < se(matern), "vertical correlation {r} vs {matern} at {d} m");
+    assert!(
+        (r - matern).abs() < se(matern),
+        "vertical correlation {r} vs {matern} at {d} m"
+    );
 }
 
 /// (b, the flights) The limit set at the deterministic peak of the table on
@@ -308,9 +328,14 @@ fn a_bad_spec_or_limit_is_refused_naming_the_field() {
     assert!(e.contains("hours"), "{e}");
     let mut l = limits();
     l.alpha_total_deg.limit = 0.0;
-    let e = protect(table, case, &l, &ProtectionSpec::new(10, 1, 5, 2.0), 1, |_| {
-        ControlFlow::Continue(())
-    })
+    let e = protect(
+        table,
+        case,
+        &l,
+        &ProtectionSpec::new(10, 1, 5, 2.0),
+        1,
+        |_| ControlFlow::Continue(()),
+    )
     .unwrap_err()
     .to_string();
     assert!(e.contains("load_limits.alpha_total_deg.limit"), "{e}");
@@ -357,7 +382,14 @@ fn synthetic_result() -> ProtectionResult {
     qb[17] = None;
     let at: Vec<Option<f64>> = (1..=200).map(|k| Some(0.5 + 0.01 * f64::from(k))).collect();
     let ind = |name: &str, limit: f64, peaks: Vec<Option<f64>>| {
-        indicator_statistics(name, limit, RangeQuantity::Mach, [0.8, 2.2], peaks, spec.percentile)
+        indicator_statistics(
+            name,
+            limit,
+            RangeQuantity::Mach,
+            [0.8, 2.2],
+            peaks,
+            spec.percentile,
+        )
     };
     let indicators = vec![
         ind("q_alpha_total_pa_deg", 150_000.0, qa),
@@ -371,7 +403,11 @@ fn synthetic_result() -> ProtectionResult {
         .collect();
     ProtectionResult {
         rho_t: spec.rho_t(),
-        verdict: if failed.is_empty() { Verdict::Go } else { Verdict::NoGo },
+        verdict: if failed.is_empty() {
+            Verdict::Go
+        } else {
+            Verdict::NoGo
+        },
         failed,
         indicators,
         wind_change_rms_m_s: None,
@@ -392,7 +428,11 @@ fn synthetic_result() -> ProtectionResult {
 fn protection_plot_marks_the_limit_and_the_percentile_where_they_are() {
     let r = synthetic_result();
     let svg = protection_svg("Statistical load check", &r);
-    assert_eq!(svg, protection_svg("Statistical load check", &r), "deterministic bytes");
+    assert_eq!(
+        svg,
+        protection_svg("Statistical load check", &r),
+        "deterministic bytes"
+    );
     let doc = Document::parse(&svg).expect("well-formed XML");
     let verdict = doc
         .descendants()
@@ -419,18 +459,29 @@ fn protection_plot_marks_the_limit_and_the_percentile_where_they_are() {
             doc.descendants()
                 .find(|n| has_class(n, class) && in_panel(n))
                 .map(|g| {
-                    let line = g.children().find(|n| n.has_tag_name("line")).expect("a line");
+                    let line = g
+                        .children()
+                        .find(|n| n.has_tag_name("line"))
+                        .expect("a line");
                     (attr(&g, "data-value"), attr(&line, "x1"))
                 })
         };
         let (lv, lx) = marker("limit").expect("a limit");
         assert_eq!(lv, ind.limit, "{panel}");
-        assert!((lx - to_px(lv)).abs() < 0.02, "{panel}: limit at {lx}, {}", to_px(lv));
+        assert!(
+            (lx - to_px(lv)).abs() < 0.02,
+            "{panel}: limit at {lx}, {}",
+            to_px(lv)
+        );
         match ind.at_percentile {
             Some(p) => {
                 let (pv, px) = marker("percentile").expect("a percentile");
                 assert_eq!(pv, p);
-                assert!((px - to_px(pv)).abs() < 0.02, "{panel}: p at {px}, {}", to_px(pv));
+                assert!(
+                    (px - to_px(pv)).abs() < 0.02,
+                    "{panel}: p at {px}, {}",
+                    to_px(pv)
+                );
                 let g = doc
                     .descendants()
                     .find(|n| has_class(n, "percentile") && in_panel(n))
@@ -485,22 +536,44 @@ fn protect_command_checks_a_designed_table_on_its_balloon() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let (case, table) = (dir.join("case.json"), dir.join("result.json"));
     let svg = dir.join("p.svg");
     let out = chango()
         .arg("protect")
         .arg(&case)
         .arg(&table)
-        .args(["--hours", "4", "--draws", "16", "--seed", "5", "--threads", "2", "--json", "--plot"])
+        .args([
+            "--hours",
+            "4",
+            "--draws",
+            "16",
+            "--seed",
+            "5",
+            "--threads",
+            "2",
+            "--json",
+            "--plot",
+        ])
         .arg(&svg)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["spec"]["draws"], 16);
     assert_eq!(v["spec"]["seed"], 5);
-    assert_eq!(v["spec"]["month"], 5, "the month from the case's provenance");
+    assert_eq!(
+        v["spec"]["month"], 5,
+        "the month from the case's provenance"
+    );
     assert_eq!(v["spec"]["percentile"], 99.865);
     let rho = v["rho_t"].as_f64().unwrap();
     assert!((rho - (-4.0f64 / 60.0).exp()).abs() < 1e-15);
@@ -510,7 +583,10 @@ fn protect_command_checks_a_designed_table_on_its_balloon() {
         .iter()
         .map(|i| i["indicator"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["q_alpha_total_pa_deg", "q_beta_pa_deg", "alpha_total_deg"]);
+    assert_eq!(
+        names,
+        ["q_alpha_total_pa_deg", "q_beta_pa_deg", "alpha_total_deg"]
+    );
     assert_eq!(v["indicators"][0]["peaks"].as_array().unwrap().len(), 16);
     let word = v["verdict"].as_str().unwrap();
     assert!(word == "GO" || word == "NO-GO");
