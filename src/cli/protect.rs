@@ -13,8 +13,7 @@ use clap::Args;
 use crate::engine::flight::verdict::{LoadLimits, Verdict};
 use crate::engine::models::case::Case;
 use crate::engine::montecarlo::protection::{
-    combined_verdict, protect, ProtectionResult, ProtectionSpec, DEFAULT_DRAWS,
-    DEFAULT_PERCENTILE,
+    combined_verdict, protect, ProtectionResult, ProtectionSpec, DEFAULT_DRAWS, DEFAULT_PERCENTILE,
 };
 use crate::engine::reference::MissionData;
 use crate::plot;
@@ -225,10 +224,7 @@ pub fn run(args: ProtectArgs) -> Result<()> {
     let wall_s = t0.elapsed().as_secs_f64();
     if let Some(p) = &args.plot {
         let svg = plot::protection::protection_svg(
-            &format!(
-                "Statistical load check: {} h to launch",
-                result.spec.hours
-            ),
+            &format!("Statistical load check: {} h to launch", result.spec.hours),
             &result,
         );
         std::fs::write(p, svg).with_context(|| format!("writing {}", p.display()))?;

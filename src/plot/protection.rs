@@ -44,7 +44,16 @@ const LIMIT_COLOR: &str = "#c0392b";
 
 /// How each indicator is shown: panel id, title, axis label, unit shown,
 /// decimals, scale (value shown = value / scale).
-fn presentation(indicator: &str) -> (&'static str, &'static str, &'static str, &'static str, usize, f64) {
+fn presentation(
+    indicator: &str,
+) -> (
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    usize,
+    f64,
+) {
     match indicator {
         "q_alpha_total_pa_deg" => (
             "q_alpha_t",
@@ -139,7 +148,10 @@ fn indicator_panel(
     );
     panel.frame(
         svg,
-        &format!("{title} ({range_text}; {} draws, {k} bins)", ind.peaks.len()),
+        &format!(
+            "{title} ({range_text}; {} draws, {k} bins)",
+            ind.peaks.len()
+        ),
     );
     // The region over the limit, shaded (behind the bars).
     let (x_limit, _) = panel.map(ind.limit / scale, panel.ya.min);
@@ -209,7 +221,11 @@ fn indicator_panel(
             "percentile",
             format!(r#" data-percentile="{}""#, percentile_name(percentile)),
             v,
-            format!("{} {:.decimals$} {unit}", percentile_name(percentile), v / scale),
+            format!(
+                "{} {:.decimals$} {unit}",
+                percentile_name(percentile),
+                v / scale
+            ),
             r##"stroke="#222222" stroke-width="1.5" stroke-dasharray="6,3""##.to_string(),
         ));
     }
@@ -322,9 +338,9 @@ pub fn protection_svg(title: &str, result: &ProtectionResult) -> String {
         verdict.push_str(&format!("; failed: {}", result.failed.join(", ")));
     }
     svg.text(
-        920.0,
-        76.0,
-        "end",
+        90.0,
+        78.0,
+        "start",
         &format!(
             r#" class="verdict" data-verdict="{word}" font-size="13" font-weight="bold" fill="{}""#,
             if result.verdict == Verdict::Go {

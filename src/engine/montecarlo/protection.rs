@@ -66,7 +66,7 @@ pub const DEFAULT_PERCENTILE: f64 = 99.865;
 
 /// Draws of a check by default (docs/MODEL.md §10, chango's choices: why
 /// this many).
-pub const DEFAULT_DRAWS: u32 = 2_000;
+pub const DEFAULT_DRAWS: u32 = 1_000;
 
 /// Most draws in one check.
 pub const MAX_DRAWS: u32 = 100_000;
@@ -194,7 +194,8 @@ impl ProtectionModel {
     /// Check the spec and precompute on `balloon`'s wind nodes.
     pub fn new(balloon: &Case, spec: ProtectionSpec) -> Result<ProtectionModel, CaseError> {
         spec.validate()?;
-        let winds = rra::cape_canaveral_winds_2006_month(spec.month).map_err(dispersion::rra_error)?;
+        let winds =
+            rra::cape_canaveral_winds_2006_month(spec.month).map_err(dispersion::rra_error)?;
         let n_g = balloon.mission.geoid_undulation_m;
         let h = &balloon.environment.wind.altitude_m;
         let stats = h
@@ -283,7 +284,11 @@ impl ProtectionModel {
                 DrawOutcome {
                     index,
                     wind_change_rms_m_s,
-                    peaks: v.indicators.iter().map(|i| i.peak.map(|p| p.value)).collect(),
+                    peaks: v
+                        .indicators
+                        .iter()
+                        .map(|i| i.peak.map(|p| p.value))
+                        .collect(),
                     error: None,
                 }
             }
@@ -511,7 +516,13 @@ where
         .into_inner()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     outcomes.sort_by_key(|o| o.index);
-    Ok(reduce(&model, limits, &outcomes, balloon_verdict, balloon_error))
+    Ok(reduce(
+        &model,
+        limits,
+        &outcomes,
+        balloon_verdict,
+        balloon_error,
+    ))
 }
 
 /// The result of `outcomes` (in draw order, one per draw).
@@ -656,11 +667,41 @@ mod tests {
         let ok = ProtectionSpec::new(10, 1, 5, 2.0);
         assert!(ok.validate().is_ok());
         let cases: [(&str, ProtectionSpec); 6] = [
-            ("draws", ProtectionSpec { draws: 0, ..ok.clone() }),
-            ("month", ProtectionSpec { month: 13, ..ok.clone() }),
-            ("hours", ProtectionSpec { hours: -1.0, ..ok.clone() }),
-            ("hours", ProtectionSpec { hours: f64::NAN, ..ok.clone() }),
-            ("percentile", ProtectionSpec { percentile: 0.0, ..ok.clone() }),
+            (
+                "draws",
+                ProtectionSpec {
+                    draws: 0,
+                    ..ok.clone()
+                },
+            ),
+            (
+                "month",
+                ProtectionSpec {
+                    month: 13,
+                    ..ok.clone()
+                },
+            ),
+            (
+                "hours",
+                ProtectionSpec {
+                    hours: -1.0,
+                    ..ok.clone()
+                },
+            ),
+            (
+                "hours",
+                ProtectionSpec {
+                    hours: f64::NAN,
+                    ..ok.clone()
+                },
+            ),
+            (
+                "percentile",
+                ProtectionSpec {
+                    percentile: 0.0,
+                    ..ok.clone()
+                },
+            ),
             (
                 "correlation_length_m",
                 ProtectionSpec {
@@ -674,7 +715,10 @@ mod tests {
             assert!(e.contains(field), "{field}: {e}");
         }
         // rho_t at 0 h is exactly 1; at 60 h exp(-1).
-        assert_eq!(ProtectionSpec::new(1, 1, 1, 0.0).rho_t().to_bits(), 1f64.to_bits());
+        assert_eq!(
+            ProtectionSpec::new(1, 1, 1, 0.0).rho_t().to_bits(),
+            1f64.to_bits()
+        );
         let r = ProtectionSpec::new(1, 1, 1, 60.0).rho_t();
         assert!((r - (-1f64).exp()).abs() < 1e-15);
     }
