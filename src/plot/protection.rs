@@ -26,7 +26,8 @@
 //! in Pa·deg, as in the result). The bins are the Monte Carlo peak
 //! histograms' (equal width over the draws' peaks, Freedman–Diaconis held
 //! to 5..=40); the x axis also holds the limit, the percentile and the
-//! balloon's peak, so every marker is on the page.
+//! balloon's peak, so every marker is on the page, with a margin on the
+//! right.
 
 use super::montecarlo::{bins, percent_floor};
 use super::range;
@@ -127,6 +128,9 @@ fn indicator_panel(
         xs.extend([lo, edges_hi]);
     }
     let (xlo, xhi) = range(xs.iter().map(|v| v / scale));
+    // A margin on the right so that a limit at the largest value is not
+    // drawn on the frame, and the region over it shows.
+    let xhi = xhi + 0.04 * (xhi - xlo).max(f64::MIN_POSITIVE);
     let top = counts.iter().copied().max().unwrap_or(0);
     let panel = Panel {
         x: 90.0,

@@ -17,6 +17,10 @@
 //! [`run_cases`] spreads indices over threads; [`Summary::of`] reduces the
 //! outcomes. The statistical models and their defaults are documented in
 //! [`dispersion`].
+//!
+//! [`protection`] is the statistical load check of the launch day: a table
+//! flown on wind changes drawn from a balloon's measured wind with the
+//! second-wind model and generators of the sets (stream 8 of its own).
 
 pub mod dispersion;
 pub mod protection;
