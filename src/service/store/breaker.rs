@@ -8,7 +8,10 @@
 //!
 //! - a call that has not answered within [`SUSPECT_AFTER`] races a fresh
 //!   connection to the server (a handshake and `SELECT 1`, bounded by
-//!   [`REACH_TIMEOUT`]); if that fails first, the store is *down*: the call
+//!   [`REACH_TIMEOUT`]); if the server refuses or fails it, the store is
+//!   *down* (a look that only runs out of time proves nothing on a loaded
+//!   machine, so the call is then waited for: a server that hangs without
+//!   refusing is bounded by the acquire and statement timeouts, not here): the call
 //!   is dropped (a transaction rolls back) and answered
 //!   [`StoreUnavailable`];
 //! - while down, every call is answered [`StoreUnavailable`] at once, and
@@ -102,7 +105,10 @@ impl Breaker {
             r = &mut call => r,
             reach = reach(&inner.url) => match reach {
                 Ok(()) => call.await,
-                Err(reason) => {
+                // A look that only ran out of time proves nothing (a loaded
+                // machine opens connections slowly): the call is waited for.
+                Err(Reach::Slow(_)) => call.await,
+                Err(Reach::Refused(reason)) => {
                     Inner::mark_down(inner, reason.clone());
                     Err(inner.unavailable(&reason))
                 }
@@ -154,7 +160,7 @@ impl Inner {
                         }
                         break;
                     }
-                    Err(reason) => {
+                    Err(Reach::Slow(reason) | Reach::Refused(reason)) => {
                         if let Some(d) =
                             this.down.lock().unwrap_or_else(|e| e.into_inner()).as_mut()
                         {
@@ -170,7 +176,15 @@ impl Inner {
 
 /// A fresh connection to the server answers `SELECT 1` within
 /// [`REACH_TIMEOUT`].
-async fn reach(url: &str) -> Result<(), String> {
+/// Why a look at the server failed.
+enum Reach {
+    /// It did not finish within [`REACH_TIMEOUT`] (no proof of an outage).
+    Slow(String),
+    /// The server refused or failed the connection: it is gone.
+    Refused(String),
+}
+
+async fn reach(url: &str) -> Result<(), Reach> {
     use sqlx::Connection;
     let look = async {
         let mut c = sqlx::PgConnection::connect(url)
@@ -185,11 +199,11 @@ async fn reach(url: &str) -> Result<(), String> {
         r
     };
     match tokio::time::timeout(REACH_TIMEOUT, look).await {
-        Ok(r) => r,
-        Err(_) => Err(format!(
+        Ok(r) => r.map_err(Reach::Refused),
+        Err(_) => Err(Reach::Slow(format!(
             "no connection within {} ms",
             REACH_TIMEOUT.as_millis()
-        )),
+        ))),
     }
 }
 
