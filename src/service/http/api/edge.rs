@@ -434,7 +434,7 @@ mod tests {
 
     #[test]
     fn the_nearest_route_is_suggested() {
-        let routes = super::routes();
+        let routes = crate::service::http::api::routes();
         assert_eq!(
             nearest_route("POST", "/v1/launches/l1/design", &routes).as_deref(),
             Some("/v1/launches/l1/designs")
