@@ -990,6 +990,28 @@ paths:
       responses:
         "303": { description: "To /login; the cookie cleared." }
         "403": { description: "The CSRF token does not match: the session stays." }
+  /static/ops.js:
+    get:
+      tags: [board]
+      summary: The operations page's script (records each inline plot's decoded size in the DOM).
+      security: []
+      responses:
+        "200":
+          description: The script.
+          content:
+            text/javascript:
+              schema: { type: string }
+  /static/board.js:
+    get:
+      tags: [board]
+      summary: The board's script (polls the live part; same origin, so the pages need no inline script).
+      security: []
+      responses:
+        "200":
+          description: The script.
+          content:
+            text/javascript:
+              schema: { type: string }
 
 components:
   securitySchemes:

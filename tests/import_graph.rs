@@ -458,6 +458,7 @@ fn allowed(from: &str) -> &'static [&'static str] {
 const API_SHARED: &[&str] = &[
     "src/service/http/api/mod.rs",
     "src/service/http/api/atmosphere.rs",
+    "src/service/http/api/board_data.rs",
     "src/service/http/api/embed.rs",
     "src/service/http/api/fit_lookup.rs",
     "src/service/http/api/job_view.rs",
@@ -466,15 +467,6 @@ const API_SHARED: &[&str] = &[
     "src/service/http/api/version_body.rs",
     "src/service/http/api/versions.rs",
 ];
-
-/// The one route family that uses another, and why: the ops page shows the
-/// board's launch overview (`board::overview_html`, built from the board's
-/// data). It moves down with the board's data when the board's data
-/// assembly is split from its view (issue 23, the templates).
-const API_EXCEPTIONS: &[(&str, &str)] = &[(
-    "src/service/http/api/ops.rs",
-    "src/service/http/api/board.rs",
-)];
 
 fn layer_breaches(g: &BTreeMap<String, BTreeSet<String>>) -> Vec<String> {
     let mut out = Vec::new();
@@ -498,7 +490,6 @@ fn layer_breaches(g: &BTreeMap<String, BTreeSet<String>>) -> Vec<String> {
                 && to.starts_with(api)
                 && !API_SHARED.contains(&from.as_str())
                 && !API_SHARED.contains(&to.as_str())
-                && !API_EXCEPTIONS.contains(&(from.as_str(), to.as_str()))
             {
                 out.push(format!("{from} -> {to}: a route family never imports another (move the shared item down)"));
             }

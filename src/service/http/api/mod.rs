@@ -4,9 +4,10 @@
 
 mod atmosphere;
 mod board;
+pub(crate) mod board_data;
 mod chi_tables;
 mod designs;
-mod embed;
+pub(crate) mod embed;
 mod fit_lookup;
 mod fits;
 mod health;
@@ -170,6 +171,9 @@ fn open_routes() -> Routes {
         .get("/login", board::login_form)
         .post("/login", board::login)
         .post("/logout", board::logout)
+        // The pages' script: no secret in it, the same for everyone.
+        .get("/static/board.js", board::board_js)
+        .get("/static/ops.js", ops::ops_js)
 }
 
 /// The pages: a bearer token or a browser session (`auth::require_page`).

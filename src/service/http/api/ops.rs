@@ -3,21 +3,24 @@
 //! progress, every launch's versions newest first, and the latest
 //! version's plots inline. Server-rendered HTML with no external assets
 //! (the plots are embedded as `data:` URIs, so they show with a reader
-//! token in the page request alone); it refreshes itself.
-
-use std::fmt::Write as _;
+//! token in the page request alone); it refreshes itself. The view is
+//! maud's `html!` (every value escaped); the overview of the launches is
+//! `http::pages::overview`, from the board's data.
 
 use axum::extract::State;
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
+use maud::{html, Markup, PreEscaped, DOCTYPE};
 use serde_json::Value;
 
+use super::board_data::board_data;
 use super::embed::data_uri;
 use super::table_figure::table_svg;
 use super::AppState;
-use crate::plot::svg::esc;
 use crate::service::domain::error::AppError;
-use crate::service::store::JobState;
+use crate::service::http::pages::html_response;
+use crate::service::http::pages::overview::overview;
+use crate::service::store::{JobState, VersionSummary};
 use crate::service::work::cache::version_url;
 
 /// Seconds between the page's reloads.
@@ -58,19 +61,69 @@ fn busy_text(busy: usize, chunks: usize) -> String {
     }
 }
 
+/// One job in flight on the operations page.
+struct FlightLine {
+    launch: String,
+    balloon: String,
+    id: String,
+    state: String,
+    progress: String,
+    accepted: String,
+    chunk: bool,
+}
+
+/// One launch's versions and its latest table's figure.
+struct LaunchView {
+    launch: String,
+    versions: Vec<VersionSummary>,
+    figure: Option<Result<TableFigure, String>>,
+}
+
+/// The latest version's table plot, over the one before it.
+struct TableFigure {
+    latest: i64,
+    previous: Option<String>,
+    svg: String,
+}
+
+fn version_row(l: &str, v: &VersionSummary) -> Markup {
+    let s: Value = serde_json::from_str(&v.summary).unwrap_or(Value::Null);
+    let url = version_url(l, v.version);
+    html! {
+        tr class="version" data-version=(v.version) {
+            td { a href=(url) { (v.version) } }
+            td { (v.balloon_id) }
+            td { (fmt_num(&s["pmbt_f"], 1)) }
+            td { (v.created_at) }
+            td {
+                @match s["converged"].as_bool() {
+                    Some(true) => { span class="ok" { "converged" } " (" (s["iterations"]) " it.)" }
+                    Some(false) => {
+                        span class="bad" { "NOT converged" } " (" (s["reason"].as_str().unwrap_or("?")) ")"
+                    }
+                    None => { "—" }
+                }
+            }
+            td { (fmt_sci(&s["separation_errors"]["altitude_rate_m_s"])) }
+            td { (fmt_sci(&s["separation_errors"]["heading_deg"])) }
+            td class="sha" { (v.sha256) }
+            td {
+                a href={ (url) "/plot.svg" } { "table" } " · "
+                a href={ (url) "/winds.svg" } { "winds" } " · "
+                a href={ (url) "/design-space.svg" } { "design space" }
+            }
+        }
+    }
+}
+
 /// `GET /`: the operations page.
 pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
-    let mut h = String::new();
-    let _ = writeln!(
-        h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
-         <meta http-equiv=\"refresh\" content=\"{REFRESH_S}\">\
-         <title>chango operations</title><style>{STYLE}</style></head><body>\n\
-         <h1>chango operations</h1>"
-    );
     // The launch-day boards first: each launch's verdict now.
     let launches = st.store.list_launches().await?;
-    h.push_str(&super::board::overview_html(&st, &launches).await?);
+    let mut boards = Vec::with_capacity(launches.len());
+    for l in &launches {
+        boards.push(board_data(&st, l).await?);
+    }
     // Work in flight: design jobs (below) and this process's Monte Carlo
     // chunks, which keep workers busy too.
     let chunks = st.montecarlo.running_chunks();
@@ -79,30 +132,15 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
     let store_ok = st.store.ping().await.is_ok();
     let (alive, workers) = (st.pool.alive(), st.pool.workers());
     let ready = store_ok && alive == workers && !st.missions.is_empty();
-    let _ = writeln!(
-        h,
-        "<section id=\"health\"><h2>Health</h2><p class=\"{}\" id=\"ready\">{}</p>\
-         <table><tr><th>store</th><td>{}</td></tr>\
-         <tr><th>design workers</th><td>{alive} of {workers} alive, {}</td></tr>\
-         <tr><th>queue depth</th><td>{}</td></tr>\
-         <tr><th>missions</th><td>{}</td></tr></table></section>",
-        if ready { "ok" } else { "bad" },
-        if ready { "ready" } else { "NOT ready" },
-        if store_ok { "reachable" } else { "UNREACHABLE" },
-        busy_text(st.pool.busy(), chunk_workers),
-        st.pool.queue().depth(),
-        st.missions.len(),
-    );
+    let busy = busy_text(st.pool.busy(), chunk_workers);
+    let depth = st.pool.queue().depth();
     // Jobs in flight.
-    h.push_str("<section id=\"jobs\"><h2>Jobs in flight</h2>\n");
-    let mut in_flight = 0;
-    let mut rows = String::new();
+    let mut flight = Vec::new();
     for l in &launches {
         for j in st.store.list_jobs(l).await? {
             if !matches!(j.state, JobState::Queued | JobState::Running) {
                 continue;
             }
-            in_flight += 1;
             let p = st.pool.live().progress(j.id).or(j.progress);
             let progress = match p {
                 Some(p) => format!(
@@ -111,20 +149,18 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
                 ),
                 None => "—".to_string(),
             };
-            let _ = writeln!(
-                rows,
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                esc(l),
-                esc(&j.balloon_id),
-                j.id,
-                j.state.as_str(),
-                esc(&progress),
-                esc(&j.created_at)
-            );
+            flight.push(FlightLine {
+                launch: l.clone(),
+                balloon: j.balloon_id.clone(),
+                id: j.id.to_string(),
+                state: j.state.as_str().to_string(),
+                progress,
+                accepted: j.created_at.clone(),
+                chunk: false,
+            });
         }
     }
     for (set, n) in &chunks {
-        in_flight += 1;
         let progress = match st.store.get_mc_set(*set).await? {
             Some(r) => format!(
                 "{} of {} cases, {} of {} chunks",
@@ -132,113 +168,145 @@ pub async fn page(State(st): State<AppState>) -> Result<Response, AppError> {
             ),
             None => "—".to_string(),
         };
-        let _ = writeln!(
-            rows,
-            "<tr class=\"mc-chunk\"><td>—</td><td>Monte Carlo set</td><td>{set}</td>\
-             <td>running ({n} chunk{} here)</td><td>{}</td><td>—</td></tr>",
-            if *n == 1 { "" } else { "s" },
-            esc(&progress)
-        );
+        flight.push(FlightLine {
+            launch: "—".into(),
+            balloon: "Monte Carlo set".into(),
+            id: set.to_string(),
+            state: format!("running ({n} chunk{} here)", if *n == 1 { "" } else { "s" }),
+            progress,
+            accepted: "—".into(),
+            chunk: true,
+        });
     }
-    if in_flight == 0 {
-        h.push_str("<p>none</p>\n");
-    } else {
-        let _ = writeln!(
-            h,
-            "<table><tr><th>launch</th><th>balloon</th><th>job</th><th>state</th>\
-             <th>progress</th><th>accepted</th></tr>\n{rows}</table>"
-        );
-    }
-    h.push_str("</section>\n<section id=\"launches\"><h2>Launches</h2>\n");
-    if launches.is_empty() {
-        h.push_str("<p>no launches yet</p>\n");
-    }
+    // Every launch's versions, and its latest table over the one before.
+    let mut views = Vec::with_capacity(launches.len());
     for l in &launches {
         let versions = st.store.list_versions(l).await?;
-        let _ = writeln!(h, "<h3 id=\"launch-{0}\">{0}</h3>", esc(l));
-        if versions.is_empty() {
-            h.push_str("<p>no Chi Table yet</p>\n");
-            continue;
-        }
-        h.push_str(
-            "<table class=\"versions\"><tr><th>version</th><th>balloon</th><th>PMBT [°F]</th>\
-             <th>created</th><th>convergence</th><th>hdot error [m/s]</th>\
-             <th>heading error [deg]</th><th>SHA-256 (flight table CSV)</th><th>plots</th></tr>\n",
-        );
-        for v in &versions {
-            let s: Value = serde_json::from_str(&v.summary).unwrap_or(Value::Null);
-            let converged = match s["converged"].as_bool() {
-                Some(true) => format!(
-                    "<span class=\"ok\">converged</span> ({} it.)",
-                    s["iterations"]
-                ),
-                Some(false) => format!(
-                    "<span class=\"bad\">NOT converged</span> ({})",
-                    esc(s["reason"].as_str().unwrap_or("?"))
-                ),
-                None => "—".to_string(),
-            };
-            let url = version_url(l, v.version);
-            let _ = writeln!(
-                h,
-                "<tr class=\"version\" data-version=\"{ver}\"><td><a href=\"{url}\">{ver}</a></td>\
-                 <td>{balloon}</td><td>{pmbt}</td><td>{created}</td><td>{converged}</td>\
-                 <td>{eh}</td><td>{ep}</td><td class=\"sha\">{sha}</td>\
-                 <td><a href=\"{url}/plot.svg\">table</a> · <a href=\"{url}/winds.svg\">winds</a> · \
-                 <a href=\"{url}/design-space.svg\">design space</a></td></tr>",
-                ver = v.version,
-                balloon = esc(&v.balloon_id),
-                pmbt = fmt_num(&s["pmbt_f"], 1),
-                created = esc(&v.created_at),
-                eh = fmt_sci(&s["separation_errors"]["altitude_rate_m_s"]),
-                ep = fmt_sci(&s["separation_errors"]["heading_deg"]),
-                sha = esc(&v.sha256),
-            );
-        }
-        h.push_str("</table>\n");
-        // The latest version's table, over the one before it if any.
-        let latest = versions[0].version;
-        let previous = versions.get(1).map(|p| p.version.to_string());
-        match table_svg(&st, l, &latest.to_string(), previous.as_deref()).await {
-            Ok(svg) => {
-                let _ = writeln!(
-                    h,
-                    "<figure><img class=\"plot\" id=\"table-plot-{id}\" alt=\"Chi Table of {id} v{latest}\" \
-                     width=\"960\" height=\"780\" src=\"{src}\"><figcaption>Chi Table v{latest}{cmp}</figcaption></figure>",
-                    id = esc(l),
-                    src = data_uri(&svg),
-                    cmp = previous
-                        .as_ref()
-                        .map(|p| format!(" (dashed: v{p})"))
-                        .unwrap_or_default(),
-                );
+        let figure = match versions.first() {
+            None => None,
+            Some(latest) => {
+                let latest = latest.version;
+                let previous = versions.get(1).map(|p| p.version.to_string());
+                Some(
+                    match table_svg(&st, l, &latest.to_string(), previous.as_deref()).await {
+                        Ok(svg) => Ok(TableFigure {
+                            latest,
+                            previous,
+                            svg,
+                        }),
+                        Err(e) => Err(e.to_string()),
+                    },
+                )
             }
-            Err(e) => {
-                let _ = writeln!(
-                    h,
-                    "<p class=\"bad\">table plot unavailable: {}</p>",
-                    esc(&e.to_string())
-                );
-            }
-        }
+        };
+        views.push(LaunchView {
+            launch: l.clone(),
+            versions,
+            figure,
+        });
     }
-    // Record each inline image's decoded size in the DOM (a headless
-    // browser's --dump-dom shows it; nothing is fetched).
-    h.push_str(
-        "</section>\n<script>window.addEventListener('load',function(){\
-         document.querySelectorAll('img.plot').forEach(function(i){\
-         i.setAttribute('data-natural-size',i.naturalWidth+'x'+i.naturalHeight);\
-         i.setAttribute('data-complete',String(i.complete));});});</script>\n\
-         </body></html>\n",
-    );
-    let mut r = (StatusCode::OK, h).into_response();
+    let page = html! {
+        (DOCTYPE)
+        html lang="en" {
+            head {
+                meta charset="utf-8";
+                meta http-equiv="refresh" content=(REFRESH_S);
+                title { "chango operations" }
+                style { (PreEscaped(STYLE)) }
+            }
+            body {
+                h1 { "chango operations" }
+                (overview(&boards))
+                section id="health" {
+                    h2 { "Health" }
+                    p class=(if ready { "ok" } else { "bad" }) id="ready" {
+                        (if ready { "ready" } else { "NOT ready" })
+                    }
+                    table {
+                        tr { th { "store" } td { (if store_ok { "reachable" } else { "UNREACHABLE" }) } }
+                        tr { th { "design workers" } td { (alive) " of " (workers) " alive, " (busy) } }
+                        tr { th { "queue depth" } td { (depth) } }
+                        tr { th { "missions" } td { (st.missions.len()) } }
+                    }
+                }
+                section id="jobs" {
+                    h2 { "Jobs in flight" }
+                    @if flight.is_empty() {
+                        p { "none" }
+                    } @else {
+                        table {
+                            tr { th { "launch" } th { "balloon" } th { "job" } th { "state" } th { "progress" } th { "accepted" } }
+                            @for f in &flight {
+                                tr class=[f.chunk.then_some("mc-chunk")] {
+                                    td { (f.launch) } td { (f.balloon) } td { (f.id) } td { (f.state) }
+                                    td { (f.progress) } td { (f.accepted) }
+                                }
+                            }
+                        }
+                    }
+                }
+                section id="launches" {
+                    h2 { "Launches" }
+                    @if views.is_empty() { p { "no launches yet" } }
+                    @for v in &views {
+                        h3 id={ "launch-" (v.launch) } { (v.launch) }
+                        @if v.versions.is_empty() {
+                            p { "no Chi Table yet" }
+                        } @else {
+                            table class="versions" {
+                                tr {
+                                    th { "version" } th { "balloon" } th { "PMBT [°F]" } th { "created" }
+                                    th { "convergence" } th { "hdot error [m/s]" } th { "heading error [deg]" }
+                                    th { "SHA-256 (flight table CSV)" } th { "plots" }
+                                }
+                                @for r in &v.versions { (version_row(&v.launch, r)) }
+                            }
+                        }
+                        @match &v.figure {
+                            Some(Ok(TableFigure { latest, previous, svg })) => {
+                                figure {
+                                    img class="plot" id={ "table-plot-" (v.launch) }
+                                        alt={ "Chi Table of " (v.launch) " v" (latest) }
+                                        width="960" height="780" src=(data_uri(svg));
+                                    figcaption {
+                                        "Chi Table v" (latest)
+                                        @if let Some(p) = previous { " (dashed: v" (p) ")" }
+                                    }
+                                }
+                            }
+                            Some(Err(e)) => { p class="bad" { "table plot unavailable: " (e) } }
+                            None => {}
+                        }
+                    }
+                }
+                // Each inline image's decoded size goes into the DOM (a
+                // headless browser's --dump-dom shows it; nothing is fetched).
+                script src="/static/ops.js" {}
+            }
+        }
+    };
+    Ok(html_response(StatusCode::OK, page))
+}
+
+/// The operations page's script: records each inline image's decoded
+/// size in the DOM (served as `/static/ops.js`: no inline script).
+pub const OPS_JS: &str = "window.addEventListener('load', function () {\n\
+  document.querySelectorAll('img.plot').forEach(function (i) {\n\
+    i.setAttribute('data-natural-size', i.naturalWidth + 'x' + i.naturalHeight);\n\
+    i.setAttribute('data-complete', String(i.complete));\n\
+  });\n\
+});\n";
+
+/// `GET /static/ops.js`.
+pub async fn ops_js() -> Response {
+    let mut r = (StatusCode::OK, OPS_JS).into_response();
     r.headers_mut().insert(
         header::CONTENT_TYPE,
-        HeaderValue::from_static("text/html; charset=utf-8"),
+        HeaderValue::from_static("text/javascript; charset=utf-8"),
     );
     r.headers_mut()
-        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
-    Ok(r)
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    r
 }
 
 #[cfg(test)]

@@ -1,0 +1,383 @@
+//! The launch-day board's view: the page at `/launches/{launch}`, its live
+//! part (polled every [`POLL_S`] seconds from `…/live` by
+//! [`BOARD_JS`], served as `/static/board.js`), and the q·alpha_t trend
+//! drawn as inline SVG. Every value is escaped by `html!`; the wind
+//! figure goes in as a `data:` URI of the SVG this service drew.
+
+use maud::{html, Markup};
+
+use crate::service::http::api::embed::data_uri;
+
+use super::{badge, layout};
+use crate::service::http::api::board_data::{BoardData, Cell, Row};
+use crate::service::http::auth::Caller;
+
+/// Seconds between two polls of the board's live part.
+pub const POLL_S: u32 = 5;
+
+/// The board's script (same origin, no inline script): polls the live
+/// part and swaps it in; on a failed poll it shows the note that the
+/// board could not be updated.
+pub const BOARD_JS: &str = r#"(function () {
+  var live = document.getElementById('live');
+  if (!live) return;
+  var url = location.pathname.replace(/\/$/, '') + '/live';
+  var ms = 1000 * Number(live.getAttribute('data-poll-s') || 5);
+  var n = 0;
+  setInterval(function () {
+    fetch(url, {credentials: 'same-origin', cache: 'no-store'}).then(function (r) {
+      if (!r.ok) throw r.status;
+      return r.text();
+    }).then(function (t) {
+      live.innerHTML = t;
+      n++;
+      live.setAttribute('data-polls', String(n));
+      document.getElementById('stale-note').hidden = true;
+    }).catch(function () {
+      document.getElementById('stale-note').hidden = false;
+    });
+  }, ms);
+})();
+"#;
+
+/// One job in flight as the board lists it.
+#[derive(Debug, Clone)]
+pub struct JobLine {
+    /// Its balloon.
+    pub balloon_id: String,
+    /// `queued` or `running`.
+    pub state: String,
+    /// Its progress, as a person reads it.
+    pub progress: String,
+    /// When it was accepted.
+    pub created_at: String,
+}
+
+/// What the live part shows besides the board's data.
+#[derive(Debug, Clone)]
+pub struct LiveExtras {
+    /// The jobs in flight.
+    pub jobs: Vec<JobLine>,
+    /// The wind-change figure (SVG this service drew), or why it is missing.
+    pub winds: Option<Result<String, String>>,
+    /// When the page was made (RFC 3339).
+    pub now: String,
+}
+
+fn cell(c: Option<&Cell>, what: &str) -> Markup {
+    match c {
+        None => html! { td class="muted" data-cell=(what) { "—" } },
+        Some(c) => html! {
+            td class=(if c.stale { "stale" } else { "" }) data-cell=(what)
+                data-version=(c.version) data-verdict=(c.verdict) {
+                (badge(&c.verdict)) " v" (c.version)
+                @if let Some((p, l, m)) = c.q_alpha {
+                    br;
+                    "q·α" sub { "t" } " " (format!("{:.1}", p / 1000.0)) " of "
+                    (format!("{:.1}", l / 1000.0)) " kPa·deg (" (format!("{m:+.0}")) " %)"
+                }
+                br;
+                span class="muted" { (c.source) "; " (c.detail) }
+            }
+        },
+    }
+}
+
+/// The selected table's q·alpha_t peak per balloon against the limit.
+pub fn q_alpha_svg(d: &BoardData) -> Markup {
+    let points: Vec<(&Row, &Cell, f64, f64)> = d
+        .rows
+        .iter()
+        .filter_map(|r| {
+            let c = r.on_selected.as_ref()?;
+            if c.stale {
+                return None;
+            }
+            let (p, l, _) = c.q_alpha?;
+            Some((r, c, p, l))
+        })
+        .collect();
+    let (w, h) = (1100.0_f64, 380.0_f64);
+    let (x0, x1, y0, y1) = (110.0, w - 30.0, h - 80.0, 30.0);
+    let f1 = |v: f64| format!("{v:.1}");
+    let Some(limit) = points.first().map(|p| p.3) else {
+        return html! {
+            svg xmlns="http://www.w3.org/2000/svg" class="q-alpha" width=(w) height=(h)
+                viewBox={ "0 0 " (w) " " (h) } font-family="sans-serif" font-size="18" role="img" {
+                title { "q·alpha_t peak of the selected table per balloon, against the limit" }
+                rect width=(w) height=(h) fill="#fff" {}
+                text x=(w / 2.0) y=(h / 2.0) text-anchor="middle" {
+                    "no balloon checked against the selected table yet"
+                }
+            }
+        };
+    };
+    let (top, step) = nice_axis(points.iter().map(|p| p.2).fold(limit * 1.2, f64::max));
+    let y = |v: f64| y0 - (v / top) * (y0 - y1);
+    let n = points.len();
+    let x = |i: usize| {
+        if n == 1 {
+            (x0 + x1) / 2.0
+        } else {
+            x0 + 30.0 + (x1 - x0 - 60.0) * i as f64 / (n - 1) as f64
+        }
+    };
+    let ticks = (top / step).round() as u32;
+    let path: Vec<String> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| format!("{:.1},{:.1}", x(i), y(p.2)))
+        .collect();
+    let mid = f1((y0 + y1) / 2.0);
+    html! {
+        svg xmlns="http://www.w3.org/2000/svg" class="q-alpha" width=(w) height=(h)
+            viewBox={ "0 0 " (w) " " (h) } font-family="sans-serif" font-size="18" role="img" {
+            title { "q·alpha_t peak of the selected table per balloon, against the limit" }
+            rect width=(w) height=(h) fill="#fff" {}
+            line x1=(x0) y1=(y0) x2=(x1) y2=(y0) stroke="#333" {}
+            line x1=(x0) y1=(y0) x2=(x0) y2=(y1) stroke="#333" {}
+            text x="20" y=(mid) transform={ "rotate(-90 20 " (mid) ")" } text-anchor="middle" {
+                "q·αt peak [kPa·deg]"
+            }
+            @for k in 0..=ticks {
+                @let v = step * f64::from(k);
+                text x=(f1(x0 - 8.0)) y=(f1(y(v) + 6.0)) text-anchor="end" { (kpa(v)) }
+                line x1=(x0) y1=(f1(y(v))) x2=(x1) y2=(f1(y(v))) stroke="#ddd" {}
+            }
+            line class="limit" data-value=(limit) x1=(x0) y1=(f1(y(limit))) x2=(x1) y2=(f1(y(limit)))
+                stroke="#b00020" stroke-width="3" stroke-dasharray="10,6" {}
+            text x=(f1(x1 - 4.0)) y=(f1(y(limit) - 8.0)) fill="#b00020" text-anchor="end" font-weight="bold" {
+                "limit " (format!("{:.1}", limit / 1000.0)) " kPa·deg"
+            }
+            polyline points=(path.join(" ")) fill="none" stroke="#333" stroke-width="2" {}
+            @for (i, (r, c, p, _)) in points.iter().enumerate() {
+                circle class="peak" data-balloon=(r.job.balloon_id) data-value=(p) data-verdict=(c.verdict)
+                    cx=(f1(x(i))) cy=(f1(y(*p))) r="9"
+                    fill=(if c.verdict == "GO" { "#0a7d20" } else { "#b00020" }) {}
+                text x=(f1(x(i))) y=(f1(y0 + 28.0)) text-anchor="middle" { (r.job.balloon_id) }
+                text x=(f1(x(i))) y=(f1(y(*p) - 16.0)) text-anchor="middle" font-weight="bold" {
+                    (format!("{:.1}", p / 1000.0))
+                }
+            }
+        }
+    }
+}
+
+/// An axis from 0 over `max` [Pa·deg]: its top and tick step, the step
+/// 1, 2, 2.5 or 5 times a power of ten kPa·deg, about four ticks.
+pub fn nice_axis(max: f64) -> (f64, f64) {
+    let max = max.max(1.0);
+    let raw = max / 4.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
+    ((max / step).ceil() * step, step)
+}
+
+/// Pa·deg in kPa·deg, without trailing zeros.
+fn kpa(v: f64) -> String {
+    let s = format!("{:.2}", v / 1000.0);
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// A release time as `YYYY-MM-DD HH:MM:SSZ` (RFC 3339 shortened).
+pub fn short_time(t: &str) -> String {
+    match (t.get(..10), t.get(11..19)) {
+        (Some(d), Some(h)) if t.len() >= 19 => format!("{d} {h}Z"),
+        _ => t.to_string(),
+    }
+}
+
+/// The verdict block.
+fn verdict(d: &BoardData) -> Markup {
+    match d.current() {
+        Some((row, c)) => html! {
+            section id="verdict" class=(if c.verdict == "GO" { "GO" } else { "NO-GO" })
+                data-verdict=(c.verdict) data-version=(c.version) data-balloon=(row.job.balloon_id) {
+                div class="word" { (c.verdict) }
+                div class="what" {
+                    "selected table v" (c.version) " on the newest balloon " (row.job.balloon_id)
+                    " — " (c.detail)
+                }
+            }
+        },
+        None => html! {
+            section id="verdict" class="none" data-verdict="none" {
+                div class="word" { "NO VERDICT" }
+                div class="what" { "no balloon has been flown with a selected table yet" }
+            }
+        },
+    }
+}
+
+/// The selected table and the selection log.
+fn selected(d: &BoardData) -> Markup {
+    html! {
+        section id="selected" {
+            h2 { "Selected table" }
+            @match (&d.selected, &d.selected_summary) {
+                (Some(s), Some(v)) => {
+                    p id="selected-version" data-version=(s.version)
+                        data-source=(if s.selection.is_some() { "selection" } else { "latest" }) {
+                        b { "v" (s.version) } ", designed on balloon " (v.balloon_id) " — "
+                        @match &s.selection {
+                            Some(sel) => {
+                                "selected by " (sel.selected_by) " (" (sel.role) ") at " (sel.created_at)
+                                @if !sel.note.is_empty() { ": “" (sel.note) "”" }
+                            }
+                            None => { "none selected yet: the latest version is in force" }
+                        }
+                    }
+                    p {
+                        "SHA-256 of the flight table: "
+                        b class="sha-head" { (v.sha256.get(..12).unwrap_or(&v.sha256)) "…" }
+                        br;
+                        code id="selected-sha" { (v.sha256) }
+                    }
+                }
+                _ => { p id="selected-version" data-version="" { "no Chi Table yet" } }
+            }
+            @if !d.history.is_empty() {
+                details {
+                    summary { "selection log" }
+                    table class="log" {
+                        tr { th { "#" } th { "version" } th { "by" } th { "at" } th { "SHA-256" } th { "note" } }
+                        @for s in &d.history {
+                            tr {
+                                td { (s.seq) } td { "v" (s.version) }
+                                td { (s.selected_by) " (" (s.role) ")" } td { (s.created_at) }
+                                td class="sha" { (s.chi_table_sha256) } td { (s.note) }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The board's live part (swapped in by the script on every poll).
+pub fn live(d: &BoardData, x: &LiveExtras) -> Markup {
+    let sel_label = d
+        .selected
+        .as_ref()
+        .map(|s| format!("selected table (v{}) on it", s.version))
+        .unwrap_or_else(|| "selected table on it".into());
+    html! {
+        (verdict(d))
+        (selected(d))
+        section id="timeline" {
+            h2 { "Balloons" }
+            table {
+                tr { th { "balloon" } th { "released" } th { "design job" } th { (sel_label) } th { "its own design" } }
+                @for r in d.rows.iter().rev() {
+                    tr class="balloon" data-balloon=(r.job.balloon_id) {
+                        td { b { (r.job.balloon_id) } }
+                        td { (short_time(&r.release_time)) }
+                        td { (r.job.state.as_str()) }
+                        (cell(r.on_selected.as_ref(), "selected"))
+                        (cell(r.own.as_ref(), "own"))
+                    }
+                }
+            }
+        }
+        section id="q-alpha" {
+            h2 { "q·α" sub { "t" } " peak of the selected table, balloon by balloon" }
+            (q_alpha_svg(d))
+        }
+        @match &x.winds {
+            Some(Ok(svg)) => {
+                section id="winds" {
+                    h2 { "Wind change" }
+                    img class="plot" id="winds-plot" width="960" height="720"
+                        alt="winds of the newest balloon and of the selected table's design balloon"
+                        src=(data_uri(svg));
+                }
+            }
+            Some(Err(e)) => { section id="winds" { p class="err" { "wind plot unavailable: " (e) } } }
+            None => {}
+        }
+        section id="jobs" {
+            h2 { "Jobs in flight" }
+            @if x.jobs.is_empty() {
+                p { "none" }
+            } @else {
+                table {
+                    tr { th { "balloon" } th { "state" } th { "progress" } th { "accepted" } }
+                    @for j in &x.jobs {
+                        tr class="job" { td { (j.balloon_id) } td { (j.state) } td { (j.progress) } td { (j.created_at) } }
+                    }
+                }
+            }
+        }
+        p class="muted" id="as-of" { "as of " (x.now) " · versions: " (d.versions.len()) }
+    }
+}
+
+/// The designer's selection form, or the reader's note.
+fn select_form(d: &BoardData, caller: &Caller) -> Markup {
+    if caller.role < crate::service::http::auth::Role::Designer {
+        return html! {
+            section id="select" {
+                p class="muted" id="reader-note" { "Selecting the table that will fly needs a designer token." }
+            }
+        };
+    }
+    let newest = d.versions.first().map(|v| v.version).unwrap_or(1);
+    html! {
+        section id="select" {
+            h2 { "Select the table that will fly" }
+            form id="select-form" method="post" action={ "/launches/" (d.launch) "/selection" } {
+                input type="hidden" name="csrf" value=(caller.csrf.as_deref().unwrap_or(""));
+                label { "version " input id="select-version" name="version" type="number" min="1" value=(newest) required; }
+                " "
+                label { "note " input id="select-note" name="note" size="40" maxlength="2000"; }
+                " "
+                button id="select-button" { "Select" }
+            }
+        }
+    }
+}
+
+/// The whole board.
+pub fn page(d: &BoardData, caller: &Caller, live_part: Markup) -> Markup {
+    let l = &d.launch;
+    layout(
+        &format!("{l} — launch-day board"),
+        Some(caller),
+        html! {
+            p {
+                a href="/" { "all launches" } " · "
+                a href={ "/v1/launches/" (l) "/chi-tables/selected?format=csv" } { "selected table CSV" }
+            }
+            div id="live" data-poll-s=(POLL_S) { (live_part) }
+            (select_form(d, caller))
+            p id="stale-note" class="err" hidden {
+                "the board could not be updated (signed out, or the service is down): reload"
+            }
+            script src="/static/board.js" {}
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{kpa, nice_axis, short_time};
+
+    #[test]
+    fn axes_have_round_ticks() {
+        // 48 kPa·deg: raw step 12 -> 20 (the next of 1, 2, 2.5, 5 x 10^k), top 60.
+        assert_eq!(nice_axis(48_000.0), (60_000.0, 20_000.0));
+        assert_eq!(nice_axis(10_000.0), (10_000.0, 2_500.0));
+        assert_eq!(kpa(12_500.0), "12.5");
+        assert_eq!(kpa(40_000.0), "40");
+        assert_eq!(
+            short_time("1999-05-04T00:00:00.000000Z"),
+            "1999-05-04 00:00:00Z"
+        );
+        assert_eq!(short_time("soon"), "soon");
+    }
+}

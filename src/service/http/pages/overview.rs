@@ -1,0 +1,46 @@
+//! The launches with their verdict now: the overview at the top of the
+//! operations page, from each launch's board data.
+
+use maud::{html, Markup};
+
+use super::badge;
+use crate::service::http::api::board_data::BoardData;
+
+/// The overview table of `boards` (one per launch, in listing order).
+pub fn overview(boards: &[BoardData]) -> Markup {
+    html! {
+        section id="boards" {
+            h2 { "Launch-day boards" }
+            table {
+                tr { th { "launch" } th { "verdict now" } th { "selected table" } th { "newest balloon" } }
+                @if boards.is_empty() {
+                    tr { td colspan="4" { "no launches yet" } }
+                }
+                @for d in boards {
+                    tr class="launch" data-launch=(d.launch) {
+                        td { a href={ "/launches/" (d.launch) } { (d.launch) } }
+                        @match d.current() {
+                            Some((_, c)) => { td { (badge(&c.verdict)) } }
+                            None => { td { (badge("none")) } }
+                        }
+                        td {
+                            @match &d.selected {
+                                Some(s) => {
+                                    "v" (s.version)
+                                    @if s.selection.is_none() { " (latest; none selected)" }
+                                }
+                                None => { "—" }
+                            }
+                        }
+                        td {
+                            @match d.current() {
+                                Some((r, _)) => { (r.job.balloon_id) }
+                                None => { "—" }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
