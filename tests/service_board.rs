@@ -17,6 +17,35 @@ use serde_json::{json, Value};
 
 const DESIGN_LIMIT: Duration = Duration::from_secs(240);
 const LAUNCH: &str = "artemis-board";
+/// A note that would open an element if it were not escaped.
+const XSS: &str = "\"><img src=x onerror=alert(1)><script>alert(1)</script>";
+
+/// The value of attribute `name` in the tag that `tag` starts inside.
+fn attr<'a>(tag: &'a str, name: &str) -> &'a str {
+    let end = tag.find('>').unwrap();
+    let at = tag[..end]
+        .find(&format!(" {name}=\""))
+        .unwrap_or_else(|| panic!("no {name} in {}", &tag[..end]));
+    let v = &tag[at + name.len() + 3..end];
+    &v[..v.find('"').unwrap()]
+}
+
+/// A `data:` URI's percent-encoded payload, decoded.
+fn percent_decode(s: &str) -> String {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' {
+            out.push(u8::from_str_radix(&s[i + 1..i + 3], 16).unwrap());
+            i += 3;
+        } else {
+            out.push(b[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).unwrap()
+}
 
 async fn post_and_wait(app: &TestApp, body: &Value) -> Value {
     let (s, job) = app
@@ -248,6 +277,37 @@ async fn every_balloon_is_checked_against_the_selected_table() {
     assert!(html.contains("class=\"q-alpha\""));
     assert!(html.contains(&format!("class=\"limit\" data-value=\"{}\"", qa.limit)));
     assert!(html.contains("id=\"winds-plot\""));
+    // The wind-change figure is legible at the board's scale: its smallest
+    // text, times the width it is shown at over its own, is 14 px or more.
+    let img = &html[html.find("id=\"winds-plot\"").unwrap()..];
+    let shown_w: f64 = attr(img, "width").parse().unwrap();
+    let svg = percent_decode(
+        attr(img, "src")
+            .strip_prefix("data:image/svg+xml;charset=utf-8,")
+            .unwrap(),
+    );
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let own_w: f64 = doc
+        .root_element()
+        .attribute("width")
+        .unwrap()
+        .parse()
+        .unwrap();
+    let smallest = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .map(|t| {
+            t.ancestors()
+                .find_map(|a| a.attribute("font-size"))
+                .unwrap()
+                .parse::<f64>()
+                .unwrap()
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        smallest * shown_w / own_w >= 14.0,
+        "the wind figure's smallest text is {smallest} px at {own_w} px shown at {shown_w} px"
+    );
     assert!(html.contains("id=\"select-form\""), "a designer may select");
     let overview = app.get("/").await.text().await.unwrap();
     let row = overview
@@ -260,7 +320,7 @@ async fn every_balloon_is_checked_against_the_selected_table() {
     let (s, _) = app
         .post_json(
             &format!("/v1/launches/{LAUNCH}/selection"),
-            &json!({"version": 2}),
+            &json!({"version": 2, "note": XSS}),
         )
         .await;
     assert_eq!(s, 201);
@@ -296,6 +356,12 @@ async fn every_balloon_is_checked_against_the_selected_table() {
     assert!(
         html[b1..].contains("data-cell=\"selected\" data-version=\"2\""),
         "B1's verdict on the selected v2 is on the board"
+    );
+    // The note came back as text: escaped, never markup.
+    assert!(!html.contains("<script>alert"), "{html}");
+    assert!(
+        html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"),
+        "the note is on the board, escaped"
     );
     app.stop().await;
 }

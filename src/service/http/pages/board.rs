@@ -9,6 +9,7 @@ use maud::{html, Markup};
 use crate::service::http::api::embed::data_uri;
 
 use super::{badge, layout};
+use crate::plot::svg::text_width;
 use crate::service::http::api::board_data::{BoardData, Cell, Row};
 use crate::service::http::auth::Caller;
 
@@ -39,6 +40,12 @@ pub const BOARD_JS: &str = r#"(function () {
   }, ms);
 })();
 "#;
+
+/// The width the wind-change figure is shown at \[px\]: 1.5 times the
+/// plot's own 960 px, so that its smallest text (10-12 px in the SVG) is
+/// 15 px or more at the board's scale. Its section scrolls sideways on a
+/// narrower screen rather than shrink it.
+pub const WINDS_SHOWN_W: u32 = 1440;
 
 /// One job in flight as the board lists it.
 #[derive(Debug, Clone)]
@@ -83,7 +90,64 @@ fn cell(c: Option<&Cell>, what: &str) -> Markup {
     }
 }
 
-/// The selected table's q·alpha_t peak per balloon against the limit.
+/// Font size of the trend's text \[px\]: at least 14 at the board's scale
+/// (the SVG is drawn at its own size, 1 px a px).
+pub const TREND_FONT: f64 = 18.0;
+/// Font size of the subscript in "q·αt" \[px\].
+pub const TREND_SUB_FONT: f64 = 14.0;
+
+/// A text's box \[px\] (left, top, right, bottom) from its anchor point,
+/// its anchor and its font size, with the plot's own width estimate
+/// (`plot::svg::text_width`, no font metrics): from one font size above
+/// the baseline to a quarter below it (descenders).
+pub fn text_box(x: f64, y: f64, anchor: &str, size: f64, s: &str) -> [f64; 4] {
+    let w = text_width(s, size);
+    let left = match anchor {
+        "end" => x - w,
+        "middle" => x - w / 2.0,
+        _ => x,
+    };
+    [left, y - size, left + w, y + 0.25 * size]
+}
+
+/// Whether the segment a–b passes through the box `r` (grown by `pad`).
+pub fn segment_hits_box(a: (f64, f64), b: (f64, f64), r: [f64; 4], pad: f64) -> bool {
+    let [l, t, rr, bo] = [r[0] - pad, r[1] - pad, r[2] + pad, r[3] + pad];
+    // Liang–Barsky clipping of the segment to the box.
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
+    for (p, q) in [
+        (-dx, a.0 - l),
+        (dx, rr - a.0),
+        (-dy, a.1 - t),
+        (dy, bo - a.1),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return false;
+            }
+        } else {
+            let u = q / p;
+            if p < 0.0 {
+                t0 = t0.max(u);
+            } else {
+                t1 = t1.min(u);
+            }
+            if t0 > t1 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+fn boxes_meet(a: [f64; 4], b: [f64; 4]) -> bool {
+    a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3]
+}
+
+/// The selected table's q·alpha_t peak per balloon against the limit:
+/// text at [`TREND_FONT`], every label placed clear of the trend line,
+/// the limit's line and the points (boxes from `plot::svg::text_width`).
 pub fn q_alpha_svg(d: &BoardData) -> Markup {
     let points: Vec<(&Row, &Cell, f64, f64)> = d
         .rows
@@ -97,13 +161,14 @@ pub fn q_alpha_svg(d: &BoardData) -> Markup {
             Some((r, c, p, l))
         })
         .collect();
-    let (w, h) = (1100.0_f64, 380.0_f64);
-    let (x0, x1, y0, y1) = (110.0, w - 30.0, h - 80.0, 30.0);
+    let (w, h) = (1100.0_f64, 400.0_f64);
+    let (x0, x1, y0, y1) = (110.0, w - 30.0, h - 80.0, 40.0);
+    let fs = TREND_FONT;
     let f1 = |v: f64| format!("{v:.1}");
     let Some(limit) = points.first().map(|p| p.3) else {
         return html! {
             svg xmlns="http://www.w3.org/2000/svg" class="q-alpha" width=(w) height=(h)
-                viewBox={ "0 0 " (w) " " (h) } font-family="sans-serif" font-size="18" role="img" {
+                viewBox={ "0 0 " (w) " " (h) } font-family="sans-serif" font-size=(fs) role="img" {
                 title { "q·alpha_t peak of the selected table per balloon, against the limit" }
                 rect width=(w) height=(h) fill="#fff" {}
                 text x=(w / 2.0) y=(h / 2.0) text-anchor="middle" {
@@ -119,44 +184,90 @@ pub fn q_alpha_svg(d: &BoardData) -> Markup {
         if n == 1 {
             (x0 + x1) / 2.0
         } else {
-            x0 + 30.0 + (x1 - x0 - 60.0) * i as f64 / (n - 1) as f64
+            x0 + 40.0 + (x1 - x0 - 80.0) * i as f64 / (n - 1) as f64
         }
     };
     let ticks = (top / step).round() as u32;
-    let path: Vec<String> = points
+    let xy: Vec<(f64, f64)> = (0..n).map(|i| (x(i), y(points[i].2))).collect();
+    let ly = y(limit);
+    // The lines every label keeps clear of: the trend, the limit.
+    let mut lines: Vec<((f64, f64), (f64, f64))> = xy.windows(2).map(|s| (s[0], s[1])).collect();
+    lines.push(((x0, ly), (x1, ly)));
+    let dots: Vec<[f64; 4]> = xy
         .iter()
-        .enumerate()
-        .map(|(i, p)| format!("{:.1},{:.1}", x(i), y(p.2)))
+        .map(|&(cx, cy)| [cx - 9.0, cy - 9.0, cx + 9.0, cy + 9.0])
         .collect();
+    let clear = |b: [f64; 4], taken: &[[f64; 4]]| {
+        !lines.iter().any(|(a, c)| segment_hits_box(*a, *c, b, 2.0))
+            && !dots.iter().any(|d| boxes_meet(*d, b))
+            && !taken.iter().any(|t| boxes_meet(*t, b))
+            && b[1] >= y1 - 30.0
+            && b[3] <= y0
+    };
+    // Each peak's value above its point, else below, else beside.
+    let mut taken: Vec<[f64; 4]> = Vec::new();
+    let mut values = Vec::with_capacity(n);
+    for (i, &(cx, cy)) in xy.iter().enumerate() {
+        let s = format!("{:.1}", points[i].2 / 1000.0);
+        let tries = [
+            (cx, cy - 16.0, "middle"),
+            (cx, cy + 16.0 + fs, "middle"),
+            (cx + 14.0, cy + fs * 0.35, "start"),
+            (cx - 14.0, cy + fs * 0.35, "end"),
+            (cx, cy - 16.0 - fs, "middle"),
+            (cx, cy + 16.0 + 2.0 * fs, "middle"),
+        ];
+        let pick = tries
+            .iter()
+            .find(|(tx, ty, a)| clear(text_box(*tx, *ty, a, fs, &s), &taken))
+            .unwrap_or(&tries[0]);
+        taken.push(text_box(pick.0, pick.1, pick.2, fs, &s));
+        values.push((pick.0, pick.1, pick.2, s));
+    }
+    // The limit's label: along its line, above or below, where it is clear.
+    let limit_text = format!("limit {:.1} kPa·deg", limit / 1000.0);
+    let lw = text_width(&limit_text, fs);
+    let mut limit_tries = Vec::new();
+    for k in 0..=8 {
+        let right = x1 - 4.0 - (x1 - x0 - 8.0 - lw) * f64::from(k) / 8.0;
+        limit_tries.push((right, ly - 8.0));
+        limit_tries.push((right, ly + 8.0 + fs));
+    }
+    let limit_at = limit_tries
+        .iter()
+        .copied()
+        .find(|(tx, ty)| clear(text_box(*tx, *ty, "end", fs, &limit_text), &taken))
+        .unwrap_or(limit_tries[0]);
+    let path: Vec<String> = xy.iter().map(|(a, b)| format!("{a:.1},{b:.1}")).collect();
     let mid = f1((y0 + y1) / 2.0);
     html! {
         svg xmlns="http://www.w3.org/2000/svg" class="q-alpha" width=(w) height=(h)
-            viewBox={ "0 0 " (w) " " (h) } font-family="sans-serif" font-size="18" role="img" {
+            viewBox={ "0 0 " (w) " " (h) } font-family="sans-serif" font-size=(fs) role="img" {
             title { "q·alpha_t peak of the selected table per balloon, against the limit" }
             rect width=(w) height=(h) fill="#fff" {}
             line x1=(x0) y1=(y0) x2=(x1) y2=(y0) stroke="#333" {}
             line x1=(x0) y1=(y0) x2=(x0) y2=(y1) stroke="#333" {}
-            text x="20" y=(mid) transform={ "rotate(-90 20 " (mid) ")" } text-anchor="middle" {
-                "q·αt peak [kPa·deg]"
+            text class="axis-title" x="24" y=(mid) transform={ "rotate(-90 24 " (mid) ")" } text-anchor="middle" {
+                "q·α" tspan baseline-shift="sub" font-size=(TREND_SUB_FONT) { "t" } " peak [kPa·deg]"
             }
             @for k in 0..=ticks {
                 @let v = step * f64::from(k);
-                text x=(f1(x0 - 8.0)) y=(f1(y(v) + 6.0)) text-anchor="end" { (kpa(v)) }
-                line x1=(x0) y1=(f1(y(v))) x2=(x1) y2=(f1(y(v))) stroke="#ddd" {}
+                text class="tick" x=(f1(x0 - 8.0)) y=(f1(y(v) + 6.0)) text-anchor="end" { (kpa(v)) }
+                line class="grid" x1=(x0) y1=(f1(y(v))) x2=(x1) y2=(f1(y(v))) stroke="#ddd" {}
             }
-            line class="limit" data-value=(limit) x1=(x0) y1=(f1(y(limit))) x2=(x1) y2=(f1(y(limit)))
+            line class="limit" data-value=(limit) x1=(x0) y1=(f1(ly)) x2=(x1) y2=(f1(ly))
                 stroke="#b00020" stroke-width="3" stroke-dasharray="10,6" {}
-            text x=(f1(x1 - 4.0)) y=(f1(y(limit) - 8.0)) fill="#b00020" text-anchor="end" font-weight="bold" {
-                "limit " (format!("{:.1}", limit / 1000.0)) " kPa·deg"
+            text class="limit-label" x=(f1(limit_at.0)) y=(f1(limit_at.1)) fill="#b00020" text-anchor="end" font-weight="bold" {
+                (limit_text)
             }
-            polyline points=(path.join(" ")) fill="none" stroke="#333" stroke-width="2" {}
+            polyline class="trend" points=(path.join(" ")) fill="none" stroke="#333" stroke-width="2" {}
             @for (i, (r, c, p, _)) in points.iter().enumerate() {
                 circle class="peak" data-balloon=(r.job.balloon_id) data-value=(p) data-verdict=(c.verdict)
-                    cx=(f1(x(i))) cy=(f1(y(*p))) r="9"
+                    cx=(f1(xy[i].0)) cy=(f1(xy[i].1)) r="9"
                     fill=(if c.verdict == "GO" { "#0a7d20" } else { "#b00020" }) {}
-                text x=(f1(x(i))) y=(f1(y0 + 28.0)) text-anchor="middle" { (r.job.balloon_id) }
-                text x=(f1(x(i))) y=(f1(y(*p) - 16.0)) text-anchor="middle" font-weight="bold" {
-                    (format!("{:.1}", p / 1000.0))
+                text class="balloon-label" x=(f1(xy[i].0)) y=(f1(y0 + 28.0)) text-anchor="middle" { (r.job.balloon_id) }
+                text class="value-label" x=(f1(values[i].0)) y=(f1(values[i].1)) text-anchor=(values[i].2) font-weight="bold" {
+                    (values[i].3)
                 }
             }
         }
@@ -290,9 +401,9 @@ pub fn live(d: &BoardData, x: &LiveExtras) -> Markup {
         }
         @match &x.winds {
             Some(Ok(svg)) => {
-                section id="winds" {
+                section id="winds" class="wide" {
                     h2 { "Wind change" }
-                    img class="plot" id="winds-plot" width="960" height="720"
+                    img class="plot" id="winds-plot" width=(WINDS_SHOWN_W) height=(WINDS_SHOWN_W * 3 / 4)
                         alt="winds of the newest balloon and of the selected table's design balloon"
                         src=(data_uri(svg));
                 }

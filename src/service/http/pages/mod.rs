@@ -35,7 +35,7 @@ code,.sha{font-family:monospace;font-size:.8em;word-break:break-all}\
 #verdict .why{font-size:1.05em;font-weight:bold}\
 header{display:flex;justify-content:space-between;align-items:center;gap:1em;flex-wrap:wrap}\
 form.inline{display:inline}button,input{font-size:1em;padding:.2em .5em}\
-.muted{color:#555}.err{color:#b00020;font-weight:bold}img{max-width:100%;border:1px solid #ccc;background:#fff}";
+.wide{overflow-x:auto}.wide img{max-width:none}.muted{color:#555}.err{color:#b00020;font-weight:bold}img{max-width:100%;border:1px solid #ccc;background:#fff}";
 
 /// A verdict word as a coloured badge.
 pub fn badge(verdict: &str) -> Markup {

@@ -157,3 +157,156 @@ fn every_page_escapes_every_value() {
     // And the template itself is markup: a value in `(..)` is text.
     assert_eq!(html! { p { (XSS) } }.into_string().matches('<').count(), 2);
 }
+
+/// A board whose balloons have the selected table's q·alpha_t peaks
+/// `peaks_kpa` against a 40 kPa·deg limit.
+fn trend_board(peaks_kpa: &[f64]) -> BoardData {
+    let mut d = board();
+    let template = d.rows[0].clone();
+    d.rows = peaks_kpa
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut r = template.clone();
+            r.job.balloon_id = format!("B-{}", 1000 + i);
+            let mut c = cell(1);
+            c.verdict = if *p <= 40.0 { "GO" } else { "NO-GO" }.into();
+            c.q_alpha = Some((p * 1000.0, 40_000.0, (40.0 - p) / 40.0 * 100.0));
+            r.on_selected = Some(c);
+            r
+        })
+        .collect();
+    d
+}
+
+/// The font size of a text element: its own, else its parent's, else the
+/// document's.
+fn font_size(n: roxmltree::Node) -> f64 {
+    n.ancestors()
+        .find_map(|a| a.attribute("font-size"))
+        .expect("a font size on the text or the svg")
+        .parse()
+        .unwrap()
+}
+
+fn num(n: roxmltree::Node, a: &str) -> f64 {
+    n.attribute(a).unwrap().parse().unwrap()
+}
+
+#[test]
+fn the_trend_is_legible_and_its_labels_clear_of_its_lines() {
+    use super::board::{q_alpha_svg, segment_hits_box, text_box};
+    let cases: &[&[f64]] = &[
+        &[41.0],
+        &[30.0, 50.0],
+        &[20.0, 20.0, 20.0, 60.0],
+        &[35.0, 45.0, 30.0, 55.0],
+        &[10.0, 60.0, 20.0, 70.0, 5.0],
+        &[39.0, 41.0, 39.0, 41.0, 39.0, 41.0],
+        &[38.0, 39.0, 40.5, 42.0, 41.0, 39.5, 40.0, 44.0],
+    ];
+    let mut naive_crossed = 0;
+    for peaks in cases {
+        let svg = q_alpha_svg(&trend_board(peaks)).into_string();
+        let doc = roxmltree::Document::parse(&svg).unwrap_or_else(|e| panic!("{e}\n{svg}"));
+        // Every text (and the subscript's tspan) at 14 px or more: the
+        // SVG is shown at its own size (width attribute = viewBox width).
+        let root = doc.root_element();
+        assert_eq!(root.attribute("width"), Some("1100"));
+        assert!(root.attribute("viewBox").unwrap().starts_with("0 0 1100 "));
+        for t in doc
+            .descendants()
+            .filter(|n| n.has_tag_name("text") || n.has_tag_name("tspan"))
+        {
+            let fs = font_size(t);
+            assert!(fs >= 14.0, "{peaks:?}: {fs} px text {:?}", t.text());
+        }
+        // The subscript is kept: "q·α" then a tspan "t" shifted down.
+        let sub = doc
+            .descendants()
+            .find(|n| n.has_tag_name("tspan") && n.attribute("baseline-shift") == Some("sub"))
+            .expect("a subscript tspan");
+        assert_eq!(sub.text(), Some("t"));
+        // The lines: the trend's segments and the limit.
+        let trend: Vec<(f64, f64)> = doc
+            .descendants()
+            .find(|n| n.attribute("class") == Some("trend"))
+            .map(|n| {
+                n.attribute("points")
+                    .unwrap()
+                    .split(' ')
+                    .map(|p| {
+                        let (a, b) = p.split_once(',').unwrap();
+                        (a.parse().unwrap(), b.parse().unwrap())
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let lim = doc
+            .descendants()
+            .find(|n| n.attribute("class") == Some("limit"))
+            .unwrap();
+        let mut lines: Vec<((f64, f64), (f64, f64))> =
+            trend.windows(2).map(|s| (s[0], s[1])).collect();
+        lines.push((
+            (num(lim, "x1"), num(lim, "y1")),
+            (num(lim, "x2"), num(lim, "y2")),
+        ));
+        let labels: Vec<_> = doc
+            .descendants()
+            .filter(|n| {
+                n.has_tag_name("text")
+                    && matches!(
+                        n.attribute("class"),
+                        Some("limit-label" | "value-label" | "balloon-label" | "tick")
+                    )
+            })
+            .collect();
+        assert_eq!(
+            labels.len(),
+            1 + 2 * peaks.len()
+                + labels
+                    .iter()
+                    .filter(|n| n.attribute("class") == Some("tick"))
+                    .count()
+        );
+        for t in &labels {
+            let text: String = t
+                .descendants()
+                .filter(|n| n.is_text())
+                .filter_map(|n| n.text())
+                .collect();
+            let b = text_box(
+                num(*t, "x"),
+                num(*t, "y"),
+                t.attribute("text-anchor").unwrap_or("start"),
+                font_size(*t),
+                &text,
+            );
+            for (a, c) in &lines {
+                assert!(
+                    !segment_hits_box(*a, *c, b, 0.0),
+                    "{peaks:?}: label {text:?} at {b:?} crosses the line {a:?}-{c:?}"
+                );
+            }
+        }
+        // Where the limit's label used to sit (right end, above the line):
+        // the trend crosses it in some of these cases, so the test bites.
+        let limit_label = labels
+            .iter()
+            .find(|n| n.attribute("class") == Some("limit-label"))
+            .unwrap();
+        let text: String = limit_label.text().unwrap().to_string();
+        let old = text_box(1070.0 - 4.0, num(lim, "y1") - 8.0, "end", 18.0, &text);
+        if trend
+            .windows(2)
+            .any(|s| segment_hits_box(s[0], s[1], old, 0.0))
+        {
+            naive_crossed += 1;
+        }
+    }
+    assert!(
+        naive_crossed >= 1,
+        "no case puts the trend over the old label place"
+    );
+}
