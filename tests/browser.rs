@@ -586,6 +586,20 @@ async fn board(bin: PathBuf) {
             .await;
         assert_eq!(done["state"], "succeeded", "{done}");
         if i == 0 {
+            // Nothing selected: the board never says GO; it says so, and
+            // shows what the latest version would give, labelled.
+            let html = app
+                .get(&format!("/launches/{BOARD_LAUNCH}/live"))
+                .await
+                .text()
+                .await
+                .unwrap();
+            let v = &html[html.find("id=\"verdict\"").unwrap()..];
+            let v = &v[..v.find("</section>").unwrap()];
+            assert!(v.contains("data-kind=\"no-selection\""), "{v}");
+            assert!(v.contains("NO TABLE SELECTED"), "{v}");
+            assert!(v.contains("the latest version v1 would give"), "{v}");
+            assert!(!v.contains("class=\"GO\""), "{v}");
             let (s, e) = app
                 .post_json(
                     &format!("/v1/launches/{BOARD_LAUNCH}/selection"),
@@ -651,6 +665,44 @@ async fn board(bin: PathBuf) {
         );
         page.screenshot(&shots.join("board_reader.png"));
 
+        // The verdict carries its age at the top.
+        let age = page.eval("document.querySelector('#verdict .age').textContent");
+        let age = age.as_str().unwrap().to_string();
+        assert!(age.starts_with("checked on B-1130 at "), "{age}");
+        assert!(age.contains(" s ago") || age.contains(" min ago"), "{age}");
+        // The service out of reach (the browser offline): within 2 poll
+        // periods (+1 s of the page's clock) the verdict says STALE, grey,
+        // with why; and it comes back by itself.
+        page.call("Network.enable", json!({}));
+        page.call(
+            "Network.emulateNetworkConditions",
+            json!({"offline": true, "latency": 0, "downloadThroughput": -1, "uploadThroughput": -1}),
+        );
+        let cut = std::time::Instant::now();
+        page.wait_for(
+            "document.querySelector('#verdict .word').textContent === 'STALE'",
+            Duration::from_secs(25),
+        );
+        let took = cut.elapsed();
+        eprintln!("STALE {took:?} after the cut");
+        // 2 poll periods (10 s) after the last answer, which came at most
+        // one period before the cut, plus the page's 1 s tick and the
+        // test's own polling: at most 2 periods + 3 s after the cut.
+        assert!(took <= Duration::from_secs(13), "STALE after {took:?}");
+        let why = page.eval("document.querySelector('#verdict .why').textContent");
+        assert!(why.as_str().unwrap().contains("no answer from the service"), "{why}");
+        let bg = page.eval("getComputedStyle(document.getElementById('verdict')).backgroundColor");
+        assert_eq!(bg, json!("rgb(119, 119, 119)"), "grey when stale");
+        page.screenshot(&shots.join("board_stale.png"));
+        page.call(
+            "Network.emulateNetworkConditions",
+            json!({"offline": false, "latency": 0, "downloadThroughput": -1, "uploadThroughput": -1}),
+        );
+        page.wait_for(
+            "document.querySelector('#verdict .word').textContent === 'NO-GO' && !document.getElementById('verdict').classList.contains('STALE')",
+            Duration::from_secs(20),
+        );
+
         // Log out: the session ends, the board asks for a login again.
         page.eval("document.getElementById('logout').click(); true");
         page.wait_for("location.pathname === '/login'", Duration::from_secs(10));
@@ -710,6 +762,7 @@ async fn board(bin: PathBuf) {
     assert_eq!(sel["history"].as_array().unwrap().len(), 2);
     for f in [
         "board_reader.png",
+        "board_stale.png",
         "board_designer.png",
         "board_logged_out.png",
     ] {

@@ -30,6 +30,8 @@ pub struct Cell {
     pub source: String,
     /// Flown with a table other than the one selected now.
     pub stale: bool,
+    /// When it was judged (RFC 3339): the check's time, or the version's.
+    pub at: String,
 }
 
 impl Cell {
@@ -72,6 +74,7 @@ impl Cell {
             q_alpha,
             source,
             stale: false,
+            at: String::new(),
         }
     }
 
@@ -91,6 +94,7 @@ impl Cell {
         if let Some(e) = body["error"].as_str() {
             c.detail = e.to_string();
         }
+        c.at = a.created_at.clone();
         c
     }
 }
@@ -133,15 +137,76 @@ pub struct BoardData {
     pub rows: Vec<Row>,
     /// Versions, newest first.
     pub versions: Vec<VersionSummary>,
+    /// What the verdict block says.
+    pub now: Now,
 }
 
-impl BoardData {
-    /// The verdict of the selected table on the newest balloon that has one.
-    pub fn current(&self) -> Option<(&Row, &Cell)> {
-        self.rows
-            .iter()
-            .rev()
-            .find_map(|r| r.on_selected.as_ref().map(|c| (r, c)))
+/// What the verdict block says about the newest balloon.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NowKind {
+    /// The selected table's check on the newest balloon.
+    Checked,
+    /// A table is selected, its check on the newest balloon not made yet.
+    Pending,
+    /// Nothing selected: never GO; `cell` is what the latest version would
+    /// give on the newest balloon.
+    NoTableSelected,
+    /// No balloon or no table yet.
+    Nothing,
+}
+
+/// The verdict block's content.
+#[derive(Debug, Clone)]
+pub struct Now {
+    /// Which case.
+    pub kind: NowKind,
+    /// The newest balloon.
+    pub balloon: Option<String>,
+    /// The table judged (the selected one, or the latest with none selected).
+    pub version: Option<i64>,
+    /// The check, when there is one.
+    pub cell: Option<Cell>,
+}
+
+/// The verdict block from the rows: the table in force on the newest
+/// balloon. Its check is the stored assessment of that table on that
+/// balloon; the table's fly-back on its own design balloon counts only
+/// once a designer has selected it (then it is the table that will fly,
+/// on the winds it was designed on), never while nothing is selected.
+fn now_of(sel: Option<&Selected>, rows: &[Row]) -> Now {
+    let (Some(s), Some(newest)) = (sel, rows.last()) else {
+        return Now {
+            kind: NowKind::Nothing,
+            balloon: rows.last().map(|r| r.job.balloon_id.clone()),
+            version: sel.map(|s| s.version),
+            cell: None,
+        };
+    };
+    let checked = newest
+        .on_selected
+        .as_ref()
+        .filter(|c| !c.stale && c.version == s.version)
+        .cloned();
+    let own = newest
+        .own
+        .as_ref()
+        .filter(|c| c.version == s.version)
+        .map(|c| {
+            let mut c = c.clone();
+            c.source = "fly-back on its own design balloon (not an independent check)".into();
+            c
+        });
+    let cell = checked.or(own);
+    let kind = match (&s.selection, &cell) {
+        (None, _) => NowKind::NoTableSelected,
+        (Some(_), Some(_)) => NowKind::Checked,
+        (Some(_), None) => NowKind::Pending,
+    };
+    Now {
+        kind,
+        balloon: Some(newest.job.balloon_id.clone()),
+        version: Some(s.version),
+        cell,
     }
 }
 
@@ -165,41 +230,43 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
         let release_time = prov["release_time"].as_str().unwrap_or("").to_string();
         let own = by_job.get(&job.id).map(|v| {
             let s: Value = serde_json::from_str(&v.summary).unwrap_or(Value::Null);
-            Cell::of(
+            let mut c = Cell::of(
                 &s["load_verdict"],
                 None,
                 v.version,
                 "fly-back on its own environment".to_string(),
-            )
+            );
+            c.at = v.created_at.clone();
+            c
         });
+        let mine = |a: &&AssessmentRecord| {
+            a.job_id == Some(job.id) || (a.job_id.is_none() && a.balloon_id == job.balloon_id)
+        };
+        // The table in force now on this balloon: its automatic check
+        // first, else a selection-time or posted assessment. A table's
+        // fly-back on its own balloon never stands in for a check.
         let on_selected = sel.as_ref().and_then(|s| {
-            if own.as_ref().is_some_and(|o| o.version == s.version) {
-                let mut c = own.clone()?;
-                c.source = "its own design (the selected table)".into();
-                return Some(c);
-            }
-            let mine = |a: &&AssessmentRecord| {
-                a.job_id == Some(job.id) || (a.job_id.is_none() && a.balloon_id == job.balloon_id)
-            };
-            // The selected table's: the automatic check first, else a
-            // posted assessment on this balloon.
-            let exact = assessments
+            assessments
                 .iter()
                 .filter(mine)
                 .filter(|a| a.version == s.version)
-                .min_by_key(|a| a.kind != AssessmentKind::Automatic);
-            if let Some(a) = exact {
-                return Some(Cell::of_assessment(a));
-            }
-            // Checked against another table (selected when it arrived).
+                .min_by_key(|a| a.kind != AssessmentKind::Automatic)
+                .map(Cell::of_assessment)
+        });
+        // Else the check made when it arrived, with the table in force
+        // then: kept, marked as another table's.
+        let on_selected = on_selected.or_else(|| {
             assessments
                 .iter()
-                .find(|a| a.job_id == Some(job.id))
+                .filter(|a| a.job_id == Some(job.id) && a.kind == AssessmentKind::Automatic)
+                .min_by_key(|a| a.created_at.clone())
                 .map(|a| {
                     let mut c = Cell::of_assessment(a);
                     c.stale = true;
-                    c.source =
-                        format!("automatic check of v{} (selected then, not now)", a.version);
+                    c.source = format!(
+                        "automatic check of v{} (in force when it arrived)",
+                        a.version
+                    );
                     c
                 })
         });
@@ -210,7 +277,9 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
             on_selected,
         });
     }
+    let now = now_of(sel.as_ref(), &rows);
     Ok(BoardData {
+        now,
         launch: launch.to_string(),
         selected: sel,
         selected_summary,

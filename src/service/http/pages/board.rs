@@ -10,11 +10,14 @@ use crate::service::http::api::embed::data_uri;
 
 use super::{badge, layout};
 use crate::plot::svg::text_width;
-use crate::service::http::api::board_data::{BoardData, Cell, Row};
+use crate::service::http::api::board_data::{BoardData, Cell, NowKind, Row};
 use crate::service::http::auth::Caller;
 
 /// Seconds between two polls of the board's live part.
 pub const POLL_S: u32 = 5;
+/// Seconds without an answer from the service after which the board's
+/// verdict turns grey and says STALE: two poll periods.
+pub const STALE_AFTER_S: u32 = 2 * POLL_S;
 
 /// The board's script (same origin, no inline script): polls the live
 /// part and swaps it in; on a failed poll it shows the note that the
@@ -23,21 +26,57 @@ pub const BOARD_JS: &str = r#"(function () {
   var live = document.getElementById('live');
   if (!live) return;
   var url = location.pathname.replace(/\/$/, '') + '/live';
-  var ms = 1000 * Number(live.getAttribute('data-poll-s') || 5);
-  var n = 0;
-  setInterval(function () {
+  var poll = 1000 * Number(live.getAttribute('data-poll-s') || 5);
+  var staleAfter = 1000 * Number(live.getAttribute('data-stale-after-s') || 10);
+  var n = 0, lastOk = Date.now(), lastErr = '';
+  function ago(ms) {
+    var s = Math.max(0, Math.round(ms / 1000));
+    return s < 120 ? s + ' s ago' : Math.round(s / 60) + ' min ago';
+  }
+  function clock(t) { return new Date(t).toISOString().slice(11, 19) + ' Z'; }
+  // The verdict's age, and STALE when the page has not heard from the
+  // service for longer than the setting: grey, with why.
+  function tick() {
+    var v = document.getElementById('verdict');
+    if (!v) return;
+    var a = v.querySelector('.age');
+    if (a) {
+      var t = Date.parse(a.getAttribute('data-checked-at'));
+      var sp = a.querySelector('.ago');
+      if (sp && !isNaN(t)) sp.textContent = ', ' + ago(Date.now() - t);
+    }
+    if (Date.now() - lastOk <= staleAfter) return;
+    var reason = 'STALE: no answer from the service since ' + clock(lastOk) + ' (' +
+      ago(Date.now() - lastOk) + (lastErr ? '; ' + lastErr : '') + '): the verdict below may be out of date';
+    v.classList.add('STALE');
+    v.setAttribute('data-stale', 'true');
+    var w = v.querySelector('.word');
+    if (w && w.textContent !== 'STALE') { w.setAttribute('data-was', w.textContent); w.textContent = 'STALE'; }
+    var y = v.querySelector('.why');
+    if (!y) { y = document.createElement('div'); y.className = 'why'; v.insertBefore(y, v.firstChild); }
+    y.textContent = reason;
+    document.getElementById('stale-note').hidden = false;
+  }
+  function refresh() {
     fetch(url, {credentials: 'same-origin', cache: 'no-store'}).then(function (r) {
-      if (!r.ok) throw r.status;
+      if (!r.ok) throw ('answer ' + r.status + (r.status === 401 ? ', signed out' : ''));
       return r.text();
     }).then(function (t) {
       live.innerHTML = t;
       n++;
+      lastOk = Date.now();
+      lastErr = '';
       live.setAttribute('data-polls', String(n));
       document.getElementById('stale-note').hidden = true;
-    }).catch(function () {
-      document.getElementById('stale-note').hidden = false;
+      tick();
+    }).catch(function (e) {
+      lastErr = typeof e === 'string' ? e : 'the service cannot be reached';
+      tick();
     });
-  }, ms);
+  }
+  setInterval(refresh, poll);
+  setInterval(tick, 1000);
+  tick();
 })();
 "#;
 
@@ -153,10 +192,9 @@ pub fn q_alpha_svg(d: &BoardData) -> Markup {
         .rows
         .iter()
         .filter_map(|r| {
+            // Every balloon's check: the table in force now, or (hollow)
+            // the one in force when it arrived.
             let c = r.on_selected.as_ref()?;
-            if c.stale {
-                return None;
-            }
             let (p, l, _) = c.q_alpha?;
             Some((r, c, p, l))
         })
@@ -264,7 +302,9 @@ pub fn q_alpha_svg(d: &BoardData) -> Markup {
             @for (i, (r, c, p, _)) in points.iter().enumerate() {
                 circle class="peak" data-balloon=(r.job.balloon_id) data-value=(p) data-verdict=(c.verdict)
                     cx=(f1(xy[i].0)) cy=(f1(xy[i].1)) r="9"
-                    fill=(if c.verdict == "GO" { "#0a7d20" } else { "#b00020" }) {}
+                    data-version=(c.version)
+                    fill=(if c.stale { "#fff" } else if c.verdict == "GO" { "#0a7d20" } else { "#b00020" })
+                    stroke=(if c.verdict == "GO" { "#0a7d20" } else { "#b00020" }) stroke-width="3" {}
                 text class="balloon-label" x=(f1(xy[i].0)) y=(f1(y0 + 28.0)) text-anchor="middle" { (r.job.balloon_id) }
                 text class="value-label" x=(f1(values[i].0)) y=(f1(values[i].1)) text-anchor=(values[i].2) font-weight="bold" {
                     (values[i].3)
@@ -302,25 +342,75 @@ pub fn short_time(t: &str) -> String {
     }
 }
 
-/// The verdict block.
+/// The verdict block: the table in force on the newest balloon, with
+/// when it was checked; never GO while nothing is selected.
 fn verdict(d: &BoardData) -> Markup {
-    match d.current() {
-        Some((row, c)) => html! {
+    let n = &d.now;
+    let balloon = n.balloon.as_deref().unwrap_or("");
+    let age = |c: &Cell| {
+        html! {
+            div class="age" data-checked-at=(c.at) {
+                "checked on " (balloon) " at " (clock(&c.at))
+                span class="ago" {}
+            }
+        }
+    };
+    match (n.kind, &n.cell) {
+        (NowKind::Checked, Some(c)) => html! {
             section id="verdict" class=(if c.verdict == "GO" { "GO" } else { "NO-GO" })
-                data-verdict=(c.verdict) data-version=(c.version) data-balloon=(row.job.balloon_id) {
+                data-verdict=(c.verdict) data-version=(c.version) data-balloon=(balloon) data-kind="checked" {
+                (age(c))
                 div class="word" { (c.verdict) }
                 div class="what" {
-                    "selected table v" (c.version) " on the newest balloon " (row.job.balloon_id)
-                    " — " (c.detail)
+                    "selected table v" (c.version) " on the newest balloon " (balloon)
+                    " — " (c.detail) " (" (c.source) ")"
                 }
             }
         },
-        None => html! {
-            section id="verdict" class="none" data-verdict="none" {
-                div class="word" { "NO VERDICT" }
-                div class="what" { "no balloon has been flown with a selected table yet" }
+        (NowKind::Pending, _) => html! {
+            section id="verdict" class="none" data-verdict="pending"
+                data-version=[n.version] data-balloon=(balloon) data-kind="pending" {
+                div class="word" { "PENDING" }
+                div class="what" {
+                    "selected table v" (n.version.unwrap_or(0)) " is not checked on the newest balloon "
+                    (balloon) " yet"
+                }
             }
         },
+        (NowKind::NoTableSelected, cell) => html! {
+            section id="verdict" class="none" data-verdict="none"
+                data-version=[n.version] data-balloon=(balloon) data-kind="no-selection"
+                data-latest-verdict=[cell.as_ref().map(|c| c.verdict.as_str())] {
+                @if let Some(c) = cell { (age(c)) }
+                div class="word" { "NO TABLE SELECTED" }
+                div class="what" id="latest-would" {
+                    @match cell {
+                        Some(c) => {
+                            "the latest version v" (c.version) " would give " (badge(&c.verdict))
+                            " on the newest balloon " (balloon) " — " (c.detail) " (" (c.source) ")"
+                        }
+                        None => {
+                            "the latest version v" (n.version.unwrap_or(0))
+                            " is not checked on the newest balloon " (balloon) " yet"
+                        }
+                    }
+                }
+            }
+        },
+        _ => html! {
+            section id="verdict" class="none" data-verdict="none" data-kind="nothing" {
+                div class="word" { "NO VERDICT" }
+                div class="what" { "no balloon has been flown with a Chi Table yet" }
+            }
+        },
+    }
+}
+
+/// The time of day of an RFC 3339 time, `HH:MM:SS Z`.
+fn clock(t: &str) -> String {
+    match t.get(11..19) {
+        Some(h) => format!("{h} Z"),
+        None => t.to_string(),
     }
 }
 
@@ -397,6 +487,7 @@ pub fn live(d: &BoardData, x: &LiveExtras) -> Markup {
         }
         section id="q-alpha" {
             h2 { "q·α" sub { "t" } " peak of the selected table, balloon by balloon" }
+            p class="muted" { "filled: the selected table; hollow: the table in force when the balloon arrived" }
             (q_alpha_svg(d))
         }
         @match &x.winds {
@@ -464,7 +555,7 @@ pub fn page(d: &BoardData, caller: &Caller, live_part: Markup) -> Markup {
                 a href="/" { "all launches" } " · "
                 a href={ "/v1/launches/" (l) "/chi-tables/selected?format=csv" } { "selected table CSV" }
             }
-            div id="live" data-poll-s=(POLL_S) { (live_part) }
+            div id="live" data-poll-s=(POLL_S) data-stale-after-s=(STALE_AFTER_S) { (live_part) }
             (select_form(d, caller))
             p id="stale-note" class="err" hidden {
                 "the board could not be updated (signed out, or the service is down): reload"

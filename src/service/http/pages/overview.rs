@@ -4,7 +4,7 @@
 use maud::{html, Markup};
 
 use super::badge;
-use crate::service::http::api::board_data::BoardData;
+use crate::service::http::api::board_data::{BoardData, NowKind};
 
 /// The overview table of `boards` (one per launch, in listing order).
 pub fn overview(boards: &[BoardData]) -> Markup {
@@ -19,9 +19,18 @@ pub fn overview(boards: &[BoardData]) -> Markup {
                 @for d in boards {
                     tr class="launch" data-launch=(d.launch) {
                         td { a href={ "/launches/" (d.launch) } { (d.launch) } }
-                        @match d.current() {
-                            Some((_, c)) => { td { (badge(&c.verdict)) } }
-                            None => { td { (badge("none")) } }
+                        td {
+                            @match (d.now.kind, &d.now.cell) {
+                                (NowKind::Checked, Some(c)) => { (badge(&c.verdict)) }
+                                (NowKind::Pending, _) => { span class="badge none" data-verdict="pending" { "PENDING" } }
+                                (NowKind::NoTableSelected, c) => {
+                                    span class="badge none" data-verdict="none" { "NO TABLE SELECTED" }
+                                    @if let Some(c) = c {
+                                        br; span class="muted" { "latest v" (c.version) " would give " (c.verdict) }
+                                    }
+                                }
+                                _ => { (badge("none")) }
+                            }
                         }
                         td {
                             @match &d.selected {
@@ -33,10 +42,7 @@ pub fn overview(boards: &[BoardData]) -> Markup {
                             }
                         }
                         td {
-                            @match d.current() {
-                                Some((r, _)) => { (r.job.balloon_id) }
-                                None => { "—" }
-                            }
+                            (d.now.balloon.as_deref().unwrap_or("—"))
                         }
                     }
                 }

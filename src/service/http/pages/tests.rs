@@ -11,7 +11,7 @@ use super::board::{live, page, LiveExtras};
 use super::login::login;
 use super::overview::overview;
 use super::refused;
-use crate::service::http::api::board_data::{BoardData, Cell, Row};
+use crate::service::http::api::board_data::{BoardData, Cell, Now, NowKind, Row};
 use crate::service::http::auth::{Caller, Role};
 use crate::service::store::{JobRecord, JobState, SelectionRecord, VersionSummary};
 use crate::service::work::checks::Selected;
@@ -27,6 +27,7 @@ fn cell(version: i64) -> Cell {
         q_alpha: Some((41_000.0, 40_000.0, -2.5)),
         source: format!("source {XSS}"),
         stale: false,
+        at: XSS.into(),
     }
 }
 
@@ -89,6 +90,12 @@ fn board() -> BoardData {
             },
         ],
         versions: vec![version],
+        now: Now {
+            kind: NowKind::Checked,
+            balloon: Some(format!("B2{XSS}")),
+            version: Some(1),
+            cell: Some(cell(1)),
+        },
     }
 }
 
@@ -308,5 +315,40 @@ fn the_trend_is_legible_and_its_labels_clear_of_its_lines() {
     assert!(
         naive_crossed >= 1,
         "no case puts the trend over the old label place"
+    );
+}
+
+#[test]
+fn with_nothing_selected_the_verdict_is_never_go() {
+    let mut d = board();
+    let mut go = cell(1);
+    go.verdict = "GO".into();
+    d.now = Now {
+        kind: NowKind::NoTableSelected,
+        balloon: Some("B-1".into()),
+        version: Some(1),
+        cell: Some(go),
+    };
+    let html = live(
+        &d,
+        &LiveExtras {
+            jobs: vec![],
+            winds: None,
+            now: String::new(),
+        },
+    )
+    .into_string();
+    let v = &html[html.find("id=\"verdict\"").unwrap()..];
+    let v = &v[..v.find("</section>").unwrap()];
+    assert!(
+        v.starts_with("id=\"verdict\" class=\"none\" data-verdict=\"none\""),
+        "{v}"
+    );
+    assert!(v.contains("NO TABLE SELECTED"), "{v}");
+    assert!(v.contains("the latest version v1 would give"), "{v}");
+    let ov = overview(std::slice::from_ref(&d)).into_string();
+    assert!(
+        ov.contains("NO TABLE SELECTED") && !ov.contains("data-verdict=\"GO\""),
+        "{ov}"
     );
 }
