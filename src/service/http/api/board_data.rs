@@ -1,0 +1,290 @@
+//! The launch-day board's data: what the board and the overview on the
+//! operations page show, gathered from the store (the selected table, the
+//! selection log, each balloon with its verdicts). The views are in
+//! `http::pages`; this module knows no HTML.
+
+use std::collections::HashMap;
+
+use serde_json::Value;
+
+use super::{require_launch, AppState};
+use crate::service::domain::error::AppError;
+use crate::service::domain::ids::check_id;
+use crate::service::store::{
+    AssessmentKind, AssessmentRecord, JobRecord, SelectionRecord, VersionSummary,
+};
+use crate::service::work::checks::{selected, Selected};
+
+/// A verdict as the board shows it.
+#[derive(Debug, Clone)]
+pub struct Cell {
+    /// `GO`, `NO-GO` or `none`.
+    pub verdict: String,
+    /// The table flown.
+    pub version: i64,
+    /// The indicators that failed, or why it could not be judged.
+    pub detail: String,
+    /// q·alpha_t peak \[Pa·deg\] and its limit and margin \[%\].
+    pub q_alpha: Option<(f64, f64, f64)>,
+    /// Where the verdict comes from.
+    pub source: String,
+    /// Flown with a table other than the one selected now.
+    pub stale: bool,
+    /// When it was judged (RFC 3339): the check's time, or the version's.
+    pub at: String,
+}
+
+impl Cell {
+    fn of(load_verdict: &Value, stored: Option<&str>, version: i64, source: String) -> Cell {
+        let verdict = stored
+            .map(str::to_string)
+            .or_else(|| load_verdict["verdict"].as_str().map(str::to_string))
+            .unwrap_or_else(|| "none".to_string());
+        let failed: Vec<&str> = load_verdict["failed"]
+            .as_array()
+            .map(|a| a.iter().filter_map(Value::as_str).collect())
+            .unwrap_or_default();
+        let q = &load_verdict["indicators"][0];
+        let q_alpha = match (
+            q["peak"]["value"].as_f64(),
+            q["limit"].as_f64(),
+            q["margin_pct"].as_f64(),
+        ) {
+            (Some(p), Some(l), Some(m)) => Some((p, l, m)),
+            _ => None,
+        };
+        let detail = if load_verdict.is_null() {
+            "no limits to judge against".to_string()
+        } else if failed.is_empty() {
+            let min = load_verdict["indicators"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|i| i["margin_pct"].as_f64())
+                .fold(f64::INFINITY, f64::min);
+            format!("least margin {min:.0} %")
+        } else {
+            let names: Vec<&str> = failed.iter().map(|f| indicator_name(f)).collect();
+            format!("over the limit: {}", names.join(", "))
+        };
+        Cell {
+            verdict,
+            version,
+            detail,
+            q_alpha,
+            source,
+            stale: false,
+            at: String::new(),
+        }
+    }
+
+    fn of_assessment(a: &AssessmentRecord) -> Cell {
+        let body: Value = serde_json::from_str(&a.body).unwrap_or(Value::Null);
+        let source = match a.kind {
+            AssessmentKind::Automatic => "automatic check",
+            AssessmentKind::Selection => "checked when selected",
+            AssessmentKind::Posted => "posted assessment",
+        };
+        let mut c = Cell::of(
+            &body["load_verdict"],
+            Some(&a.verdict),
+            a.version,
+            source.to_string(),
+        );
+        if let Some(e) = body["error"].as_str() {
+            c.detail = e.to_string();
+        }
+        c.at = a.created_at.clone();
+        c
+    }
+}
+
+/// An indicator's name as a person reads it.
+pub fn indicator_name(id: &str) -> &str {
+    match id {
+        "q_alpha_total_pa_deg" => "q·alpha_t",
+        "q_beta_pa_deg" => "q·beta",
+        "alpha_total_deg" => "alpha_t at max q",
+        other => other,
+    }
+}
+
+/// One balloon of the timeline.
+#[derive(Debug, Clone)]
+pub struct Row {
+    /// The design job.
+    pub job: JobRecord,
+    /// The balloon's release time, as posted.
+    pub release_time: String,
+    /// Its own design: the version's fly-back verdict.
+    pub own: Option<Cell>,
+    /// The selected table on it.
+    pub on_selected: Option<Cell>,
+}
+
+/// Everything the board shows.
+#[derive(Debug, Clone)]
+pub struct BoardData {
+    /// Launch id.
+    pub launch: String,
+    /// The table in force.
+    pub selected: Option<Selected>,
+    /// Its listing line.
+    pub selected_summary: Option<VersionSummary>,
+    /// The selection log, newest first.
+    pub history: Vec<SelectionRecord>,
+    /// The balloons, oldest first.
+    pub rows: Vec<Row>,
+    /// Versions, newest first.
+    pub versions: Vec<VersionSummary>,
+    /// What the verdict block says.
+    pub now: Now,
+}
+
+/// What the verdict block says about the newest balloon.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NowKind {
+    /// The selected table's check on the newest balloon.
+    Checked,
+    /// A table is selected, its check on the newest balloon not made yet.
+    Pending,
+    /// Nothing selected: never GO; `cell` is what the latest version would
+    /// give on the newest balloon.
+    NoTableSelected,
+    /// No balloon or no table yet.
+    Nothing,
+}
+
+/// The verdict block's content.
+#[derive(Debug, Clone)]
+pub struct Now {
+    /// Which case.
+    pub kind: NowKind,
+    /// The newest balloon.
+    pub balloon: Option<String>,
+    /// The table judged (the selected one, or the latest with none selected).
+    pub version: Option<i64>,
+    /// The check, when there is one.
+    pub cell: Option<Cell>,
+}
+
+/// The verdict block from the rows: the table in force on the newest
+/// balloon. Its check is the stored assessment of that table on that
+/// balloon; the table's fly-back on its own design balloon counts only
+/// once a designer has selected it (then it is the table that will fly,
+/// on the winds it was designed on), never while nothing is selected.
+fn now_of(sel: Option<&Selected>, rows: &[Row]) -> Now {
+    let (Some(s), Some(newest)) = (sel, rows.last()) else {
+        return Now {
+            kind: NowKind::Nothing,
+            balloon: rows.last().map(|r| r.job.balloon_id.clone()),
+            version: sel.map(|s| s.version),
+            cell: None,
+        };
+    };
+    let checked = newest
+        .on_selected
+        .as_ref()
+        .filter(|c| !c.stale && c.version == s.version)
+        .cloned();
+    let own = newest
+        .own
+        .as_ref()
+        .filter(|c| c.version == s.version)
+        .map(|c| {
+            let mut c = c.clone();
+            c.source = "fly-back on its own design balloon (not an independent check)".into();
+            c
+        });
+    let cell = checked.or(own);
+    let kind = match (&s.selection, &cell) {
+        (None, _) => NowKind::NoTableSelected,
+        (Some(_), Some(_)) => NowKind::Checked,
+        (Some(_), None) => NowKind::Pending,
+    };
+    Now {
+        kind,
+        balloon: Some(newest.job.balloon_id.clone()),
+        version: Some(s.version),
+        cell,
+    }
+}
+
+/// Gather the board of a launch (404 for an unknown launch).
+pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppError> {
+    check_id("launch", launch)?;
+    require_launch(st, launch).await?;
+    let sel = selected(&*st.store, launch).await?;
+    let history = st.store.list_selections(launch).await?;
+    let versions = st.store.list_versions(launch).await?;
+    let mut jobs = st.store.list_jobs(launch).await?;
+    jobs.reverse();
+    let assessments = st.store.list_assessments(launch).await?;
+    let by_job: HashMap<_, _> = versions.iter().map(|v| (v.job_id, v)).collect();
+    let selected_summary = sel
+        .as_ref()
+        .and_then(|s| versions.iter().find(|v| v.version == s.version).cloned());
+    let mut rows = Vec::with_capacity(jobs.len());
+    for job in jobs {
+        let prov: Value = serde_json::from_str(&job.provenance).unwrap_or(Value::Null);
+        let release_time = prov["release_time"].as_str().unwrap_or("").to_string();
+        let own = by_job.get(&job.id).map(|v| {
+            let s: Value = serde_json::from_str(&v.summary).unwrap_or(Value::Null);
+            let mut c = Cell::of(
+                &s["load_verdict"],
+                None,
+                v.version,
+                "fly-back on its own environment".to_string(),
+            );
+            c.at = v.created_at.clone();
+            c
+        });
+        let mine = |a: &&AssessmentRecord| {
+            a.job_id == Some(job.id) || (a.job_id.is_none() && a.balloon_id == job.balloon_id)
+        };
+        // The table in force now on this balloon: its automatic check
+        // first, else a selection-time or posted assessment. A table's
+        // fly-back on its own balloon never stands in for a check.
+        let on_selected = sel.as_ref().and_then(|s| {
+            assessments
+                .iter()
+                .filter(mine)
+                .filter(|a| a.version == s.version)
+                .min_by_key(|a| a.kind != AssessmentKind::Automatic)
+                .map(Cell::of_assessment)
+        });
+        // Else the check made when it arrived, with the table in force
+        // then: kept, marked as another table's.
+        let on_selected = on_selected.or_else(|| {
+            assessments
+                .iter()
+                .filter(|a| a.job_id == Some(job.id) && a.kind == AssessmentKind::Automatic)
+                .min_by_key(|a| a.created_at.clone())
+                .map(|a| {
+                    let mut c = Cell::of_assessment(a);
+                    c.stale = true;
+                    c.source = format!(
+                        "automatic check of v{} (in force when it arrived)",
+                        a.version
+                    );
+                    c
+                })
+        });
+        rows.push(Row {
+            job,
+            release_time,
+            own,
+            on_selected,
+        });
+    }
+    let now = now_of(sel.as_ref(), &rows);
+    Ok(BoardData {
+        now,
+        launch: launch.to_string(),
+        selected: sel,
+        selected_summary,
+        history,
+        rows,
+        versions,
+    })
+}
