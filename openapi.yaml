@@ -497,6 +497,19 @@ paths:
         verdict on the selected table. A version
         the launch does not have is 422 `version`, a note over 2000
         characters 422 `note`; nothing is stored then.
+
+        **The guard.** A version that is not GO on the launch's newest
+        balloon (the newest design posted) — NO-GO there, not judged (no
+        limits, or the table could not be flown), or not checked on it at
+        all — is refused with 409 `selection_not_go`, whose message names
+        the version, the balloon and the failed indicators and whose
+        `failed` lists the indicators (empty when it was not checked), and
+        nothing is stored; unless the body says `"confirm": "no-go"` and
+        gives a non-empty `note`. The entry then records what it was
+        confirmed over (`confirmed_over_no_go`). The verdict on the newest
+        balloon is the one stored: the version's own fly-back when the
+        balloon is its design's, else its assessment there without an
+        engine out (automatic check, selection-time flight or posted).
       parameters:
         - $ref: "#/components/parameters/Launch"
       requestBody:
@@ -509,7 +522,8 @@ paths:
               required: [version]
               properties:
                 version: { type: integer, minimum: 1 }
-                note: { type: string, maxLength: 2000 }
+                note: { type: string, maxLength: 2000, description: "Why; required (not blank) with `confirm`." }
+                confirm: { type: string, enum: [no-go], description: "Select a version that is not GO on the newest balloon anyway (with a note); any other value is 422 `confirm`." }
       responses:
         "201":
           description: The entry appended.
@@ -520,6 +534,16 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "409":
+          description: "`selection_not_go`: the version is not GO on the newest balloon and the request did not confirm it (nothing stored)."
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Error" }
+              example:
+                error:
+                  code: selection_not_go
+                  message: 'version 1 is NO-GO on the newest balloon B3: over the limit on q_alpha_total_pa_deg; to select it anyway send "confirm": "no-go" with a note saying why'
+                  failed: [q_alpha_total_pa_deg]
         "422": { $ref: "#/components/responses/Invalid" }
     get:
       tags: [board]
@@ -1112,6 +1136,7 @@ components:
             code: { type: string }
             message: { type: string }
             field: { type: string, description: Dotted path of the request field at fault. }
+            failed: { type: array, items: { type: string }, description: "`selection_not_go` only: the indicators that failed on the newest balloon (empty when the version was not checked there)." }
     DesignRequest:
       type: object
       additionalProperties: false
@@ -1553,6 +1578,13 @@ components:
             label: { type: string, description: "The token's label in the tokens file (`local` with auth off)." }
             role: { type: string, enum: [designer, reader] }
         selected_at: { type: string, format: date-time }
+        confirmed_over_no_go:
+          type: [object, "null"]
+          description: "The selection was confirmed (`confirm: no-go`) over a version not GO on the newest balloon: which balloon, the failed indicators and why; null when the version was GO there."
+          properties:
+            balloon_id: { type: string }
+            failed: { type: array, items: { type: string } }
+            reason: { type: string }
     StoredAssessment:
       description: |
         An assessment as stored: the fields of an Assessment (without the

@@ -255,15 +255,70 @@ async fn every_balloon_is_checked_against_the_selected_table() {
         .expect("the launch is listed");
     assert!(overview[row..].contains("data-verdict=\"NO-GO\""));
 
-    // Selecting v2 flies it on the earlier balloons without a verdict on
-    // it (B1 and B3; B2 is v2's own), in the background, kind `selection`.
-    let (s, _) = app
+    // The guard: v2 was never flown on the newest balloon B3 (it arrived
+    // while v1 was selected), so selecting it is refused with 409 naming
+    // the version and the balloon, and nothing is stored; a confirmation
+    // other than "no-go", or one without a note, is a 422 naming the field.
+    let sel_url = format!("/v1/launches/{LAUNCH}/selection");
+    let (s, e) = app.post_json(&sel_url, &json!({"version": 2})).await;
+    assert_eq!(s, 409, "{e}");
+    assert_eq!(e["error"]["code"], "selection_not_go", "{e}");
+    let msg = e["error"]["message"].as_str().unwrap();
+    assert!(
+        msg.contains("version 2") && msg.contains("B3") && msg.contains("not been checked"),
+        "{msg}"
+    );
+    assert_eq!(
+        e["error"]["failed"],
+        json!([]),
+        "nothing failed: not checked"
+    );
+    for (body, field) in [
+        (
+            json!({"version": 2, "confirm": "yes", "note": "x"}),
+            "confirm",
+        ),
+        (json!({"version": 2, "confirm": "no-go"}), "note"),
+        (
+            json!({"version": 2, "confirm": "no-go", "note": "  "}),
+            "note",
+        ),
+    ] {
+        let (s, e) = app.post_json(&sel_url, &body).await;
+        assert_eq!(
+            (s, e["error"]["field"].as_str()),
+            (422, Some(field)),
+            "{body} {e}"
+        );
+    }
+    let (_, sel) = app.get_json(&sel_url).await;
+    assert_eq!(
+        sel["history"].as_array().unwrap().len(),
+        1,
+        "nothing stored: {sel}"
+    );
+    assert_eq!(sel["in_force"]["version"], 1);
+    // Selecting v2 (confirmed) flies it on the earlier balloons without a
+    // verdict on it (B1 and B3; B2 is v2's own), in the background, kind
+    // `selection`; the log says what it was confirmed over.
+    let (s, entry) = app
         .post_json(
-            &format!("/v1/launches/{LAUNCH}/selection"),
-            &json!({"version": 2}),
+            &sel_url,
+            &json!({"version": 2, "confirm": "no-go", "note": "v2 not yet flown on B3"}),
         )
         .await;
-    assert_eq!(s, 201);
+    assert_eq!(s, 201, "{entry}");
+    assert_eq!(entry["confirmed_over_no_go"]["balloon_id"], "B3", "{entry}");
+    assert_eq!(entry["confirmed_over_no_go"]["failed"], json!([]));
+    assert_eq!(entry["note"], "v2 not yet flown on B3");
+    // The first selection (v1 GO on the newest balloon B2 then) was not
+    // confirmed over anything.
+    let (_, sel) = app.get_json(&sel_url).await;
+    assert!(sel["history"][1]["confirmed_over_no_go"].is_null(), "{sel}");
+    assert_eq!(
+        sel["history"][0]["confirmed_over_no_go"],
+        entry["confirmed_over_no_go"]
+    );
     let start = std::time::Instant::now();
     let rechecked = loop {
         let all = assessments(&app).await;
@@ -296,6 +351,42 @@ async fn every_balloon_is_checked_against_the_selected_table() {
     assert!(
         html[b1..].contains("data-cell=\"selected\" data-version=\"2\""),
         "B1's verdict on the selected v2 is on the board"
+    );
+
+    // Back to v1, NO-GO on the newest balloon B3 (its automatic check
+    // above): 409 naming the failed indicator, nothing stored; confirmed
+    // with a note it is stored, and the log says over what.
+    let (s, e) = app.post_json(&sel_url, &json!({"version": 1})).await;
+    assert_eq!(s, 409, "{e}");
+    assert_eq!(e["error"]["code"], "selection_not_go");
+    assert_eq!(e["error"]["failed"], c3["load_verdict"]["failed"], "{e}");
+    let msg = e["error"]["message"].as_str().unwrap();
+    assert!(
+        msg.contains("version 1")
+            && msg.contains("NO-GO")
+            && msg.contains("B3")
+            && msg.contains("q_alpha_total_pa_deg"),
+        "{msg}"
+    );
+    let (_, sel) = app.get_json(&sel_url).await;
+    assert_eq!(
+        sel["history"].as_array().unwrap().len(),
+        2,
+        "nothing stored: {sel}"
+    );
+    assert_eq!(sel["in_force"]["version"], 2);
+    let (s, entry) = app
+        .post_json(
+            &sel_url,
+            &json!({"version": 1, "confirm": "no-go", "note": "flying v1 over its NO-GO on B3"}),
+        )
+        .await;
+    assert_eq!(s, 201, "{entry}");
+    assert_eq!(entry["seq"], 3);
+    assert_eq!(entry["confirmed_over_no_go"]["balloon_id"], "B3");
+    assert_eq!(
+        entry["confirmed_over_no_go"]["failed"],
+        c3["load_verdict"]["failed"]
     );
     app.stop().await;
 }

@@ -1177,6 +1177,7 @@ fn selection(launch: &str, version: i64, by: &str) -> NewSelection {
         selected_by: by.into(),
         role: "designer".into(),
         created_at: now(),
+        over_no_go: None,
     }
 }
 
@@ -1277,6 +1278,7 @@ async fn assessments_and_selections_are_kept_as_written() {
             ("ann", "designer")
         );
         assert_eq!(s1.note, "note by ann");
+        assert_eq!(s1.over_no_go, None, "not confirmed over anything");
         s.claim_job(j2.id, &now()).await.unwrap().unwrap();
         s.succeed_job(j2.id, version("b")).await.unwrap();
         let s2 = s
@@ -1286,6 +1288,20 @@ async fn assessments_and_selections_are_kept_as_written() {
             .unwrap();
         assert_eq!((s2.seq, s2.version), (2, 2));
         assert_ne!(s2.chi_table_sha256, sha1);
+        // A selection confirmed over a NO-GO keeps what it was confirmed
+        // over, as written.
+        let over = r#"{"balloon_id":"B","failed":["q_alpha_total_pa_deg"],"reason":"r"}"#;
+        let s2b = s
+            .select_version(NewSelection {
+                over_no_go: Some(over.into()),
+                ..selection("L", 1, "cy")
+            })
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(s2b.seq, 3);
+        assert_eq!(s2b.over_no_go.as_deref(), Some(over), "{name}");
+        assert_eq!(s.list_selections("L").await.unwrap()[0], s2b);
         // Concurrent selections from two replicas: every one stored, numbers contiguous.
         let other = b.replica("b", Duration::from_secs(30)).await;
         let mut tasks = Vec::new();
@@ -1304,11 +1320,11 @@ async fn assessments_and_selections_are_kept_as_written() {
             seqs.push(t.await.unwrap());
         }
         seqs.sort();
-        assert_eq!(seqs, (3..=8).collect::<Vec<i64>>(), "{name}");
+        assert_eq!(seqs, (4..=9).collect::<Vec<i64>>(), "{name}");
         let log = s.list_selections("L").await.unwrap();
-        assert_eq!(log.len(), 8);
-        assert_eq!(log[0].seq, 8, "newest first");
-        assert_eq!(log[7], s1);
+        assert_eq!(log.len(), 9);
+        assert_eq!(log[0].seq, 9, "newest first");
+        assert_eq!(log[8], s1);
         // Another launch counts from 1.
         let Created::New(m) = s.create_job(job("M", "A")).await.unwrap() else {
             panic!()

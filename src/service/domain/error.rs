@@ -29,6 +29,9 @@ pub struct AppError {
     pub retry_after_s: Option<u64>,
     /// The cause, logged but never sent.
     pub source: Option<anyhow::Error>,
+    /// What failed, for an error that lists it (`selection_not_go`: the
+    /// indicators that failed on the newest balloon).
+    pub failed: Option<Vec<String>>,
 }
 
 #[derive(Serialize)]
@@ -42,6 +45,8 @@ struct BodyInner<'a> {
     message: &'a str,
     #[serde(skip_serializing_if = "Option::is_none")]
     field: Option<&'a str>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    failed: Option<&'a [String]>,
 }
 
 impl AppError {
@@ -54,7 +59,14 @@ impl AppError {
             field: None,
             retry_after_s: None,
             source: None,
+            failed: None,
         }
+    }
+
+    /// List what failed (`"failed": […]` beside the code and message).
+    pub fn with_failed(mut self, failed: Vec<String>) -> Self {
+        self.failed = Some(failed);
+        self
     }
 
     /// Name the field at fault.
@@ -160,6 +172,7 @@ impl IntoResponse for AppError {
                 code: self.code,
                 message: &self.message,
                 field: self.field.as_deref(),
+                failed: self.failed.as_deref(),
             },
         };
         let bytes = serde_json::to_vec(&body)

@@ -576,6 +576,10 @@ pub struct NewSelection {
     pub role: String,
     /// Now (RFC 3339).
     pub created_at: String,
+    /// The selection was confirmed over a table not GO on the newest
+    /// balloon: what it was confirmed over (JSON `{"balloon_id", "failed",
+    /// "reason"}`); `None` when the table was GO.
+    pub over_no_go: Option<String>,
 }
 
 /// One entry of a launch's selection log: the table that will fly from
@@ -598,6 +602,9 @@ pub struct SelectionRecord {
     pub role: String,
     /// When.
     pub created_at: String,
+    /// Confirmed over a table not GO on the newest balloon: what over
+    /// (JSON, see [`NewSelection::over_no_go`]).
+    pub over_no_go: Option<String>,
 }
 
 /// Store errors: a [`StoreUnavailable`] in the chain is a fault of the

@@ -54,6 +54,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "board",
         include_str!("../../../migrations/postgres/0005_board.sql"),
     ),
+    (
+        6,
+        "selection guard",
+        include_str!("../../../migrations/postgres/0006_selection_guard.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,

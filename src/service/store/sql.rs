@@ -163,7 +163,7 @@ const ASSESSMENT_COLUMNS: &str =
 
 /// What [`selection_of`] reads.
 const SELECTION_COLUMNS: &str =
-    "launch, seq, version, chi_table_sha256, note, selected_by, role, created_at";
+    "launch, seq, version, chi_table_sha256, note, selected_by, role, created_at, over_no_go";
 
 /// How many times a selection is tried when another took its number.
 const SELECTION_TRIES: usize = 8;
@@ -302,6 +302,7 @@ fn selection_of(row: &impl Cells) -> StoreResult<SelectionRecord> {
         selected_by: row.text("selected_by")?,
         role: row.text("role")?,
         created_at: row.text("created_at")?,
+        over_no_go: row.text_opt("over_no_go")?,
     })
 }
 
@@ -1429,10 +1430,10 @@ where
         // same number: the key refuses the second, which tries again.
         let sql = format!(
             "INSERT INTO selections (launch, seq, version, chi_table_sha256, note, selected_by, role, \
-                                     created_at) \
+                                     created_at, over_no_go) \
              SELECT v.launch, \
                     (SELECT COALESCE(MAX(p.seq), 0) + 1 FROM selections p WHERE p.launch = $1), \
-                    v.version, v.sha256, $3, $4, $5, $6 \
+                    v.version, v.sha256, $3, $4, $5, $6, $7 \
              FROM versions v WHERE v.launch = $1 AND v.version = $2 \
              ON CONFLICT (launch, seq) DO NOTHING \
              RETURNING {SELECTION_COLUMNS}"
@@ -1445,6 +1446,7 @@ where
                 .bind(s.selected_by.as_str())
                 .bind(s.role.as_str())
                 .bind(s.created_at.as_str())
+                .bind(s.over_no_go.clone())
                 .fetch_all(&self.pool)
                 .await?
                 .into_iter()

@@ -71,6 +71,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "board",
         include_str!("../../../migrations/sqlite/0006_board.sql"),
     ),
+    (
+        7,
+        "selection guard",
+        include_str!("../../../migrations/sqlite/0007_selection_guard.sql"),
+    ),
 ];
 
 /// SQLite's words for [`SqlStore`].

@@ -334,3 +334,131 @@ pub async fn check_earlier_balloons(
     }
     Ok(stored)
 }
+
+/// Where a version stands on the launch's newest balloon: what a
+/// selection is guarded by (`POST …/selection`, the board's form).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Standing {
+    /// The launch has no balloon yet: nothing to stand on.
+    NoBalloon,
+    /// GO on the newest balloon.
+    Go {
+        /// The newest balloon.
+        balloon_id: String,
+    },
+    /// Not GO on the newest balloon: NO-GO, not judged (no limits, the
+    /// table could not be flown), or not checked on it at all.
+    NotGo {
+        /// The newest balloon.
+        balloon_id: String,
+        /// The indicators that failed (empty when it was not checked, or
+        /// could not be judged).
+        failed: Vec<String>,
+        /// Why, for a person.
+        reason: String,
+    },
+}
+
+/// A stored deterministic verdict of a version on one balloon: the word
+/// and the failed indicators of its `load_verdict`.
+fn verdict_of(word: &str, load_verdict: &Value) -> (String, Vec<String>) {
+    let failed = load_verdict["failed"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(Value::as_str)
+                .map(str::to_string)
+                .collect()
+        })
+        .unwrap_or_default();
+    (word.to_string(), failed)
+}
+
+/// The deterministic verdict of version `v` on job `job`'s balloon, as
+/// stored: the version's own fly-back when the balloon is its design's,
+/// else an assessment of the version on that balloon without an engine out
+/// (the automatic check first, then the selection-time flight, then a
+/// posted one). `None`: not checked on it.
+pub fn stored_verdict(
+    v: &VersionRecord,
+    job: &JobRecord,
+    assessments: &[crate::service::store::AssessmentRecord],
+) -> Option<(String, Vec<String>)> {
+    if v.head.job_id == job.id {
+        let s: Value = serde_json::from_str(&v.head.summary).unwrap_or(Value::Null);
+        let lv = &s["load_verdict"];
+        let word = verdict_word(lv["verdict"].as_str().and_then(|w| match w {
+            "GO" => Some(Verdict::Go),
+            "NO-GO" => Some(Verdict::NoGo),
+            _ => None,
+        }));
+        return Some(verdict_of(word, lv));
+    }
+    let rank = |k: AssessmentKind| match k {
+        AssessmentKind::Automatic => 0,
+        AssessmentKind::Selection => 1,
+        AssessmentKind::Posted => 2,
+    };
+    assessments
+        .iter()
+        .filter(|a| a.version == v.head.version && a.chi_table_sha256 == v.head.sha256)
+        .filter(|a| {
+            a.job_id == Some(job.id) || (a.job_id.is_none() && a.balloon_id == job.balloon_id)
+        })
+        .filter_map(|a| {
+            let body: Value = serde_json::from_str(&a.body).ok()?;
+            // An engine-out flight is not the check of the table as flown.
+            if !body["engine_out"].is_null() {
+                return None;
+            }
+            Some((rank(a.kind), verdict_of(&a.verdict, &body["load_verdict"])))
+        })
+        .min_by_key(|(r, _)| *r)
+        .map(|(_, v)| v)
+}
+
+/// Where version `v` stands on the launch's newest balloon (the newest
+/// design job posted): GO only when its stored deterministic verdict there
+/// is GO.
+pub async fn standing(store: &dyn Store, v: &VersionRecord) -> StoreResult<Standing> {
+    let Some(newest) = store.list_jobs(&v.launch).await?.into_iter().next() else {
+        return Ok(Standing::NoBalloon);
+    };
+    let assessments = store.list_assessments(&v.launch).await?;
+    let balloon_id = newest.balloon_id.clone();
+    Ok(match stored_verdict(v, &newest, &assessments) {
+        Some((w, _)) if w == "GO" => Standing::Go { balloon_id },
+        Some((w, failed)) if w == "NO-GO" => Standing::NotGo {
+            reason: if failed.is_empty() {
+                format!(
+                    "version {} is NO-GO on the newest balloon {balloon_id} (the table could not be flown in its environment)",
+                    v.head.version
+                )
+            } else {
+                format!(
+                    "version {} is NO-GO on the newest balloon {balloon_id}: over the limit on {}",
+                    v.head.version,
+                    failed.join(", ")
+                )
+            },
+            balloon_id,
+            failed,
+        },
+        Some(_) => Standing::NotGo {
+            reason: format!(
+                "version {} has no verdict on the newest balloon {balloon_id} (no load limits to judge it against)",
+                v.head.version
+            ),
+            balloon_id,
+            failed: Vec::new(),
+        },
+        None => Standing::NotGo {
+            reason: format!(
+                "version {} has not been checked on the newest balloon {balloon_id}",
+                v.head.version
+            ),
+            balloon_id,
+            failed: Vec::new(),
+        },
+    })
+}

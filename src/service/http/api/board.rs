@@ -831,7 +831,8 @@ pub async fn select_form(
         }
     };
     let note = f.get("note").map(String::as_str).unwrap_or("");
-    match append_selection(&st, &launch, &caller, version, note).await {
+    let confirm = f.get("confirm").map(String::as_str);
+    match append_selection(&st, &launch, &caller, version, note, confirm).await {
         Ok(_) => Ok(Redirect::to(&back).into_response()),
         Err(e) if e.status.is_client_error() => {
             Ok(refused_page(e.status, Some(&caller), &e.message, &back))

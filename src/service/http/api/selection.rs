@@ -37,9 +37,13 @@ use crate::service::work::checks::{selected, Selected};
 pub struct SelectionRequest {
     /// The version that will fly.
     pub version: i64,
-    /// Why (optional).
+    /// Why (optional; required with `confirm`).
     #[serde(default)]
     pub note: Option<String>,
+    /// `"no-go"`: select a table that is not GO on the newest balloon
+    /// anyway (with a note); refused with 409 `selection_not_go` without it.
+    #[serde(default)]
+    pub confirm: Option<String>,
 }
 
 /// A selection's JSON.
@@ -52,6 +56,10 @@ pub fn selection_json(s: &SelectionRecord) -> Value {
         "note": s.note,
         "selected_by": { "label": s.selected_by, "role": s.role },
         "selected_at": s.created_at,
+        "confirmed_over_no_go": s
+            .over_no_go
+            .as_deref()
+            .map(|o| serde_json::from_str::<Value>(o).unwrap_or_else(|_| json!(o))),
     })
 }
 
@@ -68,6 +76,7 @@ pub async fn post_selection(
         &caller,
         req.version,
         req.note.as_deref().unwrap_or(""),
+        req.confirm.as_deref(),
     )
     .await?;
     Ok((StatusCode::CREATED, Json(selection_json(&s))).into_response())
