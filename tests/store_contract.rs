@@ -1355,9 +1355,9 @@ async fn assessments_and_selections_are_kept_as_written() {
             }
         }
         assert_eq!(s.list_assessments("L").await.unwrap().len(), 3);
-        assert_eq!(s.list_selections("L").await.unwrap()[7], s1);
+        assert_eq!(s.list_selections("L").await.unwrap()[8], s1);
         let stats = s.stats().await.unwrap();
         let rows: std::collections::HashMap<_, _> = stats.rows.into_iter().collect();
-        assert_eq!((rows["assessments"], rows["selections"]), (3, 9), "{name}");
+        assert_eq!((rows["assessments"], rows["selections"]), (3, 10), "{name}");
     }
 }
