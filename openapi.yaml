@@ -610,6 +610,58 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+  /v1/launches/{launch}/protections:
+    get:
+      tags: [board]
+      summary: The launch's statistical load checks (summaries), oldest first.
+      description: |
+        The table in force flown on N wind changes drawn from each balloon's
+        measured wind for the time from its release to the planned launch
+        (docs/MODEL.md §10), made on an idle worker after the deterministic
+        check and stored once per (table, balloon) with its spec and seed.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+      responses:
+        "200":
+          description: The checks.
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  launch: { type: string }
+                  protections: { type: array, items: { $ref: "#/components/schemas/ProtectionSummary" } }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /v1/launches/{launch}/protections/{id}:
+    get:
+      tags: [board]
+      summary: One statistical load check in full.
+      description: |
+        The summary, with `spec` (the engine's ProtectionSpec: draws, seed,
+        month, hours, percentile, decorrelation_time_h,
+        correlation_length_m) and `result` (the engine's ProtectionResult as
+        stored, every draw's peak per indicator): `chango protect` or the
+        engine's `protect` with this spec, the table and the balloon's case
+        draws the same result bit for bit.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+        - { name: id, in: path, required: true, schema: { type: string, format: uuid } }
+      responses:
+        "200":
+          description: The check.
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - { $ref: "#/components/schemas/ProtectionSummary" }
+                  - type: object
+                    properties:
+                      job_id: { type: string, format: uuid }
+                      result: { type: object }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
   /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
     post:
       tags: [chi-tables]
@@ -1602,6 +1654,44 @@ components:
             selection_seq: { type: [integer, "null"], description: "Automatic: the selection in force then (null: the latest version, none selected)." }
             error: { type: string }
             created_at: { type: string, format: date-time }
+            statistical:
+              description: "Automatic and selection kinds: the statistical check of the same table on the same balloon (a ProtectionSummary), `{state: pending}` while a GO is waiting for it, null when it does not apply (NO-GO already, no limits, the check switched off)."
+              oneOf:
+                - { $ref: "#/components/schemas/ProtectionSummary" }
+                - { type: object, properties: { state: { type: string, enum: [pending] } } }
+                - { type: "null" }
+            combined_verdict: { type: string, enum: [GO, NO-GO, PENDING, none], description: "Automatic and selection kinds: GO only when `verdict` and the statistical check are both GO; PENDING while the statistical one is not stored yet." }
+    ProtectionSummary:
+      type: object
+      properties:
+        state: { type: string, enum: [done] }
+        id: { type: string, format: uuid }
+        url: { type: string }
+        version: { type: integer }
+        chi_table_sha256: { type: string }
+        balloon_id: { type: string }
+        verdict: { type: string, enum: [GO, NO-GO] }
+        seed: { type: integer, description: "u64: SHA-256 of launch, table hash and balloon id (docs/MODEL.md §10)." }
+        spec: { type: object, description: "draws, seed, month, hours, percentile, decorrelation_time_h, correlation_length_m." }
+        rho_t: { type: number }
+        failed: { type: array, items: { type: string } }
+        indicators:
+          type: array
+          items:
+            type: object
+            properties:
+              indicator: { type: string }
+              limit: { type: number }
+              p50: { type: [number, "null"] }
+              p99: { type: [number, "null"] }
+              p99_865: { type: [number, "null"] }
+              at_percentile: { type: [number, "null"], description: "The spec's percentile: what the verdict judges." }
+              over_limit: { type: integer }
+              fraction_over_limit: { type: number }
+              within_limit: { type: boolean }
+        wind_change_rms_m_s: { type: [object, "null"] }
+        draws_without_flight: { type: integer }
+        created_at: { type: string, format: date-time }
     Assessment:
       type: object
       properties:

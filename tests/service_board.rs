@@ -56,8 +56,11 @@ fn q_alpha_peak(history: &Value, lo: f64, hi: f64) -> f64 {
 #[allow(clippy::float_cmp)]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_balloon_is_checked_against_the_selected_table() {
+    // The deterministic checks and the guard alone: the statistical check
+    // (tests/service_decision.rs) would make a verdict wait on a worker.
     let app = TestApp::spawn_with(Options {
         tokens: true,
+        tweak: Some(|s| s.protection_draws = 0),
         ..Options::default()
     })
     .await;

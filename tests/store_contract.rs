@@ -23,8 +23,8 @@ use std::time::Duration;
 
 use chango::service::store::{
     self, AssessmentKind, ChunkStep, Created, Finish, JobProgress, JobState, McCase, McChunk,
-    McCreated, McWork, NewAssessment, NewFit, NewJob, NewMcSet, NewSelection, NewVersion, Recorded,
-    Store, StoreOptions, VersionSelector,
+    McCreated, McWork, NewAssessment, NewFit, NewJob, NewMcSet, NewProtection, NewSelection,
+    NewVersion, Recorded, Store, StoreOptions, VersionSelector,
 };
 use common::pg::PgDb;
 use sqlx::Connection;
@@ -1340,24 +1340,71 @@ async fn assessments_and_selections_are_kept_as_written() {
             1
         );
 
-        // Straight at the database: neither is ever changed or deleted.
+        // Statistical checks: once per (launch, version, balloon), the
+        // first kept, a seed above i64::MAX read back exactly.
+        let np = |verdict: &str| NewProtection {
+            id: Uuid::new_v4(),
+            launch: "L".into(),
+            version: 1,
+            chi_table_sha256: sha1.clone(),
+            balloon_id: j2.balloon_id.clone(),
+            job_id: j2.id,
+            seed: u64::MAX - 7,
+            spec: "{\"draws\":16}".into(),
+            verdict: verdict.into(),
+            result: format!("{{\"verdict\":\"{verdict}\"}}"),
+            created_at: now(),
+        };
+        assert!(s.list_protections("L").await.unwrap().is_empty());
+        let first = np("GO");
+        let p1 = s.store_protection(first.clone()).await.unwrap();
+        assert_eq!(p1, first, "{name}");
+        let p1b = s.store_protection(np("NO-GO")).await.unwrap();
+        assert_eq!(p1b, first, "{name}: the first kept");
+        let p2 = s
+            .store_protection(NewProtection {
+                version: 2,
+                ..np("NO-GO")
+            })
+            .await
+            .unwrap();
+        assert_eq!(p2.verdict, "NO-GO");
+        assert_eq!(
+            s.list_protections("L").await.unwrap(),
+            vec![p1, p2],
+            "{name}"
+        );
+        assert!(s.list_protections("M").await.unwrap().is_empty());
+
+        // Straight at the database: none is ever changed or deleted.
         for sql in [
             "UPDATE assessments SET verdict = 'GO'",
             "DELETE FROM assessments",
             "UPDATE selections SET version = 1",
             "DELETE FROM selections",
+            "UPDATE protections SET verdict = 'GO'",
+            "DELETE FROM protections",
         ] {
             assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
         }
         if name == "postgresql" {
-            for sql in ["TRUNCATE assessments", "TRUNCATE selections"] {
+            for sql in [
+                "TRUNCATE assessments",
+                "TRUNCATE selections",
+                "TRUNCATE protections",
+            ] {
                 assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
             }
         }
         assert_eq!(s.list_assessments("L").await.unwrap().len(), 3);
         assert_eq!(s.list_selections("L").await.unwrap()[8], s1);
+        assert_eq!(s.list_protections("L").await.unwrap().len(), 2);
         let stats = s.stats().await.unwrap();
         let rows: std::collections::HashMap<_, _> = stats.rows.into_iter().collect();
-        assert_eq!((rows["assessments"], rows["selections"]), (3, 10), "{name}");
+        assert_eq!(
+            (rows["assessments"], rows["selections"], rows["protections"]),
+            (3, 10, 2),
+            "{name}"
+        );
     }
 }

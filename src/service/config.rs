@@ -82,6 +82,19 @@ pub struct Settings {
     /// a week); then they are dropped, the job's state and error kept.
     /// Versions and succeeded jobs are never pruned.
     pub failed_request_retention_h: f64,
+    /// Draws N of the statistical load check of the table in force on each
+    /// balloon (`CHANGO_PROTECTION_DRAWS`, default 2000; 0 switches it off;
+    /// docs/MODEL.md §10 says why 2000).
+    pub protection_draws: u32,
+    /// The percentile of each indicator's peak that must be within its
+    /// limit for the statistical check to be GO
+    /// (`CHANGO_PROTECTION_PERCENTILE`, default 99.865, the one-sided
+    /// 3-sigma level).
+    pub protection_percentile: f64,
+    /// Hours from a balloon's release to the launch when its post gives no
+    /// `planned_launch_time` (`CHANGO_PROTECTION_DEFAULT_HOURS`, default 3,
+    /// the Monte Carlo's second-wind default).
+    pub protection_default_hours: f64,
 }
 
 /// The default replica id: the host name and the process id.
@@ -142,6 +155,9 @@ impl Default for Settings {
             connection_reserve: 16,
             max_queued_per_launch: 64,
             failed_request_retention_h: 168.0,
+            protection_draws: crate::engine::montecarlo::protection::DEFAULT_DRAWS,
+            protection_percentile: crate::engine::montecarlo::protection::DEFAULT_PERCENTILE,
+            protection_default_hours: 3.0,
         }
     }
 }
@@ -209,6 +225,12 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     (
         "CHANGO_FAILED_REQUEST_RETENTION_H",
         "failed_request_retention_h",
+    ),
+    ("CHANGO_PROTECTION_DRAWS", "protection_draws"),
+    ("CHANGO_PROTECTION_PERCENTILE", "protection_percentile"),
+    (
+        "CHANGO_PROTECTION_DEFAULT_HOURS",
+        "protection_default_hours",
     ),
 ];
 
@@ -279,6 +301,13 @@ impl Settings {
                 "CHANGO_FAILED_REQUEST_RETENTION_H" => {
                     self.failed_request_retention_h = parse_env(name, &value)?
                 }
+                "CHANGO_PROTECTION_DRAWS" => self.protection_draws = parse_env(name, &value)?,
+                "CHANGO_PROTECTION_PERCENTILE" => {
+                    self.protection_percentile = parse_env(name, &value)?
+                }
+                "CHANGO_PROTECTION_DEFAULT_HOURS" => {
+                    self.protection_default_hours = parse_env(name, &value)?
+                }
                 "CHANGO_LOG_FORMAT" => {
                     self.log_format = match value.trim() {
                         "text" => LogFormat::Text,
@@ -315,6 +344,27 @@ impl Settings {
 
     /// Check every rule that does not need the store.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        use crate::engine::montecarlo::protection::{MAX_DRAWS, MAX_HOURS};
+        if self.protection_draws > MAX_DRAWS {
+            return Err(invalid(
+                "protection_draws",
+                format!("must be 0..={MAX_DRAWS} (got {})", self.protection_draws),
+            ));
+        }
+        let p = self.protection_percentile;
+        if !(p.is_finite() && p > 0.0 && p <= 100.0) {
+            return Err(invalid(
+                "protection_percentile",
+                format!("must be in (0, 100] (got {p})"),
+            ));
+        }
+        let h = self.protection_default_hours;
+        if !(h.is_finite() && (0.0..=MAX_HOURS).contains(&h)) {
+            return Err(invalid(
+                "protection_default_hours",
+                format!("must be 0..={MAX_HOURS} hours (got {h})"),
+            ));
+        }
         if !(1..=1024).contains(&self.workers) {
             return Err(invalid(
                 "workers",

@@ -111,6 +111,11 @@ impl Application {
                     workers: settings.workers,
                     job_timeout: Duration::from_secs_f64(settings.job_timeout_s),
                     lease: Duration::from_secs_f64(settings.lease_s),
+                    protection: crate::service::work::protection::ProtectionSettings {
+                        draws: settings.protection_draws,
+                        percentile: settings.protection_percentile,
+                        default_hours: settings.protection_default_hours,
+                    },
                 },
                 queue.clone(),
                 store.clone(),
@@ -130,6 +135,10 @@ impl Application {
         }
         for rec in &recovered {
             queue.push_recovered(QueuedJob::of(rec));
+        }
+        // Statistical checks a previous process did not make.
+        for launch in store.list_launches().await? {
+            pool.protect_launch(&launch);
         }
         let addr = effective_listen(&settings, tokens.enabled());
         if !tokens.enabled() {

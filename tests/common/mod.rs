@@ -92,6 +92,8 @@ impl TestApp {
             shutdown_grace_s: o.shutdown_grace_s,
             job_timeout_s: o.job_timeout_s,
             montecarlo_chunk_cases: o.mc_chunk_cases,
+            // Small statistical checks: they run on every test's balloons.
+            protection_draws: 16,
             ..Settings::default()
         };
         if o.slow_mission {

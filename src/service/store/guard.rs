@@ -24,8 +24,9 @@ use uuid::Uuid;
 use super::{
     fault_of, AssessmentRecord, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress,
     JobRecord, JobState, McCase, McCreated, McSetRecord, McWork, NewAssessment, NewFit, NewJob,
-    NewMcSet, NewSelection, NewVersion, Recorded, SelectionRecord, Store, StoreResult, StoreStats,
-    StoreUnavailable, VersionRecord, VersionSelector, VersionSummary,
+    NewMcSet, NewProtection, NewSelection, NewVersion, ProtectionRecord, Recorded, SelectionRecord,
+    Store, StoreResult, StoreStats, StoreUnavailable, VersionRecord, VersionSelector,
+    VersionSummary,
 };
 use crate::service::base::time::now_rfc3339;
 
@@ -542,6 +543,22 @@ impl Store for Guarded {
         self.watch(
             "list_selections",
             self.inner.list_selections(launch).await,
+            false,
+        )
+    }
+
+    async fn store_protection(&self, p: NewProtection) -> StoreResult<ProtectionRecord> {
+        self.watch(
+            "store_protection",
+            self.inner.store_protection(p).await,
+            false,
+        )
+    }
+
+    async fn list_protections(&self, launch: &str) -> StoreResult<Vec<ProtectionRecord>> {
+        self.watch(
+            "list_protections",
+            self.inner.list_protections(launch).await,
             false,
         )
     }

@@ -561,6 +561,39 @@ pub struct NewAssessment {
 /// A stored assessment (the fields of [`NewAssessment`]).
 pub type AssessmentRecord = NewAssessment;
 
+/// A statistical load check to store (docs/MODEL.md §10): a version's
+/// table flown on N wind changes from a balloon's measured wind, with the
+/// spec it was drawn from. One per (launch, version, balloon); never
+/// changed once written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewProtection {
+    /// Check id.
+    pub id: Uuid,
+    /// Launch id.
+    pub launch: String,
+    /// The version flown (it must exist).
+    pub version: i64,
+    /// Its Chi Table SHA-256.
+    pub chi_table_sha256: String,
+    /// The balloon whose measured wind the changes are drawn from.
+    pub balloon_id: String,
+    /// That balloon's design job (its case is the balloon's).
+    pub job_id: Uuid,
+    /// The seed of the draws (also in `spec`).
+    pub seed: u64,
+    /// The engine's `ProtectionSpec` (JSON).
+    pub spec: String,
+    /// `GO` or `NO-GO`.
+    pub verdict: String,
+    /// The engine's `ProtectionResult` (JSON).
+    pub result: String,
+    /// Now (RFC 3339).
+    pub created_at: String,
+}
+
+/// A stored statistical check (the fields of [`NewProtection`]).
+pub type ProtectionRecord = NewProtection;
+
 /// A selection to append to a launch's audit log.
 #[derive(Debug, Clone)]
 pub struct NewSelection {
@@ -739,6 +772,7 @@ pub const COUNTED_TABLES: &[&str] = &[
     "engine_out_fits",
     "assessments",
     "selections",
+    "protections",
 ];
 
 /// Jobs and versions. Every method is one atomic step.
@@ -978,6 +1012,13 @@ pub trait Store: Send + Sync + 'static {
 
     /// A launch's selection log, newest first (the first is in force).
     async fn list_selections(&self, launch: &str) -> StoreResult<Vec<SelectionRecord>>;
+
+    /// Store a statistical check, or return the one stored before for the
+    /// same (launch, version, balloon): one per table and balloon.
+    async fn store_protection(&self, p: NewProtection) -> StoreResult<ProtectionRecord>;
+
+    /// A launch's statistical checks, oldest first.
+    async fn list_protections(&self, launch: &str) -> StoreResult<Vec<ProtectionRecord>>;
 }
 
 #[cfg(test)]

@@ -59,6 +59,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "selection guard",
         include_str!("../../../migrations/postgres/0006_selection_guard.sql"),
     ),
+    (
+        7,
+        "protection",
+        include_str!("../../../migrations/postgres/0007_protection.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,

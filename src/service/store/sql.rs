@@ -50,8 +50,9 @@ use uuid::Uuid;
 use super::{
     AssessmentKind, AssessmentRecord, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress,
     JobRecord, JobState, McCase, McChunk, McCreated, McSetRecord, McWork, NewAssessment, NewFit,
-    NewJob, NewMcSet, NewSelection, NewVersion, Recorded, SelectionRecord, Store, StoreOptions,
-    StoreResult, StoreStats, VersionRecord, VersionSelector, VersionSummary, COUNTED_TABLES,
+    NewJob, NewMcSet, NewProtection, NewSelection, NewVersion, ProtectionRecord, Recorded,
+    SelectionRecord, Store, StoreOptions, StoreResult, StoreStats, VersionRecord, VersionSelector,
+    VersionSummary, COUNTED_TABLES,
 };
 
 /// A backend's connection.
@@ -164,6 +165,11 @@ const ASSESSMENT_COLUMNS: &str =
 /// What [`selection_of`] reads.
 const SELECTION_COLUMNS: &str =
     "launch, seq, version, chi_table_sha256, note, selected_by, role, created_at, over_no_go";
+
+/// What [`protection_of`] reads.
+const PROTECTION_COLUMNS: &str =
+    "id, launch, version, chi_table_sha256, balloon_id, job_id, seed, spec, verdict, result, \
+     created_at";
 
 /// How many times a selection is tried when another took its number.
 const SELECTION_TRIES: usize = 8;
@@ -303,6 +309,25 @@ fn selection_of(row: &impl Cells) -> StoreResult<SelectionRecord> {
         role: row.text("role")?,
         created_at: row.text("created_at")?,
         over_no_go: row.text_opt("over_no_go")?,
+    })
+}
+
+fn protection_of(row: &impl Cells) -> StoreResult<ProtectionRecord> {
+    let seed = row.text("seed")?;
+    Ok(ProtectionRecord {
+        id: uuid_of(row, "id", "statistical check")?,
+        launch: row.text("launch")?,
+        version: row.int("version")?,
+        chi_table_sha256: row.text("chi_table_sha256")?,
+        balloon_id: row.text("balloon_id")?,
+        job_id: uuid_of(row, "job_id", "job")?,
+        seed: seed
+            .parse()
+            .with_context(|| format!("stored seed {seed:?}"))?,
+        spec: row.text("spec")?,
+        verdict: row.text("verdict")?,
+        result: row.text("result")?,
+        created_at: row.text("created_at")?,
     })
 }
 
@@ -1476,6 +1501,50 @@ where
         );
         let rows = sqlx::query(&sql).bind(launch).fetch_all(&self.pool).await?;
         rows.iter().map(selection_of).collect()
+    }
+
+    async fn store_protection(&self, p: NewProtection) -> StoreResult<ProtectionRecord> {
+        // One statement: written whole or not at all; a second check of
+        // the same (table, balloon) keeps the first.
+        sqlx::query(
+            "INSERT INTO protections (id, launch, version, chi_table_sha256, balloon_id, job_id, \
+                                      seed, spec, verdict, result, created_at) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) ON CONFLICT DO NOTHING",
+        )
+        .bind(p.id.to_string())
+        .bind(p.launch.as_str())
+        .bind(p.version)
+        .bind(p.chi_table_sha256.as_str())
+        .bind(p.balloon_id.as_str())
+        .bind(p.job_id.to_string())
+        .bind(p.seed.to_string())
+        .bind(p.spec.as_str())
+        .bind(p.verdict.as_str())
+        .bind(p.result.as_str())
+        .bind(p.created_at.as_str())
+        .execute(&self.pool)
+        .await?;
+        let sql = format!(
+            "SELECT {PROTECTION_COLUMNS} FROM protections \
+             WHERE launch = $1 AND version = $2 AND balloon_id = $3"
+        );
+        let row = sqlx::query(&sql)
+            .bind(p.launch.as_str())
+            .bind(p.version)
+            .bind(p.balloon_id.as_str())
+            .fetch_optional(&self.pool)
+            .await?
+            .context("statistical check vanished after insert")?;
+        protection_of(&row)
+    }
+
+    async fn list_protections(&self, launch: &str) -> StoreResult<Vec<ProtectionRecord>> {
+        let sql = self.sql(&format!(
+            "SELECT {PROTECTION_COLUMNS} FROM protections WHERE launch = $1 \
+             ORDER BY created_at, {{seq}}"
+        ));
+        let rows = sqlx::query(&sql).bind(launch).fetch_all(&self.pool).await?;
+        rows.iter().map(protection_of).collect()
     }
 }
 

@@ -76,6 +76,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "selection guard",
         include_str!("../../../migrations/sqlite/0007_selection_guard.sql"),
     ),
+    (
+        8,
+        "protection",
+        include_str!("../../../migrations/sqlite/0008_protection.sql"),
+    ),
 ];
 
 /// SQLite's words for [`SqlStore`].

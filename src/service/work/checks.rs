@@ -426,8 +426,34 @@ pub async fn standing(store: &dyn Store, v: &VersionRecord) -> StoreResult<Stand
     };
     let assessments = store.list_assessments(&v.launch).await?;
     let balloon_id = newest.balloon_id.clone();
+    let statistical = store
+        .list_protections(&v.launch)
+        .await?
+        .into_iter()
+        .find(|p| p.version == v.head.version && p.balloon_id == balloon_id);
     Ok(match stored_verdict(v, &newest, &assessments) {
-        Some((w, _)) if w == "GO" => Standing::Go { balloon_id },
+        Some((w, _)) if w == "GO" => match statistical.filter(|p| p.verdict != "GO") {
+            None => Standing::Go { balloon_id },
+            Some(p) => {
+                let r: Value = serde_json::from_str(&p.result).unwrap_or(Value::Null);
+                let failed: Vec<String> = r["failed"]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(Value::as_str).map(str::to_string).collect())
+                    .unwrap_or_default();
+                Standing::NotGo {
+                    reason: format!(
+                        "version {} is GO on the newest balloon {balloon_id} as measured but NO-GO statistically (the p{} peak over {} wind changes over {:.1} h): over the limit on {}",
+                        v.head.version,
+                        r["spec"]["percentile"],
+                        r["spec"]["draws"],
+                        r["spec"]["hours"].as_f64().unwrap_or(0.0),
+                        failed.join(", ")
+                    ),
+                    balloon_id,
+                    failed,
+                }
+            }
+        },
         Some((w, failed)) if w == "NO-GO" => Standing::NotGo {
             reason: if failed.is_empty() {
                 format!(

@@ -147,6 +147,8 @@ pub struct PoolOptions {
     pub job_timeout: Duration,
     /// The store's lease (renewed every third of it).
     pub lease: Duration,
+    /// The statistical load check's settings.
+    pub protection: super::protection::ProtectionSettings,
 }
 
 /// The worker threads.
@@ -157,6 +159,7 @@ pub struct WorkerPool {
     hard_stop: Arc<AtomicBool>,
     handles: Mutex<Vec<JoinHandle<()>>>,
     workers: usize,
+    protection: Arc<super::protection::ProtectionRuntime>,
 }
 
 impl std::fmt::Debug for WorkerPool {
@@ -184,7 +187,9 @@ impl WorkerPool {
             workers,
             job_timeout,
             lease,
+            protection,
         } = options;
+        let protection = Arc::new(super::protection::ProtectionRuntime::new(protection));
         let live = Arc::new(LiveJobs::default());
         let busy = Arc::new(AtomicUsize::new(0));
         let hard_stop = Arc::new(AtomicBool::new(false));
@@ -198,6 +203,7 @@ impl WorkerPool {
                 runtime: Handle::current(),
                 lease,
                 missions,
+                protection: protection.clone(),
             },
             versions,
             live: live.clone(),
@@ -223,7 +229,15 @@ impl WorkerPool {
             hard_stop,
             handles: Mutex::new(handles),
             workers,
+            protection,
         })
+    }
+
+    /// Look at `launch` for statistical checks to make (after a selection,
+    /// at start), and wake an idle worker.
+    pub fn protect_launch(&self, launch: &str) {
+        self.protection.push(launch);
+        self.queue.notify_work();
     }
 
     /// The queue.
@@ -337,6 +351,13 @@ fn worker_loop(ctx: &WorkerContext) {
             Some(None) => {}
         }
         if ctx.worker.store.shared() && claim_from_store(ctx) {
+            continue;
+        }
+        if super::protection::run_next(&ctx.worker, &|| {
+            if ctx.worker.queue.depth() > 0 {
+                run_waiting_designs(ctx)
+            }
+        }) {
             continue;
         }
         if fits::run_next(&ctx.worker, ctx.job_timeout, &|| run_waiting_designs(ctx)) {
@@ -466,6 +487,9 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
         tracing::error!("the automatic check panicked; the design goes on without it");
         Check::Done
     });
+    // Its statistical check follows on an idle worker.
+    ctx.worker.protection.push(&rec.launch);
+    ctx.worker.queue.notify_work();
     let mut pending_check = match check {
         Check::Done => None,
         Check::Pending(c) => Some(c),
@@ -554,6 +578,10 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
     }
     ctx.live.remove(id);
     ctx.worker.busy.fetch_sub(1, Ordering::SeqCst);
+    // A new latest version (in force while none is selected) has its own
+    // balloon's verdict now: its statistical check may follow.
+    ctx.worker.protection.push(&rec.launch);
+    ctx.worker.queue.notify_work();
 }
 
 /// A job's outcome to write.

@@ -5,7 +5,7 @@
 //! store refused ([`settle_later`]). Both depend on this module; it
 //! depends on neither.
 
-use std::collections::VecDeque;
+use std::collections::{HashSet, VecDeque};
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -200,6 +200,68 @@ impl JobQueue {
     }
 }
 
+/// The statistical check's settings (`config`'s `protection_*`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProtectionSettings {
+    /// Draws N per check; 0 switches the check off.
+    pub draws: u32,
+    /// The percentile of each indicator's peak that must be within its limit.
+    pub percentile: f64,
+    /// Hours from a balloon's release to the launch when its post gives no
+    /// `planned_launch_time`.
+    pub default_hours: f64,
+}
+
+/// The statistical checks' settings and the launches to look at
+/// ([`super::protection`]): a queue the workers look in when idle.
+#[derive(Debug)]
+pub struct ProtectionRuntime {
+    /// The settings.
+    pub settings: ProtectionSettings,
+    /// Launches to look at, and those a worker is checking now (one worker
+    /// per launch, so that no check is made twice at once).
+    launches: Mutex<(VecDeque<String>, HashSet<String>)>,
+}
+
+impl ProtectionRuntime {
+    /// Nothing to look at yet.
+    pub fn new(settings: ProtectionSettings) -> ProtectionRuntime {
+        ProtectionRuntime {
+            settings,
+            launches: Mutex::new((VecDeque::new(), HashSet::new())),
+        }
+    }
+
+    /// Look at `launch` (once, however often pushed before it is looked at).
+    pub fn push(&self, launch: &str) {
+        if self.settings.draws == 0 {
+            return;
+        }
+        let mut q = self.launches.lock().unwrap_or_else(|e| e.into_inner());
+        if !q.0.iter().any(|l| l == launch) {
+            q.0.push_back(launch.to_string());
+        }
+    }
+
+    /// The next launch no worker is checking, marked as being checked.
+    pub(super) fn pop(&self) -> Option<String> {
+        let mut q = self.launches.lock().unwrap_or_else(|e| e.into_inner());
+        let (queue, busy) = &mut *q;
+        let i = queue.iter().position(|l| !busy.contains(l))?;
+        let l = queue.remove(i)?;
+        busy.insert(l.clone());
+        Some(l)
+    }
+
+    pub(super) fn release(&self, launch: &str) {
+        self.launches
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .1
+            .remove(launch);
+    }
+}
+
 /// What every worker holds, whichever work it runs.
 pub(super) struct Worker {
     pub(super) store: Arc<dyn Store>,
@@ -210,6 +272,7 @@ pub(super) struct Worker {
     pub(super) runtime: Handle,
     pub(super) lease: Duration,
     pub(super) missions: Arc<Missions>,
+    pub(super) protection: Arc<ProtectionRuntime>,
 }
 
 /// The renewal of a running job's (or chunk's) lease, on the runtime.

@@ -39,6 +39,7 @@ use crate::service::store::{
 };
 use crate::service::work::checks::{selected, Selected};
 use crate::service::work::cpu::run_cpu;
+use crate::service::work::protection::{combined_word, summary_json};
 
 /// Seconds between two polls of the board's live part.
 pub const POLL_S: u32 = 5;
@@ -75,6 +76,13 @@ pub struct Cell {
     pub source: String,
     /// Flown with a table other than the one selected now.
     pub stale: bool,
+    /// The deterministic verdict alone (`verdict` is the combined one:
+    /// GO only when the statistical check is GO too; `PENDING` while it
+    /// is not made yet).
+    pub deterministic: String,
+    /// The statistical check's summary (`work::protection::summary_json`),
+    /// `None` while pending or for a verdict it does not apply to.
+    pub statistical: Option<Value>,
 }
 
 impl Cell {
@@ -117,6 +125,8 @@ impl Cell {
             q_alpha,
             source,
             stale: false,
+            deterministic: String::new(),
+            statistical: None,
         }
     }
 
@@ -200,6 +210,8 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
     let mut jobs = st.store.list_jobs(launch).await?;
     jobs.reverse();
     let assessments = st.store.list_assessments(launch).await?;
+    let protections = st.store.list_protections(launch).await?;
+    let protection_on = st.settings.protection_draws > 0;
     let by_job: HashMap<_, _> = versions.iter().map(|v| (v.job_id, v)).collect();
     let selected_summary = sel
         .as_ref()
@@ -247,6 +259,37 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
                         format!("automatic check of v{} (selected then, not now)", a.version);
                     c
                 })
+        });
+        // The board's verdict combines the deterministic check with the
+        // statistical one of the same table on this balloon.
+        let on_selected = on_selected.map(|mut c| {
+            let p = protections
+                .iter()
+                .find(|p| p.version == c.version && p.balloon_id == job.balloon_id);
+            c.deterministic = c.verdict.clone();
+            if !c.stale {
+                let word = combined_word(&c.deterministic, p, protection_on);
+                if word != c.verdict {
+                    c.detail = match (word, p) {
+                        ("PENDING", _) => format!("{}; statistical check pending", c.detail),
+                        (_, Some(p)) => format!(
+                            "GO as measured, NO-GO statistically: {}",
+                            summary_json(p)["failed"]
+                                .as_array()
+                                .into_iter()
+                                .flatten()
+                                .filter_map(Value::as_str)
+                                .map(indicator_name)
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                        _ => c.detail,
+                    };
+                    c.verdict = word.to_string();
+                }
+            }
+            c.statistical = p.map(summary_json);
+            c
         });
         rows.push(Row {
             job,

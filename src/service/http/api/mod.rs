@@ -215,6 +215,14 @@ fn v1_routes() -> Routes {
             "/v1/launches/{launch}/assessments/{id}",
             selection::get_assessment,
         )
+        .get(
+            "/v1/launches/{launch}/protections",
+            selection::list_protections,
+        )
+        .get(
+            "/v1/launches/{launch}/protections/{id}",
+            selection::get_protection,
+        )
         .post("/v1/launches/{launch}/selection", selection::post_selection)
         .get("/v1/launches/{launch}/selection", selection::get_selection)
         .get(

@@ -150,6 +150,9 @@ pub async fn append_selection(
         by = %s.selected_by,
         "chi table selected"
     );
+    // The newly selected table's statistical checks follow its
+    // deterministic ones, on an idle worker.
+    st.pool.protect_launch(launch);
     // Every earlier balloon gets a verdict on the selected table.
     let (st2, l2, seq, version) = (st.clone(), launch.to_string(), s.seq, s.version);
     let span = tracing::info_span!("selection_checks", launch = %l2, version, seq);
@@ -164,6 +167,8 @@ pub async fn append_selection(
                 Ok(n) => tracing::info!(stored = n, "earlier balloons checked against the selection"),
                 Err(e) => tracing::warn!(error = %e, "earlier balloons not all checked against the selection"),
             }
+            // Their statistical checks may follow now.
+            st2.pool.protect_launch(&l2);
         }
         .instrument(span),
     );

@@ -27,9 +27,10 @@ use super::{no_such_version, require_launch, AppState};
 use crate::service::domain::error::{ApiJson, ApiPath, ApiQuery, AppError};
 use crate::service::domain::ids::check_id;
 use crate::service::http::auth::Caller;
-use crate::service::store::{AssessmentRecord, SelectionRecord};
+use crate::service::store::{AssessmentKind, AssessmentRecord, ProtectionRecord, SelectionRecord};
 use crate::service::work::cache::version_url;
 use crate::service::work::checks::{selected, Selected};
+use crate::service::work::protection::{combined_word, summary_json};
 
 /// The body of a selection.
 #[derive(Debug, Deserialize)]
@@ -160,6 +161,28 @@ pub fn assessment_json(a: &AssessmentRecord) -> Value {
     body
 }
 
+/// An automatic or selection-time check's JSON with its statistical check
+/// (`statistical`: the summary, or `{"state": "pending"}`) and the
+/// combined verdict (`combined_verdict`: GO only when both are GO). A
+/// posted assessment has neither.
+fn with_statistical(st: &AppState, a: &AssessmentRecord, all: &[ProtectionRecord]) -> Value {
+    let mut body = assessment_json(a);
+    if a.kind == AssessmentKind::Posted {
+        return body;
+    }
+    let on = st.settings.protection_draws > 0;
+    let p = all
+        .iter()
+        .find(|p| p.version == a.version && p.balloon_id == a.balloon_id);
+    body["statistical"] = match p {
+        Some(p) => summary_json(p),
+        None if on && a.verdict == "GO" => json!({"state": "pending"}),
+        None => Value::Null,
+    };
+    body["combined_verdict"] = json!(combined_word(&a.verdict, p, on));
+    body
+}
+
 /// `GET /v1/launches/{launch}/assessments`: oldest first.
 pub async fn list_assessments(
     State(st): State<AppState>,
@@ -168,11 +191,53 @@ pub async fn list_assessments(
     check_id("launch", &launch)?;
     require_launch(&st, &launch).await?;
     let all = st.store.list_assessments(&launch).await?;
+    let protections = st.store.list_protections(&launch).await?;
     Ok(Json(json!({
         "launch": launch,
-        "assessments": all.iter().map(assessment_json).collect::<Vec<_>>(),
+        "assessments": all.iter().map(|a| with_statistical(&st, a, &protections)).collect::<Vec<_>>(),
     }))
     .into_response())
+}
+
+/// `GET /v1/launches/{launch}/protections`: the launch's statistical
+/// checks (summaries), oldest first.
+pub async fn list_protections(
+    State(st): State<AppState>,
+    ApiPath(launch): ApiPath<String>,
+) -> Result<Response, AppError> {
+    check_id("launch", &launch)?;
+    require_launch(&st, &launch).await?;
+    let all = st.store.list_protections(&launch).await?;
+    Ok(Json(json!({
+        "launch": launch,
+        "protections": all.iter().map(summary_json).collect::<Vec<_>>(),
+    }))
+    .into_response())
+}
+
+/// `GET /v1/launches/{launch}/protections/{id}`: one statistical check in
+/// full: its summary, the engine's spec and result (every draw's peaks) as
+/// stored, so that it can be drawn again from its seed.
+pub async fn get_protection(
+    State(st): State<AppState>,
+    ApiPath((launch, id)): ApiPath<(String, String)>,
+) -> Result<Response, AppError> {
+    check_id("launch", &launch)?;
+    let id = Uuid::parse_str(&id).map_err(|_| {
+        AppError::bad_request(format!("statistical check id must be a UUID (got {id:?})"))
+            .with_field("id")
+    })?;
+    let all = st.store.list_protections(&launch).await?;
+    let Some(p) = all.iter().find(|p| p.id == id) else {
+        return Err(AppError::not_found(format!(
+            "launch {launch:?} has no statistical check {id}"
+        )));
+    };
+    let mut body = summary_json(p);
+    body["job_id"] = json!(p.job_id);
+    body["spec"] = serde_json::from_str(&p.spec).map_err(AppError::internal)?;
+    body["result"] = serde_json::from_str(&p.result).map_err(AppError::internal)?;
+    Ok(Json(body).into_response())
 }
 
 /// `GET /v1/launches/{launch}/assessments/{id}`.
@@ -185,7 +250,10 @@ pub async fn get_assessment(
         AppError::bad_request(format!("assessment id must be a UUID (got {id:?})")).with_field("id")
     })?;
     match st.store.get_assessment(&launch, id).await? {
-        Some(a) => Ok(Json(assessment_json(&a)).into_response()),
+        Some(a) => {
+            let protections = st.store.list_protections(&launch).await?;
+            Ok(Json(with_statistical(&st, &a, &protections)).into_response())
+        }
         None => Err(AppError::not_found(format!(
             "launch {launch:?} has no assessment {id}"
         ))),
