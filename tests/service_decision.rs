@@ -136,7 +136,12 @@ async fn the_statistical_check_is_stored_redrawn_and_combined() {
     // shortest string that reads back to the same f64).
     let dir = app.stop().await;
     let url = format!("sqlite://{}", dir.path().join("chango.db").display());
-    let store = chango::service::store::connect(&url, StoreOptions::default())
+    // Not the service's exclusive lock: the restart below opens the file.
+    let options = StoreOptions {
+        sqlite_exclusive: false,
+        ..StoreOptions::default()
+    };
+    let store = chango::service::store::connect(&url, options)
         .await
         .unwrap();
     let job = store.find_job(LAUNCH, "B2").await.unwrap().unwrap();
@@ -151,6 +156,7 @@ async fn the_statistical_check_is_stored_redrawn_and_combined() {
     )
     .unwrap();
     store.close().await;
+    drop(store);
     let limits = chango::engine::reference::MissionData::reference().load_limits;
     let t = Instant::now();
     let again = protect(&table, &case, &limits, &stored_spec, 2, |_| {
