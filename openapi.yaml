@@ -509,6 +509,19 @@ paths:
         verdict on the selected table. A version
         the launch does not have is 422 `version`, a note over 2000
         characters 422 `note`; nothing is stored then.
+
+        **The guard.** A version that is not GO on the launch's newest
+        balloon (the newest design posted) — NO-GO there, not judged (no
+        limits, or the table could not be flown), or not checked on it at
+        all — is refused with 409 `selection_not_go`, whose message names
+        the version, the balloon and the failed indicators and whose
+        `failed` lists the indicators (empty when it was not checked), and
+        nothing is stored; unless the body says `"confirm": "no-go"` and
+        gives a non-empty `note`. The entry then records what it was
+        confirmed over (`confirmed_over_no_go`). The verdict on the newest
+        balloon is the one stored: the version's own fly-back when the
+        balloon is its design's, else its assessment there without an
+        engine out (automatic check, selection-time flight or posted).
       parameters:
         - $ref: "#/components/parameters/Launch"
       requestBody:
@@ -521,7 +534,8 @@ paths:
               required: [version]
               properties:
                 version: { type: integer, minimum: 1 }
-                note: { type: string, maxLength: 2000 }
+                note: { type: string, maxLength: 2000, description: "Why; required (not blank) with `confirm`." }
+                confirm: { type: string, enum: [no-go], description: "Select a version that is not GO on the newest balloon anyway (with a note); any other value is 422 `confirm`." }
       responses:
         "201":
           description: The entry appended.
@@ -532,6 +546,16 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "409":
+          description: "`selection_not_go`: the version is not GO on the newest balloon and the request did not confirm it (nothing stored)."
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Error" }
+              example:
+                error:
+                  code: selection_not_go
+                  message: 'version 1 is NO-GO on the newest balloon B3: over the limit on q_alpha_total_pa_deg; to select it anyway send "confirm": "no-go" with a note saying why'
+                  failed: [q_alpha_total_pa_deg]
         "422": { $ref: "#/components/responses/Invalid" }
     get:
       tags: [board]
@@ -595,6 +619,58 @@ paths:
           content:
             application/json:
               schema: { $ref: "#/components/schemas/StoredAssessment" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /v1/launches/{launch}/protections:
+    get:
+      tags: [board]
+      summary: The launch's statistical load checks (summaries), oldest first.
+      description: |
+        The table in force flown on N wind changes drawn from each balloon's
+        measured wind for the time from its release to the planned launch
+        (docs/MODEL.md §10), made on an idle worker after the deterministic
+        check and stored once per (table, balloon) with its spec and seed.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+      responses:
+        "200":
+          description: The checks.
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  launch: { type: string }
+                  protections: { type: array, items: { $ref: "#/components/schemas/ProtectionSummary" } }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
+  /v1/launches/{launch}/protections/{id}:
+    get:
+      tags: [board]
+      summary: One statistical load check in full.
+      description: |
+        The summary, with `spec` (the engine's ProtectionSpec: draws, seed,
+        month, hours, percentile, decorrelation_time_h,
+        correlation_length_m) and `result` (the engine's ProtectionResult as
+        stored, every draw's peak per indicator): `chango protect` or the
+        engine's `protect` with this spec, the table and the balloon's case
+        draws the same result bit for bit.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+        - { name: id, in: path, required: true, schema: { type: string, format: uuid } }
+      responses:
+        "200":
+          description: The check.
+          content:
+            application/json:
+              schema:
+                allOf:
+                  - { $ref: "#/components/schemas/ProtectionSummary" }
+                  - type: object
+                    properties:
+                      job_id: { type: string, format: uuid }
+                      result: { type: object }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
@@ -1155,6 +1231,7 @@ components:
             code: { type: string }
             message: { type: string }
             field: { type: string, description: Dotted path of the request field at fault. }
+            failed: { type: array, items: { type: string }, description: "`selection_not_go` only: the indicators that failed on the newest balloon (empty when the version was not checked there)." }
     DesignRequest:
       type: object
       additionalProperties: false
@@ -1603,6 +1680,13 @@ components:
             label: { type: string, description: "The token's label in the tokens file (`local` with auth off)." }
             role: { type: string, enum: [designer, reader] }
         selected_at: { type: string, format: date-time }
+        confirmed_over_no_go:
+          type: [object, "null"]
+          description: "The selection was confirmed (`confirm: no-go`) over a version not GO on the newest balloon: which balloon, the failed indicators and why; null when the version was GO there."
+          properties:
+            balloon_id: { type: string }
+            failed: { type: array, items: { type: string } }
+            reason: { type: string }
     StoredAssessment:
       description: |
         An assessment as stored: the fields of an Assessment (without the
@@ -1620,6 +1704,44 @@ components:
             selection_seq: { type: [integer, "null"], description: "Automatic: the selection in force then (null: the latest version, none selected)." }
             error: { type: string }
             created_at: { type: string, format: date-time }
+            statistical:
+              description: "Automatic and selection kinds: the statistical check of the same table on the same balloon (a ProtectionSummary), `{state: pending}` while a GO is waiting for it, null when it does not apply (NO-GO already, no limits, the check switched off)."
+              oneOf:
+                - { $ref: "#/components/schemas/ProtectionSummary" }
+                - { type: object, properties: { state: { type: string, enum: [pending] } } }
+                - { type: "null" }
+            combined_verdict: { type: string, enum: [GO, NO-GO, PENDING, none], description: "Automatic and selection kinds: GO only when `verdict` and the statistical check are both GO; PENDING while the statistical one is not stored yet." }
+    ProtectionSummary:
+      type: object
+      properties:
+        state: { type: string, enum: [done] }
+        id: { type: string, format: uuid }
+        url: { type: string }
+        version: { type: integer }
+        chi_table_sha256: { type: string }
+        balloon_id: { type: string }
+        verdict: { type: string, enum: [GO, NO-GO] }
+        seed: { type: integer, description: "u64: SHA-256 of launch, table hash and balloon id (docs/MODEL.md §10)." }
+        spec: { type: object, description: "draws, seed, month, hours, percentile, decorrelation_time_h, correlation_length_m." }
+        rho_t: { type: number }
+        failed: { type: array, items: { type: string } }
+        indicators:
+          type: array
+          items:
+            type: object
+            properties:
+              indicator: { type: string }
+              limit: { type: number }
+              p50: { type: [number, "null"] }
+              p99: { type: [number, "null"] }
+              p99_865: { type: [number, "null"] }
+              at_percentile: { type: [number, "null"], description: "The spec's percentile: what the verdict judges." }
+              over_limit: { type: integer }
+              fraction_over_limit: { type: number }
+              within_limit: { type: boolean }
+        wind_change_rms_m_s: { type: [object, "null"] }
+        draws_without_flight: { type: integer }
+        created_at: { type: string, format: date-time }
     Assessment:
       type: object
       properties:

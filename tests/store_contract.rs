@@ -23,8 +23,8 @@ use std::time::Duration;
 
 use chango::service::store::{
     self, AssessmentKind, ChunkStep, Created, Finish, JobProgress, JobState, McCase, McChunk,
-    McCreated, McWork, NewAssessment, NewFit, NewJob, NewMcSet, NewSelection, NewVersion, Recorded,
-    Store, StoreOptions, VersionSelector,
+    McCreated, McWork, NewAssessment, NewFit, NewJob, NewMcSet, NewProtection, NewSelection,
+    NewVersion, Recorded, Store, StoreOptions, VersionSelector,
 };
 use common::pg::PgDb;
 use sqlx::Connection;
@@ -1177,6 +1177,7 @@ fn selection(launch: &str, version: i64, by: &str) -> NewSelection {
         selected_by: by.into(),
         role: "designer".into(),
         created_at: now(),
+        over_no_go: None,
     }
 }
 
@@ -1277,6 +1278,7 @@ async fn assessments_and_selections_are_kept_as_written() {
             ("ann", "designer")
         );
         assert_eq!(s1.note, "note by ann");
+        assert_eq!(s1.over_no_go, None, "not confirmed over anything");
         s.claim_job(j2.id, &now()).await.unwrap().unwrap();
         s.succeed_job(j2.id, version("b")).await.unwrap();
         let s2 = s
@@ -1286,6 +1288,20 @@ async fn assessments_and_selections_are_kept_as_written() {
             .unwrap();
         assert_eq!((s2.seq, s2.version), (2, 2));
         assert_ne!(s2.chi_table_sha256, sha1);
+        // A selection confirmed over a NO-GO keeps what it was confirmed
+        // over, as written.
+        let over = r#"{"balloon_id":"B","failed":["q_alpha_total_pa_deg"],"reason":"r"}"#;
+        let s2b = s
+            .select_version(NewSelection {
+                over_no_go: Some(over.into()),
+                ..selection("L", 1, "cy")
+            })
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(s2b.seq, 3);
+        assert_eq!(s2b.over_no_go.as_deref(), Some(over), "{name}");
+        assert_eq!(s.list_selections("L").await.unwrap()[0], s2b);
         // Concurrent selections from two replicas: every one stored, numbers contiguous.
         let other = b.replica("b", Duration::from_secs(30)).await;
         let mut tasks = Vec::new();
@@ -1304,11 +1320,11 @@ async fn assessments_and_selections_are_kept_as_written() {
             seqs.push(t.await.unwrap());
         }
         seqs.sort();
-        assert_eq!(seqs, (3..=8).collect::<Vec<i64>>(), "{name}");
+        assert_eq!(seqs, (4..=9).collect::<Vec<i64>>(), "{name}");
         let log = s.list_selections("L").await.unwrap();
-        assert_eq!(log.len(), 8);
-        assert_eq!(log[0].seq, 8, "newest first");
-        assert_eq!(log[7], s1);
+        assert_eq!(log.len(), 9);
+        assert_eq!(log[0].seq, 9, "newest first");
+        assert_eq!(log[8], s1);
         // Another launch counts from 1.
         let Created::New(m) = s.create_job(job("M", "A")).await.unwrap() else {
             panic!()
@@ -1324,24 +1340,71 @@ async fn assessments_and_selections_are_kept_as_written() {
             1
         );
 
-        // Straight at the database: neither is ever changed or deleted.
+        // Statistical checks: once per (launch, version, balloon), the
+        // first kept, a seed above i64::MAX read back exactly.
+        let np = |verdict: &str| NewProtection {
+            id: Uuid::new_v4(),
+            launch: "L".into(),
+            version: 1,
+            chi_table_sha256: sha1.clone(),
+            balloon_id: j2.balloon_id.clone(),
+            job_id: j2.id,
+            seed: u64::MAX - 7,
+            spec: "{\"draws\":16}".into(),
+            verdict: verdict.into(),
+            result: format!("{{\"verdict\":\"{verdict}\"}}"),
+            created_at: now(),
+        };
+        assert!(s.list_protections("L").await.unwrap().is_empty());
+        let first = np("GO");
+        let p1 = s.store_protection(first.clone()).await.unwrap();
+        assert_eq!(p1, first, "{name}");
+        let p1b = s.store_protection(np("NO-GO")).await.unwrap();
+        assert_eq!(p1b, first, "{name}: the first kept");
+        let p2 = s
+            .store_protection(NewProtection {
+                version: 2,
+                ..np("NO-GO")
+            })
+            .await
+            .unwrap();
+        assert_eq!(p2.verdict, "NO-GO");
+        assert_eq!(
+            s.list_protections("L").await.unwrap(),
+            vec![p1, p2],
+            "{name}"
+        );
+        assert!(s.list_protections("M").await.unwrap().is_empty());
+
+        // Straight at the database: none is ever changed or deleted.
         for sql in [
             "UPDATE assessments SET verdict = 'GO'",
             "DELETE FROM assessments",
             "UPDATE selections SET version = 1",
             "DELETE FROM selections",
+            "UPDATE protections SET verdict = 'GO'",
+            "DELETE FROM protections",
         ] {
             assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
         }
         if name == "postgresql" {
-            for sql in ["TRUNCATE assessments", "TRUNCATE selections"] {
+            for sql in [
+                "TRUNCATE assessments",
+                "TRUNCATE selections",
+                "TRUNCATE protections",
+            ] {
                 assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
             }
         }
         assert_eq!(s.list_assessments("L").await.unwrap().len(), 3);
-        assert_eq!(s.list_selections("L").await.unwrap()[7], s1);
+        assert_eq!(s.list_selections("L").await.unwrap()[8], s1);
+        assert_eq!(s.list_protections("L").await.unwrap().len(), 2);
         let stats = s.stats().await.unwrap();
         let rows: std::collections::HashMap<_, _> = stats.rows.into_iter().collect();
-        assert_eq!((rows["assessments"], rows["selections"]), (3, 9), "{name}");
+        assert_eq!(
+            (rows["assessments"], rows["selections"], rows["protections"]),
+            (3, 10, 2),
+            "{name}"
+        );
     }
 }

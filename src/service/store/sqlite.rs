@@ -71,6 +71,16 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "board",
         include_str!("../../../migrations/sqlite/0006_board.sql"),
     ),
+    (
+        7,
+        "selection guard",
+        include_str!("../../../migrations/sqlite/0007_selection_guard.sql"),
+    ),
+    (
+        8,
+        "protection",
+        include_str!("../../../migrations/sqlite/0008_protection.sql"),
+    ),
 ];
 
 /// SQLite's words for [`SqlStore`].

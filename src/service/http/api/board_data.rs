@@ -14,6 +14,7 @@ use crate::service::store::{
     AssessmentKind, AssessmentRecord, JobRecord, SelectionRecord, VersionSummary,
 };
 use crate::service::work::checks::{selected, Selected};
+use crate::service::work::protection::{combined_word, summary_json};
 
 /// A verdict as the board shows it.
 #[derive(Debug, Clone)]
@@ -32,6 +33,13 @@ pub struct Cell {
     pub stale: bool,
     /// When it was judged (RFC 3339): the check's time, or the version's.
     pub at: String,
+    /// The deterministic verdict alone (`verdict` is the combined one:
+    /// GO only when the statistical check is GO too; `PENDING` while it
+    /// is not made yet).
+    pub deterministic: String,
+    /// The statistical check's summary (`work::protection::summary_json`),
+    /// `None` while pending or for a verdict it does not apply to.
+    pub statistical: Option<Value>,
 }
 
 impl Cell {
@@ -75,6 +83,8 @@ impl Cell {
             source,
             stale: false,
             at: String::new(),
+            deterministic: String::new(),
+            statistical: None,
         }
     }
 
@@ -220,6 +230,8 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
     let mut jobs = st.store.list_jobs(launch).await?;
     jobs.reverse();
     let assessments = st.store.list_assessments(launch).await?;
+    let protections = st.store.list_protections(launch).await?;
+    let protection_on = st.settings.protection_draws > 0;
     let by_job: HashMap<_, _> = versions.iter().map(|v| (v.job_id, v)).collect();
     let selected_summary = sel
         .as_ref()
@@ -269,6 +281,37 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
                     );
                     c
                 })
+        });
+        // The board's verdict combines the deterministic check with the
+        // statistical one of the same table on this balloon.
+        let on_selected = on_selected.map(|mut c| {
+            let p = protections
+                .iter()
+                .find(|p| p.version == c.version && p.balloon_id == job.balloon_id);
+            c.deterministic = c.verdict.clone();
+            if !c.stale {
+                let word = combined_word(&c.deterministic, p, protection_on);
+                if word != c.verdict {
+                    c.detail = match (word, p) {
+                        ("PENDING", _) => format!("{}; statistical check pending", c.detail),
+                        (_, Some(p)) => format!(
+                            "GO as measured, NO-GO statistically: {}",
+                            summary_json(p)["failed"]
+                                .as_array()
+                                .into_iter()
+                                .flatten()
+                                .filter_map(Value::as_str)
+                                .map(indicator_name)
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                        _ => c.detail,
+                    };
+                    c.verdict = word.to_string();
+                }
+            }
+            c.statistical = p.map(summary_json);
+            c
         });
         rows.push(Row {
             job,
