@@ -28,6 +28,8 @@ fn cell(version: i64) -> Cell {
         source: format!("source {XSS}"),
         stale: false,
         at: XSS.into(),
+        deterministic: "NO-GO".into(),
+        statistical: None,
     }
 }
 
@@ -66,6 +68,7 @@ fn board() -> BoardData {
         selected_by: format!("label {XSS}"),
         role: XSS.into(),
         created_at: XSS.into(),
+        over_no_go: None,
     };
     BoardData {
         launch: format!("L{XSS}"),
