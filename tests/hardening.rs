@@ -679,18 +679,17 @@ async fn pages_and_plots_carry_the_security_headers() {
         assert!(!csp.contains("http"), "{path}: {csp}");
         let body = r.text().await.unwrap();
         if path == "/launches/S1" {
-            // The board's script, and only it, is allowed.
-            let start = body.find("<script>").unwrap() + 8;
-            let end = start + body[start..].find("</script>").unwrap();
-            let want = chango::service::http::api::edge::page_policy(&format!(
-                "<script>{}</script><style>{}</style>",
-                &body[start..end],
-                {
-                    let s = body.find("<style>").unwrap() + 7;
-                    &body[s..s + body[s..].find("</style>").unwrap()]
-                }
-            ));
+            // The board's scripts are this origin's files (`/static/board.js`)
+            // and its inline style is allowed by its hash; nothing inline
+            // runs and nothing is allowed wholesale.
+            assert!(body.contains("<script src=\"/static/"), "{body}");
+            assert!(!body.contains("<script>"), "no inline script: {body}");
+            let want = chango::service::http::api::edge::page_policy(&body);
             assert_eq!(csp, want);
+            assert!(
+                csp.contains("script-src 'self';") && !csp.contains("unsafe-inline"),
+                "{csp}"
+            );
         }
     }
 }

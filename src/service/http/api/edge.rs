@@ -239,8 +239,9 @@ fn inline_hashes(html: &str, tag: &str) -> Vec<String> {
     out
 }
 
-/// The policy of an HTML page: nothing but its own inline script and
-/// style (by hash), `data:` images and this origin's fetches and forms;
+/// The policy of an HTML page: nothing but this origin's scripts (the
+/// pages' `/static/*.js`) and its own inline script and style (by hash),
+/// `data:` images and this origin's fetches and forms;
 /// no framing, no plugins, no `<base>`.
 pub fn page_policy(html: &str) -> String {
     let list = |v: Vec<String>| {
@@ -251,9 +252,12 @@ pub fn page_policy(html: &str) -> String {
         }
     };
     format!(
-        "default-src 'none'; script-src {}; style-src {}; img-src 'self' data:; \
+        "default-src 'none'; script-src 'self'{}; style-src {}; img-src 'self' data:; \
          connect-src 'self'; form-action 'self'; frame-ancestors 'none'; base-uri 'none'",
-        list(inline_hashes(html, "script")),
+        inline_hashes(html, "script")
+            .iter()
+            .map(|h| format!(" {h}"))
+            .collect::<String>(),
         list(inline_hashes(html, "style")),
     )
 }
@@ -425,7 +429,7 @@ mod tests {
         // SHA-256 of "alert(1)" (the CSP example's value).
         let p = page_policy("<p>x</p><script>alert(1)</script>");
         assert!(
-            p.contains("script-src 'sha256-bhHHL3z2vDgxUt0W3dWQOrprscmda2Y5pLsLg4GF+pI='"),
+            p.contains("script-src 'self' 'sha256-bhHHL3z2vDgxUt0W3dWQOrprscmda2Y5pLsLg4GF+pI='"),
             "{p}"
         );
         assert!(p.contains("style-src 'none'"), "{p}");
