@@ -174,7 +174,7 @@ async fn slow_clients_are_cut_at_the_header_timeout_and_probes_answer_at_the_cap
                 let started = Instant::now();
                 let mut sent = 0usize;
                 if write
-                    .write_all(b"GET /v1/missions HTTP/1.1\r\nHost: t\r\nX-Slow: ")
+                    .write_all(b"GET /v1/missions HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: ")
                     .await
                     .is_err()
                 {
@@ -332,7 +332,7 @@ async fn idle_keepalive_is_closed_after_the_idle_timeout_and_slow_bodies_are_not
     let ledger = Ledger::default();
 
     let mut s = TcpStream::connect(addr).await.unwrap();
-    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: t\r\n\r\n")
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
         .await
         .unwrap();
     let (status, _) = read_response(&mut s).await;
@@ -351,7 +351,7 @@ async fn idle_keepalive_is_closed_after_the_idle_timeout_and_slow_bodies_are_not
     let body = serde_json::to_vec(&design_body("B-slow")).unwrap();
     let mut s = TcpStream::connect(addr).await.unwrap();
     let head = format!(
-        "POST /v1/launches/slowbody/designs HTTP/1.1\r\nHost: t\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
+        "POST /v1/launches/slowbody/designs HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
         body.len()
     );
     s.write_all(head.as_bytes()).await.unwrap();
@@ -397,7 +397,7 @@ async fn sigterm_does_not_wait_for_idle_connections() {
     let mut open = Vec::new();
     for _ in 0..3 {
         let mut s = TcpStream::connect(addr).await.unwrap();
-        s.write_all(b"GET /v1/missions HTTP/1.1\r\nHost: t\r\n\r\n")
+        s.write_all(b"GET /v1/missions HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
             .await
             .unwrap();
         assert_eq!(read_response(&mut s).await.0, 200);
