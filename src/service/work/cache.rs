@@ -258,7 +258,7 @@ mod tests {
 
     fn body(tag: &str) -> Arc<CachedVersion> {
         let rep = |b: &str| {
-            Representation::hashed("application/json", Bytes::from(b.to_string()), Effort::Kept)
+            Representation::hashed("text/plain", Bytes::from(b.to_string()), Effort::Kept)
         };
         Arc::new(CachedVersion {
             full: rep(tag),
