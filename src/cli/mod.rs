@@ -346,6 +346,10 @@ const FLY_EXAMPLES: &str = "Examples:
   chango fly out/case.json out/chi_table.csv
   chango fly out/case.json out/result.json --slip-min 30 --engine-out-s 60";
 
+const PROTECT_EXAMPLES: &str = "Examples:
+  chango design --sounding data/soundings/iem_raob_KTBW_1999050400Z.txt --month 5 -o may
+  chango protect may/case.json may/result.json --hours 4 --plot protect.svg";
+
 const ADJUST_EXAMPLES: &str = "Examples:
   chango adjust out/result.json --slip-min 30 --case out/case.json --csv
   chango adjust out/result.json --engine-out-s 60 --case out/case.json";
@@ -411,6 +415,7 @@ enum Command {
     #[command(after_help = MONTECARLO_EXAMPLES)]
     Montecarlo(montecarlo::MonteCarloArgs),
     /// Fly a Chi Table on wind changes drawn from a balloon until launch: the statistical load check (docs/MODEL.md §10).
+    #[command(after_help = PROTECT_EXAMPLES)]
     Protect(protect::ProtectArgs),
     /// Run the HTTP service (defaults: 127.0.0.1:8080, ./chango.db, the reference mission).
     #[command(after_help = SERVE_EXAMPLES)]

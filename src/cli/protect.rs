@@ -22,10 +22,6 @@ use super::{read_case, read_table};
 
 // The flags of `chango protect` (its help text is on the subcommand).
 #[derive(Args)]
-#[command(after_help = "\
-Example (the Tampa balloon of 1999-05-04 00Z, launch 4 h after its release):
-  chango design --sounding data/soundings/iem_raob_KTBW_1999050400Z.txt --month 5 -o may
-  chango protect may/case.json may/result.json --hours 4 --plot protect.svg")]
 pub struct ProtectArgs {
     /// The balloon's case file (its prepared environment is the measured
     /// wind W_b), e.g. the case.json `chango design` writes.
