@@ -631,10 +631,11 @@ fn settle(
     )
 }
 
-/// Put a version this worker has just stored into the body cache before
-/// `latest` names it, so that readers of `latest` never miss on a new
-/// version (the read and the JSON build happen here, on the worker thread,
-/// not on the runtime). A failure only costs the first reader a fill.
+/// Put a version this worker has just stored into the body cache, so that
+/// readers of `latest` seldom miss on a new version (the read and the JSON
+/// build happen here, on the worker thread, not on the runtime; readers
+/// that come first share one fill). A failure only costs the first reader
+/// a fill.
 fn warm(rt: &Handle, store: &Arc<dyn Store>, versions: &VersionCache, launch: &str, n: i64) {
     let built = rt
         .block_on(store.get_version(launch, VersionSelector::Number(n)))
@@ -674,8 +675,13 @@ fn settle_with(
         } => match rt.block_on(store.succeed_job(id, (*version).clone())) {
             Ok(Finish::Done(v)) => {
                 if let Some(v) = v {
-                    warm(rt, store, versions, launch, v);
+                    // Named first: the job reads as succeeded from here
+                    // on, and a reader that saw that must get this version
+                    // from `latest` (warming first left a window of a store
+                    // read and a JSON build in which `latest` still named
+                    // the previous version).
                     versions.note_version(launch, v);
+                    warm(rt, store, versions, launch, v);
                 }
                 metrics.design_duration_s.observe(elapsed);
                 metrics.design_iterations.observe(f64::from(iterations));
