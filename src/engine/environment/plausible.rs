@@ -8,11 +8,12 @@
 //! pressures in Pa sent as hPa, kelvin sent as °C, a stray 1e6 °C, a
 //! density of 1e6 kg/m³. Each limit is a constant below with the physics it
 //! comes from; every tolerance was checked against the real soundings
-//! shipped with the tests (`tests/data/soundings/`, and all of
-//! `../shared/data/soundings/`: none is refused) and against 125 real
-//! soundings gathered from the MetPy, siphon and SHARPpy test fixtures
-//! (no false refusal; the one refusal is a surface report at a wrong
-//! station elevation; the table is in `tests/data/soundings/README.md`).
+//! shipped in this repository (`tests/data/soundings/` and
+//! `data/soundings/`: none is refused) and against 129 real soundings
+//! from public test fixtures (the whole IEM cassette of siphon's tests fed
+//! as IEM JSON, siphon's other IEM and Wyoming files, SHARPpy's BNA): no
+//! false refusal; the three refusals and why each is fair are in
+//! `tests/data/soundings/README.md`.
 //!
 //! Every rule is run over every level; a refusal lists every failure,
 //! most likely cause first: each value a failure could be explained by
