@@ -132,37 +132,29 @@ async fn small_body(body: Body) -> Result<bytes::Bytes, Body> {
     }
 }
 
-/// A minimal page (every value escaped).
+/// A minimal page, from a template (maud escapes every value).
 fn html_page(status: StatusCode, title: &str, message: &str) -> Response {
-    let html = format!(
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\
-         <style>body{{font-family:sans-serif;margin:1em 1.5em;font-size:22px}}</style></head><body>\
-         <h1>{t}</h1><p id=\"error\">{m}</p><p><a id=\"back\" href=\"/\">back to the launches</a></p></body></html>\n",
-        t = esc(title),
-        m = esc(message),
-    );
-    let mut r = (status, html).into_response();
+    let page = maud::html! {
+        (maud::DOCTYPE)
+        html lang="en" {
+            head {
+                meta charset="utf-8";
+                title { (title) }
+                style { "body{font-family:sans-serif;margin:1em 1.5em;font-size:22px}" }
+            }
+            body {
+                h1 { (title) }
+                p id="error" { (message) }
+                p { a id="back" href="/" { "back to the launches" } }
+            }
+        }
+    };
+    let mut r = (status, page.into_string() + "\n").into_response();
     r.headers_mut().insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static("text/html; charset=utf-8"),
     );
     r
-}
-
-/// HTML-escape a value for text and quoted attributes.
-pub fn esc(s: &str) -> String {
-    let mut o = String::with_capacity(s.len());
-    for c in s.chars() {
-        match c {
-            '&' => o.push_str("&amp;"),
-            '<' => o.push_str("&lt;"),
-            '>' => o.push_str("&gt;"),
-            '"' => o.push_str("&quot;"),
-            '\'' => o.push_str("&#39;"),
-            c => o.push(c),
-        }
-    }
-    o
 }
 
 /// A browser asks for HTML (and prefers it: `text/html` is named).
