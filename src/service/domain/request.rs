@@ -26,10 +26,6 @@ use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
 use crate::service::base::time::{format_utc, parse_rfc3339};
 
-/// Lowest PMBT accepted [deg F].
-pub const MIN_PMBT_F: f64 = 0.0;
-/// Highest PMBT accepted [deg F].
-pub const MAX_PMBT_F: f64 = 120.0;
 /// The balloon release.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
