@@ -25,7 +25,8 @@ use chango::engine::flight::verdict::{load_verdict, LoadLimits, RangeQuantity, V
 use chango::engine::models::case::Case;
 use chango::engine::models::model::Model;
 use chango::engine::montecarlo::protection::{
-    indicator_statistics, protect, ProtectionModel, ProtectionResult, ProtectionSpec,
+    indicator_statistics, protect, statistical_verdict, ProtectionModel, ProtectionResult,
+    ProtectionSpec,
 };
 use chango::engine::reference::MissionData;
 use chango::plot::protection::protection_svg;
@@ -396,18 +397,10 @@ fn synthetic_result() -> ProtectionResult {
         ind("q_beta_pa_deg", 60_000.0, qb),
         ind("alpha_total_deg", 4.0, at),
     ];
-    let failed: Vec<String> = indicators
-        .iter()
-        .filter(|i| !i.within_limit)
-        .map(|i| i.indicator.clone())
-        .collect();
+    let (verdict, failed) = statistical_verdict(&indicators);
     ProtectionResult {
         rho_t: spec.rho_t(),
-        verdict: if failed.is_empty() {
-            Verdict::Go
-        } else {
-            Verdict::NoGo
-        },
+        verdict,
         failed,
         indicators,
         wind_change_rms_m_s: None,

@@ -440,6 +440,22 @@ pub fn indicator_statistics(
         peaks,
     }
 }
+/// The statistical verdict of per-indicator statistics: GO when every
+/// indicator's chosen percentile is within its limit, else NO-GO with the
+/// indicators that are not (MODEL.md §10, chango's choices).
+pub fn statistical_verdict(indicators: &[IndicatorStatistics]) -> (Verdict, Vec<String>) {
+    let failed: Vec<String> = indicators
+        .iter()
+        .filter(|i| !i.within_limit)
+        .map(|i| i.indicator.clone())
+        .collect();
+    let verdict = if failed.is_empty() {
+        Verdict::Go
+    } else {
+        Verdict::NoGo
+    };
+    (verdict, failed)
+}
 
 /// The board's verdict (docs/MODEL.md §10, chango's choices): GO only when
 /// the deterministic check on the balloon and the statistical check both
@@ -555,18 +571,10 @@ fn reduce(
             )
         })
         .collect();
-    let failed: Vec<String> = indicators
-        .iter()
-        .filter(|i| !i.within_limit)
-        .map(|i| i.indicator.clone())
-        .collect();
+    let (verdict, failed) = statistical_verdict(&indicators);
     ProtectionResult {
         rho_t: model.rho_t(),
-        verdict: if failed.is_empty() {
-            Verdict::Go
-        } else {
-            Verdict::NoGo
-        },
+        verdict,
         failed,
         indicators,
         wind_change_rms_m_s: Percentiles::of(outcomes.iter().map(|o| o.wind_change_rms_m_s)),
