@@ -271,16 +271,16 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
                 |_| std::ops::ControlFlow::Continue(()),
             )?;
             let t_design = t0.elapsed().as_secs_f64();
-            let r = &run.result;
-            let sol = [r.solution.launch_azimuth_deg, r.solution.pitch_rate_deg_s];
-            let path = run.trace.unwrap_or_default();
-            let b = &case.mission.bounds;
-            let window = plot::design_space_window(
-                sol,
-                &path,
-                [0.5, 0.02],
-                [b.launch_azimuth_deg, b.pitch_rate_deg_s],
+            let (iterations, evaluations, cost) = (
+                run.result.iterations,
+                run.result.cost_evaluations,
+                run.result.cost,
             );
+            let plot::DesignSpaceFrame {
+                solution: sol,
+                path,
+                window,
+            } = plot::design_space_frame(run, &case);
             let threads = threads
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let t1 = Instant::now();
@@ -293,7 +293,7 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
             let svg = plot::design_space_svg(&title, &ds);
             println!(
                 "design: {} iterations, {} evaluations, cost {:.3e}, {:.3} s; grid {}x{} over azimuth [{:.3}, {:.3}] deg, pitch rate [{:.4}, {:.4}] deg/s on {} threads: {:.3} s; total {:.3} s",
-                r.iterations, r.cost_evaluations, r.cost, t_design, grid, grid,
+                iterations, evaluations, cost, t_design, grid, grid,
                 window[0][0], window[0][1], window[1][0], window[1][1], threads, t_grid,
                 t0.elapsed().as_secs_f64()
             );

@@ -769,6 +769,41 @@ pub struct DesignSpace {
     /// Every evaluated point and its J, in evaluation order.
     pub path: Vec<([f64; 2], f64)>,
 }
+/// What a design-space plot is drawn around, from a traced design of
+/// `case`: the solution, the evaluated points in order and the window
+/// ([`design_space_window`] with half-widths of at least 0.5 deg and
+/// 0.02 deg/s, inside the mission's bounds). The CLI and the service both
+/// plot this.
+pub fn design_space_frame(
+    run: crate::engine::design::DesignRun,
+    case: &crate::engine::models::case::Case,
+) -> DesignSpaceFrame {
+    let r = &run.result;
+    let sol = [r.solution.launch_azimuth_deg, r.solution.pitch_rate_deg_s];
+    let path = run.trace.unwrap_or_default();
+    let b = &case.mission.bounds;
+    let window = design_space_window(
+        sol,
+        &path,
+        [0.5, 0.02],
+        [b.launch_azimuth_deg, b.pitch_rate_deg_s],
+    );
+    DesignSpaceFrame {
+        solution: sol,
+        path,
+        window,
+    }
+}
+
+/// [`design_space_frame`]'s answer.
+pub struct DesignSpaceFrame {
+    /// The design's solution (launch azimuth [deg], pitch rate [deg/s]).
+    pub solution: [f64; 2],
+    /// The evaluated points and their costs, in order.
+    pub path: Vec<([f64; 2], f64)>,
+    /// The window over (azimuth, pitch rate).
+    pub window: [[f64; 2]; 2],
+}
 
 /// The grid window: the box holding the solution and every evaluated point
 /// (so the whole Powell path shows), padded by 10% and at least

@@ -202,16 +202,11 @@ pub async fn design_space_plot(
                     |_| std::ops::ControlFlow::Continue(()),
                 )
                 .map_err(|e| AppError::internal(anyhow::anyhow!("re-running the design: {e}")))?;
-                let r = &run.result;
-                let sol = [r.solution.launch_azimuth_deg, r.solution.pitch_rate_deg_s];
-                let path = run.trace.unwrap_or_default();
-                let b = &case.mission.bounds;
-                let window = plot::design_space_window(
-                    sol,
-                    &path,
-                    [0.5, 0.02],
-                    [b.launch_azimuth_deg, b.pitch_rate_deg_s],
-                );
+                let plot::DesignSpaceFrame {
+                    solution: sol,
+                    path,
+                    window,
+                } = plot::design_space_frame(run, &case);
                 let ds =
                     plot::evaluate_design_space(&model, window, DESIGN_SPACE_GRID, 1, sol, path);
                 Ok(plot::design_space_svg(&title, &ds))
