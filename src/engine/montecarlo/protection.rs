@@ -66,7 +66,7 @@ pub const DEFAULT_PERCENTILE: f64 = 99.865;
 
 /// Draws of a check by default (docs/MODEL.md §10, chango's choices: why
 /// this many).
-pub const DEFAULT_DRAWS: u32 = 1_000;
+pub const DEFAULT_DRAWS: u32 = 2_000;
 
 /// Most draws in one check.
 pub const MAX_DRAWS: u32 = 100_000;
