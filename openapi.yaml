@@ -263,6 +263,7 @@ paths:
                   jobs: { type: array, items: { $ref: "#/components/schemas/Job" } }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/jobs/{id}:
     get:
       tags: [designs]
@@ -314,6 +315,7 @@ paths:
                   versions: { type: array, items: { $ref: "#/components/schemas/VersionSummary" } }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/chi-tables/{version}:
     get:
       tags: [chi-tables]
@@ -355,6 +357,7 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/chi-tables/{version}/environment:
     get:
       tags: [chi-tables]
@@ -382,6 +385,7 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/chi-tables/{version}/adjusted:
     get:
       tags: [chi-tables]
@@ -494,6 +498,7 @@ paths:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/selection:
     post:
       tags: [board]
@@ -582,6 +587,7 @@ paths:
                   history: { type: array, items: { $ref: "#/components/schemas/Selection" }, description: "Newest first." }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/assessments:
     get:
       tags: [board]
@@ -606,6 +612,7 @@ paths:
                   assessments: { type: array, items: { $ref: "#/components/schemas/StoredAssessment" } }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/assessments/{id}:
     get:
       tags: [board]
@@ -622,6 +629,7 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/protections:
     get:
       tags: [board]
@@ -645,6 +653,7 @@ paths:
                   protections: { type: array, items: { $ref: "#/components/schemas/ProtectionSummary" } }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/protections/{id}:
     get:
       tags: [board]
@@ -674,6 +683,7 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
     post:
       tags: [chi-tables]
@@ -747,6 +757,7 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/chi-tables/{version}/design-space.svg:
     get:
       tags: [plots]
@@ -767,6 +778,7 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/chi-tables/{version}/winds.svg:
     get:
       tags: [plots]
@@ -781,6 +793,7 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg:
     get:
       tags: [plots]
@@ -799,6 +812,7 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /v1/montecarlo:
     post:
       tags: [montecarlo]
@@ -980,6 +994,7 @@ paths:
         "303": { description: "A browser without a session: to /login?next=…" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /launches/{launch}/live:
     get:
       tags: [board]
@@ -995,6 +1010,7 @@ paths:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
   /launches/{launch}/selection:
     post:
       tags: [board]
@@ -1125,7 +1141,8 @@ components:
       name: launch
       in: path
       required: true
-      description: Launch id, 1-64 of A-Z a-z 0-9 . _ - (not starting with '.').
+      description: "Launch id, 1-64 of A-Z a-z 0-9 . _ - (not starting with '.'); another is 422 `invalid` with `field: launch`."
+      example: artemis-2
       schema: { type: string, pattern: "^[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}$" }
     Version:
       name: version
