@@ -463,6 +463,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "413": { $ref: "#/components/responses/TooLarge" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
   /v1/launches/{launch}/chi-tables/selected:
     get:
       tags: [board]
@@ -562,6 +563,7 @@ paths:
                   message: 'version 1 is NO-GO on the newest balloon B3: over the limit on q_alpha_total_pa_deg; to select it anyway send "confirm": "no-go" with a note saying why'
                   failed: [q_alpha_total_pa_deg]
         "422": { $ref: "#/components/responses/Invalid" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
     get:
       tags: [board]
       summary: The table in force and the selection log.
@@ -1150,6 +1152,7 @@ components:
       required: true
       description: A version number from 1, or `latest`.
       schema: { type: string }
+      example: "1"
     JobId:
       name: id
       in: path
