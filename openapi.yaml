@@ -167,6 +167,7 @@ paths:
                         source: { type: string, description: "`embedded` or the file path" }
                         url: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/missions/{mission}:
     get:
       tags: [missions]
@@ -186,6 +187,7 @@ paths:
                   data: { type: object, description: "id, description, default_pmbt_f_by_month, vehicle, mission (docs/MODEL.md §12)" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
 
   /v1/launches/{launch}/designs:
     post:
@@ -264,6 +266,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/jobs/{id}:
     get:
       tags: [designs]
@@ -278,6 +281,7 @@ paths:
               schema: { $ref: "#/components/schemas/Job" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
     delete:
       tags: [designs]
       summary: Cancel a queued or running job.
@@ -296,6 +300,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
 
   /v1/launches/{launch}/chi-tables:
     get:
@@ -316,6 +321,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/chi-tables/{version}:
     get:
       tags: [chi-tables]
@@ -358,6 +364,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/chi-tables/{version}/environment:
     get:
       tags: [chi-tables]
@@ -386,6 +393,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/chi-tables/{version}/adjusted:
     get:
       tags: [chi-tables]
@@ -426,6 +434,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/chi-tables/{version}/assessments:
     post:
       tags: [chi-tables]
@@ -464,6 +473,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "422": { $ref: "#/components/responses/Invalid" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/chi-tables/selected:
     get:
       tags: [board]
@@ -500,6 +510,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/selection:
     post:
       tags: [board]
@@ -564,6 +575,7 @@ paths:
                   failed: [q_alpha_total_pa_deg]
         "422": { $ref: "#/components/responses/Invalid" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
     get:
       tags: [board]
       summary: The table in force and the selection log.
@@ -590,6 +602,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/assessments:
     get:
       tags: [board]
@@ -615,6 +628,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/assessments/{id}:
     get:
       tags: [board]
@@ -632,6 +646,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/protections:
     get:
       tags: [board]
@@ -656,6 +671,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/protections/{id}:
     get:
       tags: [board]
@@ -686,6 +702,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
     post:
       tags: [chi-tables]
@@ -725,6 +742,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/engine-out-fits/{id}:
     get:
       tags: [chi-tables]
@@ -739,6 +757,7 @@ paths:
               schema: { $ref: "#/components/schemas/EngineOutFit" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
 
   /v1/launches/{launch}/chi-tables/{version}/plot.svg:
     get:
@@ -760,6 +779,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/chi-tables/{version}/design-space.svg:
     get:
       tags: [plots]
@@ -781,6 +801,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/chi-tables/{version}/winds.svg:
     get:
       tags: [plots]
@@ -796,6 +817,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg:
     get:
       tags: [plots]
@@ -815,6 +837,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/montecarlo:
     post:
       tags: [montecarlo]
@@ -856,6 +879,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/montecarlo/{id}:
     get:
       tags: [montecarlo]
@@ -870,6 +894,7 @@ paths:
               schema: { $ref: "#/components/schemas/MonteCarloSet" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
     delete:
       tags: [montecarlo]
       summary: Cancel a queued or running set.
@@ -889,6 +914,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/montecarlo/{id}/cases:
     get:
       tags: [montecarlo]
@@ -908,6 +934,7 @@ paths:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/montecarlo/{id}/plots/iterations.svg:
     get:
       tags: [montecarlo, plots]
@@ -921,6 +948,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/NotDone" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/montecarlo/{id}/plots/separation_errors.svg:
     get:
       tags: [montecarlo, plots]
@@ -934,6 +962,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/NotDone" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /v1/montecarlo/{id}/plots/alpha_peaks.svg:
     get:
       tags: [montecarlo, plots]
@@ -947,6 +976,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/NotDone" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /:
     get:
       tags: [plots]
@@ -969,6 +999,7 @@ paths:
               schema: { type: string }
         "303": { description: "A browser (Accept text/html) without a session: to /login." }
         "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /launches/{launch}:
     get:
       tags: [board]
@@ -997,6 +1028,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /launches/{launch}/live:
     get:
       tags: [board]
@@ -1013,6 +1045,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /launches/{launch}/selection:
     post:
       tags: [board]
@@ -1043,6 +1076,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { description: "A reader, or the CSRF token or Origin does not match (HTML or JSON)." }
         "422": { description: "A bad version or note (HTML page naming it)." }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
   /login:
     get:
       tags: [board]
@@ -1206,6 +1240,11 @@ components:
     Unauthorized:
       description: No or unknown bearer token (failures counted per address; see 429 `too_many_failures` in the description above).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    TooManyFailures:
+      description: "Too many failed tokens from this address (code `too_many_failures`): while it is blocked no token is looked at, a right one included, until `Retry-After` seconds pass (see the description above)."
+      headers:
+        Retry-After: { schema: { type: integer } }
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     Forbidden:
       description: The token's role may not use this route (a reader on a write route).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
@@ -1222,7 +1261,7 @@ components:
       description: The body is not `application/json`.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     LaunchQueueFull:
-      description: This launch has `max_queued_per_launch` designs queued (code `launch_queue_full`); nothing stored; retry after `Retry-After` seconds. Other launches are served.
+      description: This launch has `max_queued_per_launch` designs queued (code `launch_queue_full`); nothing stored; retry after `Retry-After` seconds. Other launches are served. Also `too_many_failures`, as on every route that looks at a token (TooManyFailures).
       headers:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
