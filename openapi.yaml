@@ -576,6 +576,7 @@ paths:
         "422": { $ref: "#/components/responses/Invalid" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "413": { $ref: "#/components/responses/TooLarge" }
     get:
       tags: [board]
       summary: The table in force and the selection log.
@@ -1077,6 +1078,7 @@ paths:
         "403": { description: "A reader, or the CSRF token or Origin does not match (HTML or JSON)." }
         "422": { description: "A bad version or note (HTML page naming it)." }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "413": { $ref: "#/components/responses/TooLarge" }
   /login:
     get:
       tags: [board]
@@ -1123,6 +1125,7 @@ paths:
           headers:
             Retry-After: { schema: { type: integer } }
           content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+        "413": { $ref: "#/components/responses/TooLarge" }
   /logout:
     post:
       tags: [board]
@@ -1139,6 +1142,7 @@ paths:
       responses:
         "303": { description: "To /login; the cookie cleared." }
         "403": { description: "The CSRF token does not match: the session stays." }
+        "413": { $ref: "#/components/responses/TooLarge" }
   /static/ops.js:
     get:
       tags: [board]
@@ -1255,7 +1259,7 @@ components:
       description: The job or set has already finished, or a Monte Carlo key belongs to another set (code `conflict`).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     TooLarge:
-      description: The body is over the limit (default 4 MiB).
+      description: "The body is over `body_limit_bytes` (default 4 MiB): code `payload_too_large`, JSON on every route, the form routes included."
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     UnsupportedMediaType:
       description: The body is not `application/json`.
