@@ -355,7 +355,8 @@ paths:
           content:
             application/json:
               schema:
-                oneOf:
+                description: "The full view (Version) or, with `?view=light`, the light one (VersionLight); a full body also fits the light schema, so anyOf."
+                anyOf:
                   - { $ref: "#/components/schemas/Version" }
                   - { $ref: "#/components/schemas/VersionLight" }
             text/csv:
@@ -502,7 +503,8 @@ paths:
           content:
             application/json:
               schema:
-                oneOf:
+                description: "The full view (Version) or, with `?view=light`, the light one (VersionLight); a full body also fits the light schema, so anyOf."
+                anyOf:
                   - { $ref: "#/components/schemas/Version" }
                   - { $ref: "#/components/schemas/VersionLight" }
             text/csv:
