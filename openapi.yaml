@@ -1812,7 +1812,7 @@ components:
       properties:
         id: { type: string, format: uuid, description: "The stored assessment (GET url)." }
         url: { type: string }
-        kind: { type: string, enum: [posted] }
+        kind: { type: string, enum: [posted, automatic, selection], description: "`posted` for POST …/assessments; the stored ones of the other kinds (StoredAssessment) share this shape." }
         launch: { type: string }
         version: { type: integer }
         chi_table_sha256: { type: string }
@@ -1832,7 +1832,7 @@ components:
         separation_errors: { type: object }
         cost: { type: number }
         events: { type: array, items: { type: object } }
-        engine_out: { type: object, description: "With engine_out_s: {since_liftoff_s, delta_altitude_ft, table (modified), coefficients}." }
+        engine_out: { type: [object, "null"], description: "With engine_out_s: {since_liftoff_s, delta_altitude_ft, table (modified), coefficients}; null without." }
         engine_out_fit: { type: [object, "null"], description: "With fit=ID: {id, url, version, chi_table_sha256}." }
         environment_provenance: { type: object }
         history: { type: array, items: { type: object } }
