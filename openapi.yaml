@@ -1045,6 +1045,7 @@ paths:
           content:
             text/html:
               schema: { type: string }
+        "303": { description: "A browser (Accept text/html) without a session: to /login." }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
@@ -1077,8 +1078,10 @@ paths:
       responses:
         "303": { description: "Selected: back to the board." }
         "401": { $ref: "#/components/responses/Unauthorized" }
-        "403": { description: "A reader, or the CSRF token or Origin does not match (HTML or JSON)." }
-        "422": { description: "A bad version or note (HTML page naming it)." }
+        "403": { $ref: "#/components/responses/FormForbidden" }
+        "404": { $ref: "#/components/responses/FormRefused" }
+        "409": { $ref: "#/components/responses/FormRefused" }
+        "422": { $ref: "#/components/responses/FormRefused" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
         "413": { $ref: "#/components/responses/TooLarge" }
   /login:
@@ -1246,6 +1249,16 @@ components:
     Unauthorized:
       description: No or unknown bearer token (failures counted per address; see 429 `too_many_failures` in the description above).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    FormForbidden:
+      description: "A reader's token (the JSON error, code `forbidden`), or the CSRF token or Origin does not match (an HTML page saying so)."
+      content:
+        text/html: { schema: { type: string } }
+        application/json: { schema: { $ref: "#/components/schemas/Error" } }
+    FormRefused:
+      description: "Refused as `POST /v1/launches/{launch}/selection` would be (unknown launch 404, `selection_not_go` 409, a bad version or note 422): an HTML page naming why, with a link back to the board; a malformed launch id is the JSON error (422 `invalid`, field `launch`)."
+      content:
+        text/html: { schema: { type: string } }
+        application/json: { schema: { $ref: "#/components/schemas/Error" } }
     TooManyFailures:
       description: "Too many failed tokens from this address (code `too_many_failures`): while it is blocked no token is looked at, a right one included, until `Retry-After` seconds pass (see the description above)."
       headers:
