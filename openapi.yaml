@@ -168,6 +168,7 @@ paths:
                         url: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/missions/{mission}:
     get:
       tags: [missions]
@@ -188,6 +189,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /v1/launches/{launch}/designs:
     post:
@@ -267,6 +269,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/jobs/{id}:
     get:
       tags: [designs]
@@ -282,6 +285,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     delete:
       tags: [designs]
       summary: Cancel a queued or running job.
@@ -301,6 +305,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /v1/launches/{launch}/chi-tables:
     get:
@@ -322,6 +327,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}:
     get:
       tags: [chi-tables]
@@ -366,6 +372,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/environment:
     get:
       tags: [chi-tables]
@@ -395,6 +402,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/adjusted:
     get:
       tags: [chi-tables]
@@ -436,6 +444,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/assessments:
     post:
       tags: [chi-tables]
@@ -475,6 +484,7 @@ paths:
         "422": { $ref: "#/components/responses/Invalid" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/selected:
     get:
       tags: [board]
@@ -513,6 +523,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/selection:
     post:
       tags: [board]
@@ -579,6 +590,7 @@ paths:
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
         "413": { $ref: "#/components/responses/TooLarge" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     get:
       tags: [board]
       summary: The table in force and the selection log.
@@ -606,6 +618,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/assessments:
     get:
       tags: [board]
@@ -632,6 +645,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/assessments/{id}:
     get:
       tags: [board]
@@ -650,6 +664,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/protections:
     get:
       tags: [board]
@@ -675,6 +690,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/protections/{id}:
     get:
       tags: [board]
@@ -706,6 +722,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
     post:
       tags: [chi-tables]
@@ -746,6 +763,7 @@ paths:
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/engine-out-fits/{id}:
     get:
       tags: [chi-tables]
@@ -761,6 +779,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /v1/launches/{launch}/chi-tables/{version}/plot.svg:
     get:
@@ -783,6 +802,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/design-space.svg:
     get:
       tags: [plots]
@@ -805,6 +825,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/winds.svg:
     get:
       tags: [plots]
@@ -821,6 +842,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg:
     get:
       tags: [plots]
@@ -841,6 +863,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo:
     post:
       tags: [montecarlo]
@@ -883,6 +906,7 @@ paths:
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}:
     get:
       tags: [montecarlo]
@@ -898,6 +922,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     delete:
       tags: [montecarlo]
       summary: Cancel a queued or running set.
@@ -918,6 +943,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}/cases:
     get:
       tags: [montecarlo]
@@ -938,6 +964,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}/plots/iterations.svg:
     get:
       tags: [montecarlo, plots]
@@ -952,6 +979,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/NotDone" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}/plots/separation_errors.svg:
     get:
       tags: [montecarlo, plots]
@@ -966,6 +994,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/NotDone" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}/plots/alpha_peaks.svg:
     get:
       tags: [montecarlo, plots]
@@ -980,6 +1009,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/NotDone" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /:
     get:
       tags: [plots]
@@ -1003,6 +1033,7 @@ paths:
         "303": { description: "A browser (Accept text/html) without a session: to /login." }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /launches/{launch}:
     get:
       tags: [board]
@@ -1032,6 +1063,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /launches/{launch}/live:
     get:
       tags: [board]
@@ -1050,6 +1082,7 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /launches/{launch}/selection:
     post:
       tags: [board]
@@ -1084,6 +1117,7 @@ paths:
         "422": { $ref: "#/components/responses/FormRefused" }
         "429": { $ref: "#/components/responses/TooManyFailures" }
         "413": { $ref: "#/components/responses/TooLarge" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /login:
     get:
       tags: [board]
@@ -1131,6 +1165,7 @@ paths:
             Retry-After: { schema: { type: integer } }
           content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
         "413": { $ref: "#/components/responses/TooLarge" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /logout:
     post:
       tags: [board]
@@ -1148,6 +1183,7 @@ paths:
         "303": { description: "To /login; the cookie cleared." }
         "403": { description: "The CSRF token does not match: the session stays." }
         "413": { $ref: "#/components/responses/TooLarge" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /static/ops.js:
     get:
       tags: [board]
@@ -1259,6 +1295,11 @@ components:
       content:
         text/html: { schema: { type: string } }
         application/json: { schema: { $ref: "#/components/schemas/Error" } }
+    Unavailable:
+      description: "Try again after `Retry-After` seconds: the store cannot do what the request needs (code `store_unavailable`, naming the backend; nothing stored), the request took longer than `request_timeout_s` (code `timeout`; a body that stops arriving included), or the connection cap is reached (code `too_many_connections`)."
+      headers:
+        Retry-After: { schema: { type: integer } }
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     TooManyFailures:
       description: "Too many failed tokens from this address (code `too_many_failures`): while it is blocked no token is looked at, a right one included, until `Retry-After` seconds pass (see the description above)."
       headers:
@@ -1285,7 +1326,7 @@ components:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     QueueFull:
-      description: The design queue is full (code `queue_full`), or the store cannot write (code `store_unavailable`, naming the backend); nothing stored; retry after `Retry-After` seconds.
+      description: The design queue is full (code `queue_full`), or the store cannot write (code `store_unavailable`, naming the backend), or the request took longer than `request_timeout_s` (code `timeout`); nothing stored; retry after `Retry-After` seconds.
       headers:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
