@@ -438,11 +438,10 @@ impl Spec {
         if let (Some(f), Some(t)) = (s.get("format").and_then(Value::as_str), v.as_str()) {
             let ok = match f {
                 "uuid" => is_uuid(t),
-                "date-time" => time::OffsetDateTime::parse(
-                    t,
-                    &time::format_description::well_known::Rfc3339,
-                )
-                .is_ok(),
+                "date-time" => {
+                    time::OffsetDateTime::parse(t, &time::format_description::well_known::Rfc3339)
+                        .is_ok()
+                }
                 _ => true,
             };
             if !ok {
@@ -479,7 +478,10 @@ fn is_uuid(t: &str) -> bool {
 fn short(v: &Value) -> String {
     let s = v.to_string();
     if s.len() > 80 {
-        format!("{}…", &s[..s.char_indices().nth(80).map_or(s.len(), |(i, _)| i)])
+        format!(
+            "{}…",
+            &s[..s.char_indices().nth(80).map_or(s.len(), |(i, _)| i)]
+        )
     } else {
         s
     }
@@ -494,7 +496,11 @@ fn the_validator_refuses_what_the_schemas_refuse() {
         e
     };
     let error = json!({ "$ref": "#/components/schemas/Error" });
-    assert!(err(error.clone(), json!({"error": {"code": "x", "message": "y"}})).is_empty());
+    assert!(err(
+        error.clone(),
+        json!({"error": {"code": "x", "message": "y"}})
+    )
+    .is_empty());
     assert!(!err(error.clone(), json!({"error": {"code": "x"}})).is_empty());
     assert!(!err(error.clone(), json!({"error": {"code": 1, "message": "y"}})).is_empty());
     assert!(!err(error, json!([1])).is_empty());
@@ -558,7 +564,8 @@ impl Call {
     }
     fn raw(mut self, content_type: &str, body: Vec<u8>) -> Call {
         if !content_type.is_empty() {
-            self.headers.push(("content-type", content_type.to_string()));
+            self.headers
+                .push(("content-type", content_type.to_string()));
         }
         self.body = Some(body);
         self
@@ -582,7 +589,8 @@ impl Seen {
             .or_default()
             .push(a.status);
         if let Err(e) = spec.check(c.method, c.route, a) {
-            self.wrong.push(format!("{} {} ({}): {e}", c.method, c.path, c.route));
+            self.wrong
+                .push(format!("{} {} ({}): {e}", c.method, c.path, c.route));
         }
     }
 }
@@ -668,7 +676,14 @@ async fn every_route_answers_as_the_document_says() {
     let mut calls: Vec<Call> = Vec::new();
     let v = "/v1/launches/A1/chi-tables/1";
     // Open routes.
-    for r in ["/healthz", "/readyz", "/metrics", "/login", "/static/board.js", "/static/ops.js"] {
+    for r in [
+        "/healthz",
+        "/readyz",
+        "/metrics",
+        "/login",
+        "/static/board.js",
+        "/static/ops.js",
+    ] {
         calls.push(call("GET", r, r).token(None));
     }
     calls.push(call("GET", "/login", "/login?next=/launches/A1").token(None));
@@ -677,7 +692,11 @@ async fn every_route_answers_as_the_document_says() {
             .token(None)
             .form(&format!("token={DESIGNER}&next=/launches/A1")),
     );
-    calls.push(call("POST", "/logout", "/logout").token(None).form("csrf=x"));
+    calls.push(
+        call("POST", "/logout", "/logout")
+            .token(None)
+            .form("csrf=x"),
+    );
     // Pages.
     for (route, path) in [
         ("/", "/".to_string()),
@@ -693,11 +712,23 @@ async fn every_route_answers_as_the_document_says() {
         );
     }
     for bad in ["NOPE", ".bad"] {
-        calls.push(call("GET", "/launches/{launch}", format!("/launches/{bad}")));
-        calls.push(call("GET", "/launches/{launch}/live", format!("/launches/{bad}/live")));
+        calls.push(call(
+            "GET",
+            "/launches/{launch}",
+            format!("/launches/{bad}"),
+        ));
+        calls.push(call(
+            "GET",
+            "/launches/{launch}/live",
+            format!("/launches/{bad}/live"),
+        ));
         calls.push(
-            call("POST", "/launches/{launch}/selection", format!("/launches/{bad}/selection"))
-                .form("version=1"),
+            call(
+                "POST",
+                "/launches/{launch}/selection",
+                format!("/launches/{bad}/selection"),
+            )
+            .form("version=1"),
         );
     }
     let sel_form = "/launches/{launch}/selection";
@@ -709,7 +740,11 @@ async fn every_route_answers_as_the_document_says() {
             .token(Some(READER))
             .form("version=1"),
     );
-    calls.push(call("POST", sel_form, "/launches/A1/selection").token(None).form("version=1"));
+    calls.push(
+        call("POST", sel_form, "/launches/A1/selection")
+            .token(None)
+            .form("version=1"),
+    );
     calls.push(
         call("POST", sel_form, "/launches/A1/selection")
             .header("origin", "http://evil.example")
@@ -719,34 +754,106 @@ async fn every_route_answers_as_the_document_says() {
     // /v1 reads of A1 and its version 1.
     let reads: Vec<(&'static str, String)> = vec![
         ("/v1/missions", "/v1/missions".into()),
-        ("/v1/missions/{mission}", "/v1/missions/sls-block1-reference".into()),
+        (
+            "/v1/missions/{mission}",
+            "/v1/missions/sls-block1-reference".into(),
+        ),
         ("/v1/missions/{mission}", "/v1/missions/nope".into()),
         ("/v1/launches/{launch}/jobs", "/v1/launches/A1/jobs".into()),
         ("/v1/jobs/{id}", format!("/v1/jobs/{job_id}")),
-        ("/v1/launches/{launch}/chi-tables", "/v1/launches/A1/chi-tables".into()),
+        (
+            "/v1/launches/{launch}/chi-tables",
+            "/v1/launches/A1/chi-tables".into(),
+        ),
         ("/v1/launches/{launch}/chi-tables/{version}", v.into()),
-        ("/v1/launches/{launch}/chi-tables/{version}", format!("{v}?view=light")),
-        ("/v1/launches/{launch}/chi-tables/{version}", format!("{v}?format=csv")),
-        ("/v1/launches/{launch}/chi-tables/{version}", format!("{v}?view=dark")),
-        ("/v1/launches/{launch}/chi-tables/{version}", "/v1/launches/A1/chi-tables/latest".into()),
-        ("/v1/launches/{launch}/chi-tables/{version}/environment", format!("{v}/environment")),
-        ("/v1/launches/{launch}/chi-tables/{version}/adjusted", format!("{v}/adjusted")),
-        ("/v1/launches/{launch}/chi-tables/{version}/adjusted", format!("{v}/adjusted?launch_slip_min=10&format=csv")),
-        ("/v1/launches/{launch}/chi-tables/{version}/adjusted", format!("{v}/adjusted?engine_out_s=60")),
-        ("/v1/launches/{launch}/chi-tables/{version}/adjusted", format!("{v}/adjusted?launch_slip_min=x")),
-        ("/v1/launches/{launch}/chi-tables/{version}/adjusted", format!("{v}/adjusted?launch_slip_min=100000")),
-        ("/v1/launches/{launch}/chi-tables/{version}/adjusted", format!("{v}/adjusted?engine_out_s=60&fit={NO_UUID}")),
-        ("/v1/launches/{launch}/chi-tables/{version}/plot.svg", format!("{v}/plot.svg")),
-        ("/v1/launches/{launch}/chi-tables/{version}/plot.svg", format!("{v}/plot.svg?compare=latest")),
-        ("/v1/launches/{launch}/chi-tables/{version}/plot.svg", format!("{v}/plot.svg?compare=9")),
-        ("/v1/launches/{launch}/chi-tables/{version}/winds.svg", format!("{v}/winds.svg")),
-        ("/v1/launches/{launch}/chi-tables/{version}/design-space.svg", format!("{v}/design-space.svg")),
-        ("/v1/launches/{launch}/assessments", "/v1/launches/A1/assessments".into()),
-        ("/v1/launches/{launch}/protections", "/v1/launches/A1/protections".into()),
-        ("/v1/launches/{launch}/selection", "/v1/launches/A1/selection".into()),
-        ("/v1/launches/{launch}/chi-tables/selected", "/v1/launches/A1/chi-tables/selected".into()),
-        ("/v1/launches/{launch}/chi-tables/selected", "/v1/launches/A1/chi-tables/selected?format=csv".into()),
-        ("/v1/launches/{launch}/chi-tables/selected", "/v1/launches/A1/chi-tables/selected?view=light".into()),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}",
+            format!("{v}?view=light"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}",
+            format!("{v}?format=csv"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}",
+            format!("{v}?view=dark"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}",
+            "/v1/launches/A1/chi-tables/latest".into(),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/environment",
+            format!("{v}/environment"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/adjusted",
+            format!("{v}/adjusted"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/adjusted",
+            format!("{v}/adjusted?launch_slip_min=10&format=csv"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/adjusted",
+            format!("{v}/adjusted?engine_out_s=60"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/adjusted",
+            format!("{v}/adjusted?launch_slip_min=x"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/adjusted",
+            format!("{v}/adjusted?launch_slip_min=100000"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/adjusted",
+            format!("{v}/adjusted?engine_out_s=60&fit={NO_UUID}"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/plot.svg",
+            format!("{v}/plot.svg"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/plot.svg",
+            format!("{v}/plot.svg?compare=latest"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/plot.svg",
+            format!("{v}/plot.svg?compare=9"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/winds.svg",
+            format!("{v}/winds.svg"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/design-space.svg",
+            format!("{v}/design-space.svg"),
+        ),
+        (
+            "/v1/launches/{launch}/assessments",
+            "/v1/launches/A1/assessments".into(),
+        ),
+        (
+            "/v1/launches/{launch}/protections",
+            "/v1/launches/A1/protections".into(),
+        ),
+        (
+            "/v1/launches/{launch}/selection",
+            "/v1/launches/A1/selection".into(),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/selected",
+            "/v1/launches/A1/chi-tables/selected".into(),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/selected",
+            "/v1/launches/A1/chi-tables/selected?format=csv".into(),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/selected",
+            "/v1/launches/A1/chi-tables/selected?view=light".into(),
+        ),
     ];
     for (route, path) in &reads {
         calls.push(call("GET", route, path.clone()));
@@ -791,12 +898,22 @@ async fn every_route_answers_as_the_document_says() {
     let designs = "/v1/launches/{launch}/designs";
     let sel = "/v1/launches/{launch}/selection";
     let mc = "/v1/montecarlo";
-    let a = send(&app, &client, &call("POST", assess, format!("{v}/assessments")).json(&design_body("B1"))).await;
+    let a = send(
+        &app,
+        &client,
+        &call("POST", assess, format!("{v}/assessments")).json(&design_body("B1")),
+    )
+    .await;
     seen.record(&spec, &call("POST", assess, format!("{v}/assessments")), &a);
     let assessment = json_of(&a);
     assert_eq!(a.status, 200, "{assessment}");
     let fit_body = json!({ "engine_out_times_s": [60.0] });
-    let f = send(&app, &client, &call("POST", fit, format!("{v}/engine-out-fit")).json(&fit_body)).await;
+    let f = send(
+        &app,
+        &client,
+        &call("POST", fit, format!("{v}/engine-out-fit")).json(&fit_body),
+    )
+    .await;
     seen.record(&spec, &call("POST", fit, format!("{v}/engine-out-fit")), &f);
     let fit_view = json_of(&f);
     assert_eq!(f.status, 202, "{fit_view}");
@@ -808,41 +925,105 @@ async fn every_route_answers_as_the_document_says() {
     let set_id = set["id"].as_str().unwrap().to_string();
 
     for (route, path, good) in [
-        (designs, "/v1/launches/A1/designs".to_string(), design_body("B2")),
-        (designs, "/v1/launches/A1/designs".to_string(), design_body("B1")),
+        (
+            designs,
+            "/v1/launches/A1/designs".to_string(),
+            design_body("B2"),
+        ),
+        (
+            designs,
+            "/v1/launches/A1/designs".to_string(),
+            design_body("B1"),
+        ),
         (assess, format!("{v}/assessments"), design_body("B1")),
-        (assess, format!("{v}/assessments?engine_out_s=60"), design_body("B1")),
-        (assess, "/v1/launches/A1/chi-tables/99/assessments".to_string(), design_body("B1")),
-        (assess, "/v1/launches/NOPE/chi-tables/1/assessments".to_string(), design_body("B1")),
-        (sel, "/v1/launches/A1/selection".to_string(), json!({ "version": 1 })),
-        (sel, "/v1/launches/A1/selection".to_string(), json!({ "version": 1, "confirm": "no-go", "note": "walk" })),
-        (sel, "/v1/launches/A1/selection".to_string(), json!({ "version": 99 })),
-        (sel, "/v1/launches/NOPE/selection".to_string(), json!({ "version": 1 })),
-        (fit, "/v1/launches/A1/chi-tables/99/engine-out-fit".to_string(), json!({})),
-        (fit, format!("{v}/engine-out-fit"), json!({ "solver": "newton" })),
-        (mc, mc.to_string(), json!({ "cases": 0, "seed": 1, "month": 5 })),
-        (mc, mc.to_string(), json!({ "cases": 2, "seed": 1, "month": 5, "key": "k1" })),
-        (mc, mc.to_string(), json!({ "cases": 2, "seed": 1, "month": 5, "key": "k1" })),
-        (mc, mc.to_string(), json!({ "cases": 3, "seed": 1, "month": 5, "key": "k1" })),
+        (
+            assess,
+            format!("{v}/assessments?engine_out_s=60"),
+            design_body("B1"),
+        ),
+        (
+            assess,
+            "/v1/launches/A1/chi-tables/99/assessments".to_string(),
+            design_body("B1"),
+        ),
+        (
+            assess,
+            "/v1/launches/NOPE/chi-tables/1/assessments".to_string(),
+            design_body("B1"),
+        ),
+        (
+            sel,
+            "/v1/launches/A1/selection".to_string(),
+            json!({ "version": 1 }),
+        ),
+        (
+            sel,
+            "/v1/launches/A1/selection".to_string(),
+            json!({ "version": 1, "confirm": "no-go", "note": "walk" }),
+        ),
+        (
+            sel,
+            "/v1/launches/A1/selection".to_string(),
+            json!({ "version": 99 }),
+        ),
+        (
+            sel,
+            "/v1/launches/NOPE/selection".to_string(),
+            json!({ "version": 1 }),
+        ),
+        (
+            fit,
+            "/v1/launches/A1/chi-tables/99/engine-out-fit".to_string(),
+            json!({}),
+        ),
+        (
+            fit,
+            format!("{v}/engine-out-fit"),
+            json!({ "solver": "newton" }),
+        ),
+        (
+            mc,
+            mc.to_string(),
+            json!({ "cases": 0, "seed": 1, "month": 5 }),
+        ),
+        (
+            mc,
+            mc.to_string(),
+            json!({ "cases": 2, "seed": 1, "month": 5, "key": "k1" }),
+        ),
+        (
+            mc,
+            mc.to_string(),
+            json!({ "cases": 2, "seed": 1, "month": 5, "key": "k1" }),
+        ),
+        (
+            mc,
+            mc.to_string(),
+            json!({ "cases": 3, "seed": 1, "month": 5, "key": "k1" }),
+        ),
     ] {
         calls.push(call("POST", route, path.clone()).json(&good));
         calls.push(call("POST", route, path.clone()).raw("application/json", b"{".to_vec()));
         calls.push(call("POST", route, path.clone()).raw("application/json", b"[1]".to_vec()));
         calls.push(call("POST", route, path.clone()).raw("", good.to_string().into_bytes()));
-        calls.push(call("POST", route, path.clone()).raw("text/plain", good.to_string().into_bytes()));
-        calls.push(call("POST", route, path.clone()).json(&good).token(None));
-        calls.push(call("POST", route, path.clone()).json(&good).token(Some(READER)));
         calls.push(
-            call("POST", route, path)
-                .raw("application/json", vec![b' '; 300 * 1024]),
+            call("POST", route, path.clone()).raw("text/plain", good.to_string().into_bytes()),
         );
+        calls.push(call("POST", route, path.clone()).json(&good).token(None));
+        calls.push(
+            call("POST", route, path.clone())
+                .json(&good)
+                .token(Some(READER)),
+        );
+        calls.push(call("POST", route, path).raw("application/json", vec![b' '; 300 * 1024]));
     }
     // The form routes' 413.
-    for (route, path) in [("/login", "/login"), ("/logout", "/logout"), (sel_form, "/launches/A1/selection")] {
-        calls.push(
-            call("POST", route, path)
-                .form(&format!("token={}", "x".repeat(300 * 1024))),
-        );
+    for (route, path) in [
+        ("/login", "/login"),
+        ("/logout", "/logout"),
+        (sel_form, "/launches/A1/selection"),
+    ] {
+        calls.push(call("POST", route, path).form(&format!("token={}", "x".repeat(300 * 1024))));
     }
     for c in &calls {
         let a = send(&app, &client, c).await;
@@ -858,28 +1039,69 @@ async fn every_route_answers_as_the_document_says() {
         s["state"] == "succeeded"
     })
     .await;
-    let protections = poll_until(&app, "/v1/launches/A1/protections", "a statistical check", |p| {
-        p["protections"].as_array().is_some_and(|a| !a.is_empty())
-    })
+    let protections = poll_until(
+        &app,
+        "/v1/launches/A1/protections",
+        "a statistical check",
+        |p| p["protections"].as_array().is_some_and(|a| !a.is_empty()),
+    )
     .await;
-    let protection_id = protections["protections"][0]["id"].as_str().unwrap().to_string();
+    let protection_id = protections["protections"][0]["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
     for (route, path) in [
-        ("/v1/launches/{launch}/assessments/{id}", format!("/v1/launches/A1/assessments/{assessment_id}")),
-        ("/v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg", plot_url),
-        ("/v1/launches/{launch}/protections/{id}", format!("/v1/launches/A1/protections/{protection_id}")),
-        ("/v1/engine-out-fits/{id}", format!("/v1/engine-out-fits/{fit_id}")),
+        (
+            "/v1/launches/{launch}/assessments/{id}",
+            format!("/v1/launches/A1/assessments/{assessment_id}"),
+        ),
+        (
+            "/v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg",
+            plot_url,
+        ),
+        (
+            "/v1/launches/{launch}/protections/{id}",
+            format!("/v1/launches/A1/protections/{protection_id}"),
+        ),
+        (
+            "/v1/engine-out-fits/{id}",
+            format!("/v1/engine-out-fits/{fit_id}"),
+        ),
         ("/v1/montecarlo/{id}", format!("/v1/montecarlo/{set_id}")),
-        ("/v1/montecarlo/{id}/cases", format!("/v1/montecarlo/{set_id}/cases")),
-        ("/v1/montecarlo/{id}/plots/iterations.svg", format!("/v1/montecarlo/{set_id}/plots/iterations.svg")),
-        ("/v1/montecarlo/{id}/plots/separation_errors.svg", format!("/v1/montecarlo/{set_id}/plots/separation_errors.svg")),
-        ("/v1/montecarlo/{id}/plots/alpha_peaks.svg", format!("/v1/montecarlo/{set_id}/plots/alpha_peaks.svg")),
-        ("/v1/launches/{launch}/assessments", "/v1/launches/A1/assessments".to_string()),
-        ("/v1/launches/{launch}/selection", "/v1/launches/A1/selection".to_string()),
+        (
+            "/v1/montecarlo/{id}/cases",
+            format!("/v1/montecarlo/{set_id}/cases"),
+        ),
+        (
+            "/v1/montecarlo/{id}/plots/iterations.svg",
+            format!("/v1/montecarlo/{set_id}/plots/iterations.svg"),
+        ),
+        (
+            "/v1/montecarlo/{id}/plots/separation_errors.svg",
+            format!("/v1/montecarlo/{set_id}/plots/separation_errors.svg"),
+        ),
+        (
+            "/v1/montecarlo/{id}/plots/alpha_peaks.svg",
+            format!("/v1/montecarlo/{set_id}/plots/alpha_peaks.svg"),
+        ),
+        (
+            "/v1/launches/{launch}/assessments",
+            "/v1/launches/A1/assessments".to_string(),
+        ),
+        (
+            "/v1/launches/{launch}/selection",
+            "/v1/launches/A1/selection".to_string(),
+        ),
     ] {
         calls.push(call("GET", route, path));
     }
     // A queued set to cancel (and then again: 409), a finished one (409).
-    let m2 = send(&app, &client, &call("POST", mc, mc).json(&json!({ "cases": 64, "seed": 2, "month": 5 }))).await;
+    let m2 = send(
+        &app,
+        &client,
+        &call("POST", mc, mc).json(&json!({ "cases": 64, "seed": 2, "month": 5 })),
+    )
+    .await;
     seen.record(&spec, &call("POST", mc, mc), &m2);
     let set2 = json_of(&m2)["id"].as_str().unwrap().to_string();
     let (s2, job2) = app
@@ -913,7 +1135,12 @@ async fn every_route_answers_as_the_document_says() {
     // A blocked address: after failed tokens, every route that looks at a
     // token answers 429 (and /login too).
     for _ in 0..8 {
-        let a = send(&app, &client, &call("GET", "/v1/missions", "/v1/missions").token(Some("wrong-token-0123456789"))).await;
+        let a = send(
+            &app,
+            &client,
+            &call("GET", "/v1/missions", "/v1/missions").token(Some("wrong-token-0123456789")),
+        )
+        .await;
         seen.record(&spec, &call("GET", "/v1/missions", "/v1/missions"), &a);
     }
     for r in chango::service::http::api::routes() {
@@ -944,7 +1171,10 @@ async fn every_route_answers_as_the_document_says() {
             never_ok.push(format!("{} {}: {statuses:?}", r.method, r.path));
         }
     }
-    assert!(never_ok.is_empty(), "routes never answered 2xx/3xx: {never_ok:#?}");
+    assert!(
+        never_ok.is_empty(),
+        "routes never answered 2xx/3xx: {never_ok:#?}"
+    );
     assert!(
         seen.wrong.is_empty(),
         "{} of {} answers are not the document's:\n{}",
@@ -957,7 +1187,12 @@ async fn every_route_answers_as_the_document_says() {
 
 /// One request written by hand whose body never finishes arriving, and the
 /// answer (status, content type, body) once the service gives up on it.
-async fn stalled(addr: std::net::SocketAddr, method: &str, path: &str, content_type: &str) -> Answer {
+async fn stalled(
+    addr: std::net::SocketAddr,
+    method: &str,
+    path: &str,
+    content_type: &str,
+) -> Answer {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
     let head = format!(
@@ -968,7 +1203,9 @@ async fn stalled(addr: std::net::SocketAddr, method: &str, path: &str, content_t
     let mut buf = Vec::new();
     let _ = tokio::time::timeout(Duration::from_secs(10), s.read_to_end(&mut buf)).await;
     let text = String::from_utf8_lossy(&buf).to_string();
-    let (head, body) = text.split_once("\r\n\r\n").unwrap_or_else(|| panic!("{path}: {text:?}"));
+    let (head, body) = text
+        .split_once("\r\n\r\n")
+        .unwrap_or_else(|| panic!("{path}: {text:?}"));
     let status = head
         .split_whitespace()
         .nth(1)
@@ -976,7 +1213,8 @@ async fn stalled(addr: std::net::SocketAddr, method: &str, path: &str, content_t
         .unwrap_or_else(|| panic!("{path}: {head}"));
     let content_type = head.lines().find_map(|l| {
         let (k, v) = l.split_once(':')?;
-        k.eq_ignore_ascii_case("content-type").then(|| v.trim().to_string())
+        k.eq_ignore_ascii_case("content-type")
+            .then(|| v.trim().to_string())
     });
     assert!(
         head.to_ascii_lowercase().contains("\r\nretry-after: "),
@@ -1009,10 +1247,7 @@ async fn a_request_past_the_timeout_is_the_documented_json_503_on_every_write() 
             continue;
         }
         posts += 1;
-        let path = r
-            .path
-            .replace("{launch}", "A1")
-            .replace("{version}", "1");
+        let path = r.path.replace("{launch}", "A1").replace("{version}", "1");
         let ct = if r.path.starts_with("/v1/") {
             "application/json"
         } else {
