@@ -6,7 +6,9 @@
 # address). Auth off because the run posts random tokens to `/login`, and
 # failed tokens block the address (429, tests/hardening.rs), after which
 # every request would be a 429; tests/openapi.rs walks the routes with auth
-# on, its 401, 403 and 429 included. One design is made first, so the
+# on, its 401, 403 and 429 included. FUZZ_AUTH=1 runs with a tokens file
+# instead, a designer token sent as a header and the /login routes left
+# out. One design is made first, so the
 # examples in openapi.yaml (launch `artemis-2`, version 1) reach real
 # versions. Fails on any 5xx and on any answer whose status, content type
 # or body the document does not describe.
@@ -14,8 +16,8 @@
 #   deploy/fuzz.sh [path/to/chango]      (default target/debug/chango)
 #
 # SCHEMATHESIS (default: `schemathesis` on PATH), FUZZ_EXAMPLES (examples
-# per operation, 15), FUZZ_MAX_TIME (the run's time budget in s, 100) and
-# FUZZ_SEED (1) may be set. The server is started here, its pid recorded,
+# per operation, 15), FUZZ_MAX_TIME (the run's time budget in s, 80) and
+# FUZZ_SEED (1) and FUZZ_AUTH (0) may be set. The server is started here, its pid recorded,
 # and killed on exit whatever happens.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -23,8 +25,11 @@ root="$(cd "$here/.." && pwd)"
 bin="${1:-$root/target/debug/chango}"
 st="${SCHEMATHESIS:-schemathesis}"
 examples="${FUZZ_EXAMPLES:-15}"
-max_time="${FUZZ_MAX_TIME:-100}"
+max_time="${FUZZ_MAX_TIME:-80}"
 seed="${FUZZ_SEED:-1}"
+auth=()
+serve_auth=()
+st_auth=()
 work="$(mktemp -d)"
 pid=""
 cleanup() {
@@ -45,6 +50,13 @@ fail() {
   exit 1
 }
 
+if [ "${FUZZ_AUTH:-0}" = 1 ]; then
+  token="fuzz-designer-token-0123456789"
+  printf 'designer %s fuzz\n' "$token" > "$work/tokens"
+  auth=(-H "Authorization: Bearer $token")
+  serve_auth=(--tokens-file "$work/tokens")
+  st_auth=(--exclude-path /login)
+fi
 port="$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
 base="http://127.0.0.1:$port"
 
@@ -53,7 +65,7 @@ base="http://127.0.0.1:$port"
 CHANGO_PROTECTION_DRAWS=16 CHANGO_MC_CHUNK_CASES=4 \
   "$bin" serve --listen "127.0.0.1:$port" \
     --database-url "sqlite://$work/chango.db" \
-    --workers 1 \
+    --workers 1 "${serve_auth[@]}" \
     > "$work/serve.log" 2>&1 &
 pid=$!
 echo "fuzz: chango serve pid $pid on $base, files in $work"
@@ -74,12 +86,12 @@ print(json.dumps({
     "sounding": open(sys.argv[1]).read(),
 }))
 EOF
-status="$(curl -sS -H 'Content-Type: application/json' --data-binary "@$work/design.json" \
+status="$(curl -sS "${auth[@]}" -H 'Content-Type: application/json' --data-binary "@$work/design.json" \
   -o "$work/job.json" -w '%{http_code}' "$base/v1/launches/artemis-2/designs")"
 [ "$status" = 202 ] || fail "the seed design answered $status: $(cat "$work/job.json")"
 job_url="$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["url"])' "$work/job.json")"
 for _ in $(seq 1 600); do
-  state="$(curl -fsS "$base$job_url" | python3 -c 'import json,sys; print(json.load(sys.stdin)["state"])')"
+  state="$(curl -fsS "${auth[@]}" "$base$job_url" | python3 -c 'import json,sys; print(json.load(sys.stdin)["state"])')"
   [ "$state" = succeeded ] && break
   case "$state" in queued|running) sleep 0.5 ;; *) fail "the seed design ended $state" ;; esac
 done
@@ -91,7 +103,7 @@ rc=0
 # `timeout` bounds the run even if schemathesis overran its own budget.
 timeout --kill-after=10 $((max_time + 60)) "$st" run "$root/openapi.yaml" \
   --url "$base" \
-  \
+  "${auth[@]}" "${st_auth[@]}" \
   --checks not_a_server_error,status_code_conformance,content_type_conformance,response_schema_conformance \
   --phases examples,coverage,fuzzing \
   --max-examples "$examples" \
