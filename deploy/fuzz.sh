@@ -101,6 +101,9 @@ echo "fuzz: seed design done; schemathesis: $examples examples per operation, at
 started=$(date +%s)
 rc=0
 # `timeout` bounds the run even if schemathesis overran its own budget.
+# From the scratch folder: schemathesis keeps its own state (.schemathesis/)
+# in the working directory.
+cd "$work"
 timeout --kill-after=10 $((max_time + 60)) "$st" run "$root/openapi.yaml" \
   --url "$base" \
   "${auth[@]}" "${st_auth[@]}" \
