@@ -167,6 +167,8 @@ paths:
                         source: { type: string, description: "`embedded` or the file path" }
                         url: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/missions/{mission}:
     get:
       tags: [missions]
@@ -186,6 +188,8 @@ paths:
                   data: { type: object, description: "id, description, default_pmbt_f_by_month, vehicle, mission (docs/MODEL.md §12)" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /v1/launches/{launch}/designs:
     post:
@@ -263,6 +267,9 @@ paths:
                   jobs: { type: array, items: { $ref: "#/components/schemas/Job" } }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/jobs/{id}:
     get:
       tags: [designs]
@@ -277,6 +284,8 @@ paths:
               schema: { $ref: "#/components/schemas/Job" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     delete:
       tags: [designs]
       summary: Cancel a queued or running job.
@@ -295,6 +304,8 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /v1/launches/{launch}/chi-tables:
     get:
@@ -314,6 +325,9 @@ paths:
                   versions: { type: array, items: { $ref: "#/components/schemas/VersionSummary" } }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}:
     get:
       tags: [chi-tables]
@@ -347,7 +361,8 @@ paths:
           content:
             application/json:
               schema:
-                oneOf:
+                description: "The full view (Version) or, with `?view=light`, the light one (VersionLight); a full body also fits the light schema, so anyOf."
+                anyOf:
                   - { $ref: "#/components/schemas/Version" }
                   - { $ref: "#/components/schemas/VersionLight" }
             text/csv:
@@ -355,6 +370,9 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/environment:
     get:
       tags: [chi-tables]
@@ -382,6 +400,9 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/adjusted:
     get:
       tags: [chi-tables]
@@ -422,6 +443,8 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/assessments:
     post:
       tags: [chi-tables]
@@ -459,6 +482,9 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "413": { $ref: "#/components/responses/TooLarge" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/selected:
     get:
       tags: [board]
@@ -487,13 +513,17 @@ paths:
           content:
             application/json:
               schema:
-                oneOf:
+                description: "The full view (Version) or, with `?view=light`, the light one (VersionLight); a full body also fits the light schema, so anyOf."
+                anyOf:
                   - { $ref: "#/components/schemas/Version" }
                   - { $ref: "#/components/schemas/VersionLight" }
             text/csv:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/selection:
     post:
       tags: [board]
@@ -557,6 +587,10 @@ paths:
                   message: 'version 1 is NO-GO on the newest balloon B3: over the limit on q_alpha_total_pa_deg; to select it anyway send "confirm": "no-go" with a note saying why'
                   failed: [q_alpha_total_pa_deg]
         "422": { $ref: "#/components/responses/Invalid" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     get:
       tags: [board]
       summary: The table in force and the selection log.
@@ -582,6 +616,9 @@ paths:
                   history: { type: array, items: { $ref: "#/components/schemas/Selection" }, description: "Newest first." }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/assessments:
     get:
       tags: [board]
@@ -606,6 +643,9 @@ paths:
                   assessments: { type: array, items: { $ref: "#/components/schemas/StoredAssessment" } }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/assessments/{id}:
     get:
       tags: [board]
@@ -622,6 +662,9 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/protections:
     get:
       tags: [board]
@@ -645,6 +688,9 @@ paths:
                   protections: { type: array, items: { $ref: "#/components/schemas/ProtectionSummary" } }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/protections/{id}:
     get:
       tags: [board]
@@ -674,6 +720,9 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
     post:
       tags: [chi-tables]
@@ -713,6 +762,8 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/engine-out-fits/{id}:
     get:
       tags: [chi-tables]
@@ -727,6 +778,8 @@ paths:
               schema: { $ref: "#/components/schemas/EngineOutFit" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /v1/launches/{launch}/chi-tables/{version}/plot.svg:
     get:
@@ -747,6 +800,9 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/design-space.svg:
     get:
       tags: [plots]
@@ -767,6 +823,9 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/winds.svg:
     get:
       tags: [plots]
@@ -781,6 +840,9 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg:
     get:
       tags: [plots]
@@ -799,6 +861,9 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo:
     post:
       tags: [montecarlo]
@@ -840,6 +905,8 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}:
     get:
       tags: [montecarlo]
@@ -854,6 +921,8 @@ paths:
               schema: { $ref: "#/components/schemas/MonteCarloSet" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     delete:
       tags: [montecarlo]
       summary: Cancel a queued or running set.
@@ -873,6 +942,8 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}/cases:
     get:
       tags: [montecarlo]
@@ -892,6 +963,8 @@ paths:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}/plots/iterations.svg:
     get:
       tags: [montecarlo, plots]
@@ -905,6 +978,8 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/NotDone" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}/plots/separation_errors.svg:
     get:
       tags: [montecarlo, plots]
@@ -918,6 +993,8 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/NotDone" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/montecarlo/{id}/plots/alpha_peaks.svg:
     get:
       tags: [montecarlo, plots]
@@ -931,6 +1008,8 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/NotDone" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /:
     get:
       tags: [plots]
@@ -953,6 +1032,8 @@ paths:
               schema: { type: string }
         "303": { description: "A browser (Accept text/html) without a session: to /login." }
         "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /launches/{launch}:
     get:
       tags: [board]
@@ -980,6 +1061,9 @@ paths:
         "303": { description: "A browser without a session: to /login?next=…" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /launches/{launch}/live:
     get:
       tags: [board]
@@ -993,8 +1077,12 @@ paths:
           content:
             text/html:
               schema: { type: string }
+        "303": { description: "A browser (Accept text/html) without a session: to /login." }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /launches/{launch}/selection:
     post:
       tags: [board]
@@ -1023,8 +1111,13 @@ paths:
       responses:
         "303": { description: "Selected: back to the board." }
         "401": { $ref: "#/components/responses/Unauthorized" }
-        "403": { description: "A reader, or the CSRF token or Origin does not match (HTML or JSON)." }
-        "422": { description: "A bad version or note (HTML page naming it)." }
+        "403": { $ref: "#/components/responses/FormForbidden" }
+        "404": { $ref: "#/components/responses/FormRefused" }
+        "409": { $ref: "#/components/responses/FormRefused" }
+        "422": { $ref: "#/components/responses/FormRefused" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /login:
     get:
       tags: [board]
@@ -1071,6 +1164,8 @@ paths:
           headers:
             Retry-After: { schema: { type: integer } }
           content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /logout:
     post:
       tags: [board]
@@ -1087,6 +1182,8 @@ paths:
       responses:
         "303": { description: "To /login; the cookie cleared." }
         "403": { description: "The CSRF token does not match: the session stays." }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /static/ops.js:
     get:
       tags: [board]
@@ -1125,7 +1222,8 @@ components:
       name: launch
       in: path
       required: true
-      description: Launch id, 1-64 of A-Z a-z 0-9 . _ - (not starting with '.').
+      description: "Launch id, 1-64 of A-Z a-z 0-9 . _ - (not starting with '.'); another is 422 `invalid` with `field: launch`."
+      example: artemis-2
       schema: { type: string, pattern: "^[A-Za-z0-9_-][A-Za-z0-9._-]{0,63}$" }
     Version:
       name: version
@@ -1133,6 +1231,7 @@ components:
       required: true
       description: A version number from 1, or `latest`.
       schema: { type: string }
+      example: "1"
     JobId:
       name: id
       in: path
@@ -1186,6 +1285,26 @@ components:
     Unauthorized:
       description: No or unknown bearer token (failures counted per address; see 429 `too_many_failures` in the description above).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    FormForbidden:
+      description: "A reader's token (the JSON error, code `forbidden`), or the CSRF token or Origin does not match (an HTML page saying so)."
+      content:
+        text/html: { schema: { type: string } }
+        application/json: { schema: { $ref: "#/components/schemas/Error" } }
+    FormRefused:
+      description: "Refused as `POST /v1/launches/{launch}/selection` would be (unknown launch 404, `selection_not_go` 409, a bad version or note 422): an HTML page naming why, with a link back to the board; a malformed launch id is the JSON error (422 `invalid`, field `launch`)."
+      content:
+        text/html: { schema: { type: string } }
+        application/json: { schema: { $ref: "#/components/schemas/Error" } }
+    Unavailable:
+      description: "Try again after `Retry-After` seconds: the store cannot do what the request needs (code `store_unavailable`, naming the backend; nothing stored), the request took longer than `request_timeout_s` (code `timeout`; a body that stops arriving included), or the connection cap is reached (code `too_many_connections`)."
+      headers:
+        Retry-After: { schema: { type: integer } }
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    TooManyFailures:
+      description: "Too many failed tokens from this address (code `too_many_failures`): while it is blocked no token is looked at, a right one included, until `Retry-After` seconds pass (see the description above)."
+      headers:
+        Retry-After: { schema: { type: integer } }
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     Forbidden:
       description: The token's role may not use this route (a reader on a write route).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
@@ -1196,18 +1315,18 @@ components:
       description: The job or set has already finished, or a Monte Carlo key belongs to another set (code `conflict`).
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     TooLarge:
-      description: The body is over the limit (default 4 MiB).
+      description: "The body is over `body_limit_bytes` (default 4 MiB): code `payload_too_large`, JSON on every route, the form routes included."
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     UnsupportedMediaType:
       description: The body is not `application/json`.
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     LaunchQueueFull:
-      description: This launch has `max_queued_per_launch` designs queued (code `launch_queue_full`); nothing stored; retry after `Retry-After` seconds. Other launches are served.
+      description: This launch has `max_queued_per_launch` designs queued (code `launch_queue_full`); nothing stored; retry after `Retry-After` seconds. Other launches are served. Also `too_many_failures`, as on every route that looks at a token (TooManyFailures).
       headers:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     QueueFull:
-      description: The design queue is full (code `queue_full`), or the store cannot write (code `store_unavailable`, naming the backend); nothing stored; retry after `Retry-After` seconds.
+      description: The design queue is full (code `queue_full`), or the store cannot write (code `store_unavailable`, naming the backend), or the request took longer than `request_timeout_s` (code `timeout`); nothing stored; retry after `Retry-After` seconds.
       headers:
         Retry-After: { schema: { type: integer } }
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
@@ -1747,7 +1866,7 @@ components:
       properties:
         id: { type: string, format: uuid, description: "The stored assessment (GET url)." }
         url: { type: string }
-        kind: { type: string, enum: [posted] }
+        kind: { type: string, enum: [posted, automatic, selection], description: "`posted` for POST …/assessments; the stored ones of the other kinds (StoredAssessment) share this shape." }
         launch: { type: string }
         version: { type: integer }
         chi_table_sha256: { type: string }
@@ -1767,7 +1886,7 @@ components:
         separation_errors: { type: object }
         cost: { type: number }
         events: { type: array, items: { type: object } }
-        engine_out: { type: object, description: "With engine_out_s: {since_liftoff_s, delta_altitude_ft, table (modified), coefficients}." }
+        engine_out: { type: [object, "null"], description: "With engine_out_s: {since_liftoff_s, delta_altitude_ft, table (modified), coefficients}; null without." }
         engine_out_fit: { type: [object, "null"], description: "With fit=ID: {id, url, version, chi_table_sha256}." }
         environment_provenance: { type: object }
         history: { type: array, items: { type: object } }
