@@ -958,14 +958,27 @@ paths:
       tags: [board]
       summary: The launch-day board (HTML, no external assets, large type).
       description: |
-        The verdict of the selected table on the newest balloon (GO/NO-GO in
-        large type), the selected table and its SHA-256 with the selection
+        At the top the verdict of the selected table on the newest balloon
+        (`section#verdict`: GO/NO-GO in large type, PENDING in its own blue
+        while a check is not finished, NO TABLE SELECTED, or STALE in grey
+        with why: `data-stale="connection"` set by the page after 2 poll
+        periods without an answer, `data-stale="balloon-age"` when the
+        newest balloon is older than `board_max_balloon_age_min`), with
+        when and on which balloon it was checked (`.age`) and the newest
+        balloon's warnings (`#verdict-warnings`); then, for designers, the
+        selection form pre-filled with the version in force, beside the
+        versions' list (`#versions`, one `tr.version` per version with
+        `data-verdict` on the newest balloon: GO, NO-GO, PENDING, NOT
+        CHECKED, none; `data-needs-confirm`). Then the selected table and its SHA-256 with the selection
         log, the balloons with each one's verdict on the selected table and
         on its own design, the selected table's q·alpha_t peak per balloon
         against the limit (inline SVG), the wind change from the balloon
         the selected table was designed on to the newest (inline winds
-        plot) and the jobs in flight. The live part is polled every 5 s
-        from `…/live`. Designers also get a form that selects a table.
+        plot) and the jobs in flight. Each balloon's row (`tr.balloon`)
+        has its warnings (`td[data-cell=warnings]`, one `.warning` with
+        `data-code` each). The selection log marks an entry confirmed
+        over NO-GO (`tr.log-entry[data-over-no-go=true]`). The live part
+        is polled every 5 s from `…/live`.
         A bearer token or a browser session (`/login`); a browser without
         either is sent to `/login`.
       security: [{ bearer: [] }, { session: [] }]
@@ -984,15 +997,29 @@ paths:
     get:
       tags: [board]
       summary: The board's live part (an HTML fragment the board polls).
+      description: |
+        The verdict block, the versions' list and the rest of the board,
+        with an `ETag` (the first 16 bytes of the fragment's SHA-256). A
+        poll whose `If-None-Match` names the current one is answered 304
+        with no body: the board's script sends it, so an unchanged board
+        costs a few hundred bytes of headers per poll instead of the whole
+        fragment (over a megabyte with a dense version's wind figure).
       security: [{ bearer: [] }, { session: [] }]
       parameters:
         - $ref: "#/components/parameters/Launch"
+        - { name: If-None-Match, in: header, required: false, schema: { type: string } }
       responses:
         "200":
           description: The fragment.
+          headers:
+            ETag: { schema: { type: string } }
           content:
             text/html:
               schema: { type: string }
+        "304":
+          description: Unchanged since the `ETag` given; no body.
+          headers:
+            ETag: { schema: { type: string } }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
   /launches/{launch}/selection:
@@ -1005,7 +1032,11 @@ paths:
         when the token or the `Origin` does not match (and, by the
         `SameSite=Strict` cookie, a cross-site post carries no session);
         otherwise as `POST /v1/launches/{launch}/selection`, answered with
-        303 back to the board (or an HTML page naming the field).
+        303 back to the board (or an HTML page naming the field). A version
+        not GO on the newest balloon is answered 409 with the confirmation
+        step (`#confirm-form`: it names the failed indicators in
+        `#confirm-failed` and asks for a note); its form posts the same
+        version with `confirm=no-go` and the note.
       security: [{ bearer: [] }, { session: [] }]
       parameters:
         - $ref: "#/components/parameters/Launch"
@@ -1020,8 +1051,10 @@ paths:
                 version: { type: integer }
                 note: { type: string }
                 csrf: { type: string }
+                confirm: { type: string, enum: [no-go], description: "Select a version not GO on the newest balloon (with a note)." }
       responses:
         "303": { description: "Selected: back to the board." }
+        "409": { description: "The version is not GO on the newest balloon: the confirmation step (HTML)." }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { description: "A reader, or the CSRF token or Origin does not match (HTML or JSON)." }
         "422": { description: "A bad version or note (HTML page naming it)." }
@@ -1043,8 +1076,9 @@ paths:
       summary: Open a browser session with a token.
       description: |
         Form fields `token` and `next`. A known token opens a server-side
-        session (12 h; ended by logout, a restart, or the token's removal
-        from the tokens file, which is read again when it changes) and sets
+        session (12 h; ended by logout or the token's removal from the
+        tokens file, which is read again when it changes; kept in the
+        store as digests only, so it survives a restart) and sets
         the cookie `chango_session` (`HttpOnly; SameSite=Strict; Path=/`,
         and `Secure` when the request came over TLS through a proxy that
         says so with `X-Forwarded-Proto: https` or `Forwarded: proto=https`).
@@ -1068,6 +1102,37 @@ paths:
         "403": { description: "Posted from another origin." }
         "429":
           description: "Too many failed tokens from this address (code `too_many_failures`); no token is looked at until `Retry-After` seconds pass."
+          headers:
+            Retry-After: { schema: { type: integer } }
+          content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+  /kiosk:
+    get:
+      tags: [board]
+      summary: A wall display's link (a reader token opens a session).
+      description: |
+        `token` must be a `reader` token: it opens a browser session as
+        the login form does and the answer redirects to `next` (a path of
+        this site, default `/`) with the session cookie, so the board's
+        address carries no token. A designer token is refused (a wall
+        display must never write). The query is never logged.
+      security: []
+      parameters:
+        - { name: token, in: query, required: true, schema: { type: string } }
+        - { name: next, in: query, required: false, schema: { type: string } }
+      responses:
+        "303":
+          description: "Logged in; to `next`. `Referrer-Policy: no-referrer`."
+          headers:
+            Set-Cookie: { schema: { type: string } }
+        "401": { description: "Unknown token (HTML, no cookie)." }
+        "403": { description: "A designer token (HTML, no cookie)." }
+        "429":
+          description: "Too many failed tokens from this address (code `too_many_failures`)."
+          headers:
+            Retry-After: { schema: { type: integer } }
+          content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+        "503":
+          description: "The store cannot keep the session (code `store_unavailable`)."
           headers:
             Retry-After: { schema: { type: integer } }
           content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }

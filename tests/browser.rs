@@ -2,8 +2,10 @@
 //! browser (chromium). The board's test drives the browser over the
 //! DevTools protocol (a small WebSocket client below, loopback only): it
 //! logs in through the form as a reader and as a designer, selects a
-//! table from the page and logs out, leaving screenshots in
-//! `target/tmp/browser/`.
+//! table from the page and logs out; another runs a real `chango serve`
+//! child, stops it with SIGTERM and starts it again on the same port and
+//! SQLite file, and watches the board go STALE and come back without a new
+//! login. The screenshots are left in `target/browser-screenshots/`.
 //!
 //! Its own harness (libtest-mimic), so that a machine without chromium
 //! reports the test as *not run* — `ignored (chromium is not installed …)`
@@ -26,12 +28,26 @@ use serde_json::{json, Value};
 const LAUNCH: &str = "artemis-2";
 const BROWSER_TEST: &str = "ops_page_in_a_headless_browser";
 const BOARD_TEST: &str = "board_login_select_logout_in_a_headless_browser";
+const RESTART_TEST: &str = "board_of_a_stopped_and_restarted_service_in_a_headless_browser";
+
+/// Where the screenshots are kept: `target/browser-screenshots/` (kept
+/// after the run, to be looked at; not committed).
+fn screenshots() -> PathBuf {
+    let tmp = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    let dir = tmp
+        .parent()
+        .map(|t| t.join("browser-screenshots"))
+        .unwrap_or_else(|| tmp.join("browser-screenshots"));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
 
 fn main() {
     let args = Arguments::from_args();
     let trials = vec![
         Trial::ignorable_test(BROWSER_TEST, ops_page_in_a_headless_browser),
         Trial::ignorable_test(BOARD_TEST, board_in_a_headless_browser),
+        Trial::ignorable_test(RESTART_TEST, || with_chromium(board_restart)),
         Trial::test(
             "a_missing_browser_is_reported_as_not_run",
             a_missing_browser_is_reported_as_not_run,
@@ -153,8 +169,7 @@ async fn ops_page(bin: PathBuf) {
         .unwrap();
     assert!(w > 0.0);
 
-    let artifacts = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("browser");
-    std::fs::create_dir_all(&artifacts).unwrap();
+    let artifacts = screenshots();
     let shot = artifacts.join("ops_page.png");
     let _ = std::fs::remove_file(&shot);
     let (bin2, shot2, url2) = (bin.clone(), shot.clone(), url.clone());
@@ -609,8 +624,7 @@ async fn board(bin: PathBuf) {
             assert_eq!(s, 201, "{e}");
         }
     }
-    let artifacts = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("browser");
-    std::fs::create_dir_all(&artifacts).unwrap();
+    let artifacts = screenshots();
     let base = app.base.clone();
     let shots = artifacts.clone();
     tokio::task::spawn_blocking(move || {
@@ -770,4 +784,279 @@ async fn board(bin: PathBuf) {
         assert!(png.len() > 10_000, "{f}");
     }
     app.stop().await;
+}
+
+const RESTART_LAUNCH: &str = "artemis-4";
+
+/// A designer's JSON call on a child server: status and body.
+async fn child_json(base: &str, method: &str, path: &str, body: Option<&Value>) -> (u16, Value) {
+    let c = reqwest::Client::new();
+    let mut rb = match method {
+        "POST" => c.post(format!("{base}{path}")),
+        _ => c.get(format!("{base}{path}")),
+    }
+    .header("authorization", format!("Bearer {DESIGNER}"));
+    if let Some(b) = body {
+        rb = rb.json(b);
+    }
+    let r = rb.send().await.expect("the child answers");
+    let s = r.status().as_u16();
+    (s, r.json().await.unwrap_or(Value::Null))
+}
+
+/// Post a design to the child and wait (bounded) for it to succeed.
+async fn child_design(base: &str, body: &Value) {
+    let (s, job) = child_json(
+        base,
+        "POST",
+        &format!("/v1/launches/{RESTART_LAUNCH}/designs"),
+        Some(body),
+    )
+    .await;
+    assert_eq!(s, 202, "{job}");
+    let id = job["id"].as_str().unwrap().to_string();
+    let start = Instant::now();
+    loop {
+        let (_, j) = child_json(base, "GET", &format!("/v1/jobs/{id}"), None).await;
+        match j["state"].as_str() {
+            Some("succeeded") => return,
+            Some("failed") | Some("cancelled") => panic!("{j}"),
+            _ => {}
+        }
+        assert!(start.elapsed() < Duration::from_secs(300), "{j}");
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+}
+
+/// `chango serve` as a child on `listen`, with the tokens and SQLite file
+/// of `dir`, small statistical checks and no balloon-age rule (the test's
+/// balloons were released in 1999).
+fn child_server(dir: &Path, listen: &str) -> common::child::Server {
+    let tokens = dir.join("tokens");
+    if !tokens.exists() {
+        std::fs::write(
+            &tokens,
+            format!("designer {DESIGNER} console\nreader {READER} display\n"),
+        )
+        .unwrap();
+    }
+    common::child::Server::spawn(&[
+        ("CHANGO_LISTEN", listen.to_string()),
+        (
+            "CHANGO_DATABASE_URL",
+            format!("sqlite://{}", dir.join("chango.db").display()),
+        ),
+        ("CHANGO_TOKENS_FILE", tokens.display().to_string()),
+        ("CHANGO_WORKERS", "2".to_string()),
+        ("CHANGO_PROTECTION_DRAWS", "16".to_string()),
+        ("CHANGO_BOARD_MAX_BALLOON_AGE_MIN", "0".to_string()),
+        ("CHANGO_SHUTDOWN_GRACE_S", "5".to_string()),
+    ])
+}
+
+/// Issue 24, "what it must show": a real service process, SIGTERMed and
+/// started again on the same port and SQLite file. With nothing selected
+/// the board never shows GO; a balloon's warning is on its row; selecting
+/// a NO-GO table from the form needs the confirmation step and the log
+/// says so; after the SIGTERM the verdict is STALE within 2 poll periods;
+/// after the restart it comes back by itself, without a new login.
+async fn board_restart(bin: PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let server = child_server(dir.path(), "127.0.0.1:0");
+    let base = server.base.clone();
+    let listen = base.trim_start_matches("http://").to_string();
+    child_design(&base, &design_body("B-0900")).await;
+    let shots = screenshots();
+    let path = format!("/launches/{RESTART_LAUNCH}");
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<&'static str>();
+    let (back_tx, back_rx) = std::sync::mpsc::channel::<()>();
+    let (b2, base2, path2, shots2) = (bin.clone(), base.clone(), path.clone(), shots.clone());
+    // The browser on its own thread; this task drives the service by
+    // messages: "second balloon", "stop", "restart".
+    let browser = tokio::task::spawn_blocking(move || {
+        let browser = Browser::start(&b2, (1600, 1400));
+        let mut page = browser.page();
+        page.call("Page.enable", json!({}));
+        log_in(&mut page, &base2, &path2, DESIGNER);
+        let word = "document.querySelector('#verdict .word').textContent";
+        // Nothing selected: never GO, and it says so.
+        assert_eq!(page.eval(word), json!("NO TABLE SELECTED"));
+        page.screenshot(&shots2.join("restart_1_nothing_selected.png"));
+        // The second balloon: a strong wind change, released 30 h before the
+        // planned launch (two warnings).
+        tx.send("second balloon").unwrap();
+        back_rx.recv().unwrap();
+        page.wait_for(
+            "document.querySelector('tr.version[data-version=\"1\"][data-verdict=\"NO-GO\"]')",
+            Duration::from_secs(120),
+        );
+        // Still nothing selected: NO TABLE SELECTED, whatever v2 would give.
+        assert_eq!(page.eval(word), json!("NO TABLE SELECTED"));
+        assert_eq!(
+            page.eval("document.getElementById('verdict').classList.contains('GO')"),
+            json!(false)
+        );
+        let row =
+            "document.querySelector('tr.balloon[data-balloon=\"B-1130\"] [data-cell=warnings]')";
+        page.wait_for(
+            &format!("{row} && Number({row}.dataset.count) >= 1"),
+            Duration::from_secs(20),
+        );
+        let warned = page.eval(&format!("{row}.innerText"));
+        assert!(
+            warned
+                .as_str()
+                .unwrap()
+                .contains("release_time_far_from_planned"),
+            "{warned}"
+        );
+        let in_verdict = page.eval("document.getElementById('verdict-warnings').innerText");
+        assert!(
+            in_verdict
+                .as_str()
+                .unwrap()
+                .contains("release_time_far_from_planned"),
+            "{in_verdict}"
+        );
+        page.screenshot(&shots2.join("restart_2_warnings_no_selection.png"));
+        // Select v1, NO-GO on the newest balloon: the confirmation step.
+        page.eval(
+            "document.getElementById('select-version').value = '1'; \
+             document.getElementById('select-button').click(); true",
+        );
+        page.wait_for(
+            "document.getElementById('confirm-form')",
+            Duration::from_secs(20),
+        );
+        let reason = page.eval("document.getElementById('confirm-reason').textContent");
+        assert!(
+            reason
+                .as_str()
+                .unwrap()
+                .contains("NO-GO on the newest balloon B-1130"),
+            "{reason}"
+        );
+        let failed = page.eval("document.getElementById('confirm-failed').innerText");
+        assert!(
+            !failed.as_str().unwrap().trim().is_empty(),
+            "the failed indicators are named"
+        );
+        page.screenshot(&shots2.join("restart_3_confirmation_step.png"));
+        page.eval(
+            "document.getElementById('confirm-note').value = 'range safety accepts the risk'; \
+             document.getElementById('confirm-button').click(); true",
+        );
+        page.wait_for(
+            &format!(
+                "location.pathname === {} && document.getElementById('selected-version') && \
+                 document.getElementById('selected-version').dataset.version === '1' && \
+                 document.getElementById('selected-version').dataset.source === 'selection'",
+                json!(path2)
+            ),
+            Duration::from_secs(20),
+        );
+        let log = page.eval("document.getElementById('selected-over-no-go').innerText");
+        assert!(
+            log.as_str().unwrap().contains("selected over a NO-GO"),
+            "{log}"
+        );
+        assert_eq!(
+            page.eval("document.querySelector('tr.log-entry[data-seq=\"1\"]').dataset.overNoGo"),
+            json!("true")
+        );
+        assert_eq!(page.eval(word), json!("NO-GO"), "v1 on B-1130");
+        page.screenshot(&shots2.join("restart_4_selected_over_no_go.png"));
+        // Stop the service: STALE within 2 poll periods of the last answer.
+        page.wait_for(
+            "Number(document.getElementById('live').dataset.polls || 0) >= 1",
+            Duration::from_secs(20),
+        );
+        let polls = page.eval("Number(document.getElementById('live').dataset.polls)");
+        page.wait_for(
+            &format!("Number(document.getElementById('live').dataset.polls) > {polls}"),
+            Duration::from_secs(20),
+        );
+        tx.send("stop").unwrap();
+        back_rx.recv().unwrap();
+        let stopped = Instant::now();
+        page.wait_for(&format!("{word} === 'STALE'"), Duration::from_secs(30));
+        let took = stopped.elapsed();
+        eprintln!("STALE {took:?} after the SIGTERMed service exited");
+        assert!(took <= Duration::from_secs(13), "STALE after {took:?}");
+        let why = page.eval("document.querySelector('#verdict .why').textContent");
+        assert!(
+            why.as_str().unwrap().contains("no answer from the service"),
+            "{why}"
+        );
+        let bg = page.eval("getComputedStyle(document.getElementById('verdict')).backgroundColor");
+        assert_eq!(bg, json!("rgb(119, 119, 119)"), "grey when stale");
+        page.screenshot(&shots2.join("restart_5_service_stopped_stale.png"));
+        // Started again on the same port and file: back by itself, same session.
+        tx.send("restart").unwrap();
+        back_rx.recv().unwrap();
+        let restarted = Instant::now();
+        page.wait_for(
+            &format!(
+                "{word} === 'NO-GO' && !document.getElementById('verdict').classList.contains('STALE')"
+            ),
+            Duration::from_secs(30),
+        );
+        eprintln!("verdict back {:?} after the restart", restarted.elapsed());
+        assert_eq!(page.eval("location.pathname"), json!(path2), "no new login");
+        assert_eq!(
+            page.eval("document.getElementById('who').dataset.role"),
+            json!("designer")
+        );
+        page.screenshot(&shots2.join("restart_6_back_after_restart.png"));
+    });
+    let mut server = Some(server);
+    let drive = async {
+        while let Some(what) = rx.recv().await {
+            match what {
+                "second balloon" => {
+                    let mut second = changed_body("B-1130", 3.0);
+                    second["planned_launch_time"] = json!("1999-05-05T06:00:00Z");
+                    child_design(&base, &second).await;
+                }
+                "stop" => {
+                    let status = server.take().unwrap().terminate();
+                    eprintln!("the service exited after SIGTERM: {status}");
+                }
+                "restart" => server = Some(child_server(dir.path(), &listen)),
+                _ => unreachable!(),
+            }
+            back_tx.send(()).unwrap();
+        }
+    };
+    drive.await;
+    browser.await.unwrap();
+    for f in [
+        "restart_1_nothing_selected.png",
+        "restart_2_warnings_no_selection.png",
+        "restart_3_confirmation_step.png",
+        "restart_4_selected_over_no_go.png",
+        "restart_5_service_stopped_stale.png",
+        "restart_6_back_after_restart.png",
+    ] {
+        let png = std::fs::read(shots.join(f)).unwrap();
+        assert!(png.len() > 10_000, "{f}");
+    }
+    // The selection log: confirmed over NO-GO, by the designer's token.
+    let base = server.as_ref().unwrap().base.clone();
+    let (s, sel) = child_json(
+        &base,
+        "GET",
+        &format!("/v1/launches/{RESTART_LAUNCH}/selection"),
+        None,
+    )
+    .await;
+    assert_eq!(s, 200);
+    assert_eq!(sel["current"]["version"], 1, "{sel}");
+    assert_eq!(
+        sel["current"]["confirmed_over_no_go"]["balloon_id"], "B-1130",
+        "{sel}"
+    );
+    if let Some(s) = server.take() {
+        let _ = s.terminate();
+    }
 }

@@ -788,3 +788,320 @@ async fn browser_sessions_cookies_csrf_and_revocation() {
     );
     app.stop().await;
 }
+
+/// The session cookie (`name=value`) a login or kiosk answer sets.
+fn set_cookie_of(r: &reqwest::Response) -> String {
+    r.headers()["set-cookie"]
+        .to_str()
+        .unwrap()
+        .split(';')
+        .next()
+        .unwrap()
+        .to_string()
+}
+
+/// Issue 24 item 1: browser sessions live in the store (only digests),
+/// so a restart keeps them; a wall display's `/kiosk` link opens a
+/// reader's session and redirects to an address without the token, and
+/// refuses a designer token; a store that cannot read sessions answers
+/// 503 JSON with Retry-After, not 500.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sessions_survive_a_restart_and_kiosk_links_are_for_readers() {
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        ..Options::default()
+    })
+    .await;
+    let j = post_and_wait(&app, &design_body("B1")).await;
+    assert_eq!(j["state"], "succeeded");
+    let plain = reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap();
+    let board = format!("/launches/{LAUNCH}");
+    let kiosk = |token: &str| {
+        plain
+            .get(app.url(&format!(
+                "/kiosk?token={token}&next={}",
+                board.replace('/', "%2F")
+            )))
+            .send()
+    };
+    // A designer token opens nothing on a wall display; an unknown one neither.
+    let r = kiosk(DESIGNER).await.unwrap();
+    assert_eq!(r.status().as_u16(), 403);
+    assert!(r.headers().get("set-cookie").is_none());
+    let r = kiosk("not-a-known-token-at-all").await.unwrap();
+    assert_eq!(r.status().as_u16(), 401);
+    assert!(r.headers().get("set-cookie").is_none());
+    // A reader's: a session, and the board's address without the token.
+    let r = kiosk(READER).await.unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    assert_eq!(r.headers()["location"], board.as_str());
+    assert_eq!(r.headers()["referrer-policy"], "no-referrer");
+    let wall = set_cookie_of(&r);
+    let wall_value = wall.split_once('=').unwrap().1.to_string();
+    let page = |cookie: String| plain.get(app.url(&board)).header("cookie", cookie).send();
+    let html = page(wall.clone()).await.unwrap().text().await.unwrap();
+    assert!(html.contains("data-role=\"reader\""), "{html}");
+    assert!(
+        !html.contains("id=\"select-form\""),
+        "a wall display has no form"
+    );
+    // It cannot write, through the form or /v1.
+    let r = plain
+        .post(app.url(&format!("{board}/selection")))
+        .header("cookie", &wall)
+        .header("content-type", "application/x-www-form-urlencoded")
+        .body("version=1&note=x")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 403);
+    // A designer's session through the form.
+    let r = plain
+        .post(app.url("/login"))
+        .header("content-type", "application/x-www-form-urlencoded")
+        .body(format!("token={DESIGNER}&next=%2F"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    let console = set_cookie_of(&r);
+    let dir = app.stop().await;
+
+    // Only digests are stored: neither cookie value nor token is in the file.
+    let db = std::fs::read(dir.path().join("chango.db")).unwrap();
+    let has = |s: &str| db.windows(s.len()).any(|w| w == s.as_bytes());
+    assert!(!has(&wall_value), "the cookie value is stored");
+    assert!(!has(READER) && !has(DESIGNER), "a token is stored");
+    assert!(
+        has(&sha256_hex(wall_value.as_bytes())),
+        "its digest is stored"
+    );
+
+    // A restart on the same file: both sessions still open the board.
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        dir: Some(dir),
+        ..Options::default()
+    })
+    .await;
+    let page = |cookie: String| plain.get(app.url(&board)).header("cookie", cookie).send();
+    let r = page(wall.clone()).await.unwrap();
+    assert_eq!(
+        r.status().as_u16(),
+        200,
+        "the wall display's session survived"
+    );
+    assert!(r.text().await.unwrap().contains("data-role=\"reader\""));
+    let r = page(console.clone()).await.unwrap();
+    assert_eq!(r.status().as_u16(), 200, "the designer's session survived");
+    assert!(r.text().await.unwrap().contains("id=\"select-form\""));
+    let dir = app.stop().await;
+
+    // A store that cannot read sessions: 503 JSON with Retry-After.
+    {
+        use sqlx::Connection;
+        let url = format!("sqlite://{}", dir.path().join("chango.db").display());
+        let mut c = sqlx::SqliteConnection::connect(&url).await.unwrap();
+        sqlx::query("DROP TABLE sessions")
+            .execute(&mut c)
+            .await
+            .unwrap();
+        c.close().await.unwrap();
+    }
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        dir: Some(dir),
+        ..Options::default()
+    })
+    .await;
+    let r = plain
+        .get(app.url(&board))
+        .header("cookie", &wall)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 503);
+    assert!(r.headers().contains_key("retry-after"));
+    let e: Value = r.json().await.unwrap();
+    assert_eq!(e["error"]["code"], "store_unavailable", "{e}");
+    app.stop().await;
+}
+
+/// Issue 24 items 1, 3, 4 and the cheap poll: on the board, a NO-GO table
+/// selected from the form gets a confirmation step naming the failed
+/// indicators (nothing stored until it is confirmed with a note), and the
+/// log says it was confirmed over NO-GO; the versions' list shows each
+/// version's verdict on the newest balloon and the form is pre-filled with
+/// the version in force; a balloon's warnings are on its row and in the
+/// verdict; a newest balloon older than the setting makes the verdict
+/// STALE; an unchanged live part answers 304 with no body.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_board_confirms_a_no_go_selection_and_shows_warnings_and_age() {
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        tweak: Some(|s| s.board_max_balloon_age_min = 60.0),
+        ..Options::default()
+    })
+    .await;
+    assert_eq!(
+        post_and_wait(&app, &design_body("B-0900")).await["state"],
+        "succeeded"
+    );
+    // The second balloon: a strong wind change, and released 30 h before
+    // the planned launch.
+    let mut second = changed_body("B-1130", 3.0);
+    second["planned_launch_time"] = json!("1999-05-05T06:00:00Z");
+    assert_eq!(post_and_wait(&app, &second).await["state"], "succeeded");
+    let plain = reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap();
+    let board = format!("/launches/{LAUNCH}");
+    let get = |path: String| {
+        plain
+            .get(app.url(&path))
+            .header("authorization", format!("Bearer {DESIGNER}"))
+            .send()
+    };
+    // Wait for v1's automatic check on B-1130 to be on the list: NO-GO.
+    let start = std::time::Instant::now();
+    let live = loop {
+        let html = get(format!("{board}/live"))
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap();
+        if html.contains("tr class=\"version\" data-version=\"1\" data-verdict=\"NO-GO\"") {
+            break html;
+        }
+        assert!(
+            start.elapsed() < DESIGN_LIMIT,
+            "v1 never NO-GO on the list: {html}"
+        );
+        tokio::time::sleep(Duration::from_millis(300)).await;
+    };
+    let line = &live[live
+        .find("data-version=\"1\" data-verdict=\"NO-GO\"")
+        .unwrap()..];
+    let line = &line[..line.find("</tr>").unwrap()];
+    assert!(line.contains("data-needs-confirm=\"true\""), "{line}");
+    assert!(line.contains("over the limit on"), "{line}");
+    // The warnings: on B-1130's row, and in the verdict (the newest).
+    let row = &live[live
+        .find("tr class=\"balloon\" data-balloon=\"B-1130\"")
+        .unwrap()..];
+    let row = &row[..row.find("</tr>").unwrap()];
+    assert!(
+        row.contains("data-code=\"release_time_far_from_planned\""),
+        "{row}"
+    );
+    assert!(
+        row.contains("data-code=\"wind_change_from_previous_version\""),
+        "{row}"
+    );
+    let v = &live[live.find("id=\"verdict\"").unwrap()..];
+    let v = &v[..v.find("</section>").unwrap()];
+    assert!(v.contains("id=\"verdict-warnings\""), "{v}");
+    assert!(v.contains("release_time_far_from_planned"), "{v}");
+    // Released in 1999, the setting 60 min: STALE, grey, with why.
+    assert!(v.starts_with("id=\"verdict\" class=\"STALE\""), "{v}");
+    assert!(v.contains("data-stale=\"balloon-age\""), "{v}");
+    assert!(v.contains("board_max_balloon_age_min"), "{v}");
+    assert!(!v.contains("class=\"word\">GO<"), "{v}");
+    // The ops page counts the warnings.
+    let ops = get("/".into()).await.unwrap().text().await.unwrap();
+    let ov = &ops[ops.find(&format!("data-launch=\"{LAUNCH}\"")).unwrap()..];
+    let ov = &ov[..ov.find("</tr>").unwrap()];
+    assert!(ov.contains("class=\"warnings-count\""), "{ov}");
+    assert!(!ov.contains("data-newest=\"0\""), "{ov}");
+
+    // The cheap poll: the same part again is a 304 without a body.
+    let r = get(format!("{board}/live")).await.unwrap();
+    let etag = r.headers()["etag"].to_str().unwrap().to_string();
+    let full = r.bytes().await.unwrap().len();
+    let r = plain
+        .get(app.url(&format!("{board}/live")))
+        .header("authorization", format!("Bearer {DESIGNER}"))
+        .header("if-none-match", &etag)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 304);
+    assert_eq!(r.headers()["etag"].to_str().unwrap(), etag);
+    let empty = r.bytes().await.unwrap().len();
+    assert_eq!(empty, 0);
+    eprintln!("bytes per poll: {full} unchanged-before, {empty} with If-None-Match");
+
+    // The form: at the top (after the verdict), pre-filled with the
+    // version in force (v2, the latest: nothing selected yet).
+    let page = get(board.clone()).await.unwrap().text().await.unwrap();
+    let (at_verdict, at_form, at_live) = (
+        page.find("id=\"verdict\"").unwrap(),
+        page.find("id=\"select-form\"").unwrap(),
+        page.find("id=\"live\"").unwrap(),
+    );
+    assert!(
+        at_verdict < at_form && at_form < at_live,
+        "the form is at the top"
+    );
+    let input = &page[page.find("id=\"select-version\"").unwrap()..];
+    assert!(
+        input[..input.find('>').unwrap()].contains("value=\"2\""),
+        "{}",
+        &input[..80]
+    );
+
+    // Selecting v1 (NO-GO on B-1130) from the form: the confirmation step.
+    let post = |body: String| {
+        plain
+            .post(app.url(&format!("{board}/selection")))
+            .header("authorization", format!("Bearer {DESIGNER}"))
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(body)
+            .send()
+    };
+    let r = post("version=1&note=".into()).await.unwrap();
+    assert_eq!(r.status().as_u16(), 409);
+    let step = r.text().await.unwrap();
+    assert!(step.contains("id=\"confirm-form\""), "{step}");
+    assert!(step.contains("name=\"confirm\" value=\"no-go\""), "{step}");
+    assert!(step.contains("id=\"confirm-failed\""), "{step}");
+    assert!(
+        step.contains("q·alpha_t") || step.contains("q·beta"),
+        "{step}"
+    );
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert!(
+        sel["history"].as_array().unwrap().is_empty(),
+        "nothing stored: {sel}"
+    );
+    // Confirmed without a note: refused, nothing stored.
+    let r = post("version=1&confirm=no-go&note=".into()).await.unwrap();
+    assert_eq!(r.status().as_u16(), 422);
+    // Confirmed with a note: stored, and the log says over NO-GO.
+    let r = post("version=1&confirm=no-go&note=flight+director+accepts".into())
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 303);
+    let (_, sel) = app
+        .get_json(&format!("/v1/launches/{LAUNCH}/selection"))
+        .await;
+    assert_eq!(sel["current"]["version"], 1, "{sel}");
+    assert!(!sel["current"]["confirmed_over_no_go"].is_null(), "{sel}");
+    let live = get(format!("{board}/live"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(live.contains("data-over-no-go=\"true\""), "{live}");
+    assert!(live.contains("confirmed over NO-GO"), "{live}");
+    assert!(live.contains("id=\"selected-over-no-go\""), "{live}");
+    app.stop().await;
+}

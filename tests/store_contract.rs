@@ -13,7 +13,10 @@
 //! board: assessments stored once per id and per job, of existing versions
 //! only, never changed; the selection log numbered 1..n per launch (also
 //! under concurrent selections), copying the version's SHA-256, refusing
-//! a missing version, never changed.
+//! a missing version, never changed. And browser sessions: found by the
+//! SHA-256 of their cookie until they expire or are deleted, at most a cap
+//! per token (that token's own oldest going), kept over a reopening of the
+//! store (a restart), and none but digests stored.
 
 mod common;
 
@@ -24,7 +27,7 @@ use std::time::Duration;
 use chango::service::store::{
     self, AssessmentKind, ChunkStep, Created, Finish, JobProgress, JobState, McCase, McChunk,
     McCreated, McWork, NewAssessment, NewFit, NewJob, NewMcSet, NewProtection, NewSelection,
-    NewVersion, Recorded, Store, StoreOptions, VersionSelector,
+    NewSession, NewVersion, Recorded, Store, StoreOptions, VersionSelector,
 };
 use common::pg::PgDb;
 use sqlx::Connection;
@@ -1406,5 +1409,115 @@ async fn assessments_and_selections_are_kept_as_written() {
             (3, 10, 2),
             "{name}"
         );
+    }
+}
+
+fn session(id: &str, token: &str, created_at: &str, expires_at: &str) -> NewSession {
+    NewSession {
+        id_sha256: common::sha256_hex(id.as_bytes()),
+        token_sha256: common::sha256_hex(token.as_bytes()),
+        created_at: created_at.into(),
+        expires_at: expires_at.into(),
+    }
+}
+
+/// Sessions: found by digest while live, gone at expiry and on delete,
+/// capped per token with the token's own oldest going (another token's
+/// kept), and still there when the store is opened again (a restart).
+#[tokio::test]
+async fn sessions_are_capped_per_token_expire_and_survive_a_reopening() {
+    const TEST: &str = "sessions_are_capped_per_token_expire_and_survive_a_reopening";
+    for b in backends(TEST).await {
+        let s = &b.store;
+        let t0 = "2026-12-24T10:00:00.000000Z";
+        let later = "2026-12-24T22:00:00.000000Z";
+        let far = "2026-12-25T10:00:00.000000Z";
+        // A designer's session and three of a reader's, cap 2.
+        assert_eq!(
+            s.create_session(session("d1", "designer", t0, later), 2)
+                .await
+                .unwrap(),
+            0
+        );
+        for (i, at) in ["2026-12-24T10:00:01.000000Z", "2026-12-24T10:00:02.000000Z"]
+            .iter()
+            .enumerate()
+        {
+            let gone = s
+                .create_session(session(&format!("r{i}"), "reader", at, later), 2)
+                .await
+                .unwrap();
+            assert_eq!(gone, 0, "{}: under the cap", b.name);
+        }
+        let gone = s
+            .create_session(
+                session("r2", "reader", "2026-12-24T10:00:03.000000Z", later),
+                2,
+            )
+            .await
+            .unwrap();
+        assert_eq!(gone, 1, "{}: the reader's oldest went", b.name);
+        let id = |x: &str| common::sha256_hex(x.as_bytes());
+        let now = "2026-12-24T11:00:00.000000Z";
+        assert!(
+            s.get_session(&id("r0"), now).await.unwrap().is_none(),
+            "{}",
+            b.name
+        );
+        for live in ["r1", "r2", "d1"] {
+            let got = s.get_session(&id(live), now).await.unwrap();
+            assert_eq!(
+                got.map(|x| x.id_sha256),
+                Some(id(live)),
+                "{}: {live}",
+                b.name
+            );
+        }
+        let reader = common::sha256_hex(b"reader");
+        let listed: Vec<String> = s
+            .list_sessions(&reader, now)
+            .await
+            .unwrap()
+            .into_iter()
+            .map(|x| x.id_sha256)
+            .collect();
+        assert_eq!(listed, vec![id("r1"), id("r2")], "{}: oldest first", b.name);
+        // Nothing but digests is stored: the cookie values are not there.
+        let row = s.get_session(&id("d1"), now).await.unwrap().unwrap();
+        assert_eq!(row.token_sha256, common::sha256_hex(b"designer"));
+        assert_eq!(row.expires_at, later);
+        // Expired at `later`: not found, and deleted by the next login.
+        assert!(
+            s.get_session(&id("d1"), later).await.unwrap().is_none(),
+            "{}",
+            b.name
+        );
+        // A restart: the same database opened again still has them.
+        let again = b.replica("b", Duration::from_secs(30)).await;
+        assert!(
+            again.get_session(&id("r2"), now).await.unwrap().is_some(),
+            "{}",
+            b.name
+        );
+        assert!(again.delete_session(&id("r2")).await.unwrap());
+        assert!(
+            !again.delete_session(&id("r2")).await.unwrap(),
+            "deleted once"
+        );
+        assert!(
+            s.get_session(&id("r2"), now).await.unwrap().is_none(),
+            "{}",
+            b.name
+        );
+        // The login after every expiry clears them (r1 and d1 expired at `later`).
+        let gone = again
+            .create_session(
+                session("r3", "reader", far, "2026-12-25T22:00:00.000000Z"),
+                2,
+            )
+            .await
+            .unwrap();
+        assert_eq!(gone, 2, "{}: the expired sessions went", b.name);
+        again.close().await;
     }
 }

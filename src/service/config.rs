@@ -95,7 +95,18 @@ pub struct Settings {
     /// `planned_launch_time` (`CHANGO_PROTECTION_DEFAULT_HOURS`, default 3,
     /// the Monte Carlo's second-wind default).
     pub protection_default_hours: f64,
+    /// Minutes after its release past which the newest balloon is too old
+    /// to stand for the winds of the launch: the board's verdict then turns
+    /// grey and says STALE, naming the balloon and its age
+    /// (`CHANGO_BOARD_MAX_BALLOON_AGE_MIN`, default 240: four hours, past
+    /// which the statistical check's own wind-change spread reaches the
+    /// limits on the reference mission, docs/MODEL.md §10; 0 switches the
+    /// rule off).
+    pub board_max_balloon_age_min: f64,
 }
+
+/// Longest `board_max_balloon_age_min` accepted \[min\]: a week.
+pub const MAX_BALLOON_AGE_MIN: f64 = 7.0 * 24.0 * 60.0;
 
 /// The default replica id: the host name and the process id.
 pub fn default_replica_id() -> String {
@@ -158,6 +169,7 @@ impl Default for Settings {
             protection_draws: crate::engine::montecarlo::protection::DEFAULT_DRAWS,
             protection_percentile: crate::engine::montecarlo::protection::DEFAULT_PERCENTILE,
             protection_default_hours: 3.0,
+            board_max_balloon_age_min: 240.0,
         }
     }
 }
@@ -231,6 +243,10 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     (
         "CHANGO_PROTECTION_DEFAULT_HOURS",
         "protection_default_hours",
+    ),
+    (
+        "CHANGO_BOARD_MAX_BALLOON_AGE_MIN",
+        "board_max_balloon_age_min",
     ),
 ];
 
@@ -308,6 +324,9 @@ impl Settings {
                 "CHANGO_PROTECTION_DEFAULT_HOURS" => {
                     self.protection_default_hours = parse_env(name, &value)?
                 }
+                "CHANGO_BOARD_MAX_BALLOON_AGE_MIN" => {
+                    self.board_max_balloon_age_min = parse_env(name, &value)?
+                }
                 "CHANGO_LOG_FORMAT" => {
                     self.log_format = match value.trim() {
                         "text" => LogFormat::Text,
@@ -363,6 +382,13 @@ impl Settings {
             return Err(invalid(
                 "protection_default_hours",
                 format!("must be 0..={MAX_HOURS} hours (got {h})"),
+            ));
+        }
+        let a = self.board_max_balloon_age_min;
+        if !(a.is_finite() && (0.0..=MAX_BALLOON_AGE_MIN).contains(&a)) {
+            return Err(invalid(
+                "board_max_balloon_age_min",
+                format!("must be 0..={MAX_BALLOON_AGE_MIN} minutes, 0 for off (got {a})"),
             ));
         }
         if !(1..=1024).contains(&self.workers) {
@@ -590,6 +616,21 @@ mod tests {
             ("CHANGO_IDLE_TIMEOUT_S", "-1", "idle_timeout_s"),
             ("CHANGO_MAX_CONNECTIONS", "0", "max_connections"),
             ("CHANGO_CONNECTION_RESERVE", "0", "connection_reserve"),
+            (
+                "CHANGO_BOARD_MAX_BALLOON_AGE_MIN",
+                "-1",
+                "board_max_balloon_age_min",
+            ),
+            (
+                "CHANGO_BOARD_MAX_BALLOON_AGE_MIN",
+                "inf",
+                "board_max_balloon_age_min",
+            ),
+            (
+                "CHANGO_BOARD_MAX_BALLOON_AGE_MIN",
+                "10081",
+                "board_max_balloon_age_min",
+            ),
         ] {
             let e = Settings::load(None, env(&[(name, value)])).unwrap_err();
             assert!(e.to_string().contains(key), "{name}={value}: {e}");
@@ -607,6 +648,9 @@ mod tests {
         )
         .unwrap();
         assert_eq!((s.max_connections, s.connection_reserve), (64, 4), "{s:?}");
+        let off = Settings::load(None, env(&[("CHANGO_BOARD_MAX_BALLOON_AGE_MIN", "0")])).unwrap();
+        assert_eq!(off.board_max_balloon_age_min, 0.0, "0 switches it off");
+        assert_eq!(Settings::default().board_max_balloon_age_min, 240.0);
         assert!((s.header_read_timeout_s - 2.5).abs() < 1e-12);
         assert!((s.idle_timeout_s - 30.0).abs() < 1e-12);
         let dir = tempfile::tempdir().unwrap();

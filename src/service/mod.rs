@@ -173,7 +173,11 @@ impl Application {
             versions,
             cpu: Arc::new(Semaphore::new(settings.workers.max(2))),
             plots: Arc::default(),
-            auth: Arc::new(Auth::new(tokens, settings.tokens_file.clone())),
+            auth: Arc::new(Auth::with_store(
+                tokens,
+                settings.tokens_file.clone(),
+                store.clone(),
+            )),
             settings: settings.clone(),
         });
         let missions_n = state.missions.len();

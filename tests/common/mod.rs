@@ -94,6 +94,9 @@ impl TestApp {
             montecarlo_chunk_cases: o.mc_chunk_cases,
             // Small statistical checks: they run on every test's balloons.
             protection_draws: 16,
+            // The tests' balloons were released in 1999: the board's
+            // balloon-age rule is off unless a test turns it on.
+            board_max_balloon_age_min: 0.0,
             ..Settings::default()
         };
         if o.slow_mission {

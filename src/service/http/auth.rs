@@ -11,13 +11,17 @@
 //! file that no longer parses accepts no token at all until it is mended
 //! (auth never turns off once on: the listen address was chosen by it).
 //!
-//! Browser sessions (the board's login): a token typed into `/login` opens
-//! a server-side session (a random id in an `HttpOnly`, `SameSite=Strict`
-//! cookie, `Secure` when the request came over TLS through a proxy that
-//! says so) that ends at logout, after [`SESSION_TTL`], at a restart (they
-//! live in memory) or when its token leaves the tokens file. Each session
-//! has its own CSRF token, which the page's forms carry in a hidden field
-//! and the server checks, on top of SameSite.
+//! Browser sessions (the board's login): a token typed into `/login` (or a
+//! reader's wall-display link, `/kiosk`) opens a server-side session (a
+//! random id in an `HttpOnly`, `SameSite=Strict` cookie, `Secure` when the
+//! request came over TLS through a proxy that says so) that ends at
+//! logout, after [`SESSION_TTL`], or when its token leaves the tokens file,
+//! and survives a restart: the service keeps its sessions in the store
+//! (table `sessions`), as the SHA-256 of the cookie value and of the token
+//! only, so that a copy of the table opens no session. Each session has its
+//! own CSRF token (derived from the cookie value, so it is not stored),
+//! which the page's forms carry in a hidden field and the server checks, on
+//! top of SameSite. Without a store (unit tests) sessions live in memory.
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, RwLock};
@@ -30,7 +34,9 @@ use axum::response::{IntoResponse, Redirect, Response};
 use sha2::{Digest, Sha256};
 use uuid::Uuid;
 
+use crate::service::base::time::{format_utc, now_rfc3339};
 use crate::service::domain::error::AppError;
+use crate::service::store::{NewSession, SessionRecord, Store};
 
 /// What a token may do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -206,11 +212,59 @@ pub struct Caller {
     pub session: Option<String>,
 }
 
-#[derive(Debug, Clone)]
-struct Session {
-    digest: [u8; 32],
-    csrf: String,
-    expires: Instant,
+fn hex(d: &[u8; 32]) -> String {
+    d.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex(s: &str) -> Option<[u8; 32]> {
+    let mut out = [0u8; 32];
+    if s.len() != 64 {
+        return None;
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()?;
+    }
+    Some(out)
+}
+
+/// The CSRF token of the session whose cookie value is `id`: derived, so
+/// that the store need not keep it (its SHA-256 of the id gives nothing of it).
+fn csrf_of(id: &str) -> String {
+    hex(&digest(&format!("chango csrf\n{id}")))
+}
+
+/// Where the sessions are kept.
+enum Sessions {
+    /// In this process (no store: unit tests of the router alone).
+    Memory(Mutex<HashMap<String, SessionRecord>>),
+    /// In the store: they survive a restart.
+    Store(Arc<dyn Store>),
+}
+
+impl std::fmt::Debug for Sessions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Sessions::Memory(_) => "Sessions::Memory",
+            Sessions::Store(_) => "Sessions::Store",
+        })
+    }
+}
+
+/// A store failure while reading or writing a session: 503 + Retry-After
+/// (the JSON error), never a 500: the caller may try again.
+fn session_store_error(e: anyhow::Error) -> AppError {
+    let out = AppError::from(e);
+    if out.status == StatusCode::SERVICE_UNAVAILABLE {
+        return out;
+    }
+    tracing::error!(error = ?out.source, "browser session store failed");
+    let mut u = AppError::unavailable(
+        "store_unavailable",
+        "the store cannot read or write browser sessions now; retry later",
+        crate::service::domain::error::STORE_RETRY_AFTER_S,
+    );
+    u.source = out.source;
+    u
 }
 
 /// Tokens (reloaded when their file changes) and browser sessions.
@@ -221,7 +275,7 @@ pub struct Auth {
     tokens: RwLock<Arc<Tokens>>,
     /// When the file was last looked at, and its modification time then.
     looked: Mutex<(Instant, Option<SystemTime>)>,
-    sessions: Mutex<HashMap<String, Session>>,
+    sessions: Sessions,
     /// With auth off: the one CSRF token of the page's forms.
     open_csrf: String,
     /// Failed logins and bearer tokens per client address.
@@ -238,15 +292,25 @@ fn modified(p: &Path) -> Option<SystemTime> {
 }
 
 impl Auth {
-    /// Auth over `tokens`, read from `file` (reloaded when it changes).
+    /// Auth over `tokens`, read from `file` (reloaded when it changes),
+    /// browser sessions in memory.
     pub fn new(tokens: Tokens, file: Option<PathBuf>) -> Auth {
+        Auth::with_sessions(tokens, file, Sessions::Memory(Mutex::new(HashMap::new())))
+    }
+
+    /// Auth over `tokens` with the browser sessions kept in `store`.
+    pub fn with_store(tokens: Tokens, file: Option<PathBuf>, store: Arc<dyn Store>) -> Auth {
+        Auth::with_sessions(tokens, file, Sessions::Store(store))
+    }
+
+    fn with_sessions(tokens: Tokens, file: Option<PathBuf>, sessions: Sessions) -> Auth {
         let mtime = file.as_deref().and_then(modified);
         Auth {
             enabled: tokens.enabled(),
             file,
             tokens: RwLock::new(Arc::new(tokens)),
             looked: Mutex::new((Instant::now(), mtime)),
-            sessions: Mutex::new(HashMap::new()),
+            sessions,
             open_csrf: random_hex(),
             throttle: super::throttle::Throttle::default(),
         }
@@ -313,75 +377,132 @@ impl Auth {
         }
     }
 
-    fn sessions(&self) -> std::sync::MutexGuard<'_, HashMap<String, Session>> {
-        self.sessions.lock().unwrap_or_else(|e| e.into_inner())
+    fn memory(&self) -> Option<std::sync::MutexGuard<'_, HashMap<String, SessionRecord>>> {
+        match &self.sessions {
+            Sessions::Memory(m) => Some(m.lock().unwrap_or_else(|e| e.into_inner())),
+            Sessions::Store(_) => None,
+        }
     }
 
-    /// Open a session for a known token: its id and caller.
-    pub fn login(&self, token: &str) -> Option<(String, Caller)> {
-        let mut caller = self.bearer(token)?;
+    /// Open a session for a known token: its id (the cookie value) and
+    /// caller; `Ok(None)` for an unknown token. At most
+    /// [`MAX_SESSIONS_PER_TOKEN`] per token: the token's own oldest goes.
+    pub async fn login(&self, token: &str) -> Result<Option<(String, Caller)>, AppError> {
+        let Some(mut caller) = self.bearer(token) else {
+            return Ok(None);
+        };
         let id = random_hex();
-        let csrf = random_hex();
-        let now = Instant::now();
-        let mine = digest(token);
-        let mut map = self.sessions();
-        map.retain(|_, s| s.expires > now);
-        let own = map.values().filter(|s| ct_eq(&s.digest, &mine)).count();
-        if own >= MAX_SESSIONS_PER_TOKEN {
-            if let Some(oldest) = map
-                .iter()
-                .filter(|(_, s)| ct_eq(&s.digest, &mine))
-                .min_by_key(|(_, s)| s.expires)
-                .map(|(k, _)| k.clone())
-            {
-                map.remove(&oldest);
+        let now = time::OffsetDateTime::now_utc();
+        let s = NewSession {
+            id_sha256: hex(&digest(&id)),
+            token_sha256: hex(&digest(token)),
+            created_at: format_utc(now),
+            expires_at: format_utc(now + SESSION_TTL),
+        };
+        match &self.sessions {
+            Sessions::Store(store) => {
+                store
+                    .create_session(s, MAX_SESSIONS_PER_TOKEN)
+                    .await
+                    .map_err(session_store_error)?;
+            }
+            Sessions::Memory(_) => {
+                let mut map = self.memory().expect("memory sessions");
+                map.retain(|_, x| x.expires_at > s.created_at);
+                let mut own: Vec<(String, String)> = map
+                    .iter()
+                    .filter(|(_, x)| x.token_sha256 == s.token_sha256)
+                    .map(|(k, x)| (x.created_at.clone(), k.clone()))
+                    .collect();
+                own.sort();
+                let over = (own.len() + 1).saturating_sub(MAX_SESSIONS_PER_TOKEN);
+                for (_, k) in own.into_iter().take(over) {
+                    map.remove(&k);
+                }
+                map.insert(s.id_sha256.clone(), s);
             }
         }
-        map.insert(
-            id.clone(),
-            Session {
-                digest: mine,
-                csrf: csrf.clone(),
-                expires: now + SESSION_TTL,
-            },
-        );
-        caller.csrf = Some(csrf);
+        caller.csrf = Some(csrf_of(&id));
         caller.session = Some(id.clone());
-        Some((id, caller))
+        Ok(Some((id, caller)))
     }
 
-    /// The caller of a live session whose token is still in the file.
-    pub fn session(&self, id: &str) -> Option<Caller> {
-        let s = {
-            let mut map = self.sessions();
-            match map.get(id) {
-                Some(s) if s.expires > Instant::now() => s.clone(),
-                Some(_) => {
-                    map.remove(id);
-                    return None;
+    /// The caller of a live session whose token is still in the file;
+    /// `Ok(None)` for no such session (unknown, expired, ended, or its
+    /// token removed: then it is deleted); a store failure is a 503.
+    pub async fn session(&self, id: &str) -> Result<Option<Caller>, AppError> {
+        let key = hex(&digest(id));
+        let now = now_rfc3339();
+        let found = match &self.sessions {
+            Sessions::Store(store) => store
+                .get_session(&key, &now)
+                .await
+                .map_err(session_store_error)?,
+            Sessions::Memory(_) => {
+                let mut map = self.memory().expect("memory sessions");
+                match map.get(&key) {
+                    Some(s) if s.expires_at > now => Some(s.clone()),
+                    Some(_) => {
+                        map.remove(&key);
+                        None
+                    }
+                    None => None,
                 }
-                None => return None,
             }
         };
+        let Some(s) = found else {
+            return Ok(None);
+        };
         let tokens = self.tokens();
-        match tokens.lookup_digest(&s.digest) {
-            Some((role, label)) => Some(Caller {
+        match unhex(&s.token_sha256).and_then(|d| tokens.lookup_digest(&d)) {
+            Some((role, label)) => Ok(Some(Caller {
                 label: label.to_string(),
                 role,
-                csrf: Some(s.csrf),
+                csrf: Some(csrf_of(id)),
                 session: Some(id.to_string()),
-            }),
+            })),
             None => {
                 // Its token was removed: the session ends with it.
-                self.sessions().remove(id);
-                None
+                self.logout(id).await?;
+                Ok(None)
             }
         }
     }
 
     /// End a session.
-    pub fn logout(&self, id: &str) {
-        self.sessions().remove(id);
+    pub async fn logout(&self, id: &str) -> Result<(), AppError> {
+        let key = hex(&digest(id));
+        match &self.sessions {
+            Sessions::Store(store) => {
+                store
+                    .delete_session(&key)
+                    .await
+                    .map_err(session_store_error)?;
+            }
+            Sessions::Memory(_) => {
+                self.memory().expect("memory sessions").remove(&key);
+            }
+        }
+        Ok(())
+    }
+
+    /// How many live sessions the token has (tests and the cap).
+    pub async fn sessions_of(&self, token: &str) -> Result<usize, AppError> {
+        let t = hex(&digest(token));
+        let now = now_rfc3339();
+        Ok(match &self.sessions {
+            Sessions::Store(store) => store
+                .list_sessions(&t, &now)
+                .await
+                .map_err(session_store_error)?
+                .len(),
+            Sessions::Memory(_) => self
+                .memory()
+                .expect("memory sessions")
+                .values()
+                .filter(|s| s.token_sha256 == t && s.expires_at > now)
+                .count(),
+        })
     }
 }
 
@@ -453,8 +574,13 @@ pub async fn require_page(State(auth): State<Arc<Auth>>, mut req: Request, next:
             Ok(c) => Some(c),
             Err(answer) => return answer,
         }
+    } else if let Some(id) = cookie(req.headers(), SESSION_COOKIE) {
+        match auth.session(&id).await {
+            Ok(c) => c,
+            Err(e) => return e.into_response(),
+        }
     } else {
-        cookie(req.headers(), SESSION_COOKIE).and_then(|id| auth.session(&id))
+        None
     };
     let Some(caller) = caller else {
         let browser = req
@@ -573,9 +699,14 @@ pub async fn require_token(
         // table's CSV); writes on /v1 always need a bearer token, so no
         // form elsewhere can make a logged-in browser write.
         if needed == Role::Reader {
-            if let Some(caller) =
-                cookie(req.headers(), SESSION_COOKIE).and_then(|id| auth.session(&id))
-            {
+            let found = match cookie(req.headers(), SESSION_COOKIE) {
+                Some(id) => match auth.session(&id).await {
+                    Ok(c) => c,
+                    Err(e) => return e.into_response(),
+                },
+                None => None,
+            };
+            if let Some(caller) = found {
                 tracing::Span::current().record("token", caller.label.as_str());
                 req.extensions_mut().insert(caller);
                 return next.run(req).await;
@@ -625,38 +756,57 @@ mod tests {
         assert!(Tokens::parse("# nothing\n").is_err());
     }
 
+    fn rt() -> tokio::runtime::Runtime {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap()
+    }
+
     /// A session lives while its token is in the file: removing the
     /// token ends it (and the bearer token) without a restart; logout
     /// ends it at once; each session has its own CSRF token.
     #[test]
     fn sessions_end_with_their_token_or_logout() {
-        let dir = tempfile::tempdir().unwrap();
-        let f = dir.path().join("tokens");
-        let d = "dddddddddddddddd";
-        let r = "rrrrrrrrrrrrrrrr";
-        std::fs::write(&f, format!("designer {d} console\nreader {r} wall\n")).unwrap();
-        let auth = Auth::new(Tokens::from_file(&f).unwrap(), Some(f.clone()));
-        assert!(auth.login("nonenonenonenone").is_none());
-        let (sd, cd) = auth.login(d).unwrap();
-        let (sr, cr) = auth.login(r).unwrap();
-        assert_eq!(auth.session(&sd).unwrap().role, Role::Designer);
-        assert_eq!(auth.session(&sr).unwrap().label, "wall");
-        assert_ne!(cd.csrf, cr.csrf);
-        assert_ne!(sd, sr);
-        auth.logout(&sd);
-        assert!(auth.session(&sd).is_none());
-        // Remove the reader's token; a different size and mtime.
-        std::thread::sleep(Duration::from_millis(20));
-        std::fs::write(&f, format!("designer {d} console\n")).unwrap();
-        std::thread::sleep(RELOAD_EVERY + Duration::from_millis(100));
-        assert!(auth.session(&sr).is_none(), "its token is gone");
-        assert!(auth.bearer(r).is_none());
-        assert!(auth.bearer(d).is_some());
-        // A file that no longer parses accepts nothing, and auth stays on.
-        std::fs::write(&f, "garbage\n").unwrap();
-        std::thread::sleep(RELOAD_EVERY + Duration::from_millis(100));
-        assert!(auth.bearer(d).is_none());
-        assert!(auth.enabled());
+        rt().block_on(async {
+            let dir = tempfile::tempdir().unwrap();
+            let f = dir.path().join("tokens");
+            let d = "dddddddddddddddd";
+            let r = "rrrrrrrrrrrrrrrr";
+            std::fs::write(&f, format!("designer {d} console\nreader {r} wall\n")).unwrap();
+            let auth = Auth::new(Tokens::from_file(&f).unwrap(), Some(f.clone()));
+            assert!(auth.login("nonenonenonenone").await.unwrap().is_none());
+            let (sd, cd) = auth.login(d).await.unwrap().unwrap();
+            let (sr, cr) = auth.login(r).await.unwrap().unwrap();
+            let s = |id: &str| {
+                let id = id.to_string();
+                let auth = &auth;
+                async move { auth.session(&id).await.unwrap() }
+            };
+            assert_eq!(s(&sd).await.unwrap().role, Role::Designer);
+            assert_eq!(s(&sr).await.unwrap().label, "wall");
+            assert_eq!(
+                s(&sd).await.unwrap().csrf,
+                cd.csrf,
+                "the CSRF token is the session's"
+            );
+            assert_ne!(cd.csrf, cr.csrf);
+            assert_ne!(sd, sr);
+            auth.logout(&sd).await.unwrap();
+            assert!(s(&sd).await.is_none());
+            // Remove the reader's token; a different size and mtime.
+            std::thread::sleep(Duration::from_millis(20));
+            std::fs::write(&f, format!("designer {d} console\n")).unwrap();
+            std::thread::sleep(RELOAD_EVERY + Duration::from_millis(100));
+            assert!(s(&sr).await.is_none(), "its token is gone");
+            assert!(auth.bearer(r).is_none());
+            assert!(auth.bearer(d).is_some());
+            // A file that no longer parses accepts nothing, and auth stays on.
+            std::fs::write(&f, "garbage\n").unwrap();
+            std::thread::sleep(RELOAD_EVERY + Duration::from_millis(100));
+            assert!(auth.bearer(d).is_none());
+            assert!(auth.enabled());
+        });
     }
 
     /// Issue 25 #4: 4 200 logins of a reader (more than the old global
@@ -664,29 +814,56 @@ mod tests {
     /// designer's session lives on.
     #[test]
     fn a_readers_logins_never_end_another_tokens_session() {
-        let d = "dddddddddddddddd";
-        let r = "rrrrrrrrrrrrrrrr";
-        let auth = Auth::new(
-            Tokens::parse(&format!("designer {d} console\nreader {r} wall\n")).unwrap(),
-            None,
-        );
-        let (designer, _) = auth.login(d).unwrap();
-        let (first_reader, _) = auth.login(r).unwrap();
-        let mut last = String::new();
-        for _ in 0..4200 {
-            last = auth.login(r).unwrap().0;
-        }
-        assert_eq!(
-            auth.session(&designer).map(|c| c.role),
-            Some(Role::Designer),
-            "the designer was logged out by a reader's logins"
-        );
-        assert!(auth.session(&last).is_some(), "the newest session lives");
-        assert!(
-            auth.session(&first_reader).is_none(),
-            "the reader's oldest session went"
-        );
-        assert!(auth.sessions().len() <= 2 * MAX_SESSIONS_PER_TOKEN);
+        rt().block_on(async {
+            let d = "dddddddddddddddd";
+            let r = "rrrrrrrrrrrrrrrr";
+            let auth = Auth::new(
+                Tokens::parse(&format!("designer {d} console\nreader {r} wall\n")).unwrap(),
+                None,
+            );
+            let (designer, _) = auth.login(d).await.unwrap().unwrap();
+            let (first_reader, _) = auth.login(r).await.unwrap().unwrap();
+            let mut last = String::new();
+            for _ in 0..4200 {
+                last = auth.login(r).await.unwrap().unwrap().0;
+            }
+            assert_eq!(
+                auth.session(&designer).await.unwrap().map(|c| c.role),
+                Some(Role::Designer),
+                "the designer was logged out by a reader's logins"
+            );
+            assert!(
+                auth.session(&last).await.unwrap().is_some(),
+                "the newest session lives"
+            );
+            assert!(
+                auth.session(&first_reader).await.unwrap().is_none(),
+                "the reader's oldest session went"
+            );
+            assert_eq!(auth.sessions_of(r).await.unwrap(), MAX_SESSIONS_PER_TOKEN);
+            assert_eq!(auth.sessions_of(d).await.unwrap(), 1);
+        });
+    }
+
+    /// Only digests are kept: the cookie value and the token never appear
+    /// in what is stored, and the CSRF token is not the digest's.
+    #[test]
+    fn sessions_keep_only_digests() {
+        rt().block_on(async {
+            let d = "dddddddddddddddd";
+            let auth = Auth::new(
+                Tokens::parse(&format!("designer {d} console\n")).unwrap(),
+                None,
+            );
+            let (id, c) = auth.login(d).await.unwrap().unwrap();
+            let map = auth.memory().unwrap();
+            let kept = format!("{:?}", map.values().collect::<Vec<_>>());
+            let keys = format!("{:?}", map.keys().collect::<Vec<_>>());
+            assert!(!kept.contains(&id) && !keys.contains(&id), "{kept}");
+            assert!(!kept.contains(d), "{kept}");
+            assert!(keys.contains(&hex(&digest(&id))), "{keys}");
+            assert!(!kept.contains(c.csrf.as_deref().unwrap()), "{kept}");
+        });
     }
 
     #[test]

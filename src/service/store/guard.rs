@@ -24,9 +24,9 @@ use uuid::Uuid;
 use super::{
     fault_of, AssessmentRecord, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress,
     JobRecord, JobState, McCase, McCreated, McSetRecord, McWork, NewAssessment, NewFit, NewJob,
-    NewMcSet, NewProtection, NewSelection, NewVersion, ProtectionRecord, Recorded, SelectionRecord,
-    Store, StoreResult, StoreStats, StoreUnavailable, VersionRecord, VersionSelector,
-    VersionSummary,
+    NewMcSet, NewProtection, NewSelection, NewSession, NewVersion, ProtectionRecord, Recorded,
+    SelectionRecord, SessionRecord, Store, StoreResult, StoreStats, StoreUnavailable,
+    VersionRecord, VersionSelector, VersionSummary,
 };
 use crate::service::base::time::now_rfc3339;
 
@@ -712,6 +712,48 @@ impl Store for Guarded {
         self.watch(
             "list_protections",
             self.inner.list_protections(launch).await,
+            false,
+        )
+    }
+
+    async fn create_session(&self, s: NewSession, max_per_token: usize) -> StoreResult<u64> {
+        self.watch(
+            "create_session",
+            self.breaker
+                .run(self.inner.create_session(s, max_per_token))
+                .await,
+            false,
+        )
+    }
+
+    async fn get_session(&self, id_sha256: &str, now: &str) -> StoreResult<Option<SessionRecord>> {
+        self.watch(
+            "get_session",
+            self.breaker
+                .run(self.inner.get_session(id_sha256, now))
+                .await,
+            false,
+        )
+    }
+
+    async fn delete_session(&self, id_sha256: &str) -> StoreResult<bool> {
+        self.watch(
+            "delete_session",
+            self.breaker.run(self.inner.delete_session(id_sha256)).await,
+            false,
+        )
+    }
+
+    async fn list_sessions(
+        &self,
+        token_sha256: &str,
+        now: &str,
+    ) -> StoreResult<Vec<SessionRecord>> {
+        self.watch(
+            "list_sessions",
+            self.breaker
+                .run(self.inner.list_sessions(token_sha256, now))
+                .await,
             false,
         )
     }

@@ -641,6 +641,22 @@ pub struct SelectionRecord {
     pub over_no_go: Option<String>,
 }
 
+/// A browser session to store.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NewSession {
+    /// SHA-256 (hex) of the cookie value: the value itself is never stored.
+    pub id_sha256: String,
+    /// SHA-256 (hex) of the token that opened it.
+    pub token_sha256: String,
+    /// Now (RFC 3339).
+    pub created_at: String,
+    /// When it ends (RFC 3339, the same width as `created_at`).
+    pub expires_at: String,
+}
+
+/// A stored browser session.
+pub type SessionRecord = NewSession;
+
 /// Store errors: a [`StoreUnavailable`] in the chain is a fault of the
 /// store (503 + Retry-After); anything else is a bug (500).
 pub type StoreResult<T> = Result<T, anyhow::Error>;
@@ -774,6 +790,7 @@ pub const COUNTED_TABLES: &[&str] = &[
     "assessments",
     "selections",
     "protections",
+    "sessions",
 ];
 
 /// Jobs and versions. Every method is one atomic step.
@@ -1020,6 +1037,23 @@ pub trait Store: Send + Sync + 'static {
 
     /// A launch's statistical checks, oldest first.
     async fn list_protections(&self, launch: &str) -> StoreResult<Vec<ProtectionRecord>>;
+
+    /// Store a browser session, in one transaction with the upkeep: the
+    /// sessions expired at `s.created_at` are deleted, and while its token
+    /// already has `max_per_token` or more live sessions, that token's own
+    /// oldest goes (never another token's). How many were deleted.
+    async fn create_session(&self, s: NewSession, max_per_token: usize) -> StoreResult<u64>;
+
+    /// The session of a cookie's SHA-256, if stored and not expired at `now`.
+    async fn get_session(&self, id_sha256: &str, now: &str) -> StoreResult<Option<SessionRecord>>;
+
+    /// End a session (logout, or its token left the tokens file); whether
+    /// it was stored.
+    async fn delete_session(&self, id_sha256: &str) -> StoreResult<bool>;
+
+    /// The live sessions at `now` of a token's SHA-256, oldest first.
+    async fn list_sessions(&self, token_sha256: &str, now: &str)
+        -> StoreResult<Vec<SessionRecord>>;
 }
 
 #[cfg(test)]

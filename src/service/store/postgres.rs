@@ -64,6 +64,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "protection",
         include_str!("../../../migrations/postgres/0007_protection.sql"),
     ),
+    (
+        9,
+        "sessions",
+        include_str!("../../../migrations/postgres/0009_sessions.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,

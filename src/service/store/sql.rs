@@ -50,9 +50,9 @@ use uuid::Uuid;
 use super::{
     AssessmentKind, AssessmentRecord, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress,
     JobRecord, JobState, McCase, McChunk, McCreated, McSetRecord, McWork, NewAssessment, NewFit,
-    NewJob, NewMcSet, NewProtection, NewSelection, NewVersion, ProtectionRecord, Recorded,
-    SelectionRecord, Store, StoreOptions, StoreResult, StoreStats, VersionRecord, VersionSelector,
-    VersionSummary, COUNTED_TABLES,
+    NewJob, NewMcSet, NewProtection, NewSelection, NewSession, NewVersion, ProtectionRecord,
+    Recorded, SelectionRecord, SessionRecord, Store, StoreOptions, StoreResult, StoreStats,
+    VersionRecord, VersionSelector, VersionSummary, COUNTED_TABLES,
 };
 
 /// A backend's connection.
@@ -309,6 +309,15 @@ fn selection_of(row: &impl Cells) -> StoreResult<SelectionRecord> {
         role: row.text("role")?,
         created_at: row.text("created_at")?,
         over_no_go: row.text_opt("over_no_go")?,
+    })
+}
+
+fn session_of(row: &impl Cells) -> StoreResult<SessionRecord> {
+    Ok(SessionRecord {
+        id_sha256: row.text("id_sha256")?,
+        token_sha256: row.text("token_sha256")?,
+        created_at: row.text("created_at")?,
+        expires_at: row.text("expires_at")?,
     })
 }
 
@@ -1545,6 +1554,79 @@ where
         ));
         let rows = sqlx::query(&sql).bind(launch).fetch_all(&self.pool).await?;
         rows.iter().map(protection_of).collect()
+    }
+
+    async fn create_session(&self, s: NewSession, max_per_token: usize) -> StoreResult<u64> {
+        let mut tx = self.begin().await?;
+        let mut gone = sqlx::query("DELETE FROM sessions WHERE expires_at <= $1")
+            .bind(s.created_at.as_str())
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+        let own = sqlx::query(
+            "SELECT id_sha256 FROM sessions WHERE token_sha256 = $1 \
+             ORDER BY created_at, id_sha256",
+        )
+        .bind(s.token_sha256.as_str())
+        .fetch_all(&mut *tx)
+        .await?;
+        let over = (own.len() + 1).saturating_sub(max_per_token.max(1));
+        for row in own.iter().take(over) {
+            gone += sqlx::query("DELETE FROM sessions WHERE id_sha256 = $1")
+                .bind(row.text("id_sha256")?)
+                .execute(&mut *tx)
+                .await?
+                .rows_affected();
+        }
+        sqlx::query(
+            "INSERT INTO sessions (id_sha256, token_sha256, created_at, expires_at) \
+             VALUES ($1, $2, $3, $4)",
+        )
+        .bind(s.id_sha256.as_str())
+        .bind(s.token_sha256.as_str())
+        .bind(s.created_at.as_str())
+        .bind(s.expires_at.as_str())
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(gone)
+    }
+
+    async fn get_session(&self, id_sha256: &str, now: &str) -> StoreResult<Option<SessionRecord>> {
+        let row = sqlx::query(
+            "SELECT id_sha256, token_sha256, created_at, expires_at FROM sessions \
+             WHERE id_sha256 = $1 AND expires_at > $2",
+        )
+        .bind(id_sha256)
+        .bind(now)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.map(|r| session_of(&r)).transpose()
+    }
+
+    async fn delete_session(&self, id_sha256: &str) -> StoreResult<bool> {
+        let n = sqlx::query("DELETE FROM sessions WHERE id_sha256 = $1")
+            .bind(id_sha256)
+            .execute(&self.pool)
+            .await?
+            .rows_affected();
+        Ok(n > 0)
+    }
+
+    async fn list_sessions(
+        &self,
+        token_sha256: &str,
+        now: &str,
+    ) -> StoreResult<Vec<SessionRecord>> {
+        let rows = sqlx::query(
+            "SELECT id_sha256, token_sha256, created_at, expires_at FROM sessions \
+             WHERE token_sha256 = $1 AND expires_at > $2 ORDER BY created_at, id_sha256",
+        )
+        .bind(token_sha256)
+        .bind(now)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(session_of).collect()
     }
 }
 

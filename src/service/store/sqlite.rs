@@ -81,6 +81,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "protection",
         include_str!("../../../migrations/sqlite/0008_protection.sql"),
     ),
+    (
+        10,
+        "sessions",
+        include_str!("../../../migrations/sqlite/0010_sessions.sql"),
+    ),
 ];
 
 /// SQLite's words for [`SqlStore`].

@@ -32,7 +32,7 @@ use crate::engine::models::model::Model;
 use crate::service::base::time::now_rfc3339;
 use crate::service::store::{
     AssessmentKind, JobRecord, NewAssessment, SelectionRecord, Store, StoreResult, VersionRecord,
-    VersionSelector,
+    VersionSelector, VersionSummary,
 };
 
 /// The table that will fly on a launch, and why it is that one.
@@ -384,8 +384,17 @@ pub fn stored_verdict(
     job: &JobRecord,
     assessments: &[crate::service::store::AssessmentRecord],
 ) -> Option<(String, Vec<String>)> {
-    if v.head.job_id == job.id {
-        let s: Value = serde_json::from_str(&v.head.summary).unwrap_or(Value::Null);
+    stored_verdict_of(&v.head, job, assessments)
+}
+
+/// [`stored_verdict`] from a version's listing fields alone.
+pub fn stored_verdict_of(
+    head: &VersionSummary,
+    job: &JobRecord,
+    assessments: &[crate::service::store::AssessmentRecord],
+) -> Option<(String, Vec<String>)> {
+    if head.job_id == job.id {
+        let s: Value = serde_json::from_str(&head.summary).unwrap_or(Value::Null);
         let lv = &s["load_verdict"];
         let word = verdict_word(lv["verdict"].as_str().and_then(|w| match w {
             "GO" => Some(Verdict::Go),
@@ -401,7 +410,7 @@ pub fn stored_verdict(
     };
     assessments
         .iter()
-        .filter(|a| a.version == v.head.version && a.chi_table_sha256 == v.head.sha256)
+        .filter(|a| a.version == head.version && a.chi_table_sha256 == head.sha256)
         .filter(|a| {
             a.job_id == Some(job.id) || (a.job_id.is_none() && a.balloon_id == job.balloon_id)
         })
@@ -425,13 +434,25 @@ pub async fn standing(store: &dyn Store, v: &VersionRecord) -> StoreResult<Stand
         return Ok(Standing::NoBalloon);
     };
     let assessments = store.list_assessments(&v.launch).await?;
+    let protections = store.list_protections(&v.launch).await?;
+    Ok(standing_on(&v.head, &newest, &assessments, &protections))
+}
+
+/// [`standing`] from what is already read: version `head` on the newest
+/// balloon's job `newest` (the board's list of versions calls this, so
+/// that it shows what the selection guard decides).
+pub fn standing_on(
+    head: &VersionSummary,
+    newest: &JobRecord,
+    assessments: &[crate::service::store::AssessmentRecord],
+    protections: &[crate::service::store::ProtectionRecord],
+) -> Standing {
+    let v = head;
     let balloon_id = newest.balloon_id.clone();
-    let statistical = store
-        .list_protections(&v.launch)
-        .await?
-        .into_iter()
-        .find(|p| p.version == v.head.version && p.balloon_id == balloon_id);
-    Ok(match stored_verdict(v, &newest, &assessments) {
+    let statistical = protections
+        .iter()
+        .find(|p| p.version == v.version && p.balloon_id == balloon_id);
+    match stored_verdict_of(v, newest, assessments) {
         Some((w, _)) if w == "GO" => match statistical.filter(|p| p.verdict != "GO") {
             None => Standing::Go { balloon_id },
             Some(p) => {
@@ -443,7 +464,7 @@ pub async fn standing(store: &dyn Store, v: &VersionRecord) -> StoreResult<Stand
                 Standing::NotGo {
                     reason: format!(
                         "version {} is GO on the newest balloon {balloon_id} as measured but NO-GO statistically (the p{} peak over {} wind changes over {:.1} h): over the limit on {}",
-                        v.head.version,
+                        v.version,
                         r["spec"]["percentile"],
                         r["spec"]["draws"],
                         r["spec"]["hours"].as_f64().unwrap_or(0.0),
@@ -458,12 +479,12 @@ pub async fn standing(store: &dyn Store, v: &VersionRecord) -> StoreResult<Stand
             reason: if failed.is_empty() {
                 format!(
                     "version {} is NO-GO on the newest balloon {balloon_id} (the table could not be flown in its environment)",
-                    v.head.version
+                    v.version
                 )
             } else {
                 format!(
                     "version {} is NO-GO on the newest balloon {balloon_id}: over the limit on {}",
-                    v.head.version,
+                    v.version,
                     failed.join(", ")
                 )
             },
@@ -473,7 +494,7 @@ pub async fn standing(store: &dyn Store, v: &VersionRecord) -> StoreResult<Stand
         Some(_) => Standing::NotGo {
             reason: format!(
                 "version {} has no verdict on the newest balloon {balloon_id} (no load limits to judge it against)",
-                v.head.version
+                v.version
             ),
             balloon_id,
             failed: Vec::new(),
@@ -481,10 +502,10 @@ pub async fn standing(store: &dyn Store, v: &VersionRecord) -> StoreResult<Stand
         None => Standing::NotGo {
             reason: format!(
                 "version {} has not been checked on the newest balloon {balloon_id}",
-                v.head.version
+                v.version
             ),
             balloon_id,
             failed: Vec::new(),
         },
-    })
+    }
 }

@@ -91,9 +91,9 @@ async fn winds_figure(st: &AppState, d: &BoardData) -> Result<Option<String>, Ap
     Ok(Some(svg))
 }
 
-/// The board's live part: the data's view with the jobs' progress and the
-/// wind figure.
-async fn live_html(st: &AppState, d: &BoardData) -> Result<Markup, AppError> {
+/// What the live part shows besides the board's data: the jobs' progress,
+/// the wind figure, the time and the balloon-age setting.
+async fn live_extras(st: &AppState, d: &BoardData) -> Result<LiveExtras, AppError> {
     let winds = match winds_figure(st, d).await {
         Ok(Some(svg)) => Some(Ok(svg)),
         Ok(None) => None,
@@ -115,12 +115,12 @@ async fn live_html(st: &AppState, d: &BoardData) -> Result<Markup, AppError> {
             }
         })
         .collect();
-    let extras = LiveExtras {
+    Ok(LiveExtras {
         jobs,
         winds,
         now: crate::service::base::time::now_rfc3339(),
-    };
-    Ok(view::live(d, &extras))
+        max_balloon_age_s: st.settings.board_max_balloon_age_min * 60.0,
+    })
 }
 
 /// `GET /launches/{launch}`: the board.
@@ -130,8 +130,8 @@ pub async fn board(
     ApiPath(launch): ApiPath<String>,
 ) -> Result<Response, AppError> {
     let d = board_data(&st, &launch).await?;
-    let live = live_html(&st, &d).await?;
-    Ok(html_response(StatusCode::OK, view::page(&d, &caller, live)))
+    let x = live_extras(&st, &d).await?;
+    Ok(html_response(StatusCode::OK, view::page(&d, &caller, &x)))
 }
 
 /// `GET /static/board.js`: the board's script (same origin, so that the
@@ -147,13 +147,50 @@ pub async fn board_js() -> Response {
     r
 }
 
-/// `GET /launches/{launch}/live`: the board's live part (HTML fragment).
+/// The entity tag of a live part: the first 16 bytes of its SHA-256.
+pub fn live_etag(body: &str) -> String {
+    use sha2::{Digest, Sha256};
+    let d = Sha256::digest(body.as_bytes());
+    let hex: String = d[..16].iter().map(|b| format!("{b:02x}")).collect();
+    format!("\"{hex}\"")
+}
+
+/// Whether an `If-None-Match` header names `etag` (or is `*`).
+fn etag_matches(headers: &HeaderMap, etag: &str) -> bool {
+    headers
+        .get_all(header::IF_NONE_MATCH)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .map(|t| t.trim().trim_start_matches("W/"))
+        .any(|t| t == etag || t == "*")
+}
+
+/// `GET /launches/{launch}/live`: the board's live part (HTML fragment),
+/// with an `ETag`; a poll whose `If-None-Match` names the part as it is
+/// answers 304 with no body (the board polls every few seconds, and the
+/// part with a dense version's wind figure is over a megabyte).
 pub async fn live(
     State(st): State<AppState>,
     ApiPath(launch): ApiPath<String>,
+    headers: HeaderMap,
 ) -> Result<Response, AppError> {
     let d = board_data(&st, &launch).await?;
-    Ok(html_response(StatusCode::OK, live_html(&st, &d).await?))
+    let x = live_extras(&st, &d).await?;
+    let mut body = view::live(&d, &x).into_string();
+    body.push('\n');
+    let etag = live_etag(&body);
+    let mut r = if etag_matches(&headers, &etag) {
+        StatusCode::NOT_MODIFIED.into_response()
+    } else {
+        html_response(StatusCode::OK, maud::PreEscaped(body))
+    };
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    if let Ok(v) = HeaderValue::from_str(&etag) {
+        r.headers_mut().insert(header::ETAG, v);
+    }
+    Ok(r)
 }
 
 fn form_fields(body: &Bytes) -> HashMap<String, String> {
@@ -226,9 +263,25 @@ pub async fn select_form(
         }
     };
     let note = f.get("note").map(String::as_str).unwrap_or("");
-    let confirm = f.get("confirm").map(String::as_str);
+    let confirm = f
+        .get("confirm")
+        .map(String::as_str)
+        .filter(|c| !c.is_empty());
     match append_selection(&st, &launch, &caller, version, note, confirm).await {
         Ok(_) => Ok(Redirect::to(&back).into_response()),
+        // The guard: a table not GO on the newest balloon needs the
+        // confirmation step, which names what failed and asks for a note.
+        Err(e) if e.code == "selection_not_go" => Ok(html_response(
+            StatusCode::CONFLICT,
+            view::confirm_page(
+                &caller,
+                &launch,
+                version,
+                &e.message,
+                e.failed.as_deref().unwrap_or(&[]),
+                note,
+            ),
+        )),
         Err(e) if e.status.is_client_error() => {
             Ok(refused_page(e.status, Some(&caller), &e.message, &back))
         }
@@ -293,7 +346,11 @@ pub async fn login(
         return crate::service::http::auth::throttled(left);
     }
     let token = f.get("token").map(|t| t.trim()).unwrap_or("");
-    match st.auth.login(token) {
+    let opened = match st.auth.login(token).await {
+        Ok(o) => o,
+        Err(e) => return e.into_response(),
+    };
+    match opened {
         Some((id, caller)) => {
             if let Some(ip) = peer {
                 st.auth.throttle.succeeded(ip);
@@ -330,7 +387,11 @@ pub async fn login(
 pub async fn logout(State(st): State<AppState>, headers: HeaderMap, body: Bytes) -> Response {
     let f = form_fields(&body);
     if let Some(id) = cookie(&headers, SESSION_COOKIE) {
-        match st.auth.session(&id) {
+        let found = match st.auth.session(&id).await {
+            Ok(c) => c,
+            Err(e) => return e.into_response(),
+        };
+        match found {
             Some(c)
                 if f.get("csrf").is_some_and(|got| {
                     c.csrf
@@ -338,7 +399,9 @@ pub async fn logout(State(st): State<AppState>, headers: HeaderMap, body: Bytes)
                         .is_some_and(|w| crate::service::http::auth::same_secret(got, w))
                 }) =>
             {
-                st.auth.logout(&id);
+                if let Err(e) = st.auth.logout(&id).await {
+                    return e.into_response();
+                }
                 tracing::info!(token = %c.label, "browser session closed");
             }
             Some(c) => {
@@ -356,6 +419,90 @@ pub async fn logout(State(st): State<AppState>, headers: HeaderMap, body: Bytes)
     r.headers_mut().insert(
         header::SET_COOKIE,
         session_cookie("", 0, over_tls(&headers)),
+    );
+    r
+}
+
+/// `GET /kiosk?token=…&next=…`: a wall display's link. A `reader` token
+/// opens a browser session (as `/login` does) and the answer is a redirect
+/// to `next` (default `/`) that sets the session cookie, so that the token
+/// is in the address bar only for that one request and the board's own
+/// address carries none. Only reader tokens: a wall screen must never be
+/// able to write, and a designer token in a bookmark or a browser history
+/// on a shared screen would be a write credential left on it; a designer
+/// token is refused (403) and opens nothing. The token is never logged
+/// (the request's trace records only the path, not the query; see
+/// `api::router`), and failures count toward the address's throttle.
+pub async fn kiosk(
+    State(st): State<AppState>,
+    peer: Option<Extension<axum::extract::ConnectInfo<std::net::SocketAddr>>>,
+    headers: HeaderMap,
+    axum::extract::RawQuery(q): axum::extract::RawQuery,
+) -> Response {
+    let peer = peer.map(|p| p.0 .0.ip());
+    let fields: HashMap<String, String> = q
+        .map(|q| form_urlencoded::parse(q.as_bytes()).into_owned().collect())
+        .unwrap_or_default();
+    let next = safe_next(fields.get("next"));
+    if !st.auth.enabled() {
+        return crate::service::http::redirect::see_other(&next);
+    }
+    if let Some(left) = peer.and_then(|ip| st.auth.throttle.blocked(ip)) {
+        tracing::warn!(address = ?peer, "kiosk link refused: too many failed tokens from this address");
+        return crate::service::http::auth::throttled(left);
+    }
+    let token = fields.get("token").map(|t| t.trim()).unwrap_or("");
+    match st.auth.bearer(token) {
+        Some(c) if c.role == crate::service::http::auth::Role::Reader => {}
+        Some(c) => {
+            tracing::warn!(token = %c.label, "kiosk link refused: a designer token (kiosk links are for reader tokens)");
+            return refused_page(
+                StatusCode::FORBIDDEN,
+                None,
+                "a wall display's link takes a reader token only (it must never be able to write); log in at /login with a designer token instead",
+                "/login",
+            );
+        }
+        None => {
+            let (failures, block) = peer.map_or((0, None), |ip| {
+                st.auth
+                    .throttle
+                    .failed(ip, crate::service::http::throttle::Kind::Login)
+            });
+            tracing::warn!(
+                address = ?peer,
+                failures,
+                blocked_s = block.map(|b| b.as_secs_f64()),
+                "kiosk link refused: unknown token"
+            );
+            return refused_page(
+                StatusCode::UNAUTHORIZED,
+                None,
+                "unknown token in the wall display's link",
+                "/login",
+            );
+        }
+    }
+    let opened = match st.auth.login(token).await {
+        Ok(o) => o,
+        Err(e) => return e.into_response(),
+    };
+    let Some((id, caller)) = opened else {
+        return refused_page(StatusCode::UNAUTHORIZED, None, "unknown token", "/login");
+    };
+    if let Some(ip) = peer {
+        st.auth.throttle.succeeded(ip);
+    }
+    tracing::info!(token = %caller.label, role = caller.role.name(), "kiosk session opened");
+    let mut r = crate::service::http::redirect::see_other(&next);
+    r.headers_mut().insert(
+        header::SET_COOKIE,
+        session_cookie(&id, SESSION_TTL.as_secs(), over_tls(&headers)),
+    );
+    // The link itself carries a token: not to be kept or passed on.
+    r.headers_mut().insert(
+        header::REFERRER_POLICY,
+        HeaderValue::from_static("no-referrer"),
     );
     r
 }

@@ -13,7 +13,7 @@ use crate::service::domain::ids::check_id;
 use crate::service::store::{
     AssessmentKind, AssessmentRecord, JobRecord, SelectionRecord, VersionSummary,
 };
-use crate::service::work::checks::{selected, Selected};
+use crate::service::work::checks::{selected, standing_on, stored_verdict_of, Selected, Standing};
 use crate::service::work::protection::{combined_word, summary_json};
 
 /// A verdict as the board shows it.
@@ -130,6 +130,56 @@ pub struct Row {
     pub own: Option<Cell>,
     /// The selected table on it.
     pub on_selected: Option<Cell>,
+    /// The warnings its post was answered with (the provenance's
+    /// `warnings`: wind change since the last version, release far from the
+    /// planned launch, balloon top below max q, wind gaps, …).
+    pub warnings: Vec<Warning>,
+}
+
+/// One warning of a balloon's post, as stored in its job's provenance.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Warning {
+    /// Its code (`wind_gap`, `balloon_top_below_max_q`,
+    /// `release_time_far_from_planned`, `wind_change_from_previous_version`, …).
+    pub code: String,
+    /// What and where.
+    pub message: String,
+}
+
+/// The warnings of a job's stored provenance (none when absent).
+pub fn warnings_of(provenance: &str) -> Vec<Warning> {
+    let p: Value = serde_json::from_str(provenance).unwrap_or(Value::Null);
+    p["warnings"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|w| Warning {
+            code: w["code"].as_str().unwrap_or("warning").to_string(),
+            message: w["message"]
+                .as_str()
+                .map(str::to_string)
+                .unwrap_or_else(|| w.to_string()),
+        })
+        .collect()
+}
+
+/// One version as the board's list shows it: where it stands on the
+/// newest balloon (what the selection guard decides).
+#[derive(Debug, Clone)]
+pub struct VersionLine {
+    /// The version.
+    pub version: i64,
+    /// The balloon it was designed on.
+    pub balloon_id: String,
+    /// `GO`, `NO-GO`, `PENDING` (GO as measured, the statistical check not
+    /// made yet), `NOT CHECKED`, `none` (no limits), or `—` with no balloon.
+    pub word: String,
+    /// The failed indicators (ids).
+    pub failed: Vec<String>,
+    /// Why, for a person (the guard's reason).
+    pub reason: String,
+    /// Selecting it needs the confirmation (the guard would answer 409).
+    pub needs_confirm: bool,
 }
 
 /// Everything the board shows.
@@ -149,6 +199,8 @@ pub struct BoardData {
     pub versions: Vec<VersionSummary>,
     /// What the verdict block says.
     pub now: Now,
+    /// Every version (newest first) and where it stands on the newest balloon.
+    pub lines: Vec<VersionLine>,
 }
 
 /// What the verdict block says about the newest balloon.
@@ -313,15 +365,65 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
             c.statistical = p.map(summary_json);
             c
         });
+        let warnings = warnings_of(&job.provenance);
         rows.push(Row {
             job,
             release_time,
             own,
             on_selected,
+            warnings,
         });
     }
     let now = now_of(sel.as_ref(), &rows);
+    let lines = versions
+        .iter()
+        .map(|v| {
+            let Some(newest) = rows.last() else {
+                return VersionLine {
+                    version: v.version,
+                    balloon_id: v.balloon_id.clone(),
+                    word: "—".into(),
+                    failed: Vec::new(),
+                    reason: "no balloon yet".into(),
+                    needs_confirm: false,
+                };
+            };
+            let (word, failed, reason, needs_confirm) =
+                match standing_on(v, &newest.job, &assessments, &protections) {
+                    Standing::NoBalloon => ("—".to_string(), Vec::new(), String::new(), false),
+                    Standing::Go { balloon_id } => {
+                        let p = protections
+                            .iter()
+                            .find(|p| p.version == v.version && p.balloon_id == balloon_id);
+                        let w = combined_word("GO", p, protection_on);
+                        let why = if w == "PENDING" {
+                            format!("GO on {balloon_id} as measured; statistical check pending")
+                        } else {
+                            format!("GO on {balloon_id}")
+                        };
+                        (w.to_string(), Vec::new(), why, false)
+                    }
+                    Standing::NotGo { failed, reason, .. } => {
+                        let w = match stored_verdict_of(v, &newest.job, &assessments) {
+                            None => "NOT CHECKED",
+                            Some((w, _)) if w == "GO" || w == "NO-GO" => "NO-GO",
+                            Some(_) => "none",
+                        };
+                        (w.to_string(), failed, reason, true)
+                    }
+                };
+            VersionLine {
+                version: v.version,
+                balloon_id: v.balloon_id.clone(),
+                word,
+                failed,
+                reason,
+                needs_confirm,
+            }
+        })
+        .collect();
     Ok(BoardData {
+        lines,
         now,
         launch: launch.to_string(),
         selected: sel,

@@ -172,6 +172,8 @@ fn open_routes() -> Routes {
         .get("/login", board::login_form)
         .post("/login", board::login)
         .post("/logout", board::logout)
+        // A wall display's link: a reader token opens a session.
+        .get("/kiosk", board::kiosk)
         // The pages' script: no secret in it, the same for everyone.
         .get("/static/board.js", board::board_js)
         .get("/static/ops.js", ops::ops_js)

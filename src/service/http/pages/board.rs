@@ -10,7 +10,7 @@ use crate::service::http::api::embed::data_uri;
 
 use super::{badge, layout};
 use crate::plot::svg::text_width;
-use crate::service::http::api::board_data::{BoardData, Cell, NowKind, Row};
+use crate::service::http::api::board_data::{BoardData, Cell, NowKind, Row, Warning};
 use crate::service::http::auth::Caller;
 
 /// Seconds between two polls of the board's live part.
@@ -28,7 +28,7 @@ pub const BOARD_JS: &str = r#"(function () {
   var url = location.pathname.replace(/\/$/, '') + '/live';
   var poll = 1000 * Number(live.getAttribute('data-poll-s') || 5);
   var staleAfter = 1000 * Number(live.getAttribute('data-stale-after-s') || 10);
-  var n = 0, lastOk = Date.now(), lastErr = '';
+  var n = 0, lastOk = Date.now(), lastErr = '', etag = '', lastHtml = null;
   function ago(ms) {
     var s = Math.max(0, Math.round(ms / 1000));
     return s < 120 ? s + ' s ago' : Math.round(s / 60) + ' min ago';
@@ -45,11 +45,13 @@ pub const BOARD_JS: &str = r#"(function () {
       var sp = a.querySelector('.ago');
       if (sp && !isNaN(t)) sp.textContent = ', ' + ago(Date.now() - t);
     }
+    var asOf = document.getElementById('as-of-time');
+    if (asOf) asOf.textContent = 'as of ' + clock(lastOk) + ' (the last answer from the service, ' + ago(Date.now() - lastOk) + ')';
     if (Date.now() - lastOk <= staleAfter) return;
     var reason = 'STALE: no answer from the service since ' + clock(lastOk) + ' (' +
       ago(Date.now() - lastOk) + (lastErr ? '; ' + lastErr : '') + '): the verdict below may be out of date';
     v.classList.add('STALE');
-    v.setAttribute('data-stale', 'true');
+    v.setAttribute('data-stale', 'connection');
     var w = v.querySelector('.word');
     if (w && w.textContent !== 'STALE') { w.setAttribute('data-was', w.textContent); w.textContent = 'STALE'; }
     var y = v.querySelector('.why');
@@ -57,23 +59,56 @@ pub const BOARD_JS: &str = r#"(function () {
     y.textContent = reason;
     document.getElementById('stale-note').hidden = false;
   }
+  // The live part: the verdict and the versions' list go to their places
+  // at the top, the rest into #live.
+  function swap(html) {
+    var t = document.createElement('template');
+    t.innerHTML = html;
+    ['verdict', 'versions'].forEach(function (id) {
+      var fresh = t.content.getElementById(id), old = document.getElementById(id);
+      if (fresh && old) old.replaceWith(fresh);
+      else if (fresh) fresh.remove();
+    });
+    live.replaceChildren(t.content);
+  }
+  function ok() {
+    n++;
+    lastOk = Date.now();
+    lastErr = '';
+    live.setAttribute('data-polls', String(n));
+    document.getElementById('stale-note').hidden = true;
+  }
   function refresh() {
-    fetch(url, {credentials: 'same-origin', cache: 'no-store'}).then(function (r) {
+    var h = etag ? {'If-None-Match': etag} : {};
+    fetch(url, {credentials: 'same-origin', cache: 'no-store', headers: h}).then(function (r) {
+      if (r.status === 304) return null;
       if (!r.ok) throw ('answer ' + r.status + (r.status === 401 ? ', signed out' : ''));
-      return r.text();
+      etag = r.headers.get('ETag') || '';
+      return r.text().then(function (t) { lastHtml = t; return t; });
     }).then(function (t) {
-      live.innerHTML = t;
-      n++;
-      lastOk = Date.now();
-      lastErr = '';
-      live.setAttribute('data-polls', String(n));
-      document.getElementById('stale-note').hidden = true;
+      if (t === null) {
+        // Unchanged: the service answered and the page is as it was; a
+        // STALE the page set itself goes (the last answer drawn again).
+        var v = document.getElementById('verdict');
+        if (v && v.getAttribute('data-stale') === 'connection' && lastHtml !== null) swap(lastHtml);
+        live.setAttribute('data-not-modified', String(Number(live.getAttribute('data-not-modified') || 0) + 1));
+      } else {
+        swap(t);
+      }
+      ok();
       tick();
     }).catch(function (e) {
       lastErr = typeof e === 'string' ? e : 'the service cannot be reached';
       tick();
     });
   }
+  // A version chosen in the list goes into the form.
+  document.addEventListener('click', function (e) {
+    var b = e.target.closest && e.target.closest('button.choose');
+    if (!b) return;
+    var i = document.getElementById('select-version');
+    if (i) { i.value = b.getAttribute('data-version'); i.focus(); }
+  });
   setInterval(refresh, poll);
   setInterval(tick, 1000);
   tick();
@@ -108,6 +143,9 @@ pub struct LiveExtras {
     pub winds: Option<Result<String, String>>,
     /// When the page was made (RFC 3339).
     pub now: String,
+    /// The newest balloon's greatest age before the verdict is STALE \[s\]
+    /// (the setting `board_max_balloon_age_min`; 0: no such rule).
+    pub max_balloon_age_s: f64,
 }
 
 fn cell(c: Option<&Cell>, what: &str) -> Markup {
@@ -303,14 +341,24 @@ pub fn q_alpha_svg(d: &BoardData) -> Markup {
                 circle class="peak" data-balloon=(r.job.balloon_id) data-value=(p) data-verdict=(c.verdict)
                     cx=(f1(xy[i].0)) cy=(f1(xy[i].1)) r="9"
                     data-version=(c.version)
-                    fill=(if c.stale { "#fff" } else if c.verdict == "GO" { "#0a7d20" } else { "#b00020" })
-                    stroke=(if c.verdict == "GO" { "#0a7d20" } else { "#b00020" }) stroke-width="3" {}
+                    fill=(if c.stale { "#fff" } else { point_colour(&c.verdict) })
+                    stroke=(point_colour(&c.verdict)) stroke-width="3" {}
                 text class="balloon-label" x=(f1(xy[i].0)) y=(f1(y0 + 28.0)) text-anchor="middle" { (r.job.balloon_id) }
                 text class="value-label" x=(f1(values[i].0)) y=(f1(values[i].1)) text-anchor=(values[i].2) font-weight="bold" {
                     (values[i].3)
                 }
             }
         }
+    }
+}
+
+/// A trend point's colour: GO green, PENDING blue (not a verdict yet),
+/// anything else red.
+fn point_colour(verdict: &str) -> &'static str {
+    match verdict {
+        "GO" => "#0a7d20",
+        "PENDING" => "#1f5fa8",
+        _ => "#b00020",
     }
 }
 
@@ -342,11 +390,70 @@ pub fn short_time(t: &str) -> String {
     }
 }
 
+/// The class and words of a verdict word: GO green, NO-GO red, PENDING
+/// (a check not finished) blue, anything else grey.
+fn verdict_class(word: &str) -> &'static str {
+    match word {
+        "GO" => "GO",
+        "NO-GO" => "NO-GO",
+        "PENDING" => "PENDING",
+        _ => "none",
+    }
+}
+
+/// Why the newest balloon is too old to stand for the launch's winds, when
+/// it is: its release more than `max_s` before `now` (both RFC 3339).
+pub fn balloon_too_old(release: &str, now: &str, max_s: f64) -> Option<String> {
+    if max_s <= 0.0 {
+        return None;
+    }
+    let r = crate::service::base::time::parse_rfc3339(release).ok()?;
+    let n = crate::service::base::time::parse_rfc3339(now).ok()?;
+    let age = (n - r).as_seconds_f64();
+    (age > max_s).then(|| {
+        format!(
+            "STALE: the newest balloon was released at {} ({}), more than the {} min of the setting board_max_balloon_age_min: post a newer balloon",
+            short_time(release),
+            age_words(age),
+            crate::engine::environment::measured::short_number(max_s / 60.0)
+        )
+    })
+}
+
+/// An age in whole minutes, hours and days, as a person says it.
+fn age_words(s: f64) -> String {
+    let m = (s / 60.0).floor() as i64;
+    match m {
+        m if m < 120 => format!("{m} min ago"),
+        m if m < 48 * 60 => format!("{} h {} min ago", m / 60, m % 60),
+        m => format!("{} days ago", m / (24 * 60)),
+    }
+}
+
+/// The newest balloon's warnings in the verdict block.
+fn verdict_warnings(w: &[Warning]) -> Markup {
+    html! {
+        @if !w.is_empty() {
+            ul class="warnings" id="verdict-warnings" data-count=(w.len()) {
+                @for w in w {
+                    li data-code=(w.code) { b { "warning " (w.code) ": " } (w.message) }
+                }
+            }
+        }
+    }
+}
+
 /// The verdict block: the table in force on the newest balloon, with
-/// when it was checked; never GO while nothing is selected.
-fn verdict(d: &BoardData) -> Markup {
+/// when it was checked at the top; never GO while nothing is selected;
+/// STALE (grey, with why) when the newest balloon is older than the
+/// setting; the newest balloon's warnings under it.
+fn verdict(d: &BoardData, x: &LiveExtras) -> Markup {
     let n = &d.now;
     let balloon = n.balloon.as_deref().unwrap_or("");
+    let newest = d.rows.last();
+    let too_old =
+        newest.and_then(|r| balloon_too_old(&r.release_time, &x.now, x.max_balloon_age_s));
+    let warnings = newest.map(|r| r.warnings.as_slice()).unwrap_or(&[]);
     let age = |c: &Cell| {
         html! {
             div class="age" data-checked-at=(c.at) {
@@ -355,34 +462,44 @@ fn verdict(d: &BoardData) -> Markup {
             }
         }
     };
-    match (n.kind, &n.cell) {
-        (NowKind::Checked, Some(c)) => html! {
-            section id="verdict" class=(if c.verdict == "GO" { "GO" } else { "NO-GO" })
-                data-verdict=(c.verdict) data-version=(c.version) data-balloon=(balloon) data-kind="checked" {
+    let (class, word, kind, body) = match (n.kind, &n.cell) {
+        (NowKind::Checked, Some(c)) => (
+            verdict_class(&c.verdict),
+            c.verdict.clone(),
+            "checked",
+            html! {
                 (age(c))
-                div class="word" { (c.verdict) }
+                (word_div(&c.verdict, too_old.is_some()))
                 div class="what" {
-                    "selected table v" (c.version) " on the newest balloon " (balloon)
-                    " — " (c.detail) " (" (c.source) ")"
+                    @if c.verdict == "PENDING" {
+                        "not a verdict yet: selected table v" (c.version) " on the newest balloon "
+                        (balloon) " — " (c.detail) " (" (c.source) ")"
+                    } @else {
+                        "selected table v" (c.version) " on the newest balloon " (balloon)
+                        " — " (c.detail) " (" (c.source) ")"
+                    }
                 }
-            }
-        },
-        (NowKind::Pending, _) => html! {
-            section id="verdict" class="none" data-verdict="pending"
-                data-version=[n.version] data-balloon=(balloon) data-kind="pending" {
-                div class="word" { "PENDING" }
+            },
+        ),
+        (NowKind::Pending, _) => (
+            "PENDING",
+            "PENDING".to_string(),
+            "pending",
+            html! {
+                (word_div("PENDING", too_old.is_some()))
                 div class="what" {
-                    "selected table v" (n.version.unwrap_or(0)) " is not checked on the newest balloon "
-                    (balloon) " yet"
+                    "not a verdict yet: selected table v" (n.version.unwrap_or(0))
+                    " is not checked on the newest balloon " (balloon) " yet"
                 }
-            }
-        },
-        (NowKind::NoTableSelected, cell) => html! {
-            section id="verdict" class="none" data-verdict="none"
-                data-version=[n.version] data-balloon=(balloon) data-kind="no-selection"
-                data-latest-verdict=[cell.as_ref().map(|c| c.verdict.as_str())] {
+            },
+        ),
+        (NowKind::NoTableSelected, cell) => (
+            "none",
+            "none".to_string(),
+            "no-selection",
+            html! {
                 @if let Some(c) = cell { (age(c)) }
-                div class="word" { "NO TABLE SELECTED" }
+                (word_div("NO TABLE SELECTED", too_old.is_some()))
                 div class="what" id="latest-would" {
                     @match cell {
                         Some(c) => {
@@ -395,14 +512,49 @@ fn verdict(d: &BoardData) -> Markup {
                         }
                     }
                 }
-            }
-        },
-        _ => html! {
-            section id="verdict" class="none" data-verdict="none" data-kind="nothing" {
+            },
+        ),
+        _ => (
+            "none",
+            "none".to_string(),
+            "nothing",
+            html! {
                 div class="word" { "NO VERDICT" }
                 div class="what" { "no balloon has been flown with a Chi Table yet" }
-            }
-        },
+            },
+        ),
+    };
+    let data_verdict = match kind {
+        "pending" => "pending".to_string(),
+        "checked" => word,
+        _ => "none".to_string(),
+    };
+    let latest = match (n.kind, &n.cell) {
+        (NowKind::NoTableSelected, Some(c)) => Some(c.verdict.as_str()),
+        _ => None,
+    };
+    html! {
+        section id="verdict" class=(if too_old.is_some() { "STALE" } else { class }) data-verdict=(data_verdict)
+            data-version=[n.version] data-balloon=(balloon) data-kind=(kind)
+            data-latest-verdict=[latest]
+            data-stale=[too_old.as_ref().map(|_| "balloon-age")]
+            data-newest-release=[newest.map(|r| r.release_time.as_str())] {
+            @if let Some(why) = &too_old { div class="why" { (why) } }
+            (body)
+            (verdict_warnings(warnings))
+        }
+    }
+}
+
+/// The verdict's big word; STALE in its place (the word kept in
+/// `data-was`) when the data are too old.
+fn word_div(word: &str, stale: bool) -> Markup {
+    html! {
+        @if stale {
+            div class="word" data-was=(word) { "STALE" }
+        } @else {
+            div class="word" { (word) }
+        }
     }
 }
 
@@ -441,16 +593,27 @@ fn selected(d: &BoardData) -> Markup {
                 }
                 _ => { p id="selected-version" data-version="" { "no Chi Table yet" } }
             }
+            @if let Some(s) = d.history.first().filter(|s| s.over_no_go.is_some()) {
+                p class="err" id="selected-over-no-go" {
+                    "v" (s.version) " was selected over a NO-GO: " (over_words(s.over_no_go.as_deref().unwrap_or("")))
+                }
+            }
             @if !d.history.is_empty() {
                 details {
                     summary { "selection log" }
                     table class="log" {
-                        tr { th { "#" } th { "version" } th { "by" } th { "at" } th { "SHA-256" } th { "note" } }
+                        tr { th { "#" } th { "version" } th { "by" } th { "at" } th { "SHA-256" } th { "note" } th { "guard" } }
                         @for s in &d.history {
-                            tr {
+                            tr class="log-entry" data-seq=(s.seq) data-over-no-go=(s.over_no_go.is_some()) {
                                 td { (s.seq) } td { "v" (s.version) }
                                 td { (s.selected_by) " (" (s.role) ")" } td { (s.created_at) }
                                 td class="sha" { (s.chi_table_sha256) } td { (s.note) }
+                                td {
+                                    @match &s.over_no_go {
+                                        Some(o) => { b class="err" { "confirmed over NO-GO" } " " (over_words(o)) }
+                                        None => { "GO when selected" }
+                                    }
+                                }
                             }
                         }
                     }
@@ -460,20 +623,99 @@ fn selected(d: &BoardData) -> Markup {
     }
 }
 
-/// The board's live part (swapped in by the script on every poll).
+/// What a selection was confirmed over (its stored `over_no_go` JSON), in words.
+fn over_words(o: &str) -> String {
+    let v: serde_json::Value = serde_json::from_str(o).unwrap_or(serde_json::Value::Null);
+    let failed: Vec<&str> = v["failed"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|f| f.as_str())
+        .map(crate::service::http::api::board_data::indicator_name)
+        .collect();
+    let mut s = format!("on balloon {}", v["balloon_id"].as_str().unwrap_or("?"));
+    if !failed.is_empty() {
+        s.push_str(&format!(", over the limit on {}", failed.join(", ")));
+    } else if let Some(r) = v["reason"].as_str() {
+        s.push_str(&format!(" ({r})"));
+    }
+    s
+}
+
+/// One balloon's warnings in its row.
+fn row_warnings(w: &[Warning]) -> Markup {
+    html! {
+        td class="warnings" data-cell="warnings" data-count=(w.len()) {
+            @if w.is_empty() { span class="muted" { "none" } }
+            @for w in w {
+                div class="warning" data-code=(w.code) { b { (w.code) } ": " (w.message) }
+            }
+        }
+    }
+}
+
+/// The versions and where each stands on the newest balloon (polled).
+fn versions_list(d: &BoardData) -> Markup {
+    let newest = d
+        .rows
+        .last()
+        .map(|r| r.job.balloon_id.as_str())
+        .unwrap_or("—");
+    let in_force = d.selected.as_ref().map(|s| s.version);
+    html! {
+        section id="versions" {
+            @if d.lines.is_empty() {
+                p class="muted" { "no Chi Table yet" }
+            } @else {
+                table {
+                    tr { th { "version" } th { "designed on" } th { "on the newest balloon " (newest) } th {} }
+                    @for l in &d.lines {
+                        tr class="version" data-version=(l.version) data-verdict=(l.word)
+                            data-needs-confirm=(l.needs_confirm) data-in-force=(in_force == Some(l.version)) {
+                            td { b { "v" (l.version) } @if in_force == Some(l.version) { " (in force)" } }
+                            td { (l.balloon_id) }
+                            td {
+                                (badge(&l.word)) " "
+                                @if !l.failed.is_empty() {
+                                    "over the limit on "
+                                    (l.failed.iter().map(|f| crate::service::http::api::board_data::indicator_name(f)).collect::<Vec<_>>().join(", "))
+                                } @else {
+                                    span class="muted" { (l.reason) }
+                                }
+                            }
+                            td { button type="button" class="choose" data-version=(l.version) { "choose" } }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The board's live part (swapped in by the script on every poll): the
+/// verdict and the versions' list (moved to the top by the script), then
+/// the rest.
 pub fn live(d: &BoardData, x: &LiveExtras) -> Markup {
+    html! {
+        (verdict(d, x))
+        (versions_list(d))
+        (live_rest(d, x))
+    }
+}
+
+/// The live part below the verdict and the form.
+fn live_rest(d: &BoardData, x: &LiveExtras) -> Markup {
     let sel_label = d
         .selected
         .as_ref()
         .map(|s| format!("selected table (v{}) on it", s.version))
         .unwrap_or_else(|| "selected table on it".into());
     html! {
-        (verdict(d))
         (selected(d))
         section id="timeline" {
             h2 { "Balloons" }
             table {
-                tr { th { "balloon" } th { "released" } th { "design job" } th { (sel_label) } th { "its own design" } }
+                tr { th { "balloon" } th { "released" } th { "design job" } th { (sel_label) } th { "its own design" } th { "warnings" } }
                 @for r in d.rows.iter().rev() {
                     tr class="balloon" data-balloon=(r.job.balloon_id) {
                         td { b { (r.job.balloon_id) } }
@@ -481,6 +723,7 @@ pub fn live(d: &BoardData, x: &LiveExtras) -> Markup {
                         td { (r.job.state.as_str()) }
                         (cell(r.on_selected.as_ref(), "selected"))
                         (cell(r.own.as_ref(), "own"))
+                        (row_warnings(&r.warnings))
                     }
                 }
             }
@@ -515,37 +758,94 @@ pub fn live(d: &BoardData, x: &LiveExtras) -> Markup {
                 }
             }
         }
-        p class="muted" id="as-of" { "as of " (x.now) " · versions: " (d.versions.len()) }
+        p class="muted" id="as-of" { span id="as-of-time" {} " · versions: " (d.versions.len()) }
     }
 }
 
-/// The designer's selection form, or the reader's note.
+/// The designer's selection form, pre-filled with the version in force
+/// (not the newest), or the reader's note; beside it the versions with
+/// where each stands on the newest balloon.
 fn select_form(d: &BoardData, caller: &Caller) -> Markup {
+    let list = versions_list(d);
     if caller.role < crate::service::http::auth::Role::Designer {
         return html! {
             section id="select" {
+                h2 { "Versions on the newest balloon" }
+                (list)
                 p class="muted" id="reader-note" { "Selecting the table that will fly needs a designer token." }
             }
         };
     }
-    let newest = d.versions.first().map(|v| v.version).unwrap_or(1);
+    let in_force = d
+        .selected
+        .as_ref()
+        .map(|s| s.version)
+        .or_else(|| d.versions.first().map(|v| v.version))
+        .unwrap_or(1);
     html! {
         section id="select" {
             h2 { "Select the table that will fly" }
             form id="select-form" method="post" action={ "/launches/" (d.launch) "/selection" } {
                 input type="hidden" name="csrf" value=(caller.csrf.as_deref().unwrap_or(""));
-                label { "version " input id="select-version" name="version" type="number" min="1" value=(newest) required; }
+                label { "version " input id="select-version" name="version" type="number" min="1" value=(in_force) required; }
                 " "
                 label { "note " input id="select-note" name="note" size="40" maxlength="2000"; }
                 " "
                 button id="select-button" { "Select" }
             }
+            p class="muted" { "A version not GO on the newest balloon asks for a confirmation and a note." }
+            (list)
         }
     }
 }
 
-/// The whole board.
-pub fn page(d: &BoardData, caller: &Caller, live_part: Markup) -> Markup {
+/// The confirmation step of a selection the guard refused (409): names
+/// the failed indicators and asks for a note; its form posts the same
+/// version with `confirm = no-go`.
+pub fn confirm_page(
+    caller: &Caller,
+    launch: &str,
+    version: i64,
+    message: &str,
+    failed: &[String],
+    note: &str,
+) -> Markup {
+    let names: Vec<&str> = failed
+        .iter()
+        .map(|f| crate::service::http::api::board_data::indicator_name(f))
+        .collect();
+    layout(
+        &format!("{launch} — confirm a selection over NO-GO"),
+        Some(caller),
+        html! {
+            section id="confirm" data-version=(version) {
+                div id="confirm-word" class="badge NO-GO" { "NOT GO" }
+                p id="confirm-reason" class="err" { (message) }
+                @if !names.is_empty() {
+                    p { "Over the limit: " }
+                    ul id="confirm-failed" {
+                        @for (id, name) in failed.iter().zip(&names) { li data-indicator=(id) { (name) } }
+                    }
+                }
+                form id="confirm-form" method="post" action={ "/launches/" (launch) "/selection" } {
+                    input type="hidden" name="csrf" value=(caller.csrf.as_deref().unwrap_or(""));
+                    input type="hidden" name="version" value=(version);
+                    input type="hidden" name="confirm" value="no-go";
+                    label { "why it flies anyway (required) "
+                        input id="confirm-note" name="note" size="50" maxlength="2000" required value=(note);
+                    }
+                    " "
+                    button id="confirm-button" { "Select v" (version) " over the NO-GO" }
+                }
+                p { a id="confirm-cancel" href={ "/launches/" (launch) } { "cancel: back to the board" } }
+            }
+        },
+    )
+}
+
+/// The whole board: the verdict at the top, then the selection form (or
+/// the reader's note) with the versions, then the rest of the live part.
+pub fn page(d: &BoardData, caller: &Caller, x: &LiveExtras) -> Markup {
     let l = &d.launch;
     layout(
         &format!("{l} — launch-day board"),
@@ -555,8 +855,9 @@ pub fn page(d: &BoardData, caller: &Caller, live_part: Markup) -> Markup {
                 a href="/" { "all launches" } " · "
                 a href={ "/v1/launches/" (l) "/chi-tables/selected?format=csv" } { "selected table CSV" }
             }
-            div id="live" data-poll-s=(POLL_S) data-stale-after-s=(STALE_AFTER_S) { (live_part) }
+            (verdict(d, x))
             (select_form(d, caller))
+            div id="live" data-poll-s=(POLL_S) data-stale-after-s=(STALE_AFTER_S) { (live_rest(d, x)) }
             p id="stale-note" class="err" hidden {
                 "the board could not be updated (signed out, or the service is down): reload"
             }

@@ -26,13 +26,15 @@ th,td{border:1px solid #bbb;padding:.3em .6em;text-align:left}th{background:#e8e
 code,.sha{font-family:monospace;font-size:.8em;word-break:break-all}\
 .sha-head{font-family:monospace;font-size:1.6em;letter-spacing:.08em}\
 .badge{display:inline-block;padding:.05em .45em;border-radius:.2em;font-weight:bold;color:#fff}\
-.GO{background:#0a7d20}.NO-GO{background:#b00020}.none,.unknown{background:#666}\
+.GO{background:#0a7d20}.NO-GO{background:#b00020}.PENDING{background:#1f5fa8}.none,.unknown{background:#666}\
 .stale{opacity:.55}\
 #verdict{padding:.4em .6em;border-radius:.3em;color:#fff;margin:.4em 0}\
 #verdict.STALE{background:#777}\
 #verdict .word{font-size:4.5em;font-weight:900;line-height:1.05;letter-spacing:.03em}\
 #verdict .what{font-size:1.05em}#verdict .age{font-size:1.05em;font-weight:bold}\
 #verdict .why{font-size:1.05em;font-weight:bold}\
+#verdict .warnings{margin:.3em 0 0;padding:.3em .3em .3em 1.4em;background:#fff3cd;color:#5c4400;border-radius:.2em}\
+td.warnings{background:#fff8e1;font-size:.8em}.warning{margin:.1em 0}\
 header{display:flex;justify-content:space-between;align-items:center;gap:1em;flex-wrap:wrap}\
 form.inline{display:inline}button,input{font-size:1em;padding:.2em .5em}\
 .wide{overflow-x:auto}.wide img{max-width:none}.muted{color:#555}.err{color:#b00020;font-weight:bold}img{max-width:100%;border:1px solid #ccc;background:#fff}";
@@ -40,7 +42,7 @@ form.inline{display:inline}button,input{font-size:1em;padding:.2em .5em}\
 /// A verdict word as a coloured badge.
 pub fn badge(verdict: &str) -> Markup {
     let class = match verdict {
-        "GO" | "NO-GO" | "none" => verdict,
+        "GO" | "NO-GO" | "PENDING" | "none" => verdict,
         _ => "unknown",
     };
     html! { span class={ "badge " (class) } data-verdict=(verdict) { (verdict) } }

@@ -6,15 +6,30 @@ use maud::{html, Markup};
 use super::badge;
 use crate::service::http::api::board_data::{BoardData, NowKind};
 
+/// The warnings of the launch's balloons: how many on the newest, how
+/// many in all (each balloon's are on its board row).
+fn warnings_count(d: &BoardData) -> Markup {
+    let newest = d.rows.last().map_or(0, |r| r.warnings.len());
+    let all: usize = d.rows.iter().map(|r| r.warnings.len()).sum();
+    html! {
+        td class="warnings-count" data-newest=(newest) data-all=(all) {
+            @if all == 0 { "none" } @else {
+                b { (newest) } " on the newest balloon"
+                @if all > newest { ", " (all) " in all" }
+            }
+        }
+    }
+}
+
 /// The overview table of `boards` (one per launch, in listing order).
 pub fn overview(boards: &[BoardData]) -> Markup {
     html! {
         section id="boards" {
             h2 { "Launch-day boards" }
             table {
-                tr { th { "launch" } th { "verdict now" } th { "selected table" } th { "newest balloon" } }
+                tr { th { "launch" } th { "verdict now" } th { "selected table" } th { "newest balloon" } th { "warnings" } }
                 @if boards.is_empty() {
-                    tr { td colspan="4" { "no launches yet" } }
+                    tr { td colspan="5" { "no launches yet" } }
                 }
                 @for d in boards {
                     tr class="launch" data-launch=(d.launch) {
@@ -44,6 +59,7 @@ pub fn overview(boards: &[BoardData]) -> Markup {
                         td {
                             (d.now.balloon.as_deref().unwrap_or("—"))
                         }
+                        (warnings_count(d))
                     }
                 }
             }

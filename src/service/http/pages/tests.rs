@@ -11,7 +11,9 @@ use super::board::{live, page, LiveExtras};
 use super::login::login;
 use super::overview::overview;
 use super::refused;
-use crate::service::http::api::board_data::{BoardData, Cell, Now, NowKind, Row};
+use crate::service::http::api::board_data::{
+    BoardData, Cell, Now, NowKind, Row, VersionLine, Warning,
+};
 use crate::service::http::auth::{Caller, Role};
 use crate::service::store::{JobRecord, JobState, SelectionRecord, VersionSummary};
 use crate::service::work::checks::Selected;
@@ -84,15 +86,31 @@ fn board() -> BoardData {
                 release_time: XSS.into(),
                 own: Some(cell(1)),
                 on_selected: Some(cell(1)),
+                warnings: vec![Warning {
+                    code: format!("wind_gap{XSS}"),
+                    message: format!("gap {XSS}"),
+                }],
             },
             Row {
                 job: job(format!("B2{XSS}"), JobState::Running),
                 release_time: XSS.into(),
                 own: None,
                 on_selected: Some(cell(1)),
+                warnings: vec![Warning {
+                    code: "release_time_far_from_planned".into(),
+                    message: format!("far {XSS}"),
+                }],
             },
         ],
         versions: vec![version],
+        lines: vec![VersionLine {
+            version: 1,
+            balloon_id: format!("B1{XSS}"),
+            word: "NO-GO".into(),
+            failed: vec![format!("q_alpha_total_pa_deg{XSS}")],
+            reason: format!("reason {XSS}"),
+            needs_confirm: true,
+        }],
         now: Now {
             kind: NowKind::Checked,
             balloon: Some(format!("B2{XSS}")),
@@ -148,13 +166,24 @@ fn every_page_escapes_every_value() {
         }],
         winds: Some(Err(XSS.into())),
         now: XSS.into(),
+        max_balloon_age_s: 0.0,
     };
     let live_part = live(&d, &extras).into_string();
     // Launch (in the form's action), balloons (rows, trend, verdict),
     // notes, labels, roles, times, details, sources, the job lines.
     assert_escaped(&live_part, "the board's live part", 20);
-    let whole = page(&d, &c, live(&d, &extras)).into_string();
+    let whole = page(&d, &c, &extras).into_string();
     assert_escaped(&whole, "the board", 24);
+    let confirm = super::board::confirm_page(
+        &c,
+        &d.launch,
+        1,
+        XSS,
+        &[XSS.to_string()],
+        &format!("note {XSS}"),
+    )
+    .into_string();
+    assert_escaped(&confirm, "the confirmation step", 4);
     // The only script is the board's own, from this service.
     assert_eq!(whole.matches("<script").count(), 1, "{whole}");
     assert!(whole.contains("<script src=\"/static/board.js\"></script>"));
@@ -338,6 +367,7 @@ fn with_nothing_selected_the_verdict_is_never_go() {
             jobs: vec![],
             winds: None,
             now: String::new(),
+            max_balloon_age_s: 0.0,
         },
     )
     .into_string();
@@ -353,5 +383,121 @@ fn with_nothing_selected_the_verdict_is_never_go() {
     assert!(
         ov.contains("NO TABLE SELECTED") && !ov.contains("data-verdict=\"GO\""),
         "{ov}"
+    );
+}
+
+fn plain_extras(now: &str, max_age_s: f64) -> LiveExtras {
+    LiveExtras {
+        jobs: vec![],
+        winds: None,
+        now: now.into(),
+        max_balloon_age_s: max_age_s,
+    }
+}
+
+fn verdict_of(html: &str) -> &str {
+    let v = &html[html.find("id=\"verdict\"").unwrap()..];
+    &v[..v.find("</section>").unwrap()]
+}
+
+/// PENDING (a check not finished) has its own class and words, never the
+/// NO-GO red: both the selected table not checked yet and the statistical
+/// check pending on a deterministic GO.
+#[test]
+fn pending_is_neither_go_nor_no_go() {
+    let mut d = board();
+    let mut c = cell(1);
+    c.verdict = "PENDING".into();
+    d.now = Now {
+        kind: NowKind::Checked,
+        balloon: Some("B-1".into()),
+        version: Some(1),
+        cell: Some(c),
+    };
+    let html = live(&d, &plain_extras("", 0.0)).into_string();
+    let v = verdict_of(&html);
+    assert!(v.starts_with("id=\"verdict\" class=\"PENDING\""), "{v}");
+    assert!(v.contains("not a verdict yet"), "{v}");
+    d.now.kind = NowKind::Pending;
+    d.now.cell = None;
+    let html = live(&d, &plain_extras("", 0.0)).into_string();
+    let v = verdict_of(&html);
+    assert!(
+        v.starts_with("id=\"verdict\" class=\"PENDING\" data-verdict=\"pending\""),
+        "{v}"
+    );
+    assert!(
+        v.contains(">PENDING<") && v.contains("not a verdict yet"),
+        "{v}"
+    );
+    // Its colour is not NO-GO's.
+    let style = super::STYLE;
+    let rule = |class: &str| {
+        let at = style.find(&format!(".{class}{{background:")).unwrap();
+        style[at..]
+            .split('}')
+            .next()
+            .unwrap()
+            .split(':')
+            .nth(1)
+            .unwrap()
+            .to_string()
+    };
+    assert_ne!(rule("PENDING"), rule("NO-GO"));
+    assert_ne!(rule("PENDING"), rule("GO"));
+}
+
+/// The newest balloon older than the setting: STALE, grey, naming the
+/// balloon's release, the age and the setting; younger, or the rule off:
+/// the verdict as it is.
+#[test]
+fn an_old_newest_balloon_makes_the_verdict_stale() {
+    let mut d = board();
+    d.rows[1].release_time = "2026-12-24T08:00:00Z".into();
+    let at = |now: &str, max_s: f64| live(&d, &plain_extras(now, max_s)).into_string();
+    let html = at("2026-12-24T12:30:00.000000Z", 4.0 * 3600.0);
+    let v = verdict_of(&html);
+    assert!(v.starts_with("id=\"verdict\" class=\"STALE\""), "{v}");
+    assert!(v.contains("data-stale=\"balloon-age\""), "{v}");
+    assert!(
+        v.contains("released at 2026-12-24 08:00:00Z (4 h 30 min ago)"),
+        "{v}"
+    );
+    assert!(
+        v.contains("the 240 min of the setting board_max_balloon_age_min"),
+        "{v}"
+    );
+    assert!(
+        v.contains("class=\"word\" data-was=\"NO-GO\">STALE<"),
+        "{v}"
+    );
+    // 3 h 59 min: not stale; the rule off: not stale.
+    for (now, max_s) in [
+        ("2026-12-24T11:59:00.000000Z", 4.0 * 3600.0),
+        ("2026-12-30T00:00:00.000000Z", 0.0),
+    ] {
+        let html = at(now, max_s);
+        let v = verdict_of(&html);
+        assert!(
+            v.starts_with("id=\"verdict\" class=\"NO-GO\""),
+            "{now}: {v}"
+        );
+        assert!(!v.contains("data-stale"), "{v}");
+    }
+    // The newest balloon's warnings are in the verdict; every balloon's on its row.
+    let html = at("2026-12-24T09:00:00.000000Z", 0.0);
+    let v = verdict_of(&html);
+    assert!(
+        v.contains("id=\"verdict-warnings\" data-count=\"1\""),
+        "{v}"
+    );
+    assert!(
+        v.contains("data-code=\"release_time_far_from_planned\""),
+        "{v}"
+    );
+    assert_eq!(
+        html.matches("data-cell=\"warnings\" data-count=\"1\"")
+            .count(),
+        2
     );
 }
