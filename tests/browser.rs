@@ -582,6 +582,9 @@ fn log_in(page: &mut Cdp, base: &str, path: &str, token: &str) {
 async fn board(bin: PathBuf) {
     let app = TestApp::spawn_with(Options {
         tokens: true,
+        // No time to the launch: every statistical draw is the balloon as
+        // measured, so a table GO as measured is GO (not NO-GO by chance).
+        tweak: Some(|s| s.protection_default_hours = 0.0),
         ..Options::default()
     })
     .await;
@@ -751,9 +754,11 @@ async fn board(bin: PathBuf) {
         // v2 on the newest balloon is its own design: GO. The earlier
         // balloon is flown with v2 in the background; wait for its cell
         // (the board's polling brings it).
-        assert_eq!(
-            page.eval("document.querySelector('#verdict .word').textContent"),
-            json!("GO")
+        // GO once the statistical check of v2 on B-1130 is stored (PENDING,
+        // in blue, until then).
+        page.wait_for(
+            "document.querySelector('#verdict .word').textContent === 'GO'",
+            Duration::from_secs(60),
         );
         page.wait_for(
             "document.querySelector('tr.balloon[data-balloon=\"B-0900\"] [data-cell=selected]').dataset.version === '2'",

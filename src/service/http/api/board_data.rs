@@ -11,7 +11,7 @@ use super::{require_launch, AppState};
 use crate::service::domain::error::AppError;
 use crate::service::domain::ids::check_id;
 use crate::service::store::{
-    AssessmentKind, AssessmentRecord, JobRecord, SelectionRecord, VersionSummary,
+    AssessmentKind, AssessmentRecord, JobRecord, ProtectionRecord, SelectionRecord, VersionSummary,
 };
 use crate::service::work::checks::{selected, standing_on, stored_verdict_of, Selected, Standing};
 use crate::service::work::protection::{combined_word, summary_json};
@@ -180,6 +180,8 @@ pub struct VersionLine {
     pub reason: String,
     /// Selecting it needs the confirmation (the guard would answer 409).
     pub needs_confirm: bool,
+    /// GO as measured, NO-GO by the statistical check (`failed` are its).
+    pub statistical: bool,
 }
 
 /// Everything the board shows.
@@ -272,6 +274,36 @@ fn now_of(sel: Option<&Selected>, rows: &[Row]) -> Now {
     }
 }
 
+/// Combine a deterministic verdict `c` with the statistical check `p` of
+/// the same table on the same balloon (`work::protection::combined_word`):
+/// GO only when both are; PENDING while the statistical one is missing.
+/// A check of another table (`stale`) is left as it is.
+fn combine(c: &mut Cell, p: Option<&ProtectionRecord>, on: bool) {
+    c.deterministic = c.verdict.clone();
+    if !c.stale {
+        let word = combined_word(&c.deterministic, p, on);
+        if word != c.verdict {
+            c.detail = match (word, p) {
+                ("PENDING", _) => format!("{}; statistical check pending", c.detail),
+                (_, Some(p)) => format!(
+                    "GO as measured, NO-GO statistically: {}",
+                    summary_json(p)["failed"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .filter_map(Value::as_str)
+                        .map(indicator_name)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                _ => std::mem::take(&mut c.detail),
+            };
+            c.verdict = word.to_string();
+        }
+    }
+    c.statistical = p.map(summary_json);
+}
+
 /// Gather the board of a launch (404 for an unknown launch).
 pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppError> {
     check_id("launch", launch)?;
@@ -340,29 +372,7 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
             let p = protections
                 .iter()
                 .find(|p| p.version == c.version && p.balloon_id == job.balloon_id);
-            c.deterministic = c.verdict.clone();
-            if !c.stale {
-                let word = combined_word(&c.deterministic, p, protection_on);
-                if word != c.verdict {
-                    c.detail = match (word, p) {
-                        ("PENDING", _) => format!("{}; statistical check pending", c.detail),
-                        (_, Some(p)) => format!(
-                            "GO as measured, NO-GO statistically: {}",
-                            summary_json(p)["failed"]
-                                .as_array()
-                                .into_iter()
-                                .flatten()
-                                .filter_map(Value::as_str)
-                                .map(indicator_name)
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ),
-                        _ => c.detail,
-                    };
-                    c.verdict = word.to_string();
-                }
-            }
-            c.statistical = p.map(summary_json);
+            combine(&mut c, p, protection_on);
             c
         });
         let warnings = warnings_of(&job.provenance);
@@ -374,7 +384,19 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
             warnings,
         });
     }
-    let now = now_of(sel.as_ref(), &rows);
+    let mut now = now_of(sel.as_ref(), &rows);
+    // A fly-back standing in for the check (the selected table on its own
+    // design balloon, or what the latest would give) is combined with the
+    // statistical check too: never GO while that is NO-GO or pending.
+    if let (Some(c), Some(newest)) = (now.cell.as_mut(), rows.last()) {
+        if c.deterministic.is_empty() {
+            let p = protections
+                .iter()
+                .find(|p| p.version == c.version && p.balloon_id == newest.job.balloon_id);
+            combine(c, p, protection_on);
+        }
+    }
+
     let lines = versions
         .iter()
         .map(|v| {
@@ -386,8 +408,11 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
                     failed: Vec::new(),
                     reason: "no balloon yet".into(),
                     needs_confirm: false,
+                    statistical: false,
                 };
             };
+            let measured = stored_verdict_of(v, &newest.job, &assessments);
+            let statistical = measured.as_ref().is_some_and(|(w, _)| w == "GO");
             let (word, failed, reason, needs_confirm) =
                 match standing_on(v, &newest.job, &assessments, &protections) {
                     Standing::NoBalloon => ("—".to_string(), Vec::new(), String::new(), false),
@@ -404,7 +429,7 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
                         (w.to_string(), Vec::new(), why, false)
                     }
                     Standing::NotGo { failed, reason, .. } => {
-                        let w = match stored_verdict_of(v, &newest.job, &assessments) {
+                        let w = match &measured {
                             None => "NOT CHECKED",
                             Some((w, _)) if w == "GO" || w == "NO-GO" => "NO-GO",
                             Some(_) => "none",
@@ -413,6 +438,7 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
                     }
                 };
             VersionLine {
+                statistical: statistical && word == "NO-GO",
                 version: v.version,
                 balloon_id: v.balloon_id.clone(),
                 word,

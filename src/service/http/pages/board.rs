@@ -70,7 +70,14 @@ pub const BOARD_JS: &str = r#"(function () {
       else if (fresh) fresh.remove();
     });
     live.replaceChildren(t.content);
+    // The form follows the version in force until someone types in it.
+    var i = document.getElementById('select-version'), vs = document.getElementById('versions');
+    if (i && vs && !i.hasAttribute('data-touched') && document.activeElement !== i && vs.getAttribute('data-in-force'))
+      i.value = vs.getAttribute('data-in-force');
   }
+  document.addEventListener('input', function (e) {
+    if (e.target && e.target.id === 'select-version') e.target.setAttribute('data-touched', 'true');
+  });
   function ok() {
     n++;
     lastOk = Date.now();
@@ -107,7 +114,7 @@ pub const BOARD_JS: &str = r#"(function () {
     var b = e.target.closest && e.target.closest('button.choose');
     if (!b) return;
     var i = document.getElementById('select-version');
-    if (i) { i.value = b.getAttribute('data-version'); i.focus(); }
+    if (i) { i.value = b.getAttribute('data-version'); i.setAttribute('data-touched', 'true'); i.focus(); }
   });
   setInterval(refresh, poll);
   setInterval(tick, 1000);
@@ -663,7 +670,7 @@ fn versions_list(d: &BoardData) -> Markup {
         .unwrap_or("—");
     let in_force = d.selected.as_ref().map(|s| s.version);
     html! {
-        section id="versions" {
+        section id="versions" data-in-force=[in_force] {
             @if d.lines.is_empty() {
                 p class="muted" { "no Chi Table yet" }
             } @else {
@@ -677,6 +684,7 @@ fn versions_list(d: &BoardData) -> Markup {
                             td {
                                 (badge(&l.word)) " "
                                 @if !l.failed.is_empty() {
+                                    @if l.statistical { "GO as measured; statistically " }
                                     "over the limit on "
                                     (l.failed.iter().map(|f| crate::service::http::api::board_data::indicator_name(f)).collect::<Vec<_>>().join(", "))
                                 } @else {
@@ -820,7 +828,9 @@ pub fn confirm_page(
         html! {
             section id="confirm" data-version=(version) {
                 div id="confirm-word" class="badge NO-GO" { "NOT GO" }
-                p id="confirm-reason" class="err" { (message) }
+                p id="confirm-reason" class="err" {
+                    (message.split("; to select it anyway").next().unwrap_or(message))
+                }
                 @if !names.is_empty() {
                     p { "Over the limit: " }
                     ul id="confirm-failed" {

@@ -110,6 +110,7 @@ fn board() -> BoardData {
             failed: vec![format!("q_alpha_total_pa_deg{XSS}")],
             reason: format!("reason {XSS}"),
             needs_confirm: true,
+            statistical: false,
         }],
         now: Now {
             kind: NowKind::Checked,
