@@ -649,8 +649,11 @@ mod tests {
         .unwrap();
         assert_eq!((s.max_connections, s.connection_reserve), (64, 4), "{s:?}");
         let off = Settings::load(None, env(&[("CHANGO_BOARD_MAX_BALLOON_AGE_MIN", "0")])).unwrap();
-        assert_eq!(off.board_max_balloon_age_min, 0.0, "0 switches it off");
-        assert_eq!(Settings::default().board_max_balloon_age_min, 240.0);
+        assert!(
+            off.board_max_balloon_age_min.abs() < 1e-12,
+            "0 switches it off"
+        );
+        assert!((Settings::default().board_max_balloon_age_min - 240.0).abs() < 1e-12);
         assert!((s.header_read_timeout_s - 2.5).abs() < 1e-12);
         assert!((s.idle_timeout_s - 30.0).abs() < 1e-12);
         let dir = tempfile::tempdir().unwrap();
