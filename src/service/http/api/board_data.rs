@@ -11,9 +11,9 @@ use super::{require_launch, AppState};
 use crate::service::domain::error::AppError;
 use crate::service::domain::ids::check_id;
 use crate::service::store::{
-    AssessmentKind, AssessmentRecord, JobRecord, SelectionRecord, VersionSummary,
+    AssessmentKind, AssessmentRecord, JobRecord, ProtectionRecord, SelectionRecord, VersionSummary,
 };
-use crate::service::work::checks::{selected, Selected};
+use crate::service::work::checks::{selected, standing_on, stored_verdict_of, Selected, Standing};
 use crate::service::work::protection::{combined_word, summary_json};
 
 /// A verdict as the board shows it.
@@ -130,6 +130,58 @@ pub struct Row {
     pub own: Option<Cell>,
     /// The selected table on it.
     pub on_selected: Option<Cell>,
+    /// The warnings its post was answered with (the provenance's
+    /// `warnings`: wind change since the last version, release far from the
+    /// planned launch, balloon top below max q, wind gaps, …).
+    pub warnings: Vec<Warning>,
+}
+
+/// One warning of a balloon's post, as stored in its job's provenance.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Warning {
+    /// Its code (`wind_gap`, `balloon_top_below_max_q`,
+    /// `release_time_far_from_planned`, `wind_change_from_previous_version`, …).
+    pub code: String,
+    /// What and where.
+    pub message: String,
+}
+
+/// The warnings of a job's stored provenance (none when absent).
+pub fn warnings_of(provenance: &str) -> Vec<Warning> {
+    let p: Value = serde_json::from_str(provenance).unwrap_or(Value::Null);
+    p["warnings"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|w| Warning {
+            code: w["code"].as_str().unwrap_or("warning").to_string(),
+            message: w["message"]
+                .as_str()
+                .map(str::to_string)
+                .unwrap_or_else(|| w.to_string()),
+        })
+        .collect()
+}
+
+/// One version as the board's list shows it: where it stands on the
+/// newest balloon (what the selection guard decides).
+#[derive(Debug, Clone)]
+pub struct VersionLine {
+    /// The version.
+    pub version: i64,
+    /// The balloon it was designed on.
+    pub balloon_id: String,
+    /// `GO`, `NO-GO`, `PENDING` (GO as measured, the statistical check not
+    /// made yet), `NOT CHECKED`, `none` (no limits), or `—` with no balloon.
+    pub word: String,
+    /// The failed indicators (ids).
+    pub failed: Vec<String>,
+    /// Why, for a person (the guard's reason).
+    pub reason: String,
+    /// Selecting it needs the confirmation (the guard would answer 409).
+    pub needs_confirm: bool,
+    /// GO as measured, NO-GO by the statistical check (`failed` are its).
+    pub statistical: bool,
 }
 
 /// Everything the board shows.
@@ -149,6 +201,8 @@ pub struct BoardData {
     pub versions: Vec<VersionSummary>,
     /// What the verdict block says.
     pub now: Now,
+    /// Every version (newest first) and where it stands on the newest balloon.
+    pub lines: Vec<VersionLine>,
 }
 
 /// What the verdict block says about the newest balloon.
@@ -220,6 +274,36 @@ fn now_of(sel: Option<&Selected>, rows: &[Row]) -> Now {
     }
 }
 
+/// Combine a deterministic verdict `c` with the statistical check `p` of
+/// the same table on the same balloon (`work::protection::combined_word`):
+/// GO only when both are; PENDING while the statistical one is missing.
+/// A check of another table (`stale`) is left as it is.
+fn combine(c: &mut Cell, p: Option<&ProtectionRecord>, on: bool) {
+    c.deterministic = c.verdict.clone();
+    if !c.stale {
+        let word = combined_word(&c.deterministic, p, on);
+        if word != c.verdict {
+            c.detail = match (word, p) {
+                ("PENDING", _) => format!("{}; statistical check pending", c.detail),
+                (_, Some(p)) => format!(
+                    "GO as measured, NO-GO statistically: {}",
+                    summary_json(p)["failed"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .filter_map(Value::as_str)
+                        .map(indicator_name)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                _ => std::mem::take(&mut c.detail),
+            };
+            c.verdict = word.to_string();
+        }
+    }
+    c.statistical = p.map(summary_json);
+}
+
 /// Gather the board of a launch (404 for an unknown launch).
 pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppError> {
     check_id("launch", launch)?;
@@ -288,40 +372,84 @@ pub async fn board_data(st: &AppState, launch: &str) -> Result<BoardData, AppErr
             let p = protections
                 .iter()
                 .find(|p| p.version == c.version && p.balloon_id == job.balloon_id);
-            c.deterministic = c.verdict.clone();
-            if !c.stale {
-                let word = combined_word(&c.deterministic, p, protection_on);
-                if word != c.verdict {
-                    c.detail = match (word, p) {
-                        ("PENDING", _) => format!("{}; statistical check pending", c.detail),
-                        (_, Some(p)) => format!(
-                            "GO as measured, NO-GO statistically: {}",
-                            summary_json(p)["failed"]
-                                .as_array()
-                                .into_iter()
-                                .flatten()
-                                .filter_map(Value::as_str)
-                                .map(indicator_name)
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ),
-                        _ => c.detail,
-                    };
-                    c.verdict = word.to_string();
-                }
-            }
-            c.statistical = p.map(summary_json);
+            combine(&mut c, p, protection_on);
             c
         });
+        let warnings = warnings_of(&job.provenance);
         rows.push(Row {
             job,
             release_time,
             own,
             on_selected,
+            warnings,
         });
     }
-    let now = now_of(sel.as_ref(), &rows);
+    let mut now = now_of(sel.as_ref(), &rows);
+    // A fly-back standing in for the check (the selected table on its own
+    // design balloon, or what the latest would give) is combined with the
+    // statistical check too: never GO while that is NO-GO or pending.
+    if let (Some(c), Some(newest)) = (now.cell.as_mut(), rows.last()) {
+        if c.deterministic.is_empty() {
+            let p = protections
+                .iter()
+                .find(|p| p.version == c.version && p.balloon_id == newest.job.balloon_id);
+            combine(c, p, protection_on);
+        }
+    }
+
+    let lines = versions
+        .iter()
+        .map(|v| {
+            let Some(newest) = rows.last() else {
+                return VersionLine {
+                    version: v.version,
+                    balloon_id: v.balloon_id.clone(),
+                    word: "—".into(),
+                    failed: Vec::new(),
+                    reason: "no balloon yet".into(),
+                    needs_confirm: false,
+                    statistical: false,
+                };
+            };
+            let measured = stored_verdict_of(v, &newest.job, &assessments);
+            let statistical = measured.as_ref().is_some_and(|(w, _)| w == "GO");
+            let (word, failed, reason, needs_confirm) =
+                match standing_on(v, &newest.job, &assessments, &protections) {
+                    Standing::NoBalloon => ("—".to_string(), Vec::new(), String::new(), false),
+                    Standing::Go { balloon_id } => {
+                        let p = protections
+                            .iter()
+                            .find(|p| p.version == v.version && p.balloon_id == balloon_id);
+                        let w = combined_word("GO", p, protection_on);
+                        let why = if w == "PENDING" {
+                            format!("GO on {balloon_id} as measured; statistical check pending")
+                        } else {
+                            format!("GO on {balloon_id}")
+                        };
+                        (w.to_string(), Vec::new(), why, false)
+                    }
+                    Standing::NotGo { failed, reason, .. } => {
+                        let w = match &measured {
+                            None => "NOT CHECKED",
+                            Some((w, _)) if w == "GO" || w == "NO-GO" => "NO-GO",
+                            Some(_) => "none",
+                        };
+                        (w.to_string(), failed, reason, true)
+                    }
+                };
+            VersionLine {
+                statistical: statistical && word == "NO-GO",
+                version: v.version,
+                balloon_id: v.balloon_id.clone(),
+                word,
+                failed,
+                reason,
+                needs_confirm,
+            }
+        })
+        .collect();
     Ok(BoardData {
+        lines,
         now,
         launch: launch.to_string(),
         selected: sel,
