@@ -66,6 +66,7 @@ tags:
   - name: plots
   - name: montecarlo
   - name: board
+  - name: operations
 
 paths:
   /healthz:
@@ -143,6 +144,37 @@ paths:
             text/plain:
               schema: { type: string }
 
+  /v1/backup:
+    post:
+      tags: [operations]
+      summary: A consistent copy of the service's SQLite database, taken while it runs (designer token).
+      description: |
+        `VACUUM INTO` a new file in the service's temporary folder (one read
+        transaction: designs and reads wait for it), read back, deleted and
+        sent whole, its SHA-256 in `X-Chango-Backup-Sha256`. `chango backup
+        PATH` calls this while `chango serve` holds the file (SQLite files
+        are held in exclusive locking mode, so no other process can read
+        them) and writes PATH only once the copy is complete and its hash
+        checked. A PostgreSQL store answers 409 `backup_by_pg_dump` with the
+        `pg_dump` line to run.
+      responses:
+        "200":
+          description: The SQLite database file.
+          headers:
+            X-Chango-Backup-Sha256: { schema: { type: string }, description: "SHA-256 of the body (lower-case hex)." }
+          content:
+            application/vnd.sqlite3:
+              schema: { type: string, format: binary }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409":
+          description: The store is PostgreSQL (code `backup_by_pg_dump`); the message is the pg_dump line.
+          content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+        "503":
+          description: The copy could not be written (code `backup_failed`, e.g. the temporary folder is full) or the store is down; retry after `Retry-After` seconds.
+          headers:
+            Retry-After: { schema: { type: integer } }
+          content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
   /v1/missions:
     get:
       tags: [missions]
@@ -1687,6 +1719,8 @@ components:
             balloon_id: { type: string }
             failed: { type: array, items: { type: string } }
             reason: { type: string }
+        prev_sha256: { type: string, description: "The previous entry's entry_sha256 (64 zeros for seq 1): the log is a hash chain that `chango verify` checks." }
+        entry_sha256: { type: string, description: "SHA-256 of this entry's canonical bytes (ARCHITECTURE.md, the selection log's chain), which cover prev_sha256." }
     StoredAssessment:
       description: |
         An assessment as stored: the fields of an Assessment (without the

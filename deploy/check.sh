@@ -39,3 +39,17 @@ if command -v systemd-analyze > /dev/null 2>&1; then
 else
     echo "deploy: systemd-analyze not installed; unit not verified"
 fi
+
+# The alerting rules: promtool's own check where it is installed (CI
+# installs Debian's `prometheus` package for it), else parsed as YAML
+# (`cargo test --test alerts` also checks every metric name against a
+# live /metrics).
+if command -v promtool > /dev/null 2>&1; then
+    promtool check rules "$here/alerts.yml"
+    echo "deploy: alerts.yml checked by promtool"
+elif command -v python3 > /dev/null 2>&1 && python3 -c 'import yaml' 2> /dev/null; then
+    python3 -c 'import sys, yaml; d = yaml.safe_load(open(sys.argv[1])); assert d["groups"][0]["rules"], "no rules"' "$here/alerts.yml"
+    echo "deploy: promtool not installed; alerts.yml parsed as YAML only"
+else
+    echo "deploy: neither promtool nor python3-yaml; alerts.yml left to cargo test --test alerts"
+fi

@@ -1408,3 +1408,177 @@ async fn assessments_and_selections_are_kept_as_written() {
         );
     }
 }
+
+/// The selection log is a hash chain on every backend: each entry stores
+/// the previous entry's hash (64 zeros for the first) and its own, the
+/// SHA-256 of its canonical bytes, written with the entry, also under
+/// concurrent selections from two replicas; entries from before the chain
+/// (rows without hashes) get theirs at the next start, in seq order, and
+/// the next selection links to them; a hash once written is never changed;
+/// `verify`'s audit passes on the store and names the first entry changed
+/// past the service.
+#[tokio::test]
+async fn the_selection_log_is_a_hash_chain() {
+    use chango::service::store::{audit, chain};
+    const TEST: &str = "the_selection_log_is_a_hash_chain";
+    for b in backends(TEST).await {
+        let s = &b.store;
+        let name = b.name;
+        for (i, balloon) in ["A", "B"].into_iter().enumerate() {
+            let j = created(s, "L", balloon).await;
+            s.claim_job(j.id, &now()).await.unwrap().unwrap();
+            s.succeed_job(j.id, version(&format!("v{i}")))
+                .await
+                .unwrap();
+        }
+        let first = s
+            .select_version(selection("L", 1, "ann"))
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(first.prev_sha256, chain::GENESIS, "{name}");
+        assert_eq!(
+            first.entry_sha256,
+            chain::entry_sha256(&chain::EntryFields::of(&first))
+        );
+        assert_eq!(first.entry_sha256.len(), 64);
+        // Concurrent selections from two replicas: still one line.
+        let other = b.replica("b", Duration::from_secs(30)).await;
+        let mut tasks = Vec::new();
+        for i in 0..6 {
+            let st = if i % 2 == 0 { s.clone() } else { other.clone() };
+            tasks.push(tokio::spawn(async move {
+                st.select_version(selection("L", 1 + i % 2, &format!("c{i}")))
+                    .await
+                    .unwrap()
+                    .unwrap()
+            }));
+        }
+        for t in tasks {
+            t.await.unwrap();
+        }
+        let mut log = s.list_selections("L").await.unwrap();
+        log.reverse();
+        assert_eq!(log.len(), 7, "{name}");
+        let mut prev = chain::GENESIS.to_string();
+        for e in &log {
+            assert_eq!(
+                e.prev_sha256,
+                prev,
+                "{name}: seq {} links to seq {}",
+                e.seq,
+                e.seq - 1
+            );
+            assert_eq!(
+                e.entry_sha256,
+                chain::entry_sha256(&chain::EntryFields::of(e)),
+                "{name}"
+            );
+            prev = e.entry_sha256.clone();
+        }
+        assert_eq!(
+            audit::audit_url(&b.url).await.unwrap(),
+            Ok(audit::AuditCounts {
+                launches: 1,
+                versions: 2,
+                fits: 0,
+                assessments: 0,
+                protections: 0,
+                selections: 7,
+            }),
+            "{name}"
+        );
+
+        // A hash once written is never changed; nor is any other column.
+        for sql in [
+            "UPDATE selections SET entry_sha256 = 'x' WHERE seq = 1",
+            "UPDATE selections SET prev_sha256 = NULL, entry_sha256 = NULL WHERE seq = 2",
+            "UPDATE selections SET note = 'n' WHERE seq = 3",
+            "DELETE FROM selections WHERE seq = 7",
+        ] {
+            assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
+        }
+
+        // Entries from before the chain: written straight at the database
+        // without hashes (as the rows the migration found), including one
+        // with a note of quotes and a newline.
+        let legacy = |launch: &str, seq: i64, note: &str| {
+            format!(
+                "INSERT INTO selections (launch, seq, version, chi_table_sha256, note, \
+                 selected_by, role, created_at) SELECT '{launch}', {seq}, 1, sha256, '{}', 'old', \
+                 'designer', '2026-01-01T00:00:00.000000Z' FROM versions \
+                 WHERE launch = '{launch}' AND version = 1",
+                note.replace('\'', "''")
+            )
+        };
+        raw_exec(&b.url, &legacy("L", 8, "old \"one\"\nline"))
+            .await
+            .unwrap();
+        raw_exec(&b.url, &legacy("L", 9, "old two")).await.unwrap();
+        // Another launch whose whole log is from before the chain.
+        let j = created(s, "M", "A").await;
+        s.claim_job(j.id, &now()).await.unwrap().unwrap();
+        s.succeed_job(j.id, version("m")).await.unwrap();
+        raw_exec(&b.url, &legacy("M", 1, "m1")).await.unwrap();
+        // Before a start fills them, the audit names the first.
+        let m = audit::audit_url(&b.url).await.unwrap().unwrap_err();
+        assert_eq!(
+            (m.kind, m.launch.as_str(), m.id.as_str()),
+            ("selection", "L", "8"),
+            "{name}: {m}"
+        );
+        assert!(m.expected.starts_with("none"), "{m}");
+
+        // A start fills the chain in seq order; the next selection of M
+        // links to its filled entry.
+        drop(other);
+        let reopened = b.replica("c", Duration::from_secs(30)).await;
+        let l_log = reopened.list_selections("L").await.unwrap();
+        assert_eq!((l_log[0].seq, l_log[1].seq, l_log[2].seq), (9, 8, 7));
+        assert_eq!(l_log[1].prev_sha256, l_log[2].entry_sha256, "{name}");
+        assert_eq!(l_log[0].prev_sha256, l_log[1].entry_sha256, "{name}");
+        assert_eq!(l_log[1].note, "old \"one\"\nline");
+        for e in &l_log {
+            assert_eq!(
+                e.entry_sha256,
+                chain::entry_sha256(&chain::EntryFields::of(e))
+            );
+        }
+        let m1 = reopened.list_selections("M").await.unwrap().pop().unwrap();
+        assert_eq!(m1.prev_sha256, chain::GENESIS, "{name}");
+        assert_eq!(
+            m1.entry_sha256,
+            chain::entry_sha256(&chain::EntryFields::of(&m1))
+        );
+        let m2 = reopened
+            .select_version(selection("M", 1, "new"))
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            (m2.seq, m2.prev_sha256.as_str()),
+            (2, m1.entry_sha256.as_str()),
+            "{name}"
+        );
+        let clean = audit::audit_url(&b.url).await.unwrap().unwrap();
+        assert_eq!(
+            (clean.launches, clean.versions, clean.selections),
+            (2, 3, 11),
+            "{name}"
+        );
+
+        // A hole in the numbers (an entry deleted past the service, or a
+        // row written past it) is named.
+        raw_exec(&b.url, &legacy("L", 20, "late")).await.unwrap();
+        let gap = audit::audit_url(&b.url).await.unwrap().unwrap_err();
+        assert_eq!(
+            (gap.launch.as_str(), gap.id.as_str()),
+            ("L", "20"),
+            "{name}: {gap}"
+        );
+        assert_eq!(
+            (gap.expected.as_str(), gap.found.as_str()),
+            ("seq 10", "seq 20")
+        );
+    }
+}

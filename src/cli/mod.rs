@@ -9,6 +9,7 @@
 pub mod design;
 pub mod fly;
 pub mod montecarlo;
+pub mod ops;
 pub mod plot;
 pub mod protect;
 pub mod serve;
@@ -366,6 +367,14 @@ const MONTECARLO_EXAMPLES: &str = "Examples:
   chango montecarlo --cases 50 --seed 7 --month 1 --solver newton -o mc
   chango montecarlo --set mc --case 12 -o one";
 
+const BACKUP_EXAMPLES: &str = "Examples:
+  chango backup /var/backups/chango/chango-today.db
+  chango backup chango.dump --database-url postgres://chango@db/chango";
+
+const VERIFY_EXAMPLES: &str = "Examples:
+  chango verify --database-url /var/backups/chango/chango-today.db
+  chango verify --database-url postgres://chango@db/chango";
+
 const SERVE_EXAMPLES: &str = "Examples:
   chango serve
   chango serve --config deploy/chango.toml --check";
@@ -420,6 +429,16 @@ enum Command {
     /// Run the HTTP service (defaults: 127.0.0.1:8080, ./chango.db, the reference mission).
     #[command(after_help = SERVE_EXAMPLES)]
     Serve(serve::ServeArgs),
+    /// Back up the service's database while it runs: SQLite by VACUUM INTO
+    /// (through the running service, which holds the file), PostgreSQL by
+    /// pg_dump; PATH is written whole or not at all.
+    #[command(after_help = BACKUP_EXAMPLES)]
+    Backup(ops::BackupArgs),
+    /// Re-hash every stored version, fit, assessment and statistical check
+    /// against its stored SHA-256 and check the selection log's hash chain;
+    /// exit 1 naming the first mismatch.
+    #[command(after_help = VERIFY_EXAMPLES)]
+    Verify(ops::VerifyArgs),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -434,14 +453,21 @@ fn run(cli: Cli) -> Result<()> {
         Command::Montecarlo(args) => montecarlo::run(args),
         Command::Protect(args) => protect::run(args),
         Command::Serve(args) => serve::run(args),
+        Command::Backup(args) => ops::run_backup(args),
+        Command::Verify(args) => ops::run_verify(args),
     }
 }
 
 /// The `chango` command line: parse the arguments, run the command, and
-/// exit with 2 on an error (74 on an I/O error), the message on stderr.
+/// exit with 2 on an error (74 on an I/O error; 1 when `verify` finds a
+/// mismatch), the message on stderr.
 pub fn main() {
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
+        if let Some(m) = e.downcast_ref::<ops::VerifyFailed>() {
+            eprintln!("{m}");
+            std::process::exit(1);
+        }
         eprintln!("error: {}", error_message(&e));
         std::process::exit(match e.downcast_ref::<std::io::Error>() {
             Some(_) => 74,

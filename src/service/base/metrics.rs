@@ -90,6 +90,9 @@ pub struct Metrics {
     http: RwLock<HttpSeries>,
     /// Wall time of a design, accepted by a worker to stored (s).
     pub design_duration_s: Histogram,
+    /// A design's turnaround: accepted by the API (the job's `created_at`)
+    /// to its version stored, queueing included (s).
+    pub design_turnaround_s: Histogram,
     /// Powell iterations of finished designs.
     pub design_iterations: Histogram,
     finished: Mutex<BTreeMap<&'static str, u64>>,
@@ -171,6 +174,7 @@ impl Metrics {
             replica: replica.replace(['"', '\\', '\n'], "_"),
             http: RwLock::new(BTreeMap::new()),
             design_duration_s: Histogram::new(DESIGN_BOUNDS),
+            design_turnaround_s: Histogram::new(DESIGN_BOUNDS),
             design_iterations: Histogram::new(ITERATION_BOUNDS),
             finished: Mutex::new(BTreeMap::new()),
             mc_cases: AtomicU64::new(0),
@@ -187,8 +191,19 @@ pub struct Gauges {
     pub jobs_by_state: Vec<(&'static str, i64)>,
     /// Jobs waiting for a worker.
     pub queue_depth: usize,
+    /// The most designs queued for one launch (from the store; `None`
+    /// when the store did not answer).
+    pub deepest_launch_queue: Option<i64>,
+    /// `max_queued_per_launch`: the cap that launch queue runs into.
+    pub launch_queue_cap: usize,
     /// Workers designing now.
     pub workers_busy: usize,
+    /// Worker threads alive (fewer than `workers`: one died).
+    pub workers_alive: usize,
+    /// What `/readyz` would answer, without waiting on the store: the store
+    /// answered this scrape and its breaker does not hold it down, every
+    /// worker is alive, a mission is loaded.
+    pub ready: bool,
     /// Workers configured.
     pub workers: usize,
     /// Store backend (`sqlite` or `postgresql`).
@@ -283,6 +298,8 @@ impl Metrics {
             g.backend,
             u8::from(g.store_up)
         );
+        out.push_str("# HELP chango_ready 1 when this replica is ready (the store answered this scrape and is not held down, every worker is alive, a mission is loaded): /readyz's checks without its write probe.\n# TYPE chango_ready gauge\n");
+        let _ = writeln!(out, "chango_ready{{{r}}} {}", u8::from(g.ready));
         out.push_str("# HELP chango_auth_failures_total Tokens refused (kind: login form or bearer), from any address.\n# TYPE chango_auth_failures_total counter\n");
         let (logins, bearers, throttled) = g.auth_failures;
         let _ = writeln!(
@@ -315,12 +332,22 @@ impl Metrics {
         }
         out.push_str("# HELP chango_queue_depth Designs waiting for a worker of this replica.\n# TYPE chango_queue_depth gauge\n");
         let _ = writeln!(out, "chango_queue_depth{{{r}}} {}", g.queue_depth);
+        out.push_str("# HELP chango_launch_queue_cap Designs one launch may have queued (max_queued_per_launch); a post past it is answered 429.\n# TYPE chango_launch_queue_cap gauge\n");
+        let _ = writeln!(out, "chango_launch_queue_cap{{{r}}} {}", g.launch_queue_cap);
+        if let Some(n) = g.deepest_launch_queue {
+            out.push_str("# HELP chango_launch_queue_depth_max Designs queued for the launch with the most queued (the shared database: the same on every replica).\n# TYPE chango_launch_queue_depth_max gauge\n");
+            let _ = writeln!(out, "chango_launch_queue_depth_max {n}");
+        }
         out.push_str("# HELP chango_workers Design worker threads.\n# TYPE chango_workers gauge\n");
         let _ = writeln!(out, "chango_workers{{{r}}} {}", g.workers);
         out.push_str(
             "# HELP chango_workers_busy Workers designing now.\n# TYPE chango_workers_busy gauge\n",
         );
         let _ = writeln!(out, "chango_workers_busy{{{r}}} {}", g.workers_busy);
+        out.push_str(
+            "# HELP chango_workers_alive Design worker threads alive.\n# TYPE chango_workers_alive gauge\n",
+        );
+        let _ = writeln!(out, "chango_workers_alive{{{r}}} {}", g.workers_alive);
         out.push_str(
             "# HELP chango_jobs_finished_total Jobs finished by this replica, by outcome.\n\
              # TYPE chango_jobs_finished_total counter\n",
@@ -342,6 +369,12 @@ impl Metrics {
         );
         self.design_duration_s
             .render(&mut out, "chango_design_duration_seconds", &r);
+        out.push_str(
+            "# HELP chango_design_turnaround_seconds A design's turnaround: posted to its version stored, queueing included.\n\
+             # TYPE chango_design_turnaround_seconds histogram\n",
+        );
+        self.design_turnaround_s
+            .render(&mut out, "chango_design_turnaround_seconds", &r);
         out.push_str(
             "# HELP chango_design_iterations Powell iterations of finished designs.\n\
              # TYPE chango_design_iterations histogram\n",

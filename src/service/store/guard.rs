@@ -700,6 +700,12 @@ impl Store for Guarded {
         )
     }
 
+    async fn backup_into(&self, path: &str) -> StoreResult<()> {
+        // Not watched: a backup that fails on its target (a full disk
+        // there) says nothing of the store's health.
+        self.inner.backup_into(path).await
+    }
+
     async fn store_protection(&self, p: NewProtection) -> StoreResult<ProtectionRecord> {
         self.watch(
             "store_protection",

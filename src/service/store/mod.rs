@@ -13,7 +13,9 @@
 //! holding the job, so a replica whose lease ran out (and whose job another
 //! replica took over) cannot write a second version.
 
+pub mod audit;
 pub mod breaker;
+pub mod chain;
 pub mod guard;
 pub mod postgres;
 pub mod sql;
@@ -639,6 +641,11 @@ pub struct SelectionRecord {
     /// Confirmed over a table not GO on the newest balloon: what over
     /// (JSON, see [`NewSelection::over_no_go`]).
     pub over_no_go: Option<String>,
+    /// The previous entry's `entry_sha256` ([`chain::GENESIS`] for seq 1).
+    pub prev_sha256: String,
+    /// SHA-256 of this entry's canonical bytes ([`chain::canonical_bytes`]),
+    /// which cover `prev_sha256`: the log is a hash chain.
+    pub entry_sha256: String,
 }
 
 /// Store errors: a [`StoreUnavailable`] in the chain is a fault of the
@@ -761,6 +768,9 @@ pub struct StoreStats {
     pub size_bytes: i64,
     /// Rows per table.
     pub rows: Vec<(&'static str, i64)>,
+    /// The most designs queued for one launch (the queue cap,
+    /// `max_queued_per_launch`, is per launch).
+    pub deepest_launch_queue: i64,
 }
 
 /// The tables counted in [`StoreStats`].
@@ -1020,7 +1030,17 @@ pub trait Store: Send + Sync + 'static {
 
     /// A launch's statistical checks, oldest first.
     async fn list_protections(&self, launch: &str) -> StoreResult<Vec<ProtectionRecord>>;
+
+    /// Write a consistent copy of the whole database to the new file
+    /// `path` while the service runs (SQLite: `VACUUM INTO`, one read
+    /// transaction). PostgreSQL refuses: its backup is `pg_dump`
+    /// ([`PG_DUMP_HINT`]).
+    async fn backup_into(&self, path: &str) -> StoreResult<()>;
 }
+
+/// What a PostgreSQL store says to a backup request: the line to run.
+pub const PG_DUMP_HINT: &str =
+    "a PostgreSQL store is backed up with pg_dump: pg_dump --format=custom --no-owner --file BACKUP.dump DATABASE_URL";
 
 #[cfg(test)]
 mod fault_tests {

@@ -64,6 +64,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "protection",
         include_str!("../../../migrations/postgres/0007_protection.sql"),
     ),
+    (
+        8,
+        "selection chain",
+        include_str!("../../../migrations/postgres/0008_selection_chain.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,
@@ -112,6 +117,7 @@ impl Dialect for PgDialect {
     const LOCK_LAUNCH_QUEUE: Option<&'static str> =
         Some("SELECT pg_advisory_xact_lock(hashtextextended('chango.launch-queue:' || $1, 0))");
     const MIGRATIONS: &'static [(i64, &'static str, &'static str)] = MIGRATIONS;
+    const ONLINE_BACKUP: Option<&'static str> = None;
 
     fn lease_until(ms: i64) -> String {
         format!("(clock_timestamp() + interval '{ms} milliseconds')")
@@ -145,7 +151,7 @@ impl RowsAffected for PgQueryResult {
 }
 
 /// Credentials never go to logs: the URL without its password.
-fn redacted(url: &str) -> String {
+pub fn redacted(url: &str) -> String {
     match (url.find("://"), url.rfind('@')) {
         (Some(s), Some(at)) if at > s => {
             let userinfo = &url[s + 3..at];
@@ -175,7 +181,9 @@ impl SqlStore<PgDialect> {
             .run(&pool)
             .await
             .with_context(|| format!("running the migrations on {shown:?}"))?;
-        Ok(SqlStore::new(pool, options))
+        let store = SqlStore::new(pool, options);
+        store.fill_selection_chain().await?;
+        Ok(store)
     }
 }
 

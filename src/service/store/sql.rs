@@ -47,6 +47,7 @@ use sqlx::{
 };
 use uuid::Uuid;
 
+use super::chain;
 use super::{
     AssessmentKind, AssessmentRecord, Backend, ChunkStep, Created, Finish, FitRecord, JobProgress,
     JobRecord, JobState, McCase, McChunk, McCreated, McSetRecord, McWork, NewAssessment, NewFit,
@@ -93,6 +94,10 @@ pub trait Dialect: std::fmt::Debug + Send + Sync + 'static {
     const LOCK_LAUNCH_QUEUE: Option<&'static str>;
     /// The embedded migrations `(version, description, SQL)`, in order.
     const MIGRATIONS: &'static [(i64, &'static str, &'static str)];
+    /// The statement writing a consistent copy of the database to the new
+    /// file `$1` while it is in use; `None` where the backend's backup is
+    /// a tool of its own (PostgreSQL: `pg_dump`).
+    const ONLINE_BACKUP: Option<&'static str>;
 
     /// `{lease_until}`: now plus `ms` milliseconds, on the lease clock.
     fn lease_until(ms: i64) -> String;
@@ -163,8 +168,9 @@ const ASSESSMENT_COLUMNS: &str =
     "id, launch, version, chi_table_sha256, balloon_id, job_id, kind, verdict, body, created_at";
 
 /// What [`selection_of`] reads.
-const SELECTION_COLUMNS: &str =
-    "launch, seq, version, chi_table_sha256, note, selected_by, role, created_at, over_no_go";
+pub(super) const SELECTION_COLUMNS: &str =
+    "launch, seq, version, chi_table_sha256, note, selected_by, role, created_at, over_no_go, \
+     prev_sha256, entry_sha256";
 
 /// What [`protection_of`] reads.
 const PROTECTION_COLUMNS: &str =
@@ -298,7 +304,7 @@ fn assessment_of(row: &impl Cells) -> StoreResult<AssessmentRecord> {
     })
 }
 
-fn selection_of(row: &impl Cells) -> StoreResult<SelectionRecord> {
+pub(super) fn selection_of(row: &impl Cells) -> StoreResult<SelectionRecord> {
     Ok(SelectionRecord {
         launch: row.text("launch")?,
         seq: row.int("seq")?,
@@ -309,6 +315,10 @@ fn selection_of(row: &impl Cells) -> StoreResult<SelectionRecord> {
         role: row.text("role")?,
         created_at: row.text("created_at")?,
         over_no_go: row.text_opt("over_no_go")?,
+        // NULL only for an entry from before the chain that the start's
+        // fill has not reached (`fill_selection_chain`).
+        prev_sha256: row.text_opt("prev_sha256")?.unwrap_or_default(),
+        entry_sha256: row.text_opt("entry_sha256")?.unwrap_or_default(),
     })
 }
 
@@ -358,7 +368,7 @@ fn counts_by_state(rows: &[impl Cells]) -> StoreResult<Vec<(JobState, i64)>> {
 /// Jobs, versions and Monte Carlo sets in an SQL database.
 #[derive(Debug)]
 pub struct SqlStore<D: Dialect> {
-    pool: Pool<D::DB>,
+    pub(super) pool: Pool<D::DB>,
     options: StoreOptions,
     /// `{lease_until}` for this store's lease.
     lease_until: String,
@@ -677,7 +687,18 @@ where
                 .int("n")?;
             rows.push((*table, n));
         }
-        Ok(StoreStats { size_bytes, rows })
+        let deepest_launch_queue = sqlx::query(
+            "SELECT COALESCE(MAX(n), 0) AS n FROM \
+             (SELECT COUNT(*) AS n FROM jobs WHERE state = 'queued' GROUP BY launch) AS q",
+        )
+        .fetch_one(&self.pool)
+        .await?
+        .int("n")?;
+        Ok(StoreStats {
+            size_bytes,
+            rows,
+            deepest_launch_queue,
+        })
     }
 
     async fn prune_requests(&self, finished_before: &str, now: &str) -> StoreResult<u64> {
@@ -1449,44 +1470,61 @@ where
     }
 
     async fn select_version(&self, s: NewSelection) -> StoreResult<Option<SelectionRecord>> {
-        // One statement: the next number of the launch and the version's
-        // hash read and the entry written together; no row when the
-        // version does not exist. Two selections at once may compute the
-        // same number: the key refuses the second, which tries again.
+        // The entry and its place in the chain in one INSERT: the next
+        // number and the previous entry's hash are read first, the entry's
+        // own hash computed over them (`chain`), and the row written with
+        // both, whole or not at all. Two selections at once may read the
+        // same tip: the key refuses the second, which reads the new tip
+        // and tries again, so every entry names its true predecessor.
+        let Some(table_sha) =
+            sqlx::query("SELECT sha256 FROM versions WHERE launch = $1 AND version = $2")
+                .bind(s.launch.as_str())
+                .bind(s.version)
+                .fetch_optional(&self.pool)
+                .await?
+        else {
+            return Ok(None);
+        };
+        let table_sha = table_sha.text("sha256")?;
         let sql = format!(
             "INSERT INTO selections (launch, seq, version, chi_table_sha256, note, selected_by, role, \
-                                     created_at, over_no_go) \
-             SELECT v.launch, \
-                    (SELECT COALESCE(MAX(p.seq), 0) + 1 FROM selections p WHERE p.launch = $1), \
-                    v.version, v.sha256, $3, $4, $5, $6, $7 \
-             FROM versions v WHERE v.launch = $1 AND v.version = $2 \
+                                     created_at, over_no_go, prev_sha256, entry_sha256) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) \
              ON CONFLICT (launch, seq) DO NOTHING \
              RETURNING {SELECTION_COLUMNS}"
         );
         for _ in 0..SELECTION_TRIES {
+            let (seq, prev) = self.chain_tip(&s.launch).await?;
+            let entry = chain::entry_sha256(&chain::EntryFields {
+                launch: &s.launch,
+                seq,
+                version: s.version,
+                chi_table_sha256: &table_sha,
+                note: &s.note,
+                selected_by: &s.selected_by,
+                role: &s.role,
+                created_at: &s.created_at,
+                over_no_go: s.over_no_go.as_deref(),
+                prev_sha256: &prev,
+            });
             let row = sqlx::query(&sql)
                 .bind(s.launch.as_str())
+                .bind(seq)
                 .bind(s.version)
+                .bind(table_sha.as_str())
                 .bind(s.note.as_str())
                 .bind(s.selected_by.as_str())
                 .bind(s.role.as_str())
                 .bind(s.created_at.as_str())
                 .bind(s.over_no_go.clone())
+                .bind(prev.as_str())
+                .bind(entry.as_str())
                 .fetch_all(&self.pool)
                 .await?
                 .into_iter()
                 .next();
             if let Some(row) = row {
                 return Ok(Some(selection_of(&row)?));
-            }
-            let exists =
-                sqlx::query("SELECT 1 AS one FROM versions WHERE launch = $1 AND version = $2")
-                    .bind(s.launch.as_str())
-                    .bind(s.version)
-                    .fetch_optional(&self.pool)
-                    .await?;
-            if exists.is_none() {
-                return Ok(None);
             }
         }
         anyhow::bail!(
@@ -1545,6 +1583,120 @@ where
         ));
         let rows = sqlx::query(&sql).bind(launch).fetch_all(&self.pool).await?;
         rows.iter().map(protection_of).collect()
+    }
+
+    async fn backup_into(&self, path: &str) -> StoreResult<()> {
+        let Some(statement) = D::ONLINE_BACKUP else {
+            anyhow::bail!(super::PG_DUMP_HINT);
+        };
+        sqlx::query(statement)
+            .bind(path)
+            .execute(&self.pool)
+            .await
+            .with_context(|| format!("writing a backup to {path}"))?;
+        Ok(())
+    }
+}
+
+/// The selection log's chain: its tip, and the one-time fill of entries
+/// from before the chain (migration `selection chain`).
+impl<D: Dialect> SqlStore<D>
+where
+    for<'c> &'c mut Conn<D>: Executor<'c, Database = D::DB>,
+    for<'q> <D::DB as Database>::Arguments<'q>: IntoArguments<'q, D::DB>,
+    for<'q> &'q str: Encode<'q, D::DB> + Type<D::DB>,
+    for<'q> i64: Encode<'q, D::DB> + Type<D::DB>,
+{
+    /// The next entry's number in `launch`'s log and its `prev_sha256`
+    /// (the newest entry's hash; [`chain::GENESIS`] for an empty log). A
+    /// newest entry without a hash (written before the chain) has the
+    /// launch's chain filled first.
+    async fn chain_tip(&self, launch: &str) -> StoreResult<(i64, String)> {
+        for _ in 0..2 {
+            let row = sqlx::query(
+                "SELECT seq, entry_sha256 FROM selections WHERE launch = $1 \
+                 ORDER BY seq DESC LIMIT 1",
+            )
+            .bind(launch)
+            .fetch_optional(&self.pool)
+            .await?;
+            let Some(row) = row else {
+                return Ok((1, chain::GENESIS.to_string()));
+            };
+            if let Some(h) = row.text_opt("entry_sha256")? {
+                return Ok((row.int("seq")? + 1, h));
+            }
+            self.fill_chain_of(launch).await?;
+        }
+        anyhow::bail!("launch {launch:?}: the selection log's chain could not be filled")
+    }
+
+    /// Give every entry written before the chain its `prev_sha256` and
+    /// `entry_sha256`, each launch in seq order; how many entries were
+    /// filled. Run at every start (a no-op once done); the migration's
+    /// trigger lets only this fill through, once per entry.
+    pub async fn fill_selection_chain(&self) -> StoreResult<u64> {
+        let rows = sqlx::query(
+            "SELECT DISTINCT launch FROM selections WHERE entry_sha256 IS NULL ORDER BY launch",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        let mut filled = 0;
+        for row in rows {
+            let launch = row.text("launch")?;
+            filled += self.fill_chain_of(&launch).await?;
+        }
+        if filled > 0 {
+            tracing::info!(
+                entries = filled,
+                "selection log: chain filled over the entries written before it"
+            );
+        }
+        Ok(filled)
+    }
+
+    /// [`Self::fill_selection_chain`] for one launch.
+    async fn fill_chain_of(&self, launch: &str) -> StoreResult<u64> {
+        let sql =
+            format!("SELECT {SELECTION_COLUMNS} FROM selections WHERE launch = $1 ORDER BY seq");
+        let rows = sqlx::query(&sql).bind(launch).fetch_all(&self.pool).await?;
+        let mut prev = chain::GENESIS.to_string();
+        let mut filled = 0;
+        for row in &rows {
+            let mut e = selection_of(row)?;
+            if !e.entry_sha256.is_empty() {
+                prev = e.entry_sha256;
+                continue;
+            }
+            e.prev_sha256 = prev.clone();
+            let h = chain::entry_sha256(&chain::EntryFields::of(&e));
+            let n = sqlx::query(
+                "UPDATE selections SET prev_sha256 = $3, entry_sha256 = $4 \
+                 WHERE launch = $1 AND seq = $2 AND entry_sha256 IS NULL",
+            )
+            .bind(launch)
+            .bind(e.seq)
+            .bind(prev.as_str())
+            .bind(h.as_str())
+            .execute(&self.pool)
+            .await?
+            .rows_affected();
+            if n == 1 {
+                filled += 1;
+                prev = h;
+            } else {
+                // Another replica filled it meanwhile: go on from what it wrote.
+                prev = sqlx::query(
+                    "SELECT entry_sha256 FROM selections WHERE launch = $1 AND seq = $2",
+                )
+                .bind(launch)
+                .bind(e.seq)
+                .fetch_one(&self.pool)
+                .await?
+                .text("entry_sha256")?;
+            }
+        }
+        Ok(filled)
     }
 }
 

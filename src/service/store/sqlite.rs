@@ -81,6 +81,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "protection",
         include_str!("../../../migrations/sqlite/0008_protection.sql"),
     ),
+    (
+        9,
+        "selection chain",
+        include_str!("../../../migrations/sqlite/0009_selection_chain.sql"),
+    ),
 ];
 
 /// SQLite's words for [`SqlStore`].
@@ -112,6 +117,7 @@ impl Dialect for SqliteDialect {
     // One writer at a time: the single INSERT is serialised already.
     const LOCK_LAUNCH_QUEUE: Option<&'static str> = None;
     const MIGRATIONS: &'static [(i64, &'static str, &'static str)] = MIGRATIONS;
+    const ONLINE_BACKUP: Option<&'static str> = Some("VACUUM INTO $1");
 
     fn lease_until(ms: i64) -> String {
         format!("(CAST(unixepoch('subsec') * 1000 AS INTEGER) + {ms})")
@@ -190,6 +196,8 @@ impl SqlStore<SqliteDialect> {
             .run(&pool)
             .await
             .with_context(|| format!("running the migrations on {url:?}"))?;
-        Ok(SqlStore::new(pool, options))
+        let store = SqlStore::new(pool, options);
+        store.fill_selection_chain().await?;
+        Ok(store)
     }
 }

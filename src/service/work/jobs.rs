@@ -529,6 +529,7 @@ fn run_job(ctx: &WorkerContext, id: Uuid, claimed: Option<JobRecord>) {
                     version: Box::new(v),
                     iterations: result.iterations,
                     elapsed,
+                    accepted_at: rec.created_at.clone(),
                     check: pending_check.take(),
                 }),
                 Err(e) => Some(Settle::Fail(
@@ -591,6 +592,8 @@ enum Settle {
         version: Box<NewVersion>,
         iterations: u32,
         elapsed: f64,
+        /// When the job was accepted (its `created_at`): the turnaround's start.
+        accepted_at: String,
         /// The automatic check the store refused earlier, stored first.
         check: Option<Box<NewAssessment>>,
     },
@@ -671,6 +674,7 @@ fn settle_with(
             version,
             iterations,
             elapsed,
+            accepted_at,
             check: _,
         } => match rt.block_on(store.succeed_job(id, (*version).clone())) {
             Ok(Finish::Done(v)) => {
@@ -684,6 +688,10 @@ fn settle_with(
                     warm(rt, store, versions, launch, v);
                 }
                 metrics.design_duration_s.observe(elapsed);
+                if let Ok(t) = crate::service::base::time::parse_rfc3339(&accepted_at) {
+                    let s = (time::OffsetDateTime::now_utc() - t).as_seconds_f64();
+                    metrics.design_turnaround_s.observe(s.max(0.0));
+                }
                 metrics.design_iterations.observe(f64::from(iterations));
                 metrics.job_finished("succeeded");
                 tracing::info!(
@@ -706,6 +714,7 @@ fn settle_with(
                     version,
                     iterations,
                     elapsed,
+                    accepted_at,
                     // Stored already: not again.
                     check: None,
                 },

@@ -133,11 +133,18 @@ pub async fn metrics(State(st): State<AppState>) -> Result<Response, AppError> {
             t.throttled.load(std::sync::atomic::Ordering::Relaxed),
         ),
         store_size_bytes: (!stats.rows.is_empty()).then_some(stats.size_bytes),
+        deepest_launch_queue: store_up.then_some(stats.deepest_launch_queue),
+        launch_queue_cap: st.settings.max_queued_per_launch,
         store_rows: stats.rows,
         montecarlo_sets_by_state: sets.into_iter().map(|(s, n)| (s.as_str(), n)).collect(),
         jobs_by_state: counts.into_iter().map(|(s, n)| (s.as_str(), n)).collect(),
         queue_depth: st.pool.queue().depth(),
         workers_busy: st.pool.busy(),
+        workers_alive: st.pool.alive(),
+        ready: store_up
+            && st.store_health.down().is_none()
+            && st.pool.alive() >= st.pool.workers()
+            && !st.missions.is_empty(),
         workers: st.pool.workers(),
         backend: st.store.backend().as_str(),
     };

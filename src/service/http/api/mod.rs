@@ -3,6 +3,7 @@
 //! latency metrics, timeout, body limit, JSON errors, bearer auth on `/v1`).
 
 mod atmosphere;
+mod backup;
 mod board;
 pub(crate) mod board_data;
 mod chi_tables;
@@ -190,6 +191,7 @@ fn page_routes() -> Routes {
 fn v1_routes() -> Routes {
     Routes::new()
         .get("/v1/missions", missions::list)
+        .post("/v1/backup", backup::post_backup)
         .get("/v1/missions/{mission}", missions::get_one)
         .post("/v1/launches/{launch}/designs", designs::post_design)
         .get("/v1/launches/{launch}/jobs", jobs::list_for_launch)

@@ -61,6 +61,8 @@ pub fn selection_json(s: &SelectionRecord) -> Value {
             .over_no_go
             .as_deref()
             .map(|o| serde_json::from_str::<Value>(o).unwrap_or_else(|_| json!(o))),
+        "prev_sha256": s.prev_sha256,
+        "entry_sha256": s.entry_sha256,
     })
 }
 

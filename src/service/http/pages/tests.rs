@@ -69,6 +69,8 @@ fn board() -> BoardData {
         role: XSS.into(),
         created_at: XSS.into(),
         over_no_go: None,
+        prev_sha256: XSS.into(),
+        entry_sha256: XSS.into(),
     };
     BoardData {
         launch: format!("L{XSS}"),
