@@ -135,6 +135,7 @@ fn verify_passes(url: &str, versions: usize) {
         "verify failed on the restored copy: {stdout}{}",
         text(&out.stderr)
     );
+    eprintln!("DRILL {}", stdout.trim());
     assert!(stdout.starts_with("verify: ok: 1 launches, "), "{stdout}");
     assert!(
         stdout.contains(&format!(" {versions} versions")),
@@ -218,6 +219,7 @@ async fn sqlite_backup_while_designing_restores_and_verifies() {
         text(&out.stderr)
     );
     let said = text(&out.stdout);
+    eprintln!("DRILL {}", said.trim());
     assert!(said.contains("through the service at"), "{said}");
     let sha_said = said
         .split("sha256 ")
@@ -382,6 +384,7 @@ async fn postgres_backup_while_designing_restores_and_verifies() {
         text(&out.stdout),
         text(&out.stderr)
     );
+    eprintln!("DRILL {}", text(&out.stdout).trim());
     assert!(
         text(&out.stdout).contains("(pg_dump --format=custom)"),
         "{}",

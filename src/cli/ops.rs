@@ -179,7 +179,9 @@ fn vacuum_into(url: &str, tmp: &Path) -> Result<()> {
             .with_context(|| format!("database_url {url:?}"))?
             .read_only(true)
             .create_if_missing(false)
-            .busy_timeout(Duration::from_secs(2))
+            // A file the service holds stays locked: find that out at
+            // once and ask the service instead.
+            .busy_timeout(Duration::from_millis(100))
             .connect()
             .await
             .with_context(|| format!("opening {url}"))?;
@@ -274,9 +276,12 @@ fn from_service(service: &str, tmp: &Path) -> Result<String> {
     Ok(format!("through the service at {service}"))
 }
 
+/// An HTTP answer: status, headers (name, value) and body.
+type Answer = (u16, Vec<(String, String)>, Vec<u8>);
+
 /// Status, headers and body of a whole HTTP/1.1 answer (Content-Length or
 /// chunked, or to the end of the connection).
-fn parse_response(raw: &[u8]) -> Result<(u16, Vec<(String, String)>, Vec<u8>)> {
+fn parse_response(raw: &[u8]) -> Result<Answer> {
     let end = raw
         .windows(4)
         .position(|w| w == b"\r\n\r\n")
