@@ -446,3 +446,71 @@ async fn postgres_backup_while_designing_restores_and_verifies() {
     let status = server.terminate();
     assert!(status.success(), "{status:?}");
 }
+
+/// `POST /v1/backup` with auth on: a reader is refused (403), nothing
+/// written; a designer gets the whole database, an SQLite file whose
+/// SHA-256 is the one in `X-Chango-Backup-Sha256` and which holds the
+/// service's version; no copy is left in the temporary folder.
+#[tokio::test]
+async fn the_backup_route_is_for_designers_and_sends_the_whole_database() {
+    let app = common::designed_app_with_tokens().await;
+    let r = app
+        .client
+        .post(app.url("/v1/backup"))
+        .bearer_auth(common::READER)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 403);
+    let before: Vec<_> = std::fs::read_dir(std::env::temp_dir())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with("chango-backup-")
+        })
+        .map(|e| e.file_name())
+        .collect();
+    let r = app
+        .client
+        .post(app.url("/v1/backup"))
+        .bearer_auth(common::DESIGNER)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "application/vnd.sqlite3");
+    let claimed = r.headers()["x-chango-backup-sha256"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    let body = r.bytes().await.unwrap();
+    assert_eq!(common::sha256_hex(&body), claimed);
+    assert_eq!(&body[..16], b"SQLite format 3\0");
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("copy.db");
+    std::fs::write(&copy, &body).unwrap();
+    let mut c = sqlx::SqliteConnection::connect(&format!("sqlite://{}", copy.display()))
+        .await
+        .unwrap();
+    let sha: String = sqlx::query_scalar("SELECT sha256 FROM versions WHERE version = 1")
+        .fetch_one(&mut c)
+        .await
+        .unwrap();
+    c.close().await.unwrap();
+    let (_, v) = app.get_json("/v1/launches/L/chi-tables/1").await;
+    assert_eq!(v["chi_table_sha256"].as_str(), Some(sha.as_str()), "{v}");
+    let after: Vec<_> = std::fs::read_dir(std::env::temp_dir())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with("chango-backup-")
+        })
+        .map(|e| e.file_name())
+        .collect();
+    assert_eq!(after.len(), before.len(), "the service's copy is deleted");
+    app.stop().await;
+}

@@ -417,3 +417,21 @@ pub fn changed_body(balloon: &str, k: f64) -> Value {
     }
     body
 }
+
+/// [`designed_app`] on launch `L` with one balloon, with tokens on.
+pub async fn designed_app_with_tokens() -> TestApp {
+    let app = TestApp::spawn_with(Options {
+        tokens: true,
+        ..Options::default()
+    })
+    .await;
+    let (status, job) = app
+        .post_json("/v1/launches/L/designs", &design_body("B-1"))
+        .await;
+    assert_eq!(status, 202, "{job}");
+    let done = app
+        .wait_job(job["id"].as_str().unwrap(), Duration::from_secs(120))
+        .await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    app
+}
