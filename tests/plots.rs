@@ -5,8 +5,11 @@
 
 use chango::engine::design::{NotConverged, SeparationErrors, SolverKind};
 use chango::engine::flight::chi_table::{ChiRow, ChiTable};
-use chango::engine::flight::fly::{FlightReport, FlightSample, Peak, Peaks};
+use chango::engine::flight::fly::{
+    EngineOutFlown, EngineOutTable, FlightReport, FlightSample, Peak, Peaks,
+};
 use chango::engine::flight::sim::SeparationState;
+use chango::engine::flight::verdict::{load_verdict, IndicatorLimit, LoadLimits, LoadVerdict};
 use chango::engine::models::case::DesignPoint;
 use chango::engine::montecarlo::{CaseDesign, CaseFlight, CaseOutcome, Draw, SetSpec, Summary};
 use chango::plot::montecarlo::{
@@ -615,11 +618,47 @@ fn event_labels_do_not_overlap_even_when_the_events_crowd() {
     assert_labels_clear(&svg);
 }
 
-#[test]
-fn assessment_plot_has_two_panels_two_flights_and_their_peaks() {
-    let a = synthetic_flight(1.0);
-    let b = synthetic_flight(2.5);
-    let svg = plot::assessment_svg(
+/// A flight whose Mach rises 1 per 30 s and whose beta is 0.4 alpha_t, so
+/// that a verdict's Mach ranges cut out a part of it.
+fn judged_flight(scale: f64) -> FlightReport {
+    let mut r = synthetic_flight(scale);
+    for s in &mut r.history {
+        s.mach = s.time_since_liftoff_s / 30.0;
+        s.delta_altitude_m = 100.0 * s.time_since_liftoff_s;
+        s.beta_deg = -0.4 * s.alpha_total_deg;
+    }
+    r
+}
+
+/// Limits over Mach 0.5-1.5 (15-45 s of [`judged_flight`]) for the load
+/// indicators and over 2-5 km (20-50 s) for alpha_t.
+fn judged_limits(qa: f64, qb: f64, at: f64) -> LoadLimits {
+    LoadLimits {
+        q_alpha_total_pa_deg: IndicatorLimit {
+            limit: qa,
+            mach: Some([0.5, 1.5]),
+            delta_altitude_m: None,
+        },
+        q_beta_pa_deg: IndicatorLimit {
+            limit: qb,
+            mach: Some([0.5, 1.5]),
+            delta_altitude_m: None,
+        },
+        alpha_total_deg: IndicatorLimit {
+            limit: at,
+            mach: None,
+            delta_altitude_m: Some([2_000.0, 5_000.0]),
+        },
+    }
+}
+
+/// The assessment plot of the design flight and a newer balloon's,
+/// judged on the newer one against `limits`: the SVG and the verdict.
+fn judged_svg(limits: &LoadLimits) -> (String, LoadVerdict, FlightReport) {
+    let a = judged_flight(1.0);
+    let b = judged_flight(2.5);
+    let verdict = load_verdict(&b.history, limits);
+    let figure = plot::AssessmentFigure::of(
         "Assessment",
         &[
             LabelledFlight {
@@ -631,24 +670,90 @@ fn assessment_plot_has_two_panels_two_flights_and_their_peaks() {
                 report: &b,
             },
         ],
+        1,
     );
+    (plot::assessment_svg(&figure, Some(&verdict)), verdict, b)
+}
+
+/// A panel's data-to-document map read off its own tick marks (two
+/// ticks of each axis: their values and where they are drawn), so that
+/// the test does not reuse the plot's arithmetic.
+struct AxesMap {
+    x: (f64, f64, f64, f64),
+    y: (f64, f64, f64, f64),
+}
+
+impl AxesMap {
+    fn of(doc: &Document<'_>, panel: &str) -> AxesMap {
+        let ticks = |class: &str, coord: &str, offset: f64| {
+            let axis = doc
+                .descendants()
+                .find(|n| {
+                    n.has_tag_name("g")
+                        && has_class(n, "axis")
+                        && has_class(n, class)
+                        && n.attribute("data-panel") == Some(panel)
+                })
+                .expect("the panel's axis");
+            let t: Vec<(f64, f64)> = axis
+                .descendants()
+                .filter(|n| n.has_tag_name("text") && has_class(n, "tick"))
+                .map(|n| {
+                    (
+                        text_of(&n).parse::<f64>().expect("a numeric tick"),
+                        attr_f64(&n, coord) - offset,
+                    )
+                })
+                .collect();
+            let (first, last) = (t[0], t[t.len() - 1]);
+            (first.0, first.1, last.0, last.1)
+        };
+        // A y tick's label sits 4 px below the tick's line.
+        AxesMap {
+            x: ticks("x", "x", 0.0),
+            y: ticks("y", "y", 4.0),
+        }
+    }
+
+    fn map(&self, x: f64, y: f64) -> (f64, f64) {
+        let lin =
+            |(v0, p0, v1, p1): (f64, f64, f64, f64), v: f64| p0 + (v - v0) / (v1 - v0) * (p1 - p0);
+        (lin(self.x, x), lin(self.y, y))
+    }
+}
+
+fn panel_of(indicator: &str) -> (&'static str, f64) {
+    match indicator {
+        "q_alpha_total_pa_deg" => ("q_alpha_t", 1000.0),
+        "q_beta_pa_deg" => ("q_beta", 1000.0),
+        _ => ("alpha_t", 1.0),
+    }
+}
+
+#[test]
+fn assessment_plot_has_three_panels_two_flights_and_the_events() {
+    let (svg, _, _) = judged_svg(&judged_limits(100_000.0, 100_000.0, 5.0));
+    let a = judged_flight(1.0);
+    let b = judged_flight(2.5);
     let c = check(&svg);
-    assert_eq!((c.x_axes, c.y_axes), (2, 2));
+    assert_eq!((c.x_axes, c.y_axes), (3, 3));
     assert!(c.axis_labels.iter().any(|l| l == "time since liftoff [s]"));
     assert!(c.axis_labels.iter().any(|l| l == "alpha_t [deg]"));
     assert!(c.axis_labels.iter().any(|l| l == "q·alpha_t [kPa·deg]"));
-    assert_eq!(c.series.len(), 4);
-    assert_eq!(c.legend, vec!["design environment", "newer balloon"]);
+    assert!(c.axis_labels.iter().any(|l| l == "q·|beta| [kPa·deg]"));
+    assert_eq!(c.series.len(), 6);
+    assert_eq!(
+        c.legend,
+        vec![
+            "design environment",
+            "newer balloon",
+            "limit over the range judged",
+            "judged peak"
+        ]
+    );
     let doc = Document::parse(&svg).expect("xml");
-    let peaks: Vec<Node<'_, '_>> = doc.descendants().filter(|n| has_class(n, "peak")).collect();
-    assert_eq!(peaks.len(), 4);
-    let t: f64 = peaks[0]
-        .attribute("data-time-s")
-        .and_then(|v| v.parse().ok())
-        .expect("peak time");
-    assert!((t - 60.0).abs() < 1e-9);
-    // Max q and separation of each flight, as lines in both panels at their
-    // times, labelled in the top panel without overlap.
+    // Max q and separation of each flight, as lines in every panel at their
+    // times, labelled in the top one without overlap.
     for (report, label) in [(&a, "design environment"), (&b, "newer balloon")] {
         for (event, time) in [
             (
@@ -669,23 +774,27 @@ fn assessment_plot_has_two_panels_two_flights_and_their_peaks() {
                 .iter()
                 .filter_map(|n| n.attribute("data-panel"))
                 .collect();
-            assert_eq!(panels, vec!["alpha_t", "q_alpha_t"], "{event} of {label}");
+            assert_eq!(
+                panels,
+                vec!["q_alpha_t", "q_beta", "alpha_t"],
+                "{event} of {label}"
+            );
             for m in &marks {
-                // Attributes are written rounded to 0.01 (`svg::px`): the
-                // time is within half of that, plus float slack.
+                // Attributes are written rounded to 0.01 (`svg::px`).
                 assert!((attr_f64(m, "data-time-s") - time).abs() < 0.006);
                 let line = m
                     .children()
                     .find(|n| n.has_tag_name("line"))
                     .expect("a line");
-                // x = 90 + 830 * t / 150 (125 s of flight: the axis has
-                // nice ticks, 0..150 s).
-                let x = 90.0 + 830.0 * time / 150.0;
-                // The same 0.01 rounding of written coordinates.
-                assert!((attr_f64(&line, "x1") - x).abs() < 0.01, "{event}: {x}");
+                let (x, _) = AxesMap::of(&doc, m.attribute("data-panel").unwrap()).map(time, 0.0);
+                assert!((attr_f64(&line, "x1") - x).abs() < 0.02, "{event}: {x}");
             }
         }
     }
+    // No engine out in these flights: no engine-out line.
+    assert!(!doc
+        .descendants()
+        .any(|n| n.attribute("data-event") == Some("engine_out")));
     let boxes = label_boxes(&doc);
     let texts: Vec<&str> = boxes.iter().map(|b| b.text.as_str()).collect();
     // q = 30 kPa at t = 62.5 s in both synthetic flights.
@@ -698,8 +807,240 @@ fn assessment_plot_has_two_panels_two_flights_and_their_peaks() {
             "separation"
         ]
     );
-    assert!(boxes.iter().all(|b| b.panel == "alpha_t"));
+    assert!(boxes.iter().all(|b| b.panel == "q_alpha_t"));
     assert_no_overlap(&boxes);
+}
+
+/// The judged peak of every indicator is drawn where the verdict puts it
+/// (the verdict's value and time, mapped through the panel's own axes),
+/// and it is not the whole flight's peak: over Mach 0.5-1.5 (15-45 s) the
+/// newer flight's q·alpha_t peaks at the range's end, 45 s, while its
+/// whole-flight peak is after 60 s.
+#[test]
+fn assessment_plot_marks_the_verdicts_peak_not_the_whole_flights() {
+    let (svg, verdict, b) = judged_svg(&judged_limits(100_000.0, 100_000.0, 5.0));
+    let doc = Document::parse(&svg).expect("xml");
+    // Independently of the verdict: the largest q·alpha_t over the samples
+    // with 0.5 <= Mach <= 1.5.
+    let in_range = b
+        .history
+        .iter()
+        .filter(|s| (0.5..=1.5).contains(&s.mach))
+        .max_by(|x, y| x.q_alpha_total_pa_deg.total_cmp(&y.q_alpha_total_pa_deg))
+        .unwrap();
+    assert_eq!(in_range.time_since_liftoff_s, 45.0);
+    assert!(b.peaks.q_alpha_total_pa_deg.time_since_liftoff_s > 60.0);
+    let peaks: Vec<Node<'_, '_>> = doc.descendants().filter(|n| has_class(n, "peak")).collect();
+    assert_eq!(peaks.len(), 3, "one judged peak per indicator");
+    for i in &verdict.indicators {
+        let p = i.peak.expect("in range");
+        let (panel, scale) = panel_of(&i.indicator);
+        let g = peaks
+            .iter()
+            .find(|n| n.attribute("data-indicator") == Some(i.indicator.as_str()))
+            .expect("the indicator's judged peak");
+        assert_eq!(g.attribute("data-panel"), Some(panel));
+        assert_eq!(g.attribute("data-series"), Some("newer balloon"));
+        assert!((attr_f64(g, "data-time-s") - p.time_since_liftoff_s).abs() < 0.006);
+        assert!((attr_f64(g, "data-value") - p.value / scale).abs() < 0.006);
+        let circle = g.children().find(|n| n.has_tag_name("circle")).unwrap();
+        let (x, y) = AxesMap::of(&doc, panel).map(p.time_since_liftoff_s, p.value / scale);
+        // Coordinates written to 0.01 px, ticks read to 0.01 px: 0.03 px.
+        assert!(
+            (attr_f64(&circle, "cx") - x).abs() < 0.03,
+            "{}: {x}",
+            i.indicator
+        );
+        assert!(
+            (attr_f64(&circle, "cy") - y).abs() < 0.03,
+            "{}: {y}",
+            i.indicator
+        );
+    }
+    let qa = peaks
+        .iter()
+        .find(|n| n.attribute("data-indicator") == Some("q_alpha_total_pa_deg"))
+        .unwrap();
+    assert!((attr_f64(qa, "data-time-s") - 45.0).abs() < 0.006);
+    assert!((attr_f64(qa, "data-value") - in_range.q_alpha_total_pa_deg / 1000.0).abs() < 0.006);
+}
+
+/// Each limit is a line at the limit from the first to the last sample the
+/// verdict judged: 15-45 s for Mach 0.5-1.5, 20-50 s for 2-5 km, found
+/// here from the samples themselves.
+#[test]
+fn the_limit_line_spans_exactly_the_judged_range() {
+    let limits = judged_limits(40_000.0, 30_000.0, 3.0);
+    let (svg, _, b) = judged_svg(&limits);
+    let doc = Document::parse(&svg).expect("xml");
+    let span = |inside: &dyn Fn(&FlightSample) -> bool| {
+        let t: Vec<f64> = b
+            .history
+            .iter()
+            .filter(|s| inside(s))
+            .map(|s| s.time_since_liftoff_s)
+            .collect();
+        (t[0], t[t.len() - 1])
+    };
+    let mach = span(&|s| (0.5..=1.5).contains(&s.mach));
+    let dh = span(&|s| (2_000.0..=5_000.0).contains(&s.delta_altitude_m));
+    assert_eq!((mach, dh), ((15.0, 45.0), (20.0, 50.0)));
+    for (indicator, limit, (t0, t1)) in [
+        ("q_alpha_total_pa_deg", 40.0, mach),
+        ("q_beta_pa_deg", 30.0, mach),
+        ("alpha_total_deg", 3.0, dh),
+    ] {
+        let (panel, _) = panel_of(indicator);
+        let g = doc
+            .descendants()
+            .find(|n| has_class(n, "limit") && n.attribute("data-indicator") == Some(indicator))
+            .expect("a limit line");
+        assert_eq!(g.attribute("data-panel"), Some(panel));
+        assert!((attr_f64(&g, "data-value") - limit).abs() < 1e-9);
+        assert!((attr_f64(&g, "data-from-s") - t0).abs() < 1e-9);
+        assert!((attr_f64(&g, "data-to-s") - t1).abs() < 1e-9);
+        let line = g.children().find(|n| n.has_tag_name("line")).unwrap();
+        let m = AxesMap::of(&doc, panel);
+        let (x0, y) = m.map(t0, limit);
+        let (x1, _) = m.map(t1, limit);
+        for (attr, want) in [("x1", x0), ("x2", x1), ("y1", y), ("y2", y)] {
+            assert!(
+                (attr_f64(&line, attr) - want).abs() < 0.03,
+                "{indicator} {attr}: {want}"
+            );
+        }
+    }
+}
+
+fn verdict_text(svg: &str) -> (String, String, String) {
+    let doc = Document::parse(svg).expect("xml");
+    let find = |c: &str| {
+        doc.descendants()
+            .find(|n| n.has_tag_name("text") && has_class(n, c))
+            .unwrap_or_else(|| panic!("a {c} text"))
+    };
+    let line = find("verdict");
+    (
+        text_of(&find("title")),
+        line.attribute("data-verdict").unwrap().to_string(),
+        text_of(&find("verdict-detail")),
+    )
+}
+
+/// The title says the verdict and the line below it every margin, each
+/// computed here from the samples: (limit − peak) / limit × 100.
+#[test]
+fn the_title_says_the_verdict_and_the_margins() {
+    let b = judged_flight(2.5);
+    let peak = |f: &dyn Fn(&FlightSample) -> f64, inside: &dyn Fn(&FlightSample) -> bool| {
+        b.history
+            .iter()
+            .filter(|s| inside(s))
+            .map(f)
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let mach = |s: &FlightSample| (0.5..=1.5).contains(&s.mach);
+    let qa = peak(&|s| s.q_alpha_total_pa_deg, &mach);
+    let qb = peak(&|s| s.dynamic_pressure_pa * s.beta_deg.abs(), &mach);
+    let at = peak(&|s| s.alpha_total_deg, &|s| {
+        (2_000.0..=5_000.0).contains(&s.delta_altitude_m)
+    });
+    // GO: every limit 20 % above its peak (margin 16.7 %).
+    let (title, word, detail) =
+        verdict_text(&judged_svg(&judged_limits(qa * 1.2, qb * 1.2, at * 1.2)).0);
+    assert_eq!(word, "GO");
+    assert!(title.ends_with("— GO"), "{title}");
+    let m = (1.2 - 1.0) / 1.2 * 100.0;
+    assert_eq!(
+        detail.matches(&format!("(margin +{m:.1} %)")).count(),
+        3,
+        "{detail}"
+    );
+    // NO-GO: q·alpha_t's limit 10 % below its peak (margin −11.1 %).
+    let (title, word, detail) =
+        verdict_text(&judged_svg(&judged_limits(qa * 0.9, qb * 1.2, at * 1.2)).0);
+    assert_eq!(word, "NO-GO");
+    assert!(title.ends_with("— NO-GO"), "{title}");
+    let m = (0.9 - 1.0) / 0.9 * 100.0;
+    assert!(
+        detail.starts_with(&format!(
+            "q·alpha_t {:.2} of {:.2} kPa·deg at 45.0 s (margin {m:.1} %)",
+            qa / 1000.0,
+            qa * 0.9 / 1000.0
+        )),
+        "{detail}"
+    );
+    // No limits: not judged, no limit lines, no judged peaks.
+    let a = judged_flight(1.0);
+    let figure = plot::AssessmentFigure::of(
+        "Assessment",
+        &[LabelledFlight {
+            label: "newer balloon".into(),
+            report: &a,
+        }],
+        0,
+    );
+    let svg = plot::assessment_svg(&figure, None);
+    let (title, word, _) = verdict_text(&svg);
+    assert!(title.ends_with("— not judged"), "{title}");
+    assert_eq!(word, "not judged");
+    assert!(!svg.contains(r#"class="limit""#) && !svg.contains(r#"class="peak""#));
+}
+
+/// An engine out is marked in every panel at its time, and a figure read
+/// back from its stored JSON draws the same bytes (the service draws
+/// every stored assessment's plot from it).
+#[test]
+fn the_engine_out_is_marked_and_a_stored_figure_draws_the_same_plot() {
+    let limits = judged_limits(40_000.0, 30_000.0, 3.0);
+    let a = judged_flight(1.0);
+    let mut b = judged_flight(2.5);
+    b.engine_out = Some(EngineOutFlown {
+        since_liftoff_s: 37.5,
+        delta_altitude_ft: 12_000.0,
+        table: EngineOutTable::Modified,
+        coefficients: None,
+    });
+    let verdict = load_verdict(&b.history, &limits);
+    let figure = plot::AssessmentFigure::of(
+        "Engine out",
+        &[
+            LabelledFlight {
+                label: "design environment".into(),
+                report: &a,
+            },
+            LabelledFlight {
+                label: "engine out at 37.5 s".into(),
+                report: &b,
+            },
+        ],
+        1,
+    );
+    let svg = plot::assessment_svg(&figure, Some(&verdict));
+    let doc = Document::parse(&svg).expect("xml");
+    let eo: Vec<Node<'_, '_>> = doc
+        .descendants()
+        .filter(|n| n.attribute("data-event") == Some("engine_out"))
+        .collect();
+    let panels: Vec<&str> = eo
+        .iter()
+        .filter_map(|n| n.attribute("data-panel"))
+        .collect();
+    assert_eq!(panels, vec!["q_alpha_t", "q_beta", "alpha_t"]);
+    for g in &eo {
+        assert_eq!(g.attribute("data-series"), Some("engine out at 37.5 s"));
+        let line = g.children().find(|n| n.has_tag_name("line")).unwrap();
+        let (x, _) = AxesMap::of(&doc, g.attribute("data-panel").unwrap()).map(37.5, 0.0);
+        assert!((attr_f64(&line, "x1") - x).abs() < 0.03);
+    }
+    assert!(label_boxes(&doc)
+        .iter()
+        .any(|b| b.text == "engine out 37.5 s"));
+    let stored = serde_json::to_string(&figure).unwrap();
+    let back: plot::AssessmentFigure = serde_json::from_str(&stored).unwrap();
+    let verdict_back: LoadVerdict =
+        serde_json::from_str(&serde_json::to_string(&verdict).unwrap()).unwrap();
+    assert_eq!(plot::assessment_svg(&back, Some(&verdict_back)), svg);
 }
 
 #[test]
@@ -798,14 +1139,7 @@ fn winds_keep_one_style_per_series_and_the_prepared_line_shows() {
 
 #[test]
 fn every_q_alpha_axis_is_in_kpa_deg() {
-    let a = synthetic_flight(1.0);
-    let assessment = plot::assessment_svg(
-        "A",
-        &[LabelledFlight {
-            label: "design".into(),
-            report: &a,
-        }],
-    );
+    let (assessment, _, _) = judged_svg(&judged_limits(40_000.0, 30_000.0, 3.0));
     let peaks = alpha_peak_distribution_svg("P", &mc_set());
     for svg in [&assessment, &peaks] {
         let labels: Vec<String> = check_with(svg, &["polyline", "rect"])
@@ -1008,6 +1342,7 @@ fn mc_case(
                 value: 30_000.0 + 1500.0 * i,
                 time_since_liftoff_s: 61.0,
             },
+            load_verdict: None,
             separation_errors: SeparationErrors {
                 altitude_rate_m_s: 2.0 * i.sin(),
                 heading_deg: 0.5 * (0.7 * i).cos(),
@@ -1435,4 +1770,89 @@ fn histogram_subtitle_never_rounds_up_to_all_converged() {
         "99.9%"
     );
     assert_eq!(chango::plot::montecarlo::percent_floor(1, 2000), "0.0%");
+}
+
+/// [`mc_set`] with each flight's load verdict: the judged q·alpha_t peak
+/// (over Mach 0.5-1.5) 20 000 + 1 300 i Pa·deg at Mach 1, except case 3,
+/// which never reaches the range (Mach 0.3 only).
+fn mc_set_judged(limit: f64) -> Vec<CaseOutcome> {
+    let limits = judged_limits(limit, 1e9, 1e9);
+    let mut v = mc_set();
+    for o in &mut v {
+        let i = f64::from(o.index);
+        if let Some(f) = &mut o.flight {
+            let q = 20_000.0;
+            let a = (20_000.0 + 1_300.0 * i) / q;
+            let s = FlightSample {
+                time_since_liftoff_s: 60.0,
+                delta_altitude_m: 3_000.0,
+                alpha_deg: a,
+                beta_deg: 0.0,
+                alpha_total_deg: a,
+                dynamic_pressure_pa: q,
+                q_alpha_total_pa_deg: q * a,
+                mach: if o.index == 3 { 0.3 } else { 1.0 },
+            };
+            f.load_verdict = Some(load_verdict(&[s], &limits));
+        }
+    }
+    v
+}
+
+/// The Monte Carlo q·alpha_t plot draws the mission's limit over the
+/// judged peaks and counts the flights over it: the count equals the one
+/// made here from the outcomes' verdicts (margin < 0), and the limit is
+/// drawn where the axis puts it.
+#[test]
+fn monte_carlo_q_alpha_plot_draws_the_limit_and_counts_the_flights_over_it() {
+    let limit = 35_000.0;
+    let outcomes = mc_set_judged(limit);
+    let svg = alpha_peak_distribution_svg("Peaks", &outcomes);
+    let doc = Document::parse(&svg).expect("xml");
+    let judged: Vec<_> = outcomes
+        .iter()
+        .filter_map(|o| o.flight.as_ref())
+        .map(|f| f.load_verdict.as_ref().unwrap().indicators[0].clone())
+        .collect();
+    let over = judged
+        .iter()
+        .filter(|i| i.margin_pct.is_some_and(|m| m < 0.0))
+        .count();
+    let never = judged.iter().filter(|i| i.peak.is_none()).count();
+    let n = judged.len() - never;
+    // 18 flights (case 7 has none, 19 no design), case 3 never in range;
+    // 20 000 + 1 300 i > 35 000 for i >= 12: cases 12..=18.
+    assert_eq!((n, never, over), (17, 1, 7));
+    let g = doc
+        .descendants()
+        .find(|n| has_class(n, "limit") && n.attribute("data-panel") == Some("q_alpha_t_judged"))
+        .expect("the limit in the judged panel");
+    assert_eq!(g.attribute("data-over"), Some(over.to_string().as_str()));
+    assert_eq!(g.attribute("data-flights"), Some(n.to_string().as_str()));
+    assert_eq!(g.attribute("data-not-judged"), Some("1"));
+    assert!((attr_f64(&g, "data-value") - limit).abs() < 1e-9);
+    let label = text_of(&g);
+    assert!(
+        label.starts_with(&format!("limit 35.00 kPa·deg: {over} of {n} flights over")),
+        "{label}"
+    );
+    let line = g.children().find(|n| n.has_tag_name("line")).unwrap();
+    let (x, _) = AxesMap::of(&doc, "q_alpha_t_judged").map(limit / 1000.0, 0.0);
+    assert!((attr_f64(&line, "x1") - x).abs() < 0.03, "{x}");
+    // The whole flight's panel has no limit: it is not what a limit judges.
+    assert!(!doc
+        .descendants()
+        .any(|n| has_class(&n, "limit") && n.attribute("data-panel") == Some("q_alpha_t")));
+    // A limit above every peak: none over, and the axis reaches the limit.
+    let svg = alpha_peak_distribution_svg("Peaks", &mc_set_judged(60_000.0));
+    let doc = Document::parse(&svg).expect("xml");
+    let g = doc
+        .descendants()
+        .find(|n| has_class(n, "limit") && n.attribute("data-panel") == Some("q_alpha_t_judged"))
+        .unwrap();
+    assert_eq!(g.attribute("data-over"), Some("0"));
+    let line = g.children().find(|n| n.has_tag_name("line")).unwrap();
+    let (x, _) = AxesMap::of(&doc, "q_alpha_t_judged").map(60.0, 0.0);
+    assert!((attr_f64(&line, "x1") - x).abs() < 0.03, "{x}");
+    assert!(x <= 90.0 + 830.0, "the limit inside the panel");
 }

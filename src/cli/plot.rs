@@ -11,6 +11,7 @@ use crate::engine::design::{design, DesignOptions};
 use crate::engine::environment;
 use crate::engine::flight::chi_table::{sha256_hex, ChiTable};
 use crate::engine::flight::fly::fly_table;
+use crate::engine::flight::verdict::load_verdict;
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
 use crate::plot;
@@ -33,8 +34,9 @@ pub enum PlotCommand {
         #[arg(short = 'o', long = "out", default_value = "chi_table.svg")]
         out: PathBuf,
     },
-    /// alpha_t and q*alpha_t against time: the table flown on its design
-    /// case and on a newer balloon's case.
+    /// q*alpha_t, q*|beta| and alpha_t against time: the table flown on its
+    /// design case and on a newer balloon's case, judged on the newer one
+    /// (each limit over its range, the judged peaks, GO or NO-GO).
     #[command(after_help = "Examples:
   chango case --month 1 --sounding data/soundings/iem_raob_KTBW_1999050400Z.txt > newer_case.json
   chango plot assessment out/case.json out/result.json --newer newer_case.json -o assessment.svg")]
@@ -46,6 +48,10 @@ pub enum PlotCommand {
         /// The newer balloon's case (e.g. from `chango case --sounding`).
         #[arg(long)]
         newer: PathBuf,
+        /// Judge against this mission data file's `load_limits` (default:
+        /// the embedded reference mission's).
+        #[arg(long = "limits-from")]
+        limits_from: Option<PathBuf>,
         /// Output SVG.
         #[arg(short = 'o', long = "out", default_value = "assessment.svg")]
         out: PathBuf,
@@ -222,9 +228,11 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
             case,
             table,
             newer,
+            limits_from,
             out,
         } => {
             super::check_case_then_table("chango plot assessment", &case, &table)?;
+            let limits = super::protect::load_limits(limits_from.as_deref())?;
             let design_case = read_case(&case)?;
             let newer_case = read_case(&newer)?;
             let t = read_table(&table)?;
@@ -235,7 +243,9 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
                 "flew the table twice in {:.3} s",
                 t0.elapsed().as_secs_f64()
             );
-            let svg = plot::assessment_svg(
+            // The verdict the plot draws is the one `chango fly` gives.
+            let verdict = load_verdict(&b.history, &limits);
+            let figure = plot::AssessmentFigure::of(
                 "Assessment: the table on its design environment and a newer balloon",
                 &[
                     plot::LabelledFlight {
@@ -247,7 +257,9 @@ pub fn run(cmd: PlotCommand) -> Result<()> {
                         report: &b,
                     },
                 ],
+                1,
             );
+            let svg = plot::assessment_svg(&figure, Some(&verdict));
             write_svg(&out, &svg)?;
         }
         PlotCommand::DesignSpace {

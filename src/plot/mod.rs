@@ -1,6 +1,7 @@
 //! SVG plots of the engine's products: a Chi Table (optionally
-//! over another version), an assessment (alpha_t and q·alpha_t against
-//! time for two environments), the design space (the MODEL.md §6 cost over
+//! over another version), an assessment (in [`assessment`]: q·alpha_t,
+//! q·|beta| and alpha_t against time for two environments, with the
+//! verdict's limits, ranges and judged peaks), the design space (the MODEL.md §6 cost over
 //! launch azimuth and pitch rate as a filled log contour with the Powell
 //! path) and the wind profiles a design used; and, in [`montecarlo`], the
 //! plots of a Monte Carlo set.
@@ -16,6 +17,7 @@
 //! `<g class="legend-entry">`, so tests (and scripts) can check a plot
 //! without looking at pixels.
 
+pub mod assessment;
 pub mod montecarlo;
 pub mod protection;
 pub mod svg;
@@ -25,15 +27,13 @@ use std::fmt::Write as _;
 use crate::engine::design::DesignCost;
 use crate::engine::environment::measured::{ellipsoidal_height_m, MeasuredProfile};
 use crate::engine::flight::chi_table::ChiTable;
-use crate::engine::flight::fly::FlightReport;
 use crate::engine::models::case::{MonthlyMeanCase, WindCase};
 use crate::engine::models::model::Model;
 use crate::engine::solvers::optim::INFEASIBLE;
 
-use svg::{
-    esc, legend, px, series_legend, viridis, Axis, Key, LegendEntry, Panel, Style, Svg,
-    SOLID_THEN_DASHED,
-};
+pub use assessment::{assessment_svg, AssessmentFigure, FigureFlight, LabelledFlight};
+
+use svg::{esc, legend, px, viridis, Axis, Key, LegendEntry, Panel, Style, Svg, SOLID_THEN_DASHED};
 
 /// Most points drawn per time-history series.
 const MAX_POINTS: usize = 1500;
@@ -395,202 +395,6 @@ fn event_marks(
             (x + EVENT_LABEL_GAP, "start")
         };
         svg.text(tx, bottom - 2.5, anchor, EVENT_LABEL_ATTRS, name);
-        svg.close_g();
-    }
-}
-
-/// A flight to plot in an assessment and its legend label.
-pub struct LabelledFlight<'a> {
-    /// Legend label (e.g. "design environment (B-0412)").
-    pub label: String,
-    /// The flight.
-    pub report: &'a FlightReport,
-}
-
-/// The assessment plot: alpha_t \[deg\] and q·alpha_t \[kPa·deg\] against
-/// time since liftoff for each flight (the design environment first, then
-/// the newer balloons), each peak marked with its value and time, and each
-/// flight's max q and separation as dotted lines in both panels
-/// (`<g class="event" data-event="max_q|separation" data-panel="…"
-/// data-series="…" data-time-s="…">`, in the flight's colour), labelled in the top one.
-pub fn assessment_svg(title: &str, flights: &[LabelledFlight<'_>]) -> String {
-    let mut svg = Svg::page(960.0, 720.0, title, "");
-    series_legend(
-        &mut svg,
-        flights.iter().map(|f| f.label.as_str()),
-        &SOLID_THEN_DASHED,
-    );
-    let (tlo, thi) = range(
-        flights
-            .iter()
-            .flat_map(|f| f.report.history.iter().map(|s| s.time_since_liftoff_s)),
-    );
-    let xa = Axis::linear("time since liftoff [s]", tlo.min(0.0), thi);
-    type Pick = fn(&crate::engine::flight::fly::FlightSample) -> f64;
-    type PeakOf = fn(&FlightReport) -> (f64, f64);
-    let panels: [(&str, &str, Pick, PeakOf, &str); 2] = [
-        (
-            "alpha_t",
-            "alpha_t [deg]",
-            |s| s.alpha_total_deg,
-            |r| {
-                (
-                    r.peaks.alpha_total_deg.time_since_liftoff_s,
-                    r.peaks.alpha_total_deg.value,
-                )
-            },
-            "deg",
-        ),
-        (
-            "q_alpha_t",
-            "q·alpha_t [kPa·deg]",
-            |s| s.q_alpha_total_pa_deg / 1000.0,
-            |r| {
-                (
-                    r.peaks.q_alpha_total_pa_deg.time_since_liftoff_s,
-                    r.peaks.q_alpha_total_pa_deg.value / 1000.0,
-                )
-            },
-            "kPa·deg",
-        ),
-    ];
-    for (k, (id, ylabel, pick, peak_of, unit)) in panels.iter().enumerate() {
-        let (_, yhi) = range(
-            flights
-                .iter()
-                .flat_map(|f| f.report.history.iter().map(pick)),
-        );
-        let panel = Panel {
-            x: 90.0,
-            y: 100.0 + 320.0 * k as f64,
-            w: 830.0,
-            h: 240.0,
-            xa: xa.clone(),
-            // Headroom for the marker labels above the curves.
-            ya: Axis::linear(ylabel, 0.0, yhi * 1.3),
-            id: (*id).to_string(),
-        };
-        panel.frame(
-            &mut svg,
-            if k == 0 {
-                "Total angle of attack"
-            } else {
-                "Load indicator q·alpha_t"
-            },
-        );
-        for (i, f) in flights.iter().enumerate() {
-            let style = Style::nth(i, &SOLID_THEN_DASHED);
-            let color = style.color;
-            // Every step boundary is thousands of points; a stride keeps the
-            // file small without visible change (the peak has its own marker).
-            let hist = &f.report.history;
-            let stride = hist.len().div_ceil(MAX_POINTS).max(1);
-            let mut pts: Vec<(f64, f64)> = hist
-                .iter()
-                .step_by(stride)
-                .map(|s| (s.time_since_liftoff_s, pick(s)))
-                .collect();
-            if let Some(last) = hist.last().filter(|_| (hist.len() - 1) % stride != 0) {
-                pts.push((last.time_since_liftoff_s, pick(last)));
-            }
-            panel.series(&mut svg, &f.label, style, &pts);
-            let (tp, vp) = peak_of(f.report);
-            let (x, y) = panel.map(tp, vp);
-            svg.open_g(
-                "peak",
-                &format!(
-                    r#" data-series="{}" data-time-s="{}" data-value="{}""#,
-                    esc(&f.label),
-                    px(tp),
-                    px(vp)
-                ),
-            );
-            svg.circle(
-                x,
-                y,
-                4.5,
-                &format!(r#"fill="none" stroke="{color}" stroke-width="2""#),
-            );
-            svg.text(
-                x + 8.0,
-                y - 6.0 - 14.0 * i as f64,
-                "start",
-                &format!(r#" font-size="11" fill="{color}""#),
-                &format!("peak {vp:.3} {unit} at {tp:.1} s"),
-            );
-            svg.close_g();
-        }
-        flight_markers(&mut svg, &panel, flights, k == 0);
-    }
-    svg.finish()
-}
-
-/// The max-q and separation lines of each flight in an assessment panel,
-/// labelled (`labelled`) in rows that do not overprint.
-fn flight_markers(svg: &mut Svg, panel: &Panel, flights: &[LabelledFlight<'_>], labelled: bool) {
-    struct Mark {
-        time_s: f64,
-        event: &'static str,
-        label: String,
-        series: usize,
-    }
-    let mut marks: Vec<Mark> = Vec::new();
-    for (i, f) in flights.iter().enumerate() {
-        let q = &f.report.peaks.dynamic_pressure_pa;
-        marks.push(Mark {
-            time_s: q.time_since_liftoff_s,
-            event: "max_q",
-            label: format!("max q {:.1} kPa", q.value / 1000.0),
-            series: i,
-        });
-        marks.push(Mark {
-            time_s: f.report.separation.time_since_liftoff_s,
-            event: "separation",
-            label: "separation".to_string(),
-            series: i,
-        });
-    }
-    marks.retain(|m| m.time_s >= panel.xa.min && m.time_s <= panel.xa.max);
-    marks.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
-    let at: Vec<(f64, f64)> = marks
-        .iter()
-        .map(|m| {
-            (
-                panel.map(m.time_s, panel.ya.min).0,
-                svg::text_width(&m.label, svg::EVENT_FONT),
-            )
-        })
-        .collect();
-    let rows = panel.label_rows(&at, 3.0);
-    for ((m, (x, _)), row) in marks.iter().zip(&at).zip(rows) {
-        let color = Style::nth(m.series, &SOLID_THEN_DASHED).color;
-        svg.open_g(
-            "event",
-            &format!(
-                r#" data-event="{}" data-panel="{}" data-series="{}" data-time-s="{}""#,
-                m.event,
-                esc(&panel.id),
-                esc(&flights[m.series].label),
-                px(m.time_s)
-            ),
-        );
-        let attrs = format!(
-            r##" class="event-label" font-size="10" fill="{color}" stroke="#ffffff" stroke-width="3" paint-order="stroke""##
-        );
-        let label = svg::LineLabel {
-            text: &m.label,
-            attrs: &attrs,
-            gap: 3.0,
-            first_row: 12.0,
-            row_height: 11.0,
-            row,
-        };
-        panel.vline(
-            svg,
-            *x,
-            &format!(r#"stroke="{color}" stroke-width="1" stroke-dasharray="2,3""#),
-            labelled.then_some(&label),
-        );
         svg.close_g();
     }
 }

@@ -30,7 +30,8 @@ use super::range;
 use super::svg::{
     esc, legend, px, Axis, LegendEntry, LineLabel, Panel, Style, Svg, COLORS, LEGEND_X, LEGEND_Y,
 };
-use crate::engine::montecarlo::{CaseOutcome, Percentiles, Summary};
+use crate::engine::flight::verdict::{IndicatorVerdict, RangeQuantity};
+use crate::engine::montecarlo::{CaseFlight, CaseOutcome, Percentiles, Summary};
 
 /// Series of cases whose design converged.
 const CONVERGED: &str = "converged";
@@ -514,10 +515,21 @@ pub(super) fn bins(v: &[f64]) -> (f64, f64, usize) {
     (lo, (hi - lo) / k as f64, k)
 }
 
+/// A limit drawn over a peak histogram: its value (in the values' own
+/// unit) and how many flights could not be judged against it (never in
+/// its range), for its label.
+struct PanelLimit {
+    value: f64,
+    not_judged: usize,
+}
+
 /// One histogram panel of a peak, with its p50/p90/p99 marked: the values
 /// are binned and kept in `data-` attributes in their own unit, and drawn
 /// and labelled divided by `scale` (Pa·deg shown as kPa·deg, the unit of
-/// every q·alpha_t axis).
+/// every q·alpha_t axis). With a `limit`, the x axis reaches it and it is
+/// drawn as a red line, `<g class="limit" data-value="…" data-over="k"
+/// data-flights="n">`, labelled with the count of values over it (> the
+/// limit: the verdict's margin < 0).
 fn peak_panel(
     svg: &mut Svg,
     y: f64,
@@ -525,6 +537,7 @@ fn peak_panel(
     title: &str,
     (label, unit, decimals, scale): (&str, &str, usize, f64),
     values: &[(f64, bool)],
+    limit: Option<PanelLimit>,
 ) {
     let mut v: Vec<(f64, bool)> = values
         .iter()
@@ -561,6 +574,15 @@ fn peak_panel(
         (Some(a), Some(b)) => (a.x0, b.x1),
         _ => (0.0, 1.0),
     };
+    // The limit inside the axis, with a little room beyond it.
+    let (xlo, xhi) = match &limit {
+        Some(l) if !sorted.is_empty() => {
+            let x = l.value / scale;
+            let room = 0.03 * (xhi.max(x) - xlo.min(x));
+            (xlo.min(x - room), xhi.max(x + room))
+        }
+        _ => (xlo, xhi),
+    };
     let top = bars
         .iter()
         .map(|b| b.converged + b.not_converged)
@@ -586,6 +608,43 @@ fn peak_panel(
         return;
     };
     stacked_bars(svg, &panel, &bars, false);
+    if let Some(l) = &limit {
+        let over = sorted.iter().filter(|&&v| v > l.value).count();
+        let n = sorted.len();
+        let (x, _) = panel.map(l.value / scale, panel.ya.min);
+        svg.open_g(
+            "limit",
+            &format!(
+                r#" data-value="{}" data-over="{over}" data-flights="{n}" data-not-judged="{}" data-panel="{}""#,
+                num(l.value),
+                l.not_judged,
+                esc(id)
+            ),
+        );
+        let mut text = format!(
+            "limit {:.decimals$} {unit}: {over} of {n} flights over ({})",
+            l.value / scale,
+            percent_floor(over as u32, n as u32)
+        );
+        if l.not_judged > 0 {
+            let _ = write!(text, "; {} never in its range", l.not_judged);
+        }
+        // Below the percentiles' three rows.
+        panel.vline(
+            svg,
+            x,
+            r##"stroke="#c0392b" stroke-width="2""##,
+            Some(&LineLabel {
+                text: &text,
+                attrs: r##" class="limit-label" font-size="12" font-weight="bold" fill="#c0392b" stroke="#ffffff" stroke-width="3" paint-order="stroke""##,
+                gap: 4.0,
+                first_row: 14.0,
+                row_height: 13.0,
+                row: 3,
+            }),
+        );
+        svg.close_g();
+    }
     for (row, (name, value)) in [("p50", p.p50), ("p90", p.p90), ("p99", p.p99)]
         .into_iter()
         .enumerate()
@@ -628,6 +687,11 @@ fn peak_panel(
 /// `q_alpha_t`; its `data-` values stay in Pa·deg, as in the summary), flights of converged and
 /// not-converged designs stacked, the nearest-rank p50, p90 and p99 of all
 /// flights (as in [`Summary`]) marked as dashed lines with their values.
+/// When every flight has its load verdict (sets run since it is recorded),
+/// a third panel, `q_alpha_t_judged`, is the judged q·alpha_t peak (the
+/// board's: the largest over the limit's range) with the mission's limit as
+/// a red line and the count of flights over it (see `peak_panel`); the
+/// whole flight's peak above is not what a limit judges.
 ///
 /// Bins are equal-width from the smallest value to the largest, their
 /// number Freedman–Diaconis's held to 5..=40 (Sturges's when the
@@ -635,21 +699,40 @@ fn peak_panel(
 pub fn alpha_peak_distribution_svg(title: &str, outcomes: &[CaseOutcome]) -> String {
     let mut sorted: Vec<&CaseOutcome> = outcomes.iter().collect();
     sorted.sort_by_key(|o| o.index);
-    let flights: Vec<(f64, f64, bool)> = sorted
+    let flown: Vec<(&CaseFlight, bool)> = sorted
         .iter()
-        .filter_map(|o| {
-            o.flight.as_ref().map(|f| {
-                (
-                    f.gravity_turn_alpha_total_peak.value,
-                    f.q_alpha_total_peak.value,
-                    o.converged(),
-                )
-            })
+        .filter_map(|o| o.flight.as_ref().map(|f| (f, o.converged())))
+        .collect();
+    let flights: Vec<(f64, f64, bool)> = flown
+        .iter()
+        .map(|(f, c)| {
+            (
+                f.gravity_turn_alpha_total_peak.value,
+                f.q_alpha_total_peak.value,
+                *c,
+            )
         })
         .collect();
+    // The judged q·alpha_t of every flight (its verdict's indicator), when
+    // every flight has one (a set stored before verdicts were recorded has
+    // none: no judged panel).
+    let judged: Option<Vec<(&IndicatorVerdict, bool)>> = flown
+        .iter()
+        .map(|(f, c)| {
+            f.load_verdict
+                .as_ref()
+                .and_then(|v| {
+                    v.indicators
+                        .iter()
+                        .find(|i| i.indicator == "q_alpha_total_pa_deg")
+                })
+                .map(|i| (i, *c))
+        })
+        .collect::<Option<Vec<_>>>()
+        .filter(|j| !j.is_empty());
     let mut svg = Svg::page(
         960.0,
-        780.0,
+        if judged.is_some() { 1140.0 } else { 780.0 },
         title,
         &format!(
             "{} flights on the second wind of {} cases",
@@ -671,15 +754,44 @@ pub fn alpha_peak_distribution_svg(title: &str, outcomes: &[CaseOutcome]) -> Str
         "Peak total angle of attack from the gravity turn on",
         ("peak alpha_t [deg]", "deg", 2, 1.0),
         &alpha,
+        None,
     );
     peak_panel(
         &mut svg,
         460.0,
         "q_alpha_t",
-        "Peak load indicator q·alpha_t",
+        "Peak load indicator q·alpha_t over the whole flight",
         ("peak q·alpha_t [kPa·deg]", "kPa·deg", 2, 1000.0),
         &q_alpha,
+        None,
     );
+    if let Some(j) = judged {
+        let first = j[0].0;
+        let values: Vec<(f64, bool)> = j
+            .iter()
+            .filter_map(|(i, c)| i.peak.map(|p| (p.value, *c)))
+            .collect();
+        let range = match first.range_quantity {
+            RangeQuantity::Mach => format!("Mach {}–{}", first.range[0], first.range[1]),
+            RangeQuantity::DeltaAltitudeM => format!(
+                "Δh {:.1}–{:.1} km",
+                first.range[0] / 1000.0,
+                first.range[1] / 1000.0
+            ),
+        };
+        peak_panel(
+            &mut svg,
+            820.0,
+            "q_alpha_t_judged",
+            &format!("Judged q·alpha_t: the peak over {range}, against the limit"),
+            ("judged peak q·alpha_t [kPa·deg]", "kPa·deg", 2, 1000.0),
+            &values,
+            Some(PanelLimit {
+                value: first.limit,
+                not_judged: j.len() - values.len(),
+            }),
+        );
+    }
     svg.finish()
 }
 

@@ -153,6 +153,12 @@ pub struct IndicatorVerdict {
     pub range_quantity: RangeQuantity,
     /// The range \[from, to\].
     pub range: [f64; 2],
+    /// The times since liftoff \[s\] of the first and the last sample in
+    /// the range (`None`: the flight never entered it): where a plot draws
+    /// the limit, so that its line spans exactly the samples judged. A
+    /// verdict stored before this field existed reads as `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_time_s: Option<[f64; 2]>,
     /// The peak in the range (`None`: the flight never entered it).
     pub peak: Option<PeakAt>,
     /// (limit − peak) / limit × 100 (`None` with no peak).
@@ -180,6 +186,7 @@ fn indicator(
 ) -> IndicatorVerdict {
     let (quantity, range) = lim.range();
     let mut peak: Option<PeakAt> = None;
+    let mut range_time_s: Option<[f64; 2]> = None;
     for s in samples {
         let x = match quantity {
             RangeQuantity::Mach => s.mach,
@@ -188,6 +195,8 @@ fn indicator(
         if !(range[0] <= x && x <= range[1]) {
             continue;
         }
+        let t = s.time_since_liftoff_s;
+        range_time_s = Some(range_time_s.map_or([t, t], |[a, b]| [a.min(t), b.max(t)]));
         let v = value(s);
         // First occurrence wins on ties, as for the flight's peaks.
         if peak.is_none_or(|p| v > p.value) {
@@ -205,6 +214,7 @@ fn indicator(
         limit: lim.limit,
         range_quantity: quantity,
         range,
+        range_time_s,
         peak,
         margin_pct,
         within_limit: margin_pct.is_some_and(|m| m >= 0.0),

@@ -41,6 +41,7 @@ use super::error::CaseError;
 use super::reference::{check_month, MissionData};
 use crate::flight::fly::{fly_table, peaks_of, Peak};
 use crate::flight::sim::Event;
+use crate::flight::verdict::{load_verdict, LoadLimits, LoadVerdict};
 use crate::models::case::{Case, DesignPoint};
 use crate::models::model::Model;
 
@@ -147,6 +148,11 @@ pub struct CaseFlight {
     pub gravity_turn_alpha_total_peak: Peak,
     /// Peak q alpha_t \[Pa deg\].
     pub q_alpha_total_peak: Peak,
+    /// The flight's load verdict against the mission's limits (the
+    /// board's rule, `flight::verdict`): each indicator's peak over its
+    /// range. `None` in an outcome stored before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub load_verdict: Option<LoadVerdict>,
     /// Separation errors of that flight against the targets.
     pub separation_errors: SeparationErrors,
 }
@@ -198,6 +204,7 @@ pub struct MonteCarlo {
     nominal: DesignPoint,
     nominal_start: Option<NewtonStart>,
     model: dispersion::DispersionModel,
+    limits: LoadLimits,
 }
 
 /// Why a set could not be prepared.
@@ -233,6 +240,7 @@ impl MonteCarlo {
             nominal,
             nominal_start,
             model: dmodel,
+            limits: mission.load_limits,
         })
     }
 
@@ -331,6 +339,7 @@ impl MonteCarlo {
                     gravity_turn_alpha_total_peak: peaks_of(&report.history[from..])
                         .alpha_total_deg,
                     q_alpha_total_peak: report.peaks.q_alpha_total_pa_deg,
+                    load_verdict: Some(load_verdict(&report.history, &self.limits)),
                     separation_errors: targets.errors(&report.separation),
                 });
             }
