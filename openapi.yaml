@@ -674,6 +674,22 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+  /v1/launches/{launch}/protections/{id}/plot.svg:
+    get:
+      tags: [plots]
+      summary: The plot of a stored statistical check (each indicator's peak over the draws as a histogram, the limit, the judged percentile and the balloon's own peak; the verdict, draws, seed and time span at the top).
+      description: |
+        The `plot_url` of a ProtectionSummary, drawn from the stored result.
+      parameters:
+        - $ref: "#/components/parameters/Launch"
+        - { name: id, in: path, required: true, schema: { type: string, format: uuid } }
+        - $ref: "#/components/parameters/IfNoneMatch"
+      responses:
+        "200": { $ref: "#/components/responses/Svg" }
+        "304": { description: Not modified (the ETag matched). }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "404": { $ref: "#/components/responses/NotFound" }
   /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
     post:
       tags: [chi-tables]
@@ -784,10 +800,16 @@ paths:
   /v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg:
     get:
       tags: [plots]
-      summary: The plot of an assessment (alpha_t and q·alpha_t against time on the design environment and the newer balloon, peaks marked).
+      summary: The plot of a stored assessment (q·alpha_t, q·|beta| and alpha_t against time on the design environment and the balloon, with the verdict's limits over their ranges, its judged peaks, GO/NO-GO and the margins, max q, separation and the engine out).
       description: |
-        The `plot_url` of an assessment response. Plots are kept in memory
-        for the 64 latest assessments (404 after that, or after a restart).
+        The `plot_url` of a stored assessment (posted, automatic or made at
+        a selection): `id` is the assessment's own id. Drawn from what is
+        stored with it (the flights' figure and the assessment's own
+        `load_verdict`, so the plot's limits and judged peaks are the
+        verdict's), so it answers after a restart and on every replica, the
+        same bytes. 404 for an id that is no assessment of this version,
+        and for one without a plot (its table could not be flown, or it was
+        stored before plots were).
       parameters:
         - $ref: "#/components/parameters/Launch"
         - $ref: "#/components/parameters/Version"
@@ -1651,6 +1673,7 @@ components:
               limit: { type: number }
               range_quantity: { type: string, enum: [mach, delta_altitude_m] }
               range: { type: array, items: { type: number }, minItems: 2, maxItems: 2 }
+              range_time_s: { type: array, items: { type: number }, minItems: 2, maxItems: 2, description: "Times since liftoff of the first and the last sample judged (in the range); absent when the flight never entered it. The plot draws the limit over exactly these times." }
               peak:
                 type: [object, "null"]
                 description: null when the flight never entered the range (the indicator then fails).
@@ -1690,8 +1713,8 @@ components:
     StoredAssessment:
       description: |
         An assessment as stored: the fields of an Assessment (without the
-        history and, for an automatic check, without the plot and
-        engine-out fields) and the stored ones. `verdict` is the load
+        history and, for an automatic check, without the engine-out
+        fields) and the stored ones. `verdict` is the load
         verdict's word (`none` when the mission had no limits); a table that
         cannot be flown in the environment is `NO-GO` with `error` saying why.
       allOf:
@@ -1717,6 +1740,7 @@ components:
         state: { type: string, enum: [done] }
         id: { type: string, format: uuid }
         url: { type: string }
+        plot_url: { type: string, description: "Its plot (GET, image/svg+xml)." }
         version: { type: integer }
         chi_table_sha256: { type: string }
         balloon_id: { type: string }
@@ -1753,7 +1777,7 @@ components:
         chi_table_sha256: { type: string }
         designed_on_balloon_id: { type: string }
         balloon_id: { type: string }
-        plot_url: { type: string, description: "The assessment's plot (GET, image/svg+xml), kept in memory for the 64 latest assessments." }
+        plot_url: { type: string, description: "The assessment's plot (GET, image/svg+xml), by the assessment's own id, drawn from what is stored with it. Absent when the table could not be flown." }
         peaks:
           type: object
           properties:

@@ -1166,6 +1166,7 @@ fn assessment(
         verdict: verdict.into(),
         body: format!("{{\"verdict\":\"{verdict}\"}}"),
         created_at: now(),
+        figure: Some(format!("{{\"figure of\":\"{verdict}\"}}")),
     }
 }
 
@@ -1223,6 +1224,39 @@ async fn assessments_and_selections_are_kept_as_written() {
             s.store_assessment(first.clone()).await.unwrap().id,
             first.id
         );
+        // Its figure, written with it, read apart (not with the record),
+        // and the first check's kept with it.
+        assert_eq!(
+            s.get_assessment_figure("L", first.id).await.unwrap(),
+            first.figure,
+            "{name}"
+        );
+        assert_eq!(
+            s.get_assessment_figure("L", again.id).await.unwrap(),
+            first.figure
+        );
+        assert!(s
+            .get_assessment_figure("other", first.id)
+            .await
+            .unwrap()
+            .is_none());
+        assert!(s
+            .get_assessment_figure("L", Uuid::new_v4())
+            .await
+            .unwrap()
+            .is_none());
+        assert_eq!(stored.figure, None, "a record read back has no figure");
+        // One without a figure (its table could not be flown).
+        let bare = NewAssessment {
+            figure: None,
+            ..assessment("L", 1, &sha1, None, "NO-GO")
+        };
+        let bare = s.store_assessment(bare).await.unwrap();
+        assert!(s
+            .get_assessment_figure("L", bare.id)
+            .await
+            .unwrap()
+            .is_none());
         // Posted assessments: any number, no job.
         let p1 = s
             .store_assessment(assessment("L", 1, &sha1, None, "GO"))
@@ -1249,7 +1283,11 @@ async fn assessments_and_selections_are_kept_as_written() {
         );
         let all = s.list_assessments("L").await.unwrap();
         let ids: Vec<Uuid> = all.iter().map(|a| a.id).collect();
-        assert_eq!(ids, vec![first.id, p1.id, p2.id], "{name}: oldest first");
+        assert_eq!(
+            ids,
+            vec![first.id, bare.id, p1.id, p2.id],
+            "{name}: oldest first"
+        );
         assert!(s.list_assessments("other").await.unwrap().is_empty());
         assert_eq!(
             s.get_assessment("L", p2.id).await.unwrap().unwrap().verdict,
@@ -1384,6 +1422,8 @@ async fn assessments_and_selections_are_kept_as_written() {
             "DELETE FROM selections",
             "UPDATE protections SET verdict = 'GO'",
             "DELETE FROM protections",
+            "UPDATE assessment_figures SET figure = '{}'",
+            "DELETE FROM assessment_figures",
         ] {
             assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
         }
@@ -1392,18 +1432,19 @@ async fn assessments_and_selections_are_kept_as_written() {
                 "TRUNCATE assessments",
                 "TRUNCATE selections",
                 "TRUNCATE protections",
+                "TRUNCATE assessment_figures",
             ] {
                 assert!(raw_exec(&b.url, sql).await.is_err(), "{name}: {sql}");
             }
         }
-        assert_eq!(s.list_assessments("L").await.unwrap().len(), 3);
+        assert_eq!(s.list_assessments("L").await.unwrap().len(), 4);
         assert_eq!(s.list_selections("L").await.unwrap()[8], s1);
         assert_eq!(s.list_protections("L").await.unwrap().len(), 2);
         let stats = s.stats().await.unwrap();
         let rows: std::collections::HashMap<_, _> = stats.rows.into_iter().collect();
         assert_eq!(
             (rows["assessments"], rows["selections"], rows["protections"]),
-            (3, 10, 2),
+            (4, 10, 2),
             "{name}"
         );
     }

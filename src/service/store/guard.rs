@@ -684,6 +684,16 @@ impl Store for Guarded {
         )
     }
 
+    async fn get_assessment_figure(&self, launch: &str, id: Uuid) -> StoreResult<Option<String>> {
+        self.watch(
+            "get_assessment_figure",
+            self.breaker
+                .run(self.inner.get_assessment_figure(launch, id))
+                .await,
+            false,
+        )
+    }
+
     async fn select_version(&self, s: NewSelection) -> StoreResult<Option<SelectionRecord>> {
         self.watch(
             "select_version",

@@ -557,9 +557,16 @@ pub struct NewAssessment {
     pub body: String,
     /// Now (RFC 3339).
     pub created_at: String,
+    /// What its plot draws of the flights (`plot::AssessmentFigure`,
+    /// JSON), written with it in one transaction; `None`: no plot (the
+    /// table could not be flown). Kept apart and read only by
+    /// [`Store::get_assessment_figure`]: a record read back by
+    /// `get_assessment` or `list_assessments` has `None` here.
+    pub figure: Option<String>,
 }
 
-/// A stored assessment (the fields of [`NewAssessment`]).
+/// A stored assessment (the fields of [`NewAssessment`], without its
+/// figure).
 pub type AssessmentRecord = NewAssessment;
 
 /// A statistical load check to store (docs/MODEL.md §10): a version's
@@ -1006,6 +1013,10 @@ pub trait Store: Send + Sync + 'static {
 
     /// A launch's assessments, oldest first.
     async fn list_assessments(&self, launch: &str) -> StoreResult<Vec<AssessmentRecord>>;
+
+    /// The figure stored with one assessment of a launch (its plot's
+    /// flights); `None`: no such assessment, or none stored with it.
+    async fn get_assessment_figure(&self, launch: &str, id: Uuid) -> StoreResult<Option<String>>;
 
     /// Append a selection to the launch's log, copying the version's
     /// SHA-256; `None` (nothing stored) when the version does not exist.

@@ -64,6 +64,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "protection",
         include_str!("../../../migrations/postgres/0007_protection.sql"),
     ),
+    (
+        11,
+        "assessment figures",
+        include_str!("../../../migrations/postgres/0011_assessment_figures.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,

@@ -295,6 +295,7 @@ fn assessment_of(row: &impl Cells) -> StoreResult<AssessmentRecord> {
         verdict: row.text("verdict")?,
         body: row.text("body")?,
         created_at: row.text("created_at")?,
+        figure: None,
     })
 }
 
@@ -1393,10 +1394,11 @@ where
         Ok(done.rows_affected())
     }
     async fn store_assessment(&self, a: NewAssessment) -> StoreResult<AssessmentRecord> {
-        // One statement: the row is written whole or not at all; a second
-        // check of the same job (a re-run design, a retried store) keeps
-        // the first.
-        sqlx::query(
+        // One transaction: the row and its figure are written whole or not
+        // at all; a second check of the same job (a re-run design, a
+        // retried store) keeps the first, and its figure.
+        let mut tx = self.begin().await?;
+        let inserted = sqlx::query(
             "INSERT INTO assessments (id, launch, version, chi_table_sha256, balloon_id, job_id, kind, \
                                       verdict, body, created_at) \
              VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10) ON CONFLICT DO NOTHING",
@@ -1411,8 +1413,17 @@ where
         .bind(a.verdict.as_str())
         .bind(a.body.as_str())
         .bind(a.created_at.as_str())
-        .execute(&self.pool)
-        .await?;
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if let (1, Some(figure)) = (inserted, a.figure.as_deref()) {
+            sqlx::query("INSERT INTO assessment_figures (assessment_id, figure) VALUES ($1, $2)")
+                .bind(a.id.to_string())
+                .bind(figure)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
         let sql =
             format!("SELECT {ASSESSMENT_COLUMNS} FROM assessments WHERE id = $1 OR job_id = $2");
         let row = sqlx::query(&sql)
@@ -1422,6 +1433,18 @@ where
             .await?
             .context("assessment vanished after insert")?;
         assessment_of(&row)
+    }
+
+    async fn get_assessment_figure(&self, launch: &str, id: Uuid) -> StoreResult<Option<String>> {
+        let row = sqlx::query(
+            "SELECT f.figure FROM assessment_figures f JOIN assessments a ON a.id = f.assessment_id \
+             WHERE a.launch = $1 AND a.id = $2",
+        )
+        .bind(launch)
+        .bind(id.to_string())
+        .fetch_optional(&self.pool)
+        .await?;
+        row.map(|r| r.text("figure")).transpose()
     }
 
     async fn get_assessment(

@@ -81,6 +81,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "protection",
         include_str!("../../../migrations/sqlite/0008_protection.sql"),
     ),
+    (
+        12,
+        "assessment figures",
+        include_str!("../../../migrations/sqlite/0012_assessment_figures.sql"),
+    ),
 ];
 
 /// SQLite's words for [`SqlStore`].

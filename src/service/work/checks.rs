@@ -29,10 +29,11 @@ use crate::engine::flight::fly::fly_table;
 use crate::engine::flight::verdict::{load_verdict, LoadLimits, Verdict};
 use crate::engine::models::case::Case;
 use crate::engine::models::model::Model;
+use crate::plot::{AssessmentFigure, LabelledFlight};
 use crate::service::base::time::now_rfc3339;
 use crate::service::store::{
     AssessmentKind, JobRecord, NewAssessment, SelectionRecord, Store, StoreResult, VersionRecord,
-    VersionSelector,
+    VersionSelector, VersionSummary,
 };
 
 /// The table that will fly on a launch, and why it is that one.
@@ -112,10 +113,18 @@ fn assessment_record(
     kind: AssessmentKind,
     selection_seq: Option<i64>,
     environment_provenance: Value,
-    (mut body, verdict): (Value, &'static str),
+    flown: Flown,
 ) -> anyhow::Result<NewAssessment> {
+    let Flown {
+        mut body,
+        verdict,
+        figure,
+    } = flown;
     let id = Uuid::new_v4();
     body["id"] = json!(id);
+    if figure.is_some() {
+        body["plot_url"] = json!(assessment_plot_url(v, id));
+    }
     body["kind"] = json!(kind.as_str());
     body["job_id"] = json!(job.id);
     body["selection_seq"] = json!(selection_seq);
@@ -131,20 +140,60 @@ fn assessment_record(
         verdict: verdict.to_string(),
         body: serde_json::to_string(&body)?,
         created_at: now_rfc3339(),
+        figure,
     })
 }
 
+/// A table flown on a balloon and judged: what an assessment stores.
+pub struct Flown {
+    /// The assessment's JSON body.
+    pub body: Value,
+    /// Its verdict word.
+    pub verdict: &'static str,
+    /// Its plot's figure (`plot::AssessmentFigure` as JSON; `None` when the
+    /// table could not be flown).
+    pub figure: Option<String>,
+}
+
+/// The assessment plot's URL of assessment `id` of version `v`: the
+/// plot is drawn from what is stored with that assessment.
+pub fn assessment_plot_url(v: &VersionRecord, id: Uuid) -> String {
+    format!(
+        "{}/assessments/{id}/plot.svg",
+        super::cache::version_url(&v.launch, v.head.version)
+    )
+}
+
+/// The title of an assessment's plot.
+pub fn assessment_title(v: &VersionRecord, balloon_id: &str) -> String {
+    format!(
+        "Assessment: {} v{} flown on balloon {balloon_id}",
+        v.launch, v.head.version
+    )
+}
+
+/// The legend label of a version's flight on its own design environment.
+pub fn design_label(v: &VersionRecord) -> String {
+    format!(
+        "design environment (v{}, {})",
+        v.head.version, v.head.balloon_id
+    )
+}
+
 /// Fly version `v`'s table on `model` (balloon `balloon_id`'s environment)
-/// and judge it against `limits`: the assessment's JSON body and its
-/// verdict word. A flight that fails (the table cannot be flown in this
-/// environment) is a NO-GO whose body says why.
+/// and judge it against `limits`: the assessment's JSON body, its verdict
+/// word and its plot's figure, whose flights are the table on its design
+/// environment (`design`, when it can be flown) and on this balloon, the
+/// verdict's. A flight that fails (the table cannot be flown in this
+/// environment) is a NO-GO whose body says why, without a plot.
 pub fn fly_and_judge(
     v: &VersionRecord,
     table: &ChiTable,
     model: &Model,
+    design: Option<&Model>,
     limits: Option<&LoadLimits>,
     balloon_id: &str,
-) -> (Value, &'static str) {
+) -> Flown {
     let mut body = assessment_head(v, balloon_id);
     match fly_table(model, table, None) {
         Ok(report) => {
@@ -156,14 +205,39 @@ pub fn fly_and_judge(
             body["separation_errors"] = json!(targets.errors(&report.separation));
             body["cost"] = json!(targets.cost(&report.separation));
             body["events"] = json!(report.events);
-            (body, verdict_word(verdict.map(|x| x.verdict)))
+            let designed = design.and_then(|m| fly_table(m, table, None).ok());
+            let mut flights = Vec::new();
+            if let Some(d) = &designed {
+                flights.push(LabelledFlight {
+                    label: design_label(v),
+                    report: d,
+                });
+            }
+            flights.push(LabelledFlight {
+                label: format!("balloon {balloon_id}"),
+                report: &report,
+            });
+            let figure = AssessmentFigure::of(
+                &assessment_title(v, balloon_id),
+                &flights,
+                flights.len() - 1,
+            );
+            Flown {
+                body,
+                verdict: verdict_word(verdict.map(|x| x.verdict)),
+                figure: serde_json::to_string(&figure).ok(),
+            }
         }
         Err(e) => {
             body["load_verdict"] = Value::Null;
             body["error"] = json!(format!(
                 "the table cannot be flown in this environment: {e}"
             ));
-            (body, "NO-GO")
+            Flown {
+                body,
+                verdict: "NO-GO",
+                figure: None,
+            }
         }
     }
 }
@@ -239,8 +313,16 @@ fn build(w: &Worker, rec: &JobRecord) -> anyhow::Result<Option<NewAssessment>> {
     let case: Case = serde_json::from_str(&rec.case_json)?;
     let model = Model::from_case(&case)?;
     let table = table_of(&v)?;
+    let design = design_model(w.runtime.block_on(design_job(&*w.store, &v))?.as_ref());
     let limits = w.missions.get(&mission).map(|m| m.data.load_limits);
-    let flown = fly_and_judge(&v, &table, &model, limits.as_ref(), &rec.balloon_id);
+    let flown = fly_and_judge(
+        &v,
+        &table,
+        &model,
+        design.as_ref(),
+        limits.as_ref(),
+        &rec.balloon_id,
+    );
     let selection_seq = sel.selection.as_ref().map(|s| s.seq);
     let env = json!(case.environment.provenance);
     assessment_record(
@@ -252,6 +334,19 @@ fn build(w: &Worker, rec: &JobRecord) -> anyhow::Result<Option<NewAssessment>> {
         flown,
     )
     .map(Some)
+}
+
+/// The design job of version `v` (its case is the design environment).
+async fn design_job(store: &dyn Store, v: &VersionRecord) -> StoreResult<Option<JobRecord>> {
+    store.get_job(v.head.job_id).await
+}
+
+/// The model of a design job's case, for the plot's design-environment
+/// flight (`None`: the job or its case is gone; the plot then shows the
+/// balloon's flight alone).
+fn design_model(job: Option<&JobRecord>) -> Option<Model> {
+    let case: Case = serde_json::from_str(&job?.case_json).ok()?;
+    Model::from_case(&case).ok()
 }
 
 /// What [`check_earlier_balloons`] uses of the running service: the work
@@ -285,6 +380,7 @@ pub async fn check_earlier_balloons(
         return Ok(0);
     };
     let table = table_of(&v)?;
+    let design_job = design_job(st.store, &v).await?;
     let done = st.store.list_assessments(launch).await?;
     let mut stored = 0;
     for job in st.store.list_jobs(launch).await? {
@@ -309,17 +405,26 @@ pub async fn check_earlier_balloons(
         }
         let limits = st.missions.get(&mission).map(|m| m.data.load_limits);
         let (v2, t2, balloon) = (v.clone(), table.clone(), job.balloon_id.clone());
+        let d2 = design_job.clone();
         let env = json!(case.environment.provenance);
         let flown = super::cpu::run_cpu(st.cpu, move || {
             let model = Model::from_case(&case).ok()?;
-            Some(fly_and_judge(&v2, &t2, &model, limits.as_ref(), &balloon))
+            let design = design_model(d2.as_ref());
+            Some(fly_and_judge(
+                &v2,
+                &t2,
+                &model,
+                design.as_ref(),
+                limits.as_ref(),
+                &balloon,
+            ))
         })
         .await
         .map_err(|e| anyhow::anyhow!("{}", e.message))?;
         let Some(flown) = flown else {
             continue;
         };
-        let verdict = flown.1;
+        let verdict = flown.verdict;
         let record = assessment_record(
             &v,
             &job,
@@ -384,8 +489,17 @@ pub fn stored_verdict(
     job: &JobRecord,
     assessments: &[crate::service::store::AssessmentRecord],
 ) -> Option<(String, Vec<String>)> {
-    if v.head.job_id == job.id {
-        let s: Value = serde_json::from_str(&v.head.summary).unwrap_or(Value::Null);
+    stored_verdict_of(&v.head, job, assessments)
+}
+
+/// [`stored_verdict`] of a version's listing line (all it reads).
+pub fn stored_verdict_of(
+    head: &VersionSummary,
+    job: &JobRecord,
+    assessments: &[crate::service::store::AssessmentRecord],
+) -> Option<(String, Vec<String>)> {
+    if head.job_id == job.id {
+        let s: Value = serde_json::from_str(&head.summary).unwrap_or(Value::Null);
         let lv = &s["load_verdict"];
         let word = verdict_word(lv["verdict"].as_str().and_then(|w| match w {
             "GO" => Some(Verdict::Go),
@@ -401,7 +515,7 @@ pub fn stored_verdict(
     };
     assessments
         .iter()
-        .filter(|a| a.version == v.head.version && a.chi_table_sha256 == v.head.sha256)
+        .filter(|a| a.version == head.version && a.chi_table_sha256 == head.sha256)
         .filter(|a| {
             a.job_id == Some(job.id) || (a.job_id.is_none() && a.balloon_id == job.balloon_id)
         })

@@ -262,6 +262,7 @@ pub fn summary_json(p: &ProtectionRecord) -> Value {
         "state": "done",
         "id": p.id,
         "url": protection_url(p),
+        "plot_url": format!("{}/plot.svg", protection_url(p)),
         "version": p.version,
         "chi_table_sha256": p.chi_table_sha256,
         "balloon_id": p.balloon_id,

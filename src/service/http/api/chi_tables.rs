@@ -299,17 +299,11 @@ pub async fn assess(
     // The limits of the request's mission (the version's own, checked above).
     let limits = st.missions.get(&req.mission).map(|m| m.data.load_limits);
     let labels = (
-        format!(
-            "design environment (v{}, {})",
-            v.head.version, v.head.balloon_id
-        ),
+        crate::service::work::checks::design_label(&v),
         format!("newer balloon ({balloon_id})"),
-        format!(
-            "Assessment: {} v{} flown on balloon {balloon_id}",
-            v.launch, v.head.version
-        ),
+        crate::service::work::checks::assessment_title(&v, &balloon_id),
     );
-    let (report, errors, cost, env_provenance, svg, verdict) =
+    let (report, errors, cost, env_provenance, figure, verdict) =
         run_cpu(&st.cpu, move || -> Result<_, AppError> {
             let prepared = req.prepare_with(&missions, min_levels, &atmosphere)?;
             let model =
@@ -337,7 +331,9 @@ pub async fn assess(
                     "flying a stored table on its design case: {e}"
                 ))
             })?;
-            let svg = crate::plot::assessment_svg(
+            // The plot's figure: the verdict it draws is `verdict`, stored
+            // below as the assessment's `load_verdict`.
+            let figure = crate::plot::AssessmentFigure::of(
                 &labels.2,
                 &[
                     crate::plot::LabelledFlight {
@@ -349,18 +345,19 @@ pub async fn assess(
                         report: &report,
                     },
                 ],
+                1,
             );
             Ok((
                 report,
                 errors,
                 cost,
                 prepared.case.environment.provenance,
-                svg,
+                figure,
                 verdict,
             ))
         })
         .await??;
-    let plot_id = st.plots.put_assessment(&v.launch, v.head.version, svg);
+    let id = Uuid::new_v4();
     let mut body = crate::service::work::checks::assessment_head(&v, &balloon_id);
     let flight = json!({
         "peaks": report.peaks,
@@ -372,16 +369,13 @@ pub async fn assess(
         "engine_out": report.engine_out,
         "engine_out_fit": fit_used,
         "environment_provenance": env_provenance,
-        "plot_url": format!(
-            "{}/assessments/{plot_id}/plot.svg",
-            version_url(&v.launch, v.head.version)
-        ),
+        "plot_url": crate::service::work::checks::assessment_plot_url(&v, id),
     });
     if let (Some(body), Value::Object(flight)) = (body.as_object_mut(), flight) {
         body.extend(flight);
     }
-    // Stored as answered (without the history, which can be asked again).
-    let id = Uuid::new_v4();
+    // Stored as answered (without the history, which can be asked again),
+    // with its plot's figure.
     body["id"] = json!(id);
     body["kind"] = json!("posted");
     body["url"] = json!(format!("/v1/launches/{}/assessments/{id}", v.launch));
@@ -399,6 +393,7 @@ pub async fn assess(
             verdict: verdict_word.to_string(),
             body: serde_json::to_string(&body).map_err(AppError::internal)?,
             created_at: crate::service::base::time::now_rfc3339(),
+            figure: Some(serde_json::to_string(&figure).map_err(AppError::internal)?),
         })
         .await?;
     if q.history {

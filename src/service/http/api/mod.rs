@@ -91,7 +91,7 @@ pub struct Shared {
     /// Bound on concurrent short CPU work (assessments, adjusted tables,
     /// case preparation) off the runtime.
     pub cpu: Arc<Semaphore>,
-    /// Computed plots (design spaces per version, recent assessments).
+    /// Computed plots (design spaces per version).
     pub plots: Arc<plots::PlotCache>,
     /// Prepared Monte Carlo sets, cancel flags of running chunks, set plots.
     pub montecarlo: Arc<McRuntime>,
@@ -227,6 +227,10 @@ fn v1_routes() -> Routes {
         .get(
             "/v1/launches/{launch}/protections/{id}",
             selection::get_protection,
+        )
+        .get(
+            "/v1/launches/{launch}/protections/{id}/plot.svg",
+            plots::protection_plot,
         )
         .post("/v1/launches/{launch}/selection", selection::post_selection)
         .get("/v1/launches/{launch}/selection", selection::get_selection)

@@ -1,11 +1,13 @@
 //! Plots of stored versions as SVG: the Chi Table (optionally over another
 //! version), the winds it was designed on, the design space (computed off
-//! the runtime once per version and cached), and assessment plots (kept in
-//! memory for a while after the assessment that made them). Each answer
+//! the runtime once per version and cached), every stored assessment's plot
+//! and every stored statistical check's plot, drawn again from what is
+//! stored with them (so they answer after a restart, on any replica, the
+//! same bytes). Each answer
 //! has an ETag (the SHA-256 of the SVG) and is compressed as the client
 //! accepts (`representation`).
 
-use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use axum::extract::State;
@@ -21,8 +23,10 @@ use super::versions::{load_version, table_and_case};
 use super::AppState;
 use crate::engine::design::{design, DesignOptions};
 use crate::engine::environment::PrepareParams;
+use crate::engine::flight::verdict::LoadVerdict;
 use crate::engine::models::case::EnvironmentCase;
 use crate::engine::models::model::Model;
+use crate::engine::montecarlo::protection::ProtectionResult;
 use crate::plot::{self, WindProfile};
 use crate::service::domain::error::{ApiPath, ApiQuery, AppError};
 use crate::service::domain::profile::ProfileInput;
@@ -34,25 +38,15 @@ use crate::service::work::representation::{Effort, Extra, Representation};
 /// Grid points per axis of the service's design-space plot.
 pub const DESIGN_SPACE_GRID: usize = 25;
 
-/// Assessment plots kept (oldest dropped first).
-const ASSESSMENT_PLOTS_KEPT: usize = 64;
-
 /// Computed plots: design spaces per (launch, version), computed once even
-/// under concurrent requests; recent assessment plots by id.
+/// under concurrent requests.
 #[derive(Default)]
 pub struct PlotCache {
     design_spaces: Mutex<HashMap<(String, i64), Arc<SvgCell>>>,
-    assessments: Mutex<Assessments>,
 }
 
 /// A plot computed at most once.
 type SvgCell = OnceCell<Arc<Representation>>;
-
-/// Assessment plots in arrival order, and by id with their (launch, version).
-type Assessments = (
-    VecDeque<Uuid>,
-    BTreeMap<Uuid, (String, i64, Arc<Representation>)>,
-);
 
 impl std::fmt::Debug for PlotCache {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -68,28 +62,6 @@ impl PlotCache {
             .entry((launch.to_string(), version))
             .or_default()
             .clone()
-    }
-
-    /// Keep an assessment's plot; returns its id.
-    pub fn put_assessment(&self, launch: &str, version: i64, svg: String) -> Uuid {
-        let id = Uuid::new_v4();
-        let rep = Arc::new(svg_representation(svg, Effort::Kept));
-        let mut g = self.assessments.lock().unwrap_or_else(|e| e.into_inner());
-        g.0.push_back(id);
-        g.1.insert(id, (launch.to_string(), version, rep));
-        while g.0.len() > ASSESSMENT_PLOTS_KEPT {
-            if let Some(old) = g.0.pop_front() {
-                g.1.remove(&old);
-            }
-        }
-        id
-    }
-
-    fn assessment(&self, launch: &str, version: i64, id: Uuid) -> Option<Arc<Representation>> {
-        let g = self.assessments.lock().unwrap_or_else(|e| e.into_inner());
-        g.1.get(&id)
-            .filter(|(l, v, _)| l == launch && *v == version)
-            .map(|(_, _, s)| s.clone())
     }
 }
 
@@ -224,20 +196,77 @@ pub async fn design_space_plot(
     svg_response(&st, &headers, svg).await
 }
 
-/// `GET /v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg`.
+/// `GET /v1/launches/{launch}/chi-tables/{version}/assessments/{id}/plot.svg`:
+/// the plot of stored assessment `id` (posted, automatic or at a
+/// selection) of that version, drawn from its stored figure and its stored
+/// `load_verdict` (`plot::assessment_svg`), off the runtime.
 pub async fn assessment_plot(
     State(st): State<AppState>,
     ApiPath((launch, version, id)): ApiPath<(String, String, String)>,
     headers: HeaderMap,
 ) -> Result<Response, AppError> {
     let v = load_version(&st, &launch, &version).await?;
-    let id = Uuid::parse_str(&id)
-        .map_err(|_| AppError::bad_request("id must be a UUID").with_field("id"))?;
-    match st.plots.assessment(&launch, v.head.version, id) {
-        Some(svg) => svg_response(&st, &headers, &svg).await,
-        None => Err(AppError::not_found(format!(
-            "no assessment plot {id} for {} (plots are kept in memory for the {ASSESSMENT_PLOTS_KEPT} latest assessments)",
-            version_url(&launch, v.head.version)
-        ))),
-    }
+    let id = Uuid::parse_str(&id).map_err(|_| {
+        AppError::bad_request(format!("assessment id must be a UUID (got {id:?})")).with_field("id")
+    })?;
+    let here = version_url(&launch, v.head.version);
+    let a = st
+        .store
+        .get_assessment(&launch, id)
+        .await?
+        .filter(|a| a.version == v.head.version)
+        .ok_or_else(|| AppError::not_found(format!("{here} has no assessment {id}")))?;
+    let Some(figure) = st.store.get_assessment_figure(&launch, id).await? else {
+        return Err(AppError::not_found(format!(
+            "assessment {id} of {here} has no plot (its table could not be flown, or it was stored before plots were)"
+        )));
+    };
+    let svg = run_cpu(&st.cpu, move || -> Result<String, AppError> {
+        let figure: plot::AssessmentFigure =
+            serde_json::from_str(&figure).map_err(AppError::internal)?;
+        let body: serde_json::Value = serde_json::from_str(&a.body).map_err(AppError::internal)?;
+        let verdict: Option<LoadVerdict> =
+            serde_json::from_value(body["load_verdict"].clone()).map_err(AppError::internal)?;
+        Ok(plot::assessment_svg(&figure, verdict.as_ref()))
+    })
+    .await??;
+    svg_response(&st, &headers, &svg_representation(svg, Effort::OnTheFly)).await
+}
+
+/// `GET /v1/launches/{launch}/protections/{id}/plot.svg`: the plot of
+/// stored statistical check `id` (each indicator's peak over the draws,
+/// the limit, the judged percentile and the balloon's own peak), drawn from
+/// its stored result (`plot::protection::protection_svg`), off the runtime.
+pub async fn protection_plot(
+    State(st): State<AppState>,
+    ApiPath((launch, id)): ApiPath<(String, String)>,
+    headers: HeaderMap,
+) -> Result<Response, AppError> {
+    super::require_launch(&st, &launch).await?;
+    let id = Uuid::parse_str(&id).map_err(|_| {
+        AppError::bad_request(format!("statistical check id must be a UUID (got {id:?})"))
+            .with_field("id")
+    })?;
+    let Some(p) = st
+        .store
+        .list_protections(&launch)
+        .await?
+        .into_iter()
+        .find(|p| p.id == id)
+    else {
+        return Err(AppError::not_found(format!(
+            "launch {launch:?} has no statistical check {id}"
+        )));
+    };
+    let title = format!(
+        "Statistical check: {launch} v{} on balloon {}",
+        p.version, p.balloon_id
+    );
+    let svg = run_cpu(&st.cpu, move || -> Result<String, AppError> {
+        let result: ProtectionResult =
+            serde_json::from_str(&p.result).map_err(AppError::internal)?;
+        Ok(plot::protection::protection_svg(&title, &result))
+    })
+    .await??;
+    svg_response(&st, &headers, &svg_representation(svg, Effort::OnTheFly)).await
 }

@@ -158,6 +158,15 @@ pub fn assessment_json(a: &AssessmentRecord) -> Value {
     body["chi_table_sha256"] = json!(a.chi_table_sha256);
     body["balloon_id"] = json!(a.balloon_id);
     body["created_at"] = json!(a.created_at);
+    // The plot is the assessment's own, drawn from what is stored with it
+    // (an assessment stored before that named an in-memory plot's id).
+    if body.get("plot_url").is_some() {
+        body["plot_url"] = json!(format!(
+            "{}/assessments/{}/plot.svg",
+            crate::service::work::cache::version_url(&a.launch, a.version),
+            a.id
+        ));
+    }
     body
 }
 
