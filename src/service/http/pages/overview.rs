@@ -1,28 +1,73 @@
 //! The launches with their verdict now: the overview at the top of the
-//! operations page, from each launch's board data.
+//! operations page, from each launch's board data. Each verdict says when
+//! and on which balloon it was judged, with its age (kept current by the
+//! page's script from `data-at`); a check not made yet is PENDING, never
+//! a word from another balloon.
 
 use maud::{html, Markup};
 
 use super::badge;
+use crate::service::base::time::parse_rfc3339;
 use crate::service::http::api::board_data::{BoardData, NowKind};
 
-/// The overview table of `boards` (one per launch, in listing order).
-pub fn overview(boards: &[BoardData]) -> Markup {
+/// How long ago `at` (RFC 3339) was at `now` (RFC 3339): "8 s ago",
+/// "3 min ago", "2 h ago"; empty when either does not parse.
+pub fn ago(now: &str, at: &str) -> String {
+    let (Ok(n), Ok(a)) = (parse_rfc3339(now), parse_rfc3339(at)) else {
+        return String::new();
+    };
+    let s = (n - a).whole_seconds().max(0);
+    match s {
+        0..120 => format!("{s} s ago"),
+        120..7200 => format!("{} min ago", (s + 30) / 60),
+        _ => format!("{} h ago", (s + 1800) / 3600),
+    }
+}
+
+/// The time of day of an RFC 3339 time, `HH:MM:SS Z`.
+pub fn clock(t: &str) -> String {
+    match t.get(11..19) {
+        Some(h) => format!("{h} Z"),
+        None => t.to_string(),
+    }
+}
+
+/// "checked on B-0002 at 14:05:12 Z, 8 s ago": when and where a verdict
+/// was judged (the age in a span the page's script keeps current).
+fn judged_when(now: &str, balloon: Option<&str>, at: &str) -> Markup {
+    html! {
+        span class="age" data-at=(at) {
+            "checked on " (balloon.unwrap_or("—")) " at " (clock(at)) ", "
+            span class="ago" { (ago(now, at)) }
+        }
+    }
+}
+
+/// The overview table of `boards` (one per launch, in listing order) as
+/// of `now` (RFC 3339).
+pub fn overview(boards: &[BoardData], now: &str) -> Markup {
     html! {
         section id="boards" {
             h2 { "Launch-day boards" }
             table {
-                tr { th { "launch" } th { "verdict now" } th { "selected table" } th { "newest balloon" } }
+                tr { th { "launch" } th { "verdict now" } th { "judged" } th { "selected table" } th { "newest balloon" } }
                 @if boards.is_empty() {
-                    tr { td colspan="4" { "no launches yet" } }
+                    tr { td colspan="5" { "no launches yet" } }
                 }
                 @for d in boards {
                     tr class="launch" data-launch=(d.launch) {
                         td { a href={ "/launches/" (d.launch) } { (d.launch) } }
-                        td {
+                        td class="verdict-now" {
                             @match (d.now.kind, &d.now.cell) {
+                                (NowKind::Checked, Some(c)) if c.verdict == "PENDING" => {
+                                    span class="badge none" data-verdict="pending" { "PENDING" }
+                                    br; span class="muted" { "v" (c.version) " " (c.deterministic) " as measured; statistical check pending" }
+                                }
                                 (NowKind::Checked, Some(c)) => { (badge(&c.verdict)) }
-                                (NowKind::Pending, _) => { span class="badge none" data-verdict="pending" { "PENDING" } }
+                                (NowKind::Pending, _) => {
+                                    span class="badge none" data-verdict="pending" { "PENDING" }
+                                    br; span class="muted" { "v" (d.now.version.unwrap_or(0)) " not checked on the newest balloon yet" }
+                                }
                                 (NowKind::NoTableSelected, c) => {
                                     span class="badge none" data-verdict="none" { "NO TABLE SELECTED" }
                                     @if let Some(c) = c {
@@ -30,6 +75,12 @@ pub fn overview(boards: &[BoardData]) -> Markup {
                                     }
                                 }
                                 _ => { (badge("none")) }
+                            }
+                        }
+                        td {
+                            @match &d.now.cell {
+                                Some(c) if !c.at.is_empty() => { (judged_when(now, d.now.balloon.as_deref(), &c.at)) }
+                                _ => { "—" }
                             }
                         }
                         td {
@@ -48,5 +99,22 @@ pub fn overview(boards: &[BoardData]) -> Markup {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ago;
+
+    #[test]
+    fn ages_are_seconds_then_minutes_then_hours() {
+        let at = "2026-11-01T14:05:00.000000Z";
+        assert_eq!(ago("2026-11-01T14:05:08.400000Z", at), "8 s ago");
+        assert_eq!(ago("2026-11-01T14:06:59.000000Z", at), "119 s ago");
+        assert_eq!(ago("2026-11-01T14:08:00.000000Z", at), "3 min ago");
+        assert_eq!(ago("2026-11-01T17:05:00.000000Z", at), "3 h ago");
+        // A clock a little behind the stored time: never a negative age.
+        assert_eq!(ago("2026-11-01T14:04:59.000000Z", at), "0 s ago");
+        assert_eq!(ago("now", at), "");
     }
 }

@@ -158,7 +158,7 @@ fn every_page_escapes_every_value() {
     // The only script is the board's own, from this service.
     assert_eq!(whole.matches("<script").count(), 1, "{whole}");
     assert!(whole.contains("<script src=\"/static/board.js\"></script>"));
-    let ov = overview(std::slice::from_ref(&d)).into_string();
+    let ov = overview(std::slice::from_ref(&d), "2026-11-01T14:05:00.000000Z").into_string();
     assert_escaped(&ov, "the overview", 3);
     let form = login(true, &format!("/{XSS}"), Some(XSS), 12).into_string();
     assert_escaped(&form, "the login form", 2);
@@ -349,7 +349,7 @@ fn with_nothing_selected_the_verdict_is_never_go() {
     );
     assert!(v.contains("NO TABLE SELECTED"), "{v}");
     assert!(v.contains("the latest version v1 would give"), "{v}");
-    let ov = overview(std::slice::from_ref(&d)).into_string();
+    let ov = overview(std::slice::from_ref(&d), "2026-11-01T14:05:00.000000Z").into_string();
     assert!(
         ov.contains("NO TABLE SELECTED") && !ov.contains("data-verdict=\"GO\""),
         "{ov}"
