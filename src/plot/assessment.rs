@@ -455,9 +455,11 @@ fn judged_peak(svg: &mut Svg, panel: &Panel, p: &PanelSpec, i: &IndicatorVerdict
     } else {
         (x + 9.0, "start")
     };
+    // Away from the limit line: above a peak over it, below one within.
+    let ty = if i.within_limit { y + 16.0 } else { y - 9.0 };
     svg.text(
         tx,
-        y + 16.0,
+        ty,
         anchor,
         &format!(
             r##" font-size="11" font-weight="bold" fill="{color}" stroke="#ffffff" stroke-width="3" paint-order="stroke""##
