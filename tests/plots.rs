@@ -828,7 +828,8 @@ fn assessment_plot_marks_the_verdicts_peak_not_the_whole_flights() {
         .filter(|s| (0.5..=1.5).contains(&s.mach))
         .max_by(|x, y| x.q_alpha_total_pa_deg.total_cmp(&y.q_alpha_total_pa_deg))
         .unwrap();
-    assert_eq!(in_range.time_since_liftoff_s, 45.0);
+    // Sample times are exact multiples of 0.5 s.
+    assert!((in_range.time_since_liftoff_s - 45.0).abs() < 1e-12);
     assert!(b.peaks.q_alpha_total_pa_deg.time_since_liftoff_s > 60.0);
     let peaks: Vec<Node<'_, '_>> = doc.descendants().filter(|n| has_class(n, "peak")).collect();
     assert_eq!(peaks.len(), 3, "one judged peak per indicator");
@@ -884,7 +885,9 @@ fn the_limit_line_spans_exactly_the_judged_range() {
     };
     let mach = span(&|s| (0.5..=1.5).contains(&s.mach));
     let dh = span(&|s| (2_000.0..=5_000.0).contains(&s.delta_altitude_m));
-    assert_eq!((mach, dh), ((15.0, 45.0), (20.0, 50.0)));
+    for (got, want) in [(mach.0, 15.0), (mach.1, 45.0), (dh.0, 20.0), (dh.1, 50.0)] {
+        assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+    }
     for (indicator, limit, (t0, t1)) in [
         ("q_alpha_total_pa_deg", 40.0, mach),
         ("q_beta_pa_deg", 30.0, mach),
