@@ -266,7 +266,14 @@ fn plot_commands_write_svg_files() {
         "-o",
         &s("assessment.svg"),
     ]);
-    assert_eq!(svg_series(&d.join("assessment.svg")), 4);
+    // Three panels (q·alpha_t, q·|beta|, alpha_t), two flights each, and
+    // the verdict (the reference mission's limits) in the title.
+    assert_eq!(svg_series(&d.join("assessment.svg")), 6);
+    let a = std::fs::read_to_string(d.join("assessment.svg")).unwrap();
+    assert!(
+        a.contains(" — GO</text>") || a.contains(" — NO-GO</text>"),
+        "the verdict in the title"
+    );
     run_ok(&["plot", "winds", &s("m1/case.json"), "-o", &s("winds.svg")]);
     // Monthly mean and prepared (no sounding given), north and east.
     assert_eq!(svg_series(&d.join("winds.svg")), 4);
