@@ -357,6 +357,27 @@ mod tests {
         assert_eq!(v.verdict, Verdict::NoGo);
         assert_eq!(v.failed, vec!["alpha_total_deg".to_string()]);
         assert_eq!(v.indicators[2].peak, None);
+        assert_eq!(v.indicators[2].range_time_s, None);
+    }
+
+    // The judged samples' times, by hand: Mach 0.5-2.5 holds the samples
+    // at 50, 60 and 70 s (not 5 s, Mach 0.1); 8-15 km those at 50 and 60 s
+    // (not 70 s, 18 km). A verdict stored without the field reads as None.
+    #[test]
+    fn the_range_times_are_the_first_and_last_judged_samples() {
+        let v = load_verdict(&samples(), &limits(1e6, 1e6, 10.0));
+        let times: Vec<Option<[f64; 2]>> = v.indicators.iter().map(|i| i.range_time_s).collect();
+        assert_eq!(
+            times,
+            vec![Some([50.0, 70.0]), Some([50.0, 70.0]), Some([50.0, 60.0])]
+        );
+        let mut json = serde_json::to_value(&v).unwrap();
+        json["indicators"][0]
+            .as_object_mut()
+            .unwrap()
+            .remove("range_time_s");
+        let old: LoadVerdict = serde_json::from_value(json).unwrap();
+        assert_eq!(old.indicators[0].range_time_s, None);
     }
 
     #[test]
