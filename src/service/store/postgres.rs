@@ -74,6 +74,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "sessions",
         include_str!("../../../migrations/postgres/0009_sessions.sql"),
     ),
+    (
+        11,
+        "assessment figures",
+        include_str!("../../../migrations/postgres/0011_assessment_figures.sql"),
+    ),
 ];
 
 /// Connections per replica: HTTP reads, worker claims and finishes,

@@ -91,6 +91,11 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
         "sessions",
         include_str!("../../../migrations/sqlite/0010_sessions.sql"),
     ),
+    (
+        12,
+        "assessment figures",
+        include_str!("../../../migrations/sqlite/0012_assessment_figures.sql"),
+    ),
 ];
 
 /// SQLite's words for [`SqlStore`].
