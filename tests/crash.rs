@@ -146,3 +146,94 @@ async fn sigkill_loses_and_duplicates_nothing() {
     let status = second.terminate();
     assert!(status.success(), "{status:?}");
 }
+
+/// The shutdown grace of the fit test, s.
+const FIT_GRACE_S: u64 = 2;
+
+/// What the exit may take past the grace, s: the flights in the air when
+/// the grace runs out (one per thread; a flight of the reference mission
+/// takes tens of ms idle), the store's write of the fit given back, and
+/// the process's exit, on a shared 2-core machine. Before the fit read the
+/// stop between flights, it ran on to its next iteration: 2.9 s past a 5 s
+/// grace in the run.
+const FIT_EXIT_MARGIN_S: f64 = 1.5;
+
+/// SIGTERM with an engine-out fit running on the only worker: the process
+/// exits within the grace plus [`FIT_EXIT_MARGIN_S`], and the fit is given
+/// back whole (queued again, no result, no error), never half-written.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_stops_a_running_fit_within_the_grace() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("chango.db");
+    let server = Server::spawn(&[
+        ("CHANGO_DATABASE_URL", format!("sqlite://{}", db.display())),
+        ("CHANGO_WORKERS", "1".to_string()),
+        ("CHANGO_SHUTDOWN_GRACE_S", FIT_GRACE_S.to_string()),
+    ]);
+    let client = reqwest::Client::new();
+    let limit = Duration::from_secs(240);
+    let r = client
+        .post(format!("{}/v1/launches/term/designs", server.base))
+        .json(&design_body("T1"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let job: Value = r.json().await.unwrap();
+    let job_url = format!("{}/v1/jobs/{}", server.base, job["id"].as_str().unwrap());
+    let done = wait_state(
+        &client,
+        &job_url,
+        |s| s == "succeeded" || s == "failed",
+        limit,
+    )
+    .await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    // Powell on the default cases: minutes of flights.
+    let r = client
+        .post(format!(
+            "{}/v1/launches/term/chi-tables/1/engine-out-fit",
+            server.base
+        ))
+        .json(&serde_json::json!({ "solver": "powell" }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let fit: Value = r.json().await.unwrap();
+    let fit_id = fit["id"].as_str().unwrap().to_string();
+    let fit_url = format!("{}/v1/engine-out-fits/{fit_id}", server.base);
+    wait_state(&client, &fit_url, |s| s != "queued", limit).await;
+    // Into its iterations (past the setup flights).
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let f = get(&client, &fit_url).await;
+    assert_eq!(f["state"], "running", "{f}");
+
+    let start = Instant::now();
+    let status = tokio::task::spawn_blocking(move || server.terminate())
+        .await
+        .unwrap();
+    let exit_s = start.elapsed().as_secs_f64();
+    eprintln!("exit {exit_s:.2} s after SIGTERM, grace {FIT_GRACE_S} s");
+    assert!(status.success(), "{status:?}");
+    assert!(
+        exit_s < FIT_GRACE_S as f64 + FIT_EXIT_MARGIN_S,
+        "exit took {exit_s:.2} s, past the {FIT_GRACE_S} s grace + {FIT_EXIT_MARGIN_S} s"
+    );
+
+    use sqlx::Connection;
+    let mut c = sqlx::SqliteConnection::connect(&format!("sqlite://{}", db.display()))
+        .await
+        .unwrap();
+    let (state, result, error, attempt): (String, Option<String>, Option<String>, i64) =
+        sqlx::query_as("SELECT state, result, error, attempt FROM engine_out_fits WHERE id = $1")
+            .bind(&fit_id)
+            .fetch_one(&mut c)
+            .await
+            .unwrap();
+    assert_eq!(
+        (state.as_str(), result, error, attempt),
+        ("queued", None, None, 1),
+        "the interrupted fit is given back whole for the next start"
+    );
+}

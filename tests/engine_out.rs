@@ -9,7 +9,9 @@
 
 use std::ops::ControlFlow;
 
-use chango::engine::design::engine_out_fit::{fit_engine_out, FitOptions, FitSolver, FIT_STEPS};
+use chango::engine::design::engine_out_fit::{
+    fit_engine_out, fit_engine_out_until, FitError, FitOptions, FitSolver, FIT_STEPS,
+};
 use chango::engine::design::{design, DesignOptions, Targets};
 use chango::engine::flight::adjust::apply_engine_out;
 use chango::engine::flight::chi_table::ChiTable;
@@ -276,4 +278,60 @@ fn the_fit_converges_to_a_minimum_of_the_engine_out_flights() {
             );
         }
     }
+}
+
+/// The stop closure ends a fit between two flights, not at the solver's
+/// next iteration: raised after 12 flights (3 setup flights to t_eo, 3 at
+/// the start, 6 of Powell's first line search), while the first iteration
+/// needs more flights than that (counted on the same fit unstopped), the
+/// fit ends with `Cancelled` and the observer never sees an iteration.
+#[test]
+fn a_raised_stop_ends_the_fit_before_its_next_flight() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let (model, table) = january();
+    let options = FitOptions {
+        solver: FitSolver::Powell,
+        times_s: Some(vec![30.0, 60.0, 90.0]),
+        threads: 1,
+        ..FitOptions::default()
+    };
+    const ALLOWED: usize = 12;
+    // Unstopped: the flights flown before the first iteration's report.
+    let asked = AtomicUsize::new(0);
+    let mut before_first = None;
+    let go = fit_engine_out_until(
+        &model,
+        &table,
+        &options,
+        |_| {
+            before_first = Some(asked.load(Ordering::SeqCst));
+            ControlFlow::Break(())
+        },
+        &|| {
+            asked.fetch_add(1, Ordering::SeqCst);
+            false
+        },
+    );
+    assert!(
+        matches!(go, Err(FitError::Cancelled { iteration: 1 })),
+        "{go:?}"
+    );
+    let before_first = before_first.expect("the first iteration is reported");
+    assert!(before_first > ALLOWED, "{before_first} flights");
+
+    // Stopped after ALLOWED flights: the first iteration is never reported.
+    let asked = AtomicUsize::new(0);
+    let mut seen = 0;
+    let r = fit_engine_out_until(
+        &model,
+        &table,
+        &options,
+        |_| {
+            seen += 1;
+            ControlFlow::Continue(())
+        },
+        &|| asked.fetch_add(1, Ordering::SeqCst) >= ALLOWED,
+    );
+    assert!(matches!(r, Err(FitError::Cancelled { .. })), "{r:?}");
+    assert_eq!(seen, 0, "the observer saw an iteration after the stop");
 }

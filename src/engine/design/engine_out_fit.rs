@@ -282,6 +282,63 @@ pub fn checked_options(
     Ok((times, start))
 }
 
+/// Whether a fit can start, checked before it is queued: the options
+/// ([`checked_options`]), the table, each case's nominal flight to its
+/// engine out, and each case's engine-out flight at the start coefficients
+/// to SRB separation: the flights [`fit_engine_out`] makes before its first
+/// iteration (one flight per case in all, on this thread), so that a fit
+/// that cannot start is refused instead of queued and failed. The options'
+/// times and start, defaults filled in, when it can.
+///
+/// # Errors
+/// [`CaseError`] naming the field: `engine_out_times_s[i]` when the flight
+/// to that engine out fails, `start` when the engine-out flight of case i
+/// cannot be flown with the start coefficients (the fit would end with
+/// [`FitError::InfeasibleStart`]), and every rule of [`checked_options`].
+pub fn check_fit_start(
+    model: &Model,
+    table: &ChiTable,
+    options: &FitOptions,
+) -> Result<(Vec<f64>, EngineOutCase), CaseError> {
+    let (times, start) = checked_options(model, options)?;
+    table
+        .validate()
+        .map_err(|e| CaseError::invalid("chi_table", e.to_string()))?;
+    for (i, &t) in times.iter().enumerate() {
+        let checkpoint = engine_out_checkpoint(model, table, t).map_err(|e| {
+            CaseError::invalid(
+                format!("engine_out_times_s[{i}]"),
+                format!("the nominal flight to an engine out at {t} s cannot be flown: {e}"),
+            )
+        })?;
+        let dh_eo_ft = checkpoint.delta_altitude_m() / crate::constants::M_PER_FT;
+        let cannot = |why: String| {
+            CaseError::invalid(
+                "start",
+                format!(
+                    "the fit cannot start: with c1 = {} deg/ft and c2 = {} deg/ft^2 the engine-out \
+                     flight of engine_out_times_s[{i}] = {t} s (dh_eo {dh_eo_ft:.0} ft) {why}",
+                    start.c1_deg_per_ft, start.c2_deg_per_ft2
+                ),
+            )
+        };
+        let modified = apply_engine_out(
+            table,
+            dh_eo_ft,
+            model.core.count,
+            model.core.max_throttle_pct,
+            &start,
+        )
+        .map_err(|e| cannot(format!("has no valid modified table ({e})")))?;
+        let guidance = modified
+            .guidance()
+            .map_err(|e| cannot(format!("has no valid modified table ({e})")))?;
+        fly_from_checkpoint(model, &guidance, &checkpoint)
+            .map_err(|e| cannot(format!("cannot be flown to SRB separation ({e})")))?;
+    }
+    Ok((times, start))
+}
+
 /// A case of the problem: its checkpoint at t_eo on the nominal flight.
 struct Case {
     t_eo_s: f64,
@@ -296,12 +353,18 @@ struct FitProblem<'a> {
     cases: Vec<Case>,
     targets: Targets,
     flights: AtomicU64,
+    /// Raised: every flight not yet begun is refused at once (see
+    /// [`fit_engine_out_until`]).
+    stop: &'a (dyn Fn() -> bool + Sync),
 }
 
 impl FitProblem<'_> {
     /// The case's engine-out flight with coefficients `c`: from its
     /// checkpoint at t_eo on the table modified at dh_eo.
     fn fly(&self, case: &Case, c: &EngineOutCase) -> Option<SeparationState> {
+        if (self.stop)() {
+            return None;
+        }
         self.flights.fetch_add(1, Ordering::Relaxed);
         let modified = apply_engine_out(
             self.table,
@@ -450,8 +513,28 @@ pub fn fit_engine_out(
     model: &Model,
     table: &ChiTable,
     options: &FitOptions,
-    mut on_iteration: impl FnMut(&FitProgress) -> ControlFlow<()>,
+    on_iteration: impl FnMut(&FitProgress) -> ControlFlow<()>,
 ) -> Result<EngineOutFit, FitError> {
+    fit_engine_out_until(model, table, options, on_iteration, &|| false)
+}
+
+/// [`fit_engine_out`] that also stops between two flights: `stop` is asked
+/// before every flight of the fit (the setup flights to each t_eo, and
+/// every evaluation's), on whichever thread flies it, and once it answers
+/// true the fit ends with [`FitError::Cancelled`] after the flights already
+/// in the air (at most one per thread), not at the solver's next
+/// iteration, which can be seconds of flights away (a Powell line search,
+/// a Jacobian of many cases). A plain closure (an `AtomicBool` read), so
+/// that the caller's cancellation and shutdown reach the fit without the
+/// engine knowing of them.
+pub fn fit_engine_out_until(
+    model: &Model,
+    table: &ChiTable,
+    options: &FitOptions,
+    mut on_iteration: impl FnMut(&FitProgress) -> ControlFlow<()>,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<EngineOutFit, FitError> {
+    let stopped = |iteration: u32| stop().then_some(FitError::Cancelled { iteration });
     let t0 = Instant::now();
     let threads = if options.threads == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
@@ -464,7 +547,10 @@ pub fn fit_engine_out(
         .map_err(|e| CaseError::invalid("chi_table", e.to_string()))?;
 
     // The nominal flight to each t_eo, once (on the threads).
-    let setups = checkpoints(model, table, &times, threads);
+    let setups = checkpoints(model, table, &times, threads, stop);
+    if let Some(e) = stopped(0) {
+        return Err(e);
+    }
     let mut cases = Vec::with_capacity(times.len());
     for (&t_eo_s, cp) in times.iter().zip(setups) {
         let checkpoint = cp.map_err(|error| FitError::Flight { t_eo_s, error })?;
@@ -480,16 +566,23 @@ pub fn fit_engine_out(
         cases,
         targets: Targets::of(model),
         flights: AtomicU64::new(times.len() as u64),
+        stop,
     };
-    let before = problem
-        .outcomes(&start, threads)
-        .ok_or(FitError::InfeasibleStart)?;
+    let before = problem.outcomes(&start, threads);
+    if let Some(e) = stopped(0) {
+        return Err(e);
+    }
+    let before = before.ok_or(FitError::InfeasibleStart)?;
     let x0 = [start.c1_deg_per_ft, start.c2_deg_per_ft2];
 
     let (x, iterations, evaluations, converged, stop_reason) = match options.solver {
         FitSolver::LevenbergMarquardt => {
             let settings = lsq_settings(model, threads);
             let mut obs = |r: &LsqReport<'_>| {
+                // Stopped: no report of an iteration made of refused flights.
+                if stop() {
+                    return ControlFlow::Break(());
+                }
                 on_iteration(&FitProgress {
                     iteration: r.iteration,
                     summed_cost: r.cost,
@@ -501,6 +594,11 @@ pub fn fit_engine_out(
             };
             let out = lsq::levenberg_marquardt(&problem, &x0, &FIT_STEPS, &settings, &mut obs)
                 .map_err(|e| CaseError::invalid("engine_out", e.to_string()))?;
+            // Stopped between flights: whatever the solver made of the
+            // refused flights, the fit was cancelled.
+            if let Some(e) = stopped(out.iterations) {
+                return Err(e);
+            }
             match out.status {
                 LsqStatus::InfeasibleStart => return Err(FitError::InfeasibleStart),
                 LsqStatus::Cancelled => {
@@ -530,6 +628,9 @@ pub fn fit_engine_out(
                 threads,
             };
             let mut obs = |r: &optim::IterationReport<'_>| {
+                if stop() {
+                    return ControlFlow::Break(());
+                }
                 on_iteration(&FitProgress {
                     iteration: r.iteration,
                     summed_cost: r.cost,
@@ -541,6 +642,9 @@ pub fn fit_engine_out(
             };
             let out = optim::powell(&mut cost, &x0, &FIT_STEPS, &settings, &mut obs)
                 .map_err(|e| CaseError::invalid("engine_out", e.to_string()))?;
+            if let Some(e) = stopped(out.iterations) {
+                return Err(e);
+            }
             let reason = match out.status {
                 PowellStatus::Converged => "converged",
                 PowellStatus::MaxIterations => "max_iterations",
@@ -562,10 +666,13 @@ pub fn fit_engine_out(
         }
     };
     let fitted = FitProblem::coefficients(&x);
-    // The solver ended at a point it evaluated, so this cannot fail.
-    let after = problem
-        .outcomes(&fitted, threads)
-        .ok_or(FitError::InfeasibleStart)?;
+    // The solver ended at a point it evaluated, so this cannot fail
+    // (unless stopped meanwhile).
+    let after = problem.outcomes(&fitted, threads);
+    if let Some(e) = stopped(iterations) {
+        return Err(e);
+    }
+    let after = after.ok_or(FitError::InfeasibleStart)?;
     let cases: Vec<FitCase> = problem
         .cases
         .iter()
@@ -605,13 +712,15 @@ fn checkpoints(
     table: &ChiTable,
     times: &[f64],
     threads: usize,
+    stop: &(dyn Fn() -> bool + Sync),
 ) -> Vec<Result<Checkpoint, FlyError>> {
     let next = std::sync::atomic::AtomicUsize::new(0);
     let work = || {
         let mut done = Vec::new();
         loop {
             let i = next.fetch_add(1, Ordering::Relaxed);
-            if i >= times.len() {
+            // Stopped: the caller sees the stop before these results.
+            if i >= times.len() || stop() {
                 break done;
             }
             done.push((i, engine_out_checkpoint(model, table, times[i])));

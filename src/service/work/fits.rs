@@ -1,7 +1,8 @@
 //! Engine-out coefficient fits (docs/MODEL.md §9) on the design workers.
 //!
 //! `POST …/chi-tables/{version}/engine-out-fit` checks the request against
-//! the version's case (every rule of [`checked_options`], nothing flown)
+//! the version's case (every rule of [`check_fit_start`]: each case flown
+//! once at the start coefficients, so a fit that cannot start is refused)
 //! and stores the fit queued, with the version it fits on and that
 //! version's table SHA-256. Workers claim fits from the store like Monte
 //! Carlo chunks (the same lease and holder rules: a replica whose lease ran
@@ -31,7 +32,7 @@ use uuid::Uuid;
 
 use super::worker::{keep_lease_with, settle_later, Worker};
 use crate::engine::design::engine_out_fit::{
-    checked_options, fit_engine_out, EngineOutFit, FitError, FitOptions, FitSolver,
+    check_fit_start, fit_engine_out_until, EngineOutFit, FitError, FitOptions, FitSolver,
 };
 use crate::engine::error::CaseError;
 use crate::engine::flight::adjust::apply_slip;
@@ -88,8 +89,9 @@ impl FitSpec {
 }
 
 /// Check a request against the version's table and case: the spec it
-/// runs, and the table it fits on (slip-adjusted when asked). Nothing is
-/// flown.
+/// runs, and the table it fits on (slip-adjusted when asked). Each case is
+/// flown once, to SRB separation with the start coefficients
+/// ([`check_fit_start`]).
 pub fn check_request(
     req: &FitRequest,
     table: &ChiTable,
@@ -112,7 +114,9 @@ pub fn check_request(
         start: req.start,
         threads: 1,
     };
-    let (times, start) = checked_options(&model, &options)?;
+    // The flights the fit makes before its first iteration, here: a fit
+    // that cannot start is refused, not queued to fail.
+    let (times, start) = check_fit_start(&model, &table, &options)?;
     Ok((
         FitSpec {
             solver,
@@ -150,14 +154,16 @@ enum Outcome {
     Release(String),
     /// The lease was lost: write nothing.
     Lost,
+    /// Cancelled by a client (the store says so already): write nothing.
+    Cancelled,
 }
 
-/// Why the observer stopped a fit.
+/// Why a fit was stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Stop {
     Shutdown,
+    Cancel,
     Lost,
-    Timeout,
 }
 
 /// Claim and run the next fit, if the store has one; whether there was
@@ -188,16 +194,25 @@ fn run_fit(ctx: &Worker, rec: FitRecord, timeout: Duration, run_designs: &dyn Fn
     ctx.busy.fetch_add(1, Ordering::SeqCst);
     let id = rec.id;
     let lost = Arc::new(AtomicBool::new(false));
+    // Registered before anything else runs: a cancel from now on reaches
+    // the fit at its next flight (one that came before the claim found the
+    // row cancelled, and the claim took only queued rows).
+    let cancel = ctx.fit_cancels.register(id);
     let lease = keep_lease_with(ctx, lost.clone(), move |store| async move {
         store.renew_fit(id).await
     });
     tracing::info!(replica = ctx.store.replica(), "engine-out fit started");
     let started = Instant::now();
+    let flags = Flags {
+        lost: &lost,
+        cancel: &cancel,
+    };
     let outcome = catch_unwind(AssertUnwindSafe(|| {
-        execute(ctx, &rec, &lost, started, timeout, run_designs)
+        execute(ctx, &rec, flags, started, timeout, run_designs)
     }))
     .unwrap_or_else(|_| Outcome::Failed("internal error: the fit panicked".to_string()));
     let lease_lost = lease.stop();
+    ctx.fit_cancels.unregister(id);
     let step = match outcome {
         Outcome::Done(fit) => match serde_json::to_string(&*fit) {
             Ok(json) => Some(FitSettle::Complete { json, fit }),
@@ -214,8 +229,12 @@ fn run_fit(ctx: &Worker, rec: FitRecord, timeout: Duration, run_designs: &dyn Fn
         Outcome::Lost => {
             tracing::warn!(
                 lease_lost,
-                "fit stopped: its lease ran out and another replica holds it"
+                "fit stopped: cancelled elsewhere, or its lease ran out and another replica holds it"
             );
+            None
+        }
+        Outcome::Cancelled => {
+            tracing::info!("engine-out fit stopped: cancelled by a client; nothing more stored");
             None
         }
     };
@@ -330,10 +349,20 @@ fn load(ctx: &Worker, rec: &FitRecord) -> Result<(ChiTable, Case), Outcome> {
     Ok((table, case))
 }
 
+/// What stops a running fit besides the shutdown.
+#[derive(Clone, Copy)]
+struct Flags<'a> {
+    /// The lease is no longer held here (cancelled through another
+    /// replica, or taken over).
+    lost: &'a AtomicBool,
+    /// A client cancelled the fit through this process.
+    cancel: &'a AtomicBool,
+}
+
 fn execute(
     ctx: &Worker,
     rec: &FitRecord,
-    lost: &AtomicBool,
+    flags: Flags<'_>,
     started: Instant,
     timeout: Duration,
     run_designs: &dyn Fn(),
@@ -358,42 +387,57 @@ fn execute(
         None => table,
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mut stop = None;
-    let fit = fit_engine_out(&model, &table, &spec.options(threads), |p| {
-        tracing::debug!(
-            iteration = p.iteration,
-            summed_cost = p.summed_cost,
-            flights = p.flights,
-            "fit iteration"
-        );
-        stop = if ctx.hard_stop.load(Ordering::SeqCst) {
+    // Asked before every flight of the fit (on each of its threads), so a
+    // shutdown or a cancel stops it within one flight, not at the end of
+    // an iteration that may be seconds of flights away.
+    let why_stopped = || {
+        if ctx.hard_stop.load(Ordering::SeqCst) {
             Some(Stop::Shutdown)
-        } else if lost.load(Ordering::SeqCst) {
+        } else if flags.cancel.load(Ordering::SeqCst) {
+            Some(Stop::Cancel)
+        } else if flags.lost.load(Ordering::SeqCst) {
             Some(Stop::Lost)
-        } else if started.elapsed() > timeout {
-            Some(Stop::Timeout)
         } else {
             None
-        };
-        if stop.is_some() {
-            return ControlFlow::Break(());
         }
-        // Designs first: whatever waits runs now, on this thread; the fit
-        // goes on where it was.
-        ctx.busy.fetch_sub(1, Ordering::SeqCst);
-        run_designs();
-        ctx.busy.fetch_add(1, Ordering::SeqCst);
-        ControlFlow::Continue(())
-    });
+    };
+    let mut timed_out = false;
+    let fit = fit_engine_out_until(
+        &model,
+        &table,
+        &spec.options(threads),
+        |p| {
+            tracing::debug!(
+                iteration = p.iteration,
+                summed_cost = p.summed_cost,
+                flights = p.flights,
+                "fit iteration"
+            );
+            if started.elapsed() > timeout {
+                timed_out = true;
+                return ControlFlow::Break(());
+            }
+            // Designs first: whatever waits runs now, on this thread; the fit
+            // goes on where it was.
+            ctx.busy.fetch_sub(1, Ordering::SeqCst);
+            run_designs();
+            ctx.busy.fetch_add(1, Ordering::SeqCst);
+            ControlFlow::Continue(())
+        },
+        &|| why_stopped().is_some(),
+    );
     match fit {
         Ok(fit) => Outcome::Done(Box::new(fit)),
-        Err(FitError::Cancelled { iteration }) => match stop {
+        Err(FitError::Cancelled { iteration }) => match why_stopped() {
             Some(Stop::Shutdown) => Outcome::Release("shutdown".to_string()),
-            Some(Stop::Timeout) => Outcome::Failed(format!(
+            Some(Stop::Cancel) => Outcome::Cancelled,
+            Some(Stop::Lost) => Outcome::Lost,
+            None if timed_out => Outcome::Failed(format!(
                 "timed out: still running after the job timeout of {} s (at iteration {iteration})",
                 timeout.as_secs_f64()
             )),
-            _ => Outcome::Lost,
+            // Nothing else breaks the fit; were it to, write nothing.
+            None => Outcome::Lost,
         },
         Err(e) => Outcome::Failed(e.to_string()),
     }

@@ -160,6 +160,7 @@ pub struct WorkerPool {
     handles: Mutex<Vec<JoinHandle<()>>>,
     workers: usize,
     protection: Arc<super::protection::ProtectionRuntime>,
+    fit_cancels: Arc<super::worker::CancelFlags>,
 }
 
 impl std::fmt::Debug for WorkerPool {
@@ -193,6 +194,7 @@ impl WorkerPool {
         let live = Arc::new(LiveJobs::default());
         let busy = Arc::new(AtomicUsize::new(0));
         let hard_stop = Arc::new(AtomicBool::new(false));
+        let fit_cancels = Arc::new(super::worker::CancelFlags::default());
         let ctx = Arc::new(WorkerContext {
             worker: Worker {
                 store,
@@ -204,6 +206,7 @@ impl WorkerPool {
                 lease,
                 missions,
                 protection: protection.clone(),
+                fit_cancels: fit_cancels.clone(),
             },
             versions,
             live: live.clone(),
@@ -230,7 +233,14 @@ impl WorkerPool {
             handles: Mutex::new(handles),
             workers,
             protection,
+            fit_cancels,
         })
+    }
+
+    /// Stop an engine-out fit running in this process before its next
+    /// flight (its store row says cancelled already); whether it ran here.
+    pub fn cancel_fit(&self, id: Uuid) -> bool {
+        self.fit_cancels.cancel(id)
     }
 
     /// Look at `launch` for statistical checks to make (after a selection,

@@ -273,6 +273,46 @@ pub(super) struct Worker {
     pub(super) lease: Duration,
     pub(super) missions: Arc<Missions>,
     pub(super) protection: Arc<ProtectionRuntime>,
+    /// The cancel flags of the engine-out fits running here.
+    pub(super) fit_cancels: Arc<CancelFlags>,
+}
+
+/// Cancel flags of the work running in this process, by id: a worker
+/// registers one when it starts a piece of work and removes it when it
+/// ends; a client's cancel raises it, and the work reads it between two
+/// flights.
+#[derive(Debug, Default)]
+pub struct CancelFlags {
+    flags: Mutex<std::collections::HashMap<Uuid, Arc<AtomicBool>>>,
+}
+
+impl CancelFlags {
+    fn lock(&self) -> std::sync::MutexGuard<'_, std::collections::HashMap<Uuid, Arc<AtomicBool>>> {
+        self.flags.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// A fresh flag for `id`, registered.
+    pub(super) fn register(&self, id: Uuid) -> Arc<AtomicBool> {
+        let flag = Arc::new(AtomicBool::new(false));
+        self.lock().insert(id, flag.clone());
+        flag
+    }
+
+    /// Forget `id`'s flag.
+    pub(super) fn unregister(&self, id: Uuid) {
+        self.lock().remove(&id);
+    }
+
+    /// Raise `id`'s flag; whether it runs here.
+    pub fn cancel(&self, id: Uuid) -> bool {
+        match self.lock().get(&id) {
+            Some(f) => {
+                f.store(true, Ordering::SeqCst);
+                true
+            }
+            None => false,
+        }
+    }
 }
 
 /// The renewal of a running job's (or chunk's) lease, on the runtime.
