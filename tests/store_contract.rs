@@ -1408,3 +1408,126 @@ async fn assessments_and_selections_are_kept_as_written() {
         );
     }
 }
+
+/// Issue 25's caps and fit cancel, on every backend: a capped fit insert
+/// stores nothing once the launch has `max` fits queued (another launch's
+/// fits and running ones do not count); a capped set insert likewise over
+/// every queued set, while a set posted again with its key is returned
+/// whatever the count; `cancel_fit` moves a queued or running fit to
+/// cancelled (the state before returned), fences its holder (no renewal,
+/// no completion) and leaves a finished fit as it was.
+#[tokio::test]
+async fn fit_and_set_caps_hold_and_fits_cancel() {
+    const TEST: &str = "fit_and_set_caps_hold_and_fits_cancel";
+    for b in backends(TEST).await {
+        let s = &b.store;
+        let name = b.name;
+        let mut shas = Vec::new();
+        for launch in ["L", "M"] {
+            let Created::New(j) = s.create_job(job(launch, "A")).await.unwrap() else {
+                panic!()
+            };
+            s.claim_job(j.id, &now()).await.unwrap().unwrap();
+            s.succeed_job(j.id, version(launch)).await.unwrap();
+            shas.push(
+                s.get_version(launch, VersionSelector::Number(1))
+                    .await
+                    .unwrap()
+                    .unwrap()
+                    .head
+                    .sha256,
+            );
+        }
+        let capped = |launch: &'static str, sha: String| {
+            let s = s.clone();
+            async move {
+                s.create_fit_capped(new_fit(launch, 1, &sha), 2)
+                    .await
+                    .unwrap()
+            }
+        };
+        let a = capped("L", shas[0].clone()).await.expect("first");
+        let second = capped("L", shas[0].clone()).await.expect("second");
+        assert!(
+            capped("L", shas[0].clone()).await.is_none(),
+            "{name}: over the cap"
+        );
+        assert!(
+            capped("M", shas[1].clone()).await.is_some(),
+            "{name}: another launch"
+        );
+        // A running fit is not queued: a place frees.
+        let running = s.claim_fit(&now()).await.unwrap().unwrap();
+        assert_eq!(running.id, a.id);
+        let c = capped("L", shas[0].clone()).await.expect("after a claim");
+        assert_eq!(
+            s.stats()
+                .await
+                .unwrap()
+                .rows
+                .iter()
+                .find(|(t, _)| *t == "engine_out_fits")
+                .map(|r| r.1),
+            Some(4),
+            "{name}: a refused insert stored nothing"
+        );
+
+        // Cancel: running, then queued, then again (finished).
+        assert_eq!(
+            s.cancel_fit(running.id, &now()).await.unwrap(),
+            Some(JobState::Running)
+        );
+        assert!(!s.renew_fit(running.id).await.unwrap(), "{name}: fenced");
+        assert_eq!(
+            s.complete_fit(running.id, "{}", &now()).await.unwrap(),
+            Finish::NotRunning(JobState::Cancelled)
+        );
+        assert_eq!(
+            s.cancel_fit(second.id, &now()).await.unwrap(),
+            Some(JobState::Queued)
+        );
+        let got = s.get_fit(second.id).await.unwrap().unwrap();
+        assert_eq!((got.state, got.result), (JobState::Cancelled, None));
+        assert!(got.finished_at.is_some(), "{name}");
+        assert_eq!(
+            s.cancel_fit(second.id, &now()).await.unwrap(),
+            Some(JobState::Cancelled)
+        );
+        assert_eq!(s.cancel_fit(Uuid::new_v4(), &now()).await.unwrap(), None);
+        // Only c is queued on L now; the next claim takes c, not a cancelled one.
+        assert_eq!(s.claim_fit(&now()).await.unwrap().unwrap().launch, "M");
+        assert_eq!(s.claim_fit(&now()).await.unwrap().unwrap().id, c.id);
+
+        // Sets: at most 1 queued.
+        let Some(McCreated::New(first)) = s
+            .create_mc_set_capped(mc_set(Some("K1"), 2, 2), 1)
+            .await
+            .unwrap()
+        else {
+            panic!("{name}: the first set")
+        };
+        assert!(
+            s.create_mc_set_capped(mc_set(None, 2, 2), 1)
+                .await
+                .unwrap()
+                .is_none(),
+            "{name}: over the set cap"
+        );
+        assert!(
+            s.create_mc_set_capped(mc_set(Some("K2"), 2, 2), 1)
+                .await
+                .unwrap()
+                .is_none(),
+            "{name}: over the set cap, a new key"
+        );
+        let Some(McCreated::Existing(again)) = s
+            .create_mc_set_capped(mc_set(Some("K1"), 2, 2), 1)
+            .await
+            .unwrap()
+        else {
+            panic!("{name}: the key's set")
+        };
+        assert_eq!(again.id, first.id);
+        assert!(s.find_mc_set("K2").await.unwrap().is_none(), "{name}");
+    }
+}

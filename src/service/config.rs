@@ -77,6 +77,14 @@ pub struct Settings {
     /// Jobs one launch may have queued at once (`CHANGO_MAX_QUEUED_PER_LAUNCH`,
     /// default 64); a post past it is refused with 429 and stores nothing.
     pub max_queued_per_launch: usize,
+    /// Engine-out fits one launch may have queued at once
+    /// (`CHANGO_MAX_QUEUED_FITS_PER_LAUNCH`, default 16); a post past it is
+    /// refused with 429 and stores nothing, as a design's.
+    pub max_queued_fits_per_launch: usize,
+    /// Monte Carlo sets the service may have queued at once
+    /// (`CHANGO_MAX_QUEUED_SETS`, default 16; a set belongs to a mission,
+    /// not a launch); a post past it is refused with 429 and stores nothing.
+    pub max_queued_sets: usize,
     /// Hours the request and case of a failed or cancelled job are kept
     /// after it finished (`CHANGO_FAILED_REQUEST_RETENTION_H`, default 168,
     /// a week); then they are dropped, the job's state and error kept.
@@ -154,6 +162,8 @@ impl Default for Settings {
             max_connections: 512,
             connection_reserve: 16,
             max_queued_per_launch: 64,
+            max_queued_fits_per_launch: 16,
+            max_queued_sets: 16,
             failed_request_retention_h: 168.0,
             protection_draws: crate::engine::montecarlo::protection::DEFAULT_DRAWS,
             protection_percentile: crate::engine::montecarlo::protection::DEFAULT_PERCENTILE,
@@ -222,6 +232,11 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CHANGO_MAX_CONNECTIONS", "max_connections"),
     ("CHANGO_CONNECTION_RESERVE", "connection_reserve"),
     ("CHANGO_MAX_QUEUED_PER_LAUNCH", "max_queued_per_launch"),
+    (
+        "CHANGO_MAX_QUEUED_FITS_PER_LAUNCH",
+        "max_queued_fits_per_launch",
+    ),
+    ("CHANGO_MAX_QUEUED_SETS", "max_queued_sets"),
     (
         "CHANGO_FAILED_REQUEST_RETENTION_H",
         "failed_request_retention_h",
@@ -298,6 +313,10 @@ impl Settings {
                 "CHANGO_MAX_QUEUED_PER_LAUNCH" => {
                     self.max_queued_per_launch = parse_env(name, &value)?
                 }
+                "CHANGO_MAX_QUEUED_FITS_PER_LAUNCH" => {
+                    self.max_queued_fits_per_launch = parse_env(name, &value)?
+                }
+                "CHANGO_MAX_QUEUED_SETS" => self.max_queued_sets = parse_env(name, &value)?,
                 "CHANGO_FAILED_REQUEST_RETENTION_H" => {
                     self.failed_request_retention_h = parse_env(name, &value)?
                 }
@@ -371,11 +390,17 @@ impl Settings {
                 format!("must be 1..=1024 (got {})", self.workers),
             ));
         }
-        if !(1..=100_000).contains(&self.max_queued_per_launch) {
-            return Err(invalid(
-                "max_queued_per_launch",
-                format!("must be 1..=100000 (got {})", self.max_queued_per_launch),
-            ));
+        for (field, value) in [
+            ("max_queued_per_launch", self.max_queued_per_launch),
+            (
+                "max_queued_fits_per_launch",
+                self.max_queued_fits_per_launch,
+            ),
+            ("max_queued_sets", self.max_queued_sets),
+        ] {
+            if !(1..=100_000).contains(&value) {
+                return Err(invalid(field, format!("must be 1..=100000 (got {value})")));
+            }
         }
         if !(self.failed_request_retention_h.is_finite()
             && (0.0..=87_600.0).contains(&self.failed_request_retention_h))

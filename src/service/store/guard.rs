@@ -490,6 +490,20 @@ impl Store for Guarded {
         )
     }
 
+    async fn create_mc_set_capped(
+        &self,
+        set: NewMcSet,
+        max_queued: i64,
+    ) -> StoreResult<Option<McCreated>> {
+        self.watch(
+            "create_mc_set_capped",
+            self.breaker
+                .run(self.inner.create_mc_set_capped(set, max_queued))
+                .await,
+            false,
+        )
+    }
+
     async fn get_mc_set(&self, id: Uuid) -> StoreResult<Option<McSetRecord>> {
         self.watch(
             "get_mc_set",
@@ -599,6 +613,28 @@ impl Store for Guarded {
             "create_fit",
             self.breaker.run(self.inner.create_fit(fit)).await,
             false,
+        )
+    }
+
+    async fn create_fit_capped(
+        &self,
+        fit: NewFit,
+        max_queued: i64,
+    ) -> StoreResult<Option<FitRecord>> {
+        self.watch(
+            "create_fit_capped",
+            self.breaker
+                .run(self.inner.create_fit_capped(fit, max_queued))
+                .await,
+            false,
+        )
+    }
+
+    async fn cancel_fit(&self, id: Uuid, now: &str) -> StoreResult<Option<JobState>> {
+        self.watch(
+            "cancel_fit",
+            self.breaker.run(self.inner.cancel_fit(id, now)).await,
+            true,
         )
     }
 

@@ -907,6 +907,15 @@ pub trait Store: Send + Sync + 'static {
     /// one transaction, or return the set its key already has.
     async fn create_mc_set(&self, set: NewMcSet) -> StoreResult<McCreated>;
 
+    /// [`Store::create_mc_set`], or `None` (nothing stored) when
+    /// `max_queued` sets are queued already (a set posted again with its
+    /// key is returned whatever the count).
+    async fn create_mc_set_capped(
+        &self,
+        set: NewMcSet,
+        max_queued: i64,
+    ) -> StoreResult<Option<McCreated>>;
+
     /// A set by id.
     async fn get_mc_set(&self, id: Uuid) -> StoreResult<Option<McSetRecord>>;
 
@@ -967,6 +976,19 @@ pub trait Store: Send + Sync + 'static {
 
     /// Store a queued fit (its version must exist).
     async fn create_fit(&self, fit: NewFit) -> StoreResult<FitRecord>;
+
+    /// [`Store::create_fit`], or `None` (nothing stored) when the fit's
+    /// launch has `max_queued` fits queued already.
+    async fn create_fit_capped(
+        &self,
+        fit: NewFit,
+        max_queued: i64,
+    ) -> StoreResult<Option<FitRecord>>;
+
+    /// queued or running -> cancelled (a running fit's worker writes
+    /// nothing more: its lease renewal and its outcome are fenced on
+    /// running). The state before, or `None` for an unknown fit.
+    async fn cancel_fit(&self, id: Uuid, now: &str) -> StoreResult<Option<JobState>>;
 
     /// A fit by id.
     async fn get_fit(&self, id: Uuid) -> StoreResult<Option<FitRecord>>;

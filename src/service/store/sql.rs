@@ -961,12 +961,30 @@ where
     }
 
     async fn create_mc_set(&self, set: NewMcSet) -> StoreResult<McCreated> {
+        self.create_mc_set_capped(set, i64::MAX)
+            .await?
+            .context("an uncapped set insert was refused")
+    }
+
+    async fn create_mc_set_capped(
+        &self,
+        set: NewMcSet,
+        max_queued: i64,
+    ) -> StoreResult<Option<McCreated>> {
         let chunks = set.cases.div_ceil(set.chunk_cases.max(1));
         let mut tx = self.begin().await?;
+        if let Some(lock) = D::LOCK_LAUNCH_QUEUE {
+            // Replicas sharing the database: one count at a time.
+            sqlx::query(lock)
+                .bind("montecarlo")
+                .execute(&mut *tx)
+                .await?;
+        }
         let inserted = sqlx::query(
             "INSERT INTO mc_sets (id, client_key, mission, spec, nominal, state, cases_total, chunk_cases, \
                                   chunks_total, created_at, updated_at) \
-             VALUES ($1, $2, $3, $4, $5, 'queued', $6, $7, $8, $9, $9) \
+             SELECT $1, $2, $3, $4, $5, 'queued', $6, $7, $8, $9, $9 \
+             WHERE (SELECT COUNT(*) FROM mc_sets q WHERE q.state = 'queued') < $10 \
              ON CONFLICT (client_key) DO NOTHING",
         )
         .bind(set.id.to_string())
@@ -978,20 +996,17 @@ where
         .bind(i64::from(set.chunk_cases))
         .bind(i64::from(chunks))
         .bind(set.created_at.as_str())
+        .bind(max_queued)
         .execute(&mut *tx)
         .await?
         .rows_affected();
         if inserted == 0 {
             tx.rollback().await?;
-            let key = set
-                .key
-                .as_deref()
-                .context("set insert refused without a key")?;
-            let rec = self
-                .find_mc_set(key)
-                .await?
-                .context("set vanished after a key conflict")?;
-            return Ok(McCreated::Existing(rec));
+            // The key's set, or (no key, or a key not seen) the cap.
+            let Some(key) = set.key.as_deref() else {
+                return Ok(None);
+            };
+            return Ok(self.find_mc_set(key).await?.map(McCreated::Existing));
         }
         // Chunk g holds cases g·n .. min((g + 1)·n, cases).
         sqlx::query(
@@ -1011,7 +1026,7 @@ where
             .get_mc_set(set.id)
             .await?
             .context("set vanished after insert")?;
-        Ok(McCreated::New(rec))
+        Ok(Some(McCreated::New(rec)))
     }
 
     async fn get_mc_set(&self, id: Uuid) -> StoreResult<Option<McSetRecord>> {
@@ -1288,10 +1303,23 @@ where
     }
 
     async fn create_fit(&self, fit: NewFit) -> StoreResult<FitRecord> {
-        sqlx::query(
+        self.create_fit_capped(fit, i64::MAX)
+            .await?
+            .context("an uncapped fit insert was refused")
+    }
+
+    async fn create_fit_capped(
+        &self,
+        fit: NewFit,
+        max_queued: i64,
+    ) -> StoreResult<Option<FitRecord>> {
+        // One statement, as a design's: stored whole with its cap checked,
+        // or not at all; with replicas, the launch's lock first.
+        let query = sqlx::query(
             "INSERT INTO engine_out_fits (id, launch, version, chi_table_sha256, request, state, attempt, \
                                           created_at, updated_at) \
-             VALUES ($1, $2, $3, $4, $5, 'queued', 0, $6, $6)",
+             SELECT $1, $2, $3, $4, $5, 'queued', 0, $6, $6 \
+             WHERE (SELECT COUNT(*) FROM engine_out_fits q WHERE q.launch = $2 AND q.state = 'queued') < $7",
         )
         .bind(fit.id.to_string())
         .bind(fit.launch.as_str())
@@ -1299,11 +1327,33 @@ where
         .bind(fit.chi_table_sha256.as_str())
         .bind(fit.request.as_str())
         .bind(fit.created_at.as_str())
-        .execute(&self.pool)
-        .await?;
-        self.get_fit(fit.id)
-            .await?
-            .context("fit vanished after insert")
+        .bind(max_queued);
+        let inserted = match D::LOCK_LAUNCH_QUEUE {
+            None => query.execute(&self.pool).await?.rows_affected(),
+            Some(lock) => {
+                let mut tx = self.begin().await?;
+                sqlx::query(lock)
+                    .bind(format!("fits:{}", fit.launch))
+                    .execute(&mut *tx)
+                    .await?;
+                let n = query.execute(&mut *tx).await?.rows_affected();
+                tx.commit().await?;
+                n
+            }
+        };
+        if inserted == 0 {
+            return Ok(None);
+        }
+        Ok(Some(
+            self.get_fit(fit.id)
+                .await?
+                .context("fit vanished after insert")?,
+        ))
+    }
+
+    async fn cancel_fit(&self, id: Uuid, now: &str) -> StoreResult<Option<JobState>> {
+        self.cancel("engine_out_fits", "{lease}", &id.to_string(), now)
+            .await
     }
 
     async fn get_fit(&self, id: Uuid) -> StoreResult<Option<FitRecord>> {

@@ -99,7 +99,25 @@ pub async fn post_fit(
             request: serde_json::to_string(&spec).map_err(AppError::internal)?,
             created_at: now_rfc3339(),
         };
-        let rec = st.store.create_fit(fit).await?;
+        let cap = st.settings.max_queued_fits_per_launch;
+        let Some(rec) = st
+            .store
+            .create_fit_capped(fit, i64::try_from(cap).unwrap_or(i64::MAX))
+            .await?
+        else {
+            // The launch's own backlog: 429, and the fit was not stored.
+            let mut e = AppError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                "launch_fit_queue_full",
+                format!(
+                    "launch {} has {cap} engine-out fits queued already \
+                     (max_queued_fits_per_launch); retry in about {FITS_FULL_RETRY_S} s",
+                    v.launch
+                ),
+            );
+            e.retry_after_s = Some(FITS_FULL_RETRY_S);
+            return Err(e);
+        };
         // Wake an idle worker: the fit is in the store.
         st.pool.queue().notify_work();
         tracing::info!(
@@ -111,6 +129,39 @@ pub async fn post_fit(
     }
     .instrument(span)
     .await
+}
+
+/// When to post again after a refusal at the cap, s: a fit takes seconds
+/// (Levenberg–Marquardt) to minutes (Powell).
+const FITS_FULL_RETRY_S: u64 = 60;
+
+/// `DELETE /v1/engine-out-fits/{id}`: cancel a queued or running fit (a
+/// running one stops before its next flight here, or at its next lease
+/// renewal on another replica; nothing of it is stored). 409 once the fit
+/// has finished.
+pub async fn cancel_fit(
+    State(st): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+) -> Result<Response, AppError> {
+    let rec = load(&st, &id).await?;
+    let id = rec.id;
+    // The store first: a worker that claims the fit after this finds it
+    // cancelled; one that runs it sees the flag below.
+    let before = st
+        .store
+        .cancel_fit(id, &now_rfc3339())
+        .await?
+        .ok_or_else(|| AppError::not_found(format!("no engine-out fit {id}")))?;
+    if before.is_terminal() {
+        return Err(AppError::conflict(format!(
+            "engine-out fit {id} has already {}",
+            before.as_str()
+        )));
+    }
+    let here = st.pool.cancel_fit(id);
+    tracing::info!(fit_id = %id, launch = %rec.launch, was = before.as_str(), running_here = here, "engine-out fit cancelled");
+    let rec = load(&st, &id.to_string()).await?;
+    fit_response(StatusCode::OK, rec)
 }
 
 /// `GET /v1/engine-out-fits/{id}`.

@@ -12,6 +12,7 @@ pub(crate) mod embed;
 mod fit_lookup;
 mod fits;
 mod health;
+pub use health::{starting_router, Starting};
 mod job_view;
 mod jobs;
 mod missions;
@@ -239,6 +240,7 @@ fn v1_routes() -> Routes {
             fits::post_fit,
         )
         .get("/v1/engine-out-fits/{id}", fits::get_fit)
+        .delete("/v1/engine-out-fits/{id}", fits::cancel_fit)
         .get(
             "/v1/launches/{launch}/chi-tables/{version}/plot.svg",
             plots::table_plot,

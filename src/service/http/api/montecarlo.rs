@@ -179,6 +179,19 @@ pub async fn post_set(
             return existing(rec, &mission_id, &spec);
         }
     }
+    // The cap before the nominal design (seconds of CPU): a full queue
+    // costs a refused post nothing. The insert checks it again, atomically.
+    let cap = st.settings.max_queued_sets;
+    let queued = st
+        .store
+        .mc_set_counts()
+        .await?
+        .into_iter()
+        .find(|(s, _)| *s == JobState::Queued)
+        .map_or(0, |(_, n)| n);
+    if queued >= i64::try_from(cap).unwrap_or(i64::MAX) {
+        return Err(sets_full(cap));
+    }
     let id = Uuid::new_v4();
     let span = tracing::info_span!("montecarlo", set_id = %id);
     async move {
@@ -203,7 +216,12 @@ pub async fn post_set(
             chunk_cases: st.settings.montecarlo_chunk_cases,
             created_at: now_rfc3339(),
         };
-        match st.store.create_mc_set(set).await? {
+        let created = st
+            .store
+            .create_mc_set_capped(set, i64::try_from(cap).unwrap_or(i64::MAX))
+            .await?
+            .ok_or_else(|| sets_full(cap))?;
+        match created {
             McCreated::New(rec) => {
                 let spec = mc.spec().clone();
                 st.montecarlo.insert_prepared(id, Arc::new(mc));
@@ -225,6 +243,25 @@ pub async fn post_set(
     }
     .instrument(span)
     .await
+}
+
+/// When to post again after a refusal at the cap, s: a chunk of cases
+/// takes seconds to minutes, and the queue moves a set at a time.
+const SETS_FULL_RETRY_S: u64 = 60;
+
+/// 429 + Retry-After: `max_queued_sets` sets are queued (the service's
+/// backlog, not its health, as a launch's designs at their cap).
+fn sets_full(cap: usize) -> AppError {
+    let mut e = AppError::new(
+        StatusCode::TOO_MANY_REQUESTS,
+        "montecarlo_queue_full",
+        format!(
+            "{cap} Monte Carlo sets are queued already (max_queued_sets); \
+             retry in about {SETS_FULL_RETRY_S} s"
+        ),
+    );
+    e.retry_after_s = Some(SETS_FULL_RETRY_S);
+    e
 }
 
 /// `GET /v1/montecarlo/{id}`.
