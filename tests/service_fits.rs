@@ -354,3 +354,155 @@ async fn a_fit_runs_on_the_worker_and_its_coefficients_adjust_the_table() {
         .unwrap();
     assert_eq!(state, "queued");
 }
+
+/// Poll a fit until its state is `want`.
+async fn wait_fit_state(app: &TestApp, id: &str, want: &str) -> Value {
+    let start = Instant::now();
+    loop {
+        let (_, f) = app.get_json(&format!("/v1/engine-out-fits/{id}")).await;
+        if f["state"] == want {
+            return f;
+        }
+        assert!(start.elapsed() < LIMIT, "fit {id} not {want}: {f}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// Issue 25's fit control: a fit that cannot start is refused at its post
+/// (422 naming `start`); a launch's queued fits are capped
+/// (`max_queued_fits_per_launch`, 429 + Retry-After and a JSON error, as a
+/// design's cap); `DELETE` cancels a queued fit and a running one (which
+/// stops: the only worker goes on to the next fit), both recorded
+/// `cancelled` with no result; a finished fit's `DELETE` is 409 JSON, an
+/// unknown one 404, a reader's 403.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn fits_are_capped_cancelled_and_refused_when_they_cannot_start() {
+    let app = TestApp::spawn_with(Options {
+        workers: 1,
+        tokens: true,
+        shutdown_grace_s: 1,
+        tweak: Some(|s| {
+            s.max_queued_fits_per_launch = 2;
+            s.max_queued_sets = 1;
+        }),
+        ..Options::default()
+    })
+    .await;
+    designed(&app, "C1", "B1").await;
+    let post = "/v1/launches/C1/chi-tables/1/engine-out-fit";
+
+    // A start no case can be flown from: refused, nothing stored.
+    let (s, e) = app
+        .post_json(
+            post,
+            &json!({ "start": { "c1_deg_per_ft": IMPOSSIBLE_C1, "c2_deg_per_ft2": 0.0 } }),
+        )
+        .await;
+    assert_eq!((s, field(&e)), (422, "start"), "{e}");
+    assert!(
+        e["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("cannot start"),
+        "{e}"
+    );
+    assert_eq!(stored_fits(&app).await, 0, "a refused post stores nothing");
+
+    // One long fit running, two queued: the cap.
+    let powell = json!({ "solver": "powell" });
+    let mut ids = Vec::new();
+    for _ in 0..3 {
+        let (s, f) = app.post_json(post, &powell).await;
+        assert_eq!(s, 202, "{f}");
+        ids.push(f["id"].as_str().unwrap().to_string());
+        if ids.len() == 1 {
+            wait_fit_state(&app, &ids[0], "running").await;
+        }
+    }
+    let refused = app
+        .client
+        .post(app.url(post))
+        .bearer_auth(DESIGNER)
+        .json(&powell)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(refused.status(), 429);
+    let retry: u64 = refused.headers()["retry-after"]
+        .to_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(retry >= 1, "{retry}");
+    let body: Value = refused.json().await.unwrap();
+    assert_eq!(body["error"]["code"], "launch_fit_queue_full", "{body}");
+    assert_eq!(
+        stored_fits(&app).await,
+        3,
+        "the refused post stored nothing"
+    );
+
+    // A reader may not cancel.
+    let r = app
+        .client
+        .delete(app.url(&format!("/v1/engine-out-fits/{}", ids[1])))
+        .bearer_auth(READER)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 403);
+
+    // Cancel the first queued one, then the running one: the worker stops
+    // it and takes the other queued fit.
+    let (s, f) = app.delete(&format!("/v1/engine-out-fits/{}", ids[1])).await;
+    assert_eq!((s, f["state"].as_str()), (200, Some("cancelled")), "{f}");
+    let (s, f) = app.delete(&format!("/v1/engine-out-fits/{}", ids[0])).await;
+    assert_eq!((s, f["state"].as_str()), (200, Some("cancelled")), "{f}");
+    wait_fit_state(&app, &ids[2], "running").await;
+    // Monte Carlo sets have their cap too (max_queued_sets = 1): with the
+    // only worker on a fit, the first set stays queued, the second is
+    // refused before its nominal design.
+    let set = json!({ "cases": 2, "seed": 1, "month": 1, "solver": "newton" });
+    let (s, queued) = app.post_json("/v1/montecarlo", &set).await;
+    assert_eq!(
+        (s, queued["state"].as_str()),
+        (202, Some("queued")),
+        "{queued}"
+    );
+    let refused = app
+        .client
+        .post(app.url("/v1/montecarlo"))
+        .bearer_auth(DESIGNER)
+        .json(&set)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(refused.status(), 429);
+    assert!(refused.headers().contains_key("retry-after"));
+    let body: Value = refused.json().await.unwrap();
+    assert_eq!(body["error"]["code"], "montecarlo_queue_full", "{body}");
+    for id in &ids[..2] {
+        let (_, f) = app.get_json(&format!("/v1/engine-out-fits/{id}")).await;
+        assert_eq!(f["state"], "cancelled", "{f}");
+        assert!(f.get("result").is_none(), "{f}");
+        assert!(f["finished_at"].is_string(), "{f}");
+        // Finished: a second cancel is a conflict, answered in JSON.
+        let (s, e) = app.delete(&format!("/v1/engine-out-fits/{id}")).await;
+        assert_eq!(
+            (s, e["error"]["code"].as_str()),
+            (409, Some("conflict")),
+            "{e}"
+        );
+    }
+    let (s, _) = app
+        .delete(&format!("/v1/engine-out-fits/{}", uuid::Uuid::new_v4()))
+        .await;
+    assert_eq!(s, 404);
+    // With the cap's places free again, a post is accepted.
+    let (s, f) = app.post_json(post, &powell).await;
+    assert_eq!(s, 202, "{f}");
+    app.stop().await;
+}
+
+/// A start coefficient no engine-out flight survives [deg/ft].
+const IMPOSSIBLE_C1: f64 = 1.0;

@@ -342,7 +342,19 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
     assert_eq!(s, 422, "{e}");
     assert_eq!(field(&e), "profile.levels[20].wind_north_m_s", "{e}");
     assert!(message(&e).contains("wind shear"), "{e}");
-    for id in ["B-BAD1", "DRWP-BAD2", "DRWP-BAD3"] {
+    // Winds at 60-78 km are no profiler's (issue 25: accepted and designed).
+    let mut high = winds.clone();
+    high.extend((0..10).map(|k| (60_000.0 + 2000.0 * f64::from(k), 10.0, -5.0)));
+    let b = scan_body("DRWP-BAD4", "1999-05-04T00:30:00Z", &high);
+    let (s, e) = app.post_json(&path, &b).await;
+    assert_eq!(s, 422, "{e}");
+    assert_eq!(
+        field(&e),
+        format!("profile.levels[{}].height_m", winds.len()),
+        "{e}"
+    );
+    assert!(message(&e).contains("wind profiler"), "{e}");
+    for id in ["B-BAD1", "DRWP-BAD2", "DRWP-BAD3", "DRWP-BAD4"] {
         assert_nothing_stored(&app.client, &app.base, launch, id).await;
     }
     assert_versions_exact(

@@ -49,6 +49,15 @@ use crate::models::atmosphere::{Atmosphere, Wind};
 use crate::models::case::{EnvironmentCase, WindCase};
 use crate::table::Table;
 
+/// The highest level a wind profiler's report may give \[m, in its own
+/// height kind\]: a Doppler radar profiler's winds reach about 20 km (KSC's
+/// 50 MHz profiler 18.5 km, the tallest stratosphere-troposphere radars
+/// some 25 km); a wind above this is no profiler measurement (a unit
+/// blunder, or another instrument's data) and is refused, not designed on.
+/// The margin over 20 km keeps every real report; the 60–78 km winds of
+/// issue 25 are far above it.
+pub const MAX_PROFILER_HEIGHT_M: f64 = 30_000.0;
+
 /// The join fraction at `distance_m` beyond the profiler's end: §11's
 /// s = min(1, d/H), 1 when H = 0.
 fn join_fraction(distance_m: f64, band_m: f64) -> f64 {
@@ -96,6 +105,23 @@ pub fn prepare_profiler_environment(
             field,
             "a wind profiler's report gives winds only: this level gives thermodynamics, so the \
              profile is a balloon's (post it without an atmosphere source)",
+        )));
+    }
+    if let Some(i) = winds
+        .levels
+        .iter()
+        .position(|l| l.has_wind() && l.height_m > MAX_PROFILER_HEIGHT_M)
+    {
+        let o = origin_of(&winds.origin, i);
+        return Err(PrepareError::Measured(MeasuredError::level(
+            o.index,
+            o.line,
+            "height_m",
+            format!(
+                "a wind profiler's winds reach about 20 km (KSC's 50 MHz profiler 18.5 km): a wind \
+                 at {} m is above the {MAX_PROFILER_HEIGHT_M} m any profiler report may give",
+                winds.levels[i].height_m
+            ),
         )));
     }
     let bw = &balloon.wind;
@@ -549,6 +575,45 @@ mod tests {
         prepare_profiler_environment(
             &profiler(),
             &b,
+            &MeanSource::Ussa76Calm,
+            &params(0.0, 3000.0),
+            70.0,
+        )
+        .unwrap();
+    }
+
+    /// Winds at 60–78 km (the issue's report) are not a wind profiler's:
+    /// refused naming the first such level and the rule, not designed on.
+    #[test]
+    fn profiler_levels_above_a_profilers_reach_are_refused() {
+        let mut p = profiler();
+        let first_high = p.levels.len();
+        p.levels
+            .extend((0..10).map(|k| wind_level(60_000.0 + 2000.0 * f64::from(k), 10.0, -5.0)));
+        let e = prepare_profiler_environment(
+            &p,
+            &balloon(),
+            &MeanSource::Ussa76Calm,
+            &params(0.0, 3000.0),
+            70.0,
+        )
+        .unwrap_err();
+        match &e {
+            PrepareError::Measured(MeasuredError::Level {
+                level, field, rule, ..
+            }) => {
+                assert_eq!((*level, field.as_str()), (first_high, "height_m"), "{e}");
+                assert!(rule.contains("60000 m"), "{rule}");
+                assert!(rule.contains("30000 m"), "{rule}");
+            }
+            other => panic!("unexpected {other}"),
+        }
+        // At the limit itself: accepted.
+        let mut p = profiler();
+        p.levels.push(wind_level(MAX_PROFILER_HEIGHT_M, 10.0, -5.0));
+        prepare_profiler_environment(
+            &p,
+            &balloon(),
             &MeanSource::Ussa76Calm,
             &params(0.0, 3000.0),
             70.0,

@@ -12,7 +12,8 @@
 //! - a head is not complete `header_read_timeout` after the connection
 //!   opened or after the head's first byte (a slow or silent client);
 //! - no request is in progress and no byte has moved for `idle_timeout`
-//!   (an idle keep-alive connection, or a client that stopped reading its
+//!   (an idle keep-alive connection, a silent one owing its head when the
+//!   idle timeout is the shorter, or a client that stopped reading its
 //!   response).
 //!
 //! A request in progress (its handler running) is never cut by either; the
@@ -198,21 +199,25 @@ impl Activity {
         if draining && head != NONE {
             return Verdict::Drained;
         }
-        if head != NONE {
-            let deadline = head.saturating_add(limits.header_read_timeout.as_millis() as u64);
-            if now >= deadline {
-                Verdict::HeaderTimeout
-            } else {
-                Verdict::Wait(at(deadline))
-            }
+        // No request in progress: the idle timeout runs whether or not a
+        // head is owed (a silent connection is idle even when the header
+        // timeout, if longer, has time left), and an owed head also has
+        // its header timeout; the earlier closes.
+        let last = self.last_io_ms.load(Ordering::Relaxed);
+        let idle_deadline = last.saturating_add(limits.idle_timeout.as_millis() as u64);
+        let header_deadline = if head != NONE {
+            head.saturating_add(limits.header_read_timeout.as_millis() as u64)
         } else {
-            let last = self.last_io_ms.load(Ordering::Relaxed);
-            let deadline = last.saturating_add(limits.idle_timeout.as_millis() as u64);
-            if now >= deadline {
-                Verdict::IdleTimeout
-            } else {
-                Verdict::Wait(at(deadline))
-            }
+            NONE
+        };
+        if now >= header_deadline && header_deadline <= idle_deadline {
+            Verdict::HeaderTimeout
+        } else if now >= idle_deadline {
+            Verdict::IdleTimeout
+        } else if now >= header_deadline {
+            Verdict::HeaderTimeout
+        } else {
+            Verdict::Wait(at(header_deadline.min(idle_deadline)))
         }
     }
 }
@@ -622,6 +627,40 @@ mod tests {
         assert!(waits(a.check_at(4, &l, true)));
         a.read_at(5);
         assert_eq!(a.check_at(6, &l, true), Verdict::Drained);
+    }
+
+    /// An idle timeout shorter than the header timeout is honoured too: a
+    /// connection that owes a head but moves no byte for `idle_timeout` is
+    /// idle, whatever time its head still has (before, only the header
+    /// timeout ran while a head was owed, so a silent new connection lived
+    /// for the longer of the two).
+    #[test]
+    fn a_short_idle_timeout_closes_a_silent_connection_owing_a_head() {
+        let l = ConnLimits {
+            header_read_timeout: Duration::from_millis(300),
+            idle_timeout: Duration::from_millis(100),
+            max_connections: 1,
+            reserve: 1,
+        };
+        // A new connection that says nothing.
+        let a = Arc::new(Activity::new());
+        assert!(waits(a.check_at(99, &l, false)));
+        assert_eq!(a.check_at(100, &l, false), Verdict::IdleTimeout);
+        // A head trickled a byte every 90 ms is not idle; its header
+        // timeout still closes it.
+        let a = Arc::new(Activity::new());
+        for t in (90..300).step_by(90) {
+            a.read_at(t);
+            assert!(waits(a.check_at(t + 5, &l, false)), "at {t} ms");
+        }
+        assert_eq!(a.check_at(300, &l, false), Verdict::HeaderTimeout);
+        // Between requests: the next head's first byte, then silence.
+        let a = Arc::new(Activity::new());
+        drop(a.request_started());
+        a.wrote_at(1_000);
+        a.read_at(1_050);
+        assert!(waits(a.check_at(1_149, &l, false)));
+        assert_eq!(a.check_at(1_150, &l, false), Verdict::IdleTimeout);
     }
 
     #[test]
