@@ -1521,3 +1521,186 @@ async fn launch_queue_cap_refuses_and_retention_drops_cancelled_requests() {
     }
     let _ = c.close().await;
 }
+
+// ------------------------------------------------------- full disk at start
+
+/// A small tmpfs mounted on a folder, unmounted when dropped (after the
+/// child that used it is gone: declare it before the server).
+struct SmallDisk {
+    dir: std::path::PathBuf,
+}
+
+impl SmallDisk {
+    /// `size` as mount(8) takes it (`8m`); `Err` says why it cannot be
+    /// mounted here (not root, no CAP_SYS_ADMIN in the container).
+    fn mount(dir: &std::path::Path, size: &str) -> Result<SmallDisk, String> {
+        std::fs::create_dir_all(dir).unwrap();
+        let out = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir)
+            .output()
+            .map_err(|e| format!("mount could not run: {e}"))?;
+        if !out.status.success() {
+            return Err(format!(
+                "mount -t tmpfs is refused here: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            ));
+        }
+        Ok(SmallDisk {
+            dir: dir.to_path_buf(),
+        })
+    }
+
+    /// Fill the disk with one file, to its last byte (ENOSPC).
+    fn fill(&self) -> std::path::PathBuf {
+        use std::io::Write;
+        let path = self.dir.join("filler");
+        let mut f = std::fs::File::create(&path).unwrap();
+        let block = vec![0u8; 64 * 1024];
+        loop {
+            match f.write(&block) {
+                Ok(0) => break,
+                Ok(_) => {}
+                Err(e) => {
+                    assert_eq!(e.raw_os_error(), Some(28), "not ENOSPC: {e}");
+                    break;
+                }
+            }
+        }
+        // Byte by byte to the end: not one is left.
+        while f.write(&[0]).map(|n| n > 0).unwrap_or(false) {}
+        path
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount")
+            .arg("-l")
+            .arg(&self.dir)
+            .status();
+    }
+}
+
+/// A full disk at start (issue 25: the service exited): the database on a
+/// real full filesystem (an 8 MiB tmpfs filled to ENOSPC; the realest
+/// full disk without a device of its own, since the kernel answers every
+/// write ENOSPC exactly as a full disk does, unlike a read-only folder or
+/// an injected error). `chango serve` stays up and logs why at every try,
+/// with a growing wait; `/readyz` answers 503 naming the reason, other
+/// routes 503 `starting` + Retry-After, `/healthz` 200; once the space is
+/// freed the same process starts within the next try (at most 10 s after,
+/// asserted with 15 s) and designs. Loopback only; the child is killed by
+/// pid and the tmpfs unmounted when the test ends.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_disk_at_start_is_waited_for_and_readyz_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let mnt = dir.path().join("disk");
+    let disk = match SmallDisk::mount(&mnt, "8m") {
+        Ok(d) => d,
+        Err(why) => {
+            eprintln!("skipped: {why}");
+            return;
+        }
+    };
+    let filler = disk.fill();
+    let mut server = child::Server::spawn_until(
+        &[
+            (
+                "CHANGO_DATABASE_URL",
+                format!("sqlite://{}", mnt.join("chango.db").display()),
+            ),
+            ("CHANGO_WORKERS", "1".to_string()),
+        ],
+        "chango waiting for its store",
+    );
+    let client = fresh_client();
+    let base = server.base.clone();
+
+    let r = client.get(format!("{base}/readyz")).send().await.unwrap();
+    assert_eq!(r.status(), 503);
+    assert!(r.headers().contains_key("retry-after"));
+    let ready: Value = r.json().await.unwrap();
+    assert_eq!(ready["status"], "starting", "{ready}");
+    let reason = ready["reason"].as_str().unwrap().to_string();
+    assert!(
+        reason.contains("full") || reason.contains("No space"),
+        "the reason names the full disk: {ready}"
+    );
+    assert!(ready["error"]["code"] == "not_ready", "{ready}");
+    let r = client.get(format!("{base}/healthz")).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    let r = client
+        .post(format!("{base}/v1/launches/full/designs"))
+        .json(&design_body("F1"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 503);
+    assert!(r.headers().contains_key("retry-after"));
+    let e: Value = r.json().await.unwrap();
+    assert_eq!(e["error"]["code"], "starting", "{e}");
+
+    // Every try is logged with its reason and the wait, which grows.
+    let mut waits = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while waits.len() < 3 && Instant::now() < deadline {
+        if let Ok(line) = server.logs.recv_timeout(Duration::from_millis(200)) {
+            let Ok(v) = serde_json::from_str::<Value>(&line) else {
+                continue;
+            };
+            if v["message"]
+                .as_str()
+                .is_some_and(|m| m.starts_with("the store cannot be used at start"))
+            {
+                assert!(v["reason"].as_str().is_some_and(|r| !r.is_empty()), "{v}");
+                waits.push(v["retry_in_s"].as_f64().unwrap());
+            }
+        }
+    }
+    assert!(waits.len() >= 2, "tries logged: {waits:?}");
+    assert!(waits.windows(2).all(|w| w[1] > w[0]), "backoff: {waits:?}");
+    assert!(
+        server.child.try_wait().unwrap().is_none(),
+        "the service exited"
+    );
+
+    // Space again: the same process starts and designs.
+    std::fs::remove_file(&filler).unwrap();
+    let freed = Instant::now();
+    within(
+        Duration::from_secs(15),
+        "ready after the space came back",
+        || async {
+            let r = client.get(format!("{base}/readyz")).send().await;
+            matches!(r, Ok(r) if r.status() == 200)
+        },
+    )
+    .await;
+    eprintln!(
+        "FULL DISK: tries logged with waits {waits:?} s; ready {:.1} s after the space came back",
+        freed.elapsed().as_secs_f64()
+    );
+    let r = client
+        .post(format!("{base}/v1/launches/full/designs"))
+        .json(&design_body("F1"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let job: Value = r.json().await.unwrap();
+    let path = format!("/v1/jobs/{}", job["id"].as_str().unwrap());
+    let ledger = Ledger::default();
+    let done = state_until(
+        &client,
+        &ledger,
+        &base,
+        &path,
+        Duration::from_secs(120),
+        |s| s == "succeeded" || s == "failed",
+    )
+    .await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    drop(server);
+    drop(disk);
+}

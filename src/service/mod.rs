@@ -72,17 +72,25 @@ impl Application {
         };
         let missions = Arc::new(Missions::load(settings.mission_dir.as_deref())?);
         let replica = settings.replica();
-        let guarded = store::connect_guarded(
-            &settings.database_url,
+        let metrics = Arc::new(Metrics::new(&replica));
+        // Bound first, so that while the store cannot be used (a full
+        // disk, PostgreSQL not up yet) the probes answer why.
+        let addr = effective_listen(&settings, tokens.enabled());
+        let listener = TcpListener::bind(addr)
+            .await
+            .with_context(|| format!("binding {addr}"))?;
+        let (listener, guarded) = open_store_waiting(
+            listener,
+            &settings,
             StoreOptions {
                 replica: replica.clone(),
                 lease: Duration::from_secs_f64(settings.lease_s),
                 sqlite_exclusive: true,
             },
+            metrics.clone(),
         )
         .await?;
         let store: Arc<dyn Store> = guarded.clone();
-        let metrics = Arc::new(Metrics::new(&replica));
         let versions = Arc::new(cache::VersionCache::new(
             cache::VERSIONS_KEPT,
             cache::VERSION_BYTES_KEPT,
@@ -140,7 +148,6 @@ impl Application {
         for launch in store.list_launches().await? {
             pool.protect_launch(&launch);
         }
-        let addr = effective_listen(&settings, tokens.enabled());
         if !tokens.enabled() {
             if addr != settings.listen {
                 tracing::warn!(
@@ -154,9 +161,6 @@ impl Application {
             let (designers, readers) = tokens.counts();
             tracing::info!(designers, readers, "bearer tokens loaded");
         }
-        let listener = TcpListener::bind(addr)
-            .await
-            .with_context(|| format!("binding {addr}"))?;
         let addr = listener.local_addr()?;
         let settings = Arc::new(settings);
         let retention = tokio::spawn(prune_requests(
@@ -246,6 +250,126 @@ impl Application {
         self.store.close().await;
         tracing::info!("chango stopped");
         Ok(())
+    }
+}
+
+/// The first wait before trying the store again at start.
+const START_RETRY_FIRST: Duration = Duration::from_secs(1);
+
+/// The longest wait between two tries of the store at start.
+const START_RETRY_MAX: Duration = Duration::from_secs(10);
+
+/// Why the store could not be opened, when it is a fault outside the
+/// service (the disk full or unwritable, the database server down or
+/// refusing): worth waiting for. `None` for anything else (a bad URL, a
+/// schema newer than this binary), which ends the start.
+fn store_fault_at_start(url: &str, e: &anyhow::Error) -> Option<String> {
+    let backend = store::Backend::of_url(url)?;
+    e.chain().find_map(|cause| {
+        if let Some(u) = cause.downcast_ref::<store::StoreUnavailable>() {
+            return Some(u.reason.clone());
+        }
+        if let Some(sq) = cause.downcast_ref::<sqlx::Error>() {
+            return store::classify(backend, sq).map(|f| f.reason);
+        }
+        cause
+            .downcast_ref::<std::io::Error>()
+            .map(|io| format!("I/O error: {io}"))
+    })
+}
+
+/// Open the store, and while it cannot be used for a fault outside the
+/// service (see [`store_fault_at_start`]: a full disk is the case of issue
+/// 25, which used to end the start) wait and try again, 1 s then doubling
+/// up to 10 s, logging why at every try. Meanwhile `listener` serves
+/// [`api::starting_router`] (`/readyz` 503 with the reason, every
+/// other route 503 `starting` + Retry-After) on a second handle of the
+/// same socket, stopped once the store opens. SIGTERM or Ctrl-C during the
+/// wait ends the start with an error naming the reason.
+async fn open_store_waiting(
+    listener: TcpListener,
+    settings: &Settings,
+    options: StoreOptions,
+    metrics: Arc<Metrics>,
+) -> anyhow::Result<(TcpListener, Arc<store::guard::Guarded>)> {
+    type Startup = (
+        tokio::sync::oneshot::Sender<()>,
+        tokio::task::JoinHandle<()>,
+        Arc<std::sync::RwLock<api::Starting>>,
+    );
+    let url = &settings.database_url;
+    let mut listener = listener;
+    let mut starting: Option<Startup> = None;
+    let mut delay = START_RETRY_FIRST;
+    let mut attempts = 0u32;
+    let stop_startup = |s: Option<Startup>| async move {
+        if let Some((tx, task, _)) = s {
+            let _ = tx.send(());
+            let _ = task.await;
+        }
+    };
+    loop {
+        attempts += 1;
+        let e = match store::connect_guarded(url, options.clone()).await {
+            Ok(g) => {
+                if starting.is_some() {
+                    tracing::info!(attempts, "the store can be used now: starting");
+                }
+                stop_startup(starting.take()).await;
+                return Ok((listener, g));
+            }
+            Err(e) => e,
+        };
+        let Some(reason) = store_fault_at_start(url, &e) else {
+            stop_startup(starting.take()).await;
+            return Err(e);
+        };
+        tracing::warn!(
+            %reason, attempts, retry_in_s = delay.as_secs_f64(),
+            "the store cannot be used at start (a full disk, an unwritable file or a database \
+             server down): waiting, then trying again"
+        );
+        if starting.is_none() {
+            // Two handles of one socket: this one serves the probes now,
+            // the other goes to the service once the store opens.
+            let std_listener = listener.into_std()?;
+            let probe_listener = TcpListener::from_std(std_listener.try_clone()?)?;
+            listener = TcpListener::from_std(std_listener)?;
+            let why = Arc::new(std::sync::RwLock::new(api::Starting::default()));
+            let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+            let probes = server::Server::new(
+                probe_listener,
+                api::starting_router(why.clone()),
+                server::ConnLimits::of(settings),
+                metrics.clone(),
+            );
+            let task = tokio::spawn(probes.run(
+                async move {
+                    let _ = rx.await;
+                },
+                Duration::from_secs(1),
+            ));
+            tracing::warn!(
+                addr = %listener.local_addr()?,
+                "chango waiting for its store: /readyz answers 503 with the reason"
+            );
+            starting = Some((tx, task, why));
+        }
+        if let Some((_, _, why)) = &starting {
+            *why.write().unwrap_or_else(|e| e.into_inner()) = api::Starting {
+                reason: reason.clone(),
+                attempts,
+                retry_in_s: delay.as_secs_f64(),
+            };
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(delay) => {}
+            _ = shutdown_signal() => {
+                stop_startup(starting.take()).await;
+                anyhow::bail!("stopped while waiting for the store ({reason})");
+            }
+        }
+        delay = (delay * 2).min(START_RETRY_MAX);
     }
 }
 

@@ -14,6 +14,8 @@ pub struct Server {
     pub child: Child,
     /// `http://127.0.0.1:port`.
     pub base: String,
+    /// The child's stderr lines after the one [`Server::spawn_until`] waited for.
+    pub logs: mpsc::Receiver<String>,
 }
 
 impl Drop for Server {
@@ -29,6 +31,12 @@ impl Server {
     /// Start `chango serve` with only these variables (plus loopback
     /// listening and JSON logs) and wait for its "chango listening" line.
     pub fn spawn(env: &[(&str, String)]) -> Server {
+        Server::spawn_until(env, "chango listening")
+    }
+
+    /// Start `chango serve` as [`Server::spawn`] does, waiting for the
+    /// JSON log line whose message is `message` (it must carry `addr`).
+    pub fn spawn_until(env: &[(&str, String)], message: &str) -> Server {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_chango"));
         cmd.arg("serve")
             .env_clear()
@@ -59,7 +67,7 @@ impl Server {
             match rx.recv_timeout(left) {
                 Ok(line) => {
                     if let Ok(v) = serde_json::from_str::<Value>(&line) {
-                        if v["message"] == "chango listening" {
+                        if v["message"] == message {
                             break v["addr"].as_str().expect("addr logged").to_string();
                         }
                     }
@@ -68,10 +76,7 @@ impl Server {
                 Err(_) => {
                     let _ = child.kill();
                     let _ = child.wait();
-                    panic!(
-                        "no 'chango listening' line; stderr so far:\n{}",
-                        seen.join("\n")
-                    );
+                    panic!("no {message:?} line; stderr so far:\n{}", seen.join("\n"));
                 }
             }
         };
@@ -79,6 +84,7 @@ impl Server {
         Server {
             child,
             base: format!("http://{addr}"),
+            logs: rx,
         }
     }
 

@@ -86,6 +86,7 @@ pub async fn readyz(State(st): State<AppState>) -> Response {
                 "message": problems.join("; "),
             },
             "status": "not_ready",
+            "reason": problems.join("; "),
             "problems": problems,
             "replica": st.store.replica(),
             "database": database,
@@ -149,4 +150,68 @@ pub async fn metrics(State(st): State<AppState>) -> Result<Response, AppError> {
         st.metrics.render(&g),
     )
         .into_response())
+}
+
+/// Why the service is not serving yet, while it waits for its store at
+/// start (see `Application::build`): what the store said, how many tries,
+/// when the next is.
+#[derive(Debug, Clone, Default)]
+pub struct Starting {
+    /// The store's answer at the last try.
+    pub reason: String,
+    /// Tries so far.
+    pub attempts: u32,
+    /// Seconds to the next try, as of the last.
+    pub retry_in_s: f64,
+}
+
+/// The router served while the service waits for its store: `/healthz`
+/// 200 (the process is alive and retrying), `/readyz` 503 naming why, and
+/// every other route 503 `starting` with Retry-After (JSON error bodies).
+pub fn starting_router(why: std::sync::Arc<std::sync::RwLock<Starting>>) -> axum::Router {
+    use axum::routing::get;
+    let retry = |s: &Starting| s.retry_in_s.ceil().clamp(1.0, 60.0) as u64;
+    let ready = {
+        let why = why.clone();
+        move || {
+            let s = why.read().unwrap_or_else(|e| e.into_inner()).clone();
+            async move {
+                let message = format!(
+                    "starting: the store cannot be used yet ({}); try {} of opening it, the next in {:.1} s",
+                    s.reason, s.attempts, s.retry_in_s
+                );
+                (
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    [(header::RETRY_AFTER, retry(&s).to_string())],
+                    Json(json!({
+                        "error": { "code": "not_ready", "message": message },
+                        "status": "starting",
+                        "reason": s.reason,
+                        "problems": [message],
+                        "store_attempts": s.attempts,
+                        "retry_in_s": s.retry_in_s,
+                    })),
+                )
+                    .into_response()
+            }
+        }
+    };
+    let other = move || {
+        let s = why.read().unwrap_or_else(|e| e.into_inner()).clone();
+        async move {
+            AppError::unavailable(
+                "starting",
+                format!(
+                    "the service is starting: its store cannot be used yet ({})",
+                    s.reason
+                ),
+                retry(&s),
+            )
+            .into_response()
+        }
+    };
+    axum::Router::new()
+        .route("/healthz", get(healthz))
+        .route("/readyz", get(ready))
+        .fallback(other)
 }
