@@ -36,9 +36,10 @@ info:
     `too_many_connections` + `Retry-After: 1`, one request per connection;
     past the reserve a connection is closed as soon as it is accepted. A
     request head must be complete within `header_read_timeout_s` (10 s) of
-    the connection opening or of its first byte, and a kept-alive
-    connection with no request and no traffic for `idle_timeout_s` (75 s)
-    is closed.
+    the connection opening or of its first byte, and a connection with no
+    request in progress and no traffic for `idle_timeout_s` (75 s) is
+    closed, whether kept alive between requests or owing a head (so an
+    idle timeout shorter than the header timeout holds too).
 
     Store faults: when the store cannot do what a request needs (files
     unwritable, disk full, PostgreSQL or the database gone, or back without
@@ -89,7 +90,14 @@ paths:
       description: |
         The store check upserts this replica's probe row (at most every 2 s;
         a fresher call gets the last answer, `probe_age_s` old) and compares
-        the applied migration with this binary's.
+        the applied migration with this binary's. Not ready, the body's
+        `reason` says why (every problem, joined). At start, while the store
+        cannot be used (a full disk, an unwritable file, PostgreSQL not up),
+        the service waits and tries again (1 s, doubling to 10 s, each try
+        logged with its reason) instead of exiting: `/readyz` answers 503
+        with `status: starting`, the store's `reason`, `store_attempts` and
+        `retry_in_s`; `/healthz` answers 200; every other route 503
+        `starting` with `Retry-After`.
       security: []
       responses:
         "200":
@@ -679,7 +687,14 @@ paths:
       tags: [chi-tables]
       summary: Fit the engine-out pitch coefficients (c1, c2) on this version (docs/MODEL.md §9), as a job on the workers.
       description: |
-        Checks the body against the version's case (nothing is flown) and
+        Checks the body against the version's case and flies each case once
+        at the start coefficients (the flights the fit makes before its
+        first iteration): a fit that cannot start (a case whose nominal
+        flight to its engine out fails, field `engine_out_times_s[i]`, or
+        whose engine-out flight with the start coefficients cannot reach
+        SRB separation, field `start`) is refused 422 instead of queued to
+        fail. A launch with `max_queued_fits_per_launch` (16) fits queued
+        is refused 429 `launch_fit_queue_full` + `Retry-After`. Then it
         stores the fit queued with the version it fits on and that
         version's table SHA-256; answers 202 with its URL. A worker fits
         (c1, c2) minimising the summed §6 cost at separation over the
@@ -713,6 +728,11 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429":
+          description: This launch has `max_queued_fits_per_launch` fits queued (code `launch_fit_queue_full`); nothing stored; retry after `Retry-After` seconds.
+          headers:
+            Retry-After: { schema: { type: integer } }
+          content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
   /v1/engine-out-fits/{id}:
     get:
       tags: [chi-tables]
@@ -727,6 +747,27 @@ paths:
               schema: { $ref: "#/components/schemas/EngineOutFit" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+    delete:
+      tags: [chi-tables]
+      summary: Cancel a queued or running engine-out fit.
+      description: |
+        The fit becomes `cancelled` at once (GET shows it, with
+        `finished_at` and no result); a running fit stops before its next
+        flight on this replica, or at its next lease renewal on another,
+        and stores nothing. A fit that has finished is not changed: 409.
+        Needs a designer token.
+      parameters:
+        - { name: id, in: path, required: true, schema: { type: string, format: uuid }, description: The fit id. }
+      responses:
+        "200":
+          description: Cancelled.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/EngineOutFit" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
 
   /v1/launches/{launch}/chi-tables/{version}/plot.svg:
     get:
@@ -814,6 +855,8 @@ paths:
         only when no design is waiting, and a running chunk gives way to a
         design between two cases. With `key`, posting the same key again
         answers 200 with its set (409 if the mission or spec differ).
+        With `max_queued_sets` (16) sets queued, a new set is refused 429
+        `montecarlo_queue_full` + `Retry-After` before its nominal design.
         Nothing is stored for a refused post.
       requestBody:
         required: true
@@ -840,6 +883,11 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429":
+          description: "`max_queued_sets` sets are queued (code `montecarlo_queue_full`); nothing stored; retry after `Retry-After` seconds."
+          headers:
+            Retry-After: { schema: { type: integer } }
+          content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
   /v1/montecarlo/{id}:
     get:
       tags: [montecarlo]
