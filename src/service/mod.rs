@@ -351,7 +351,8 @@ async fn open_store_waiting(
             ));
             tracing::warn!(
                 addr = %listener.local_addr()?,
-                "chango waiting for its store: /readyz answers 503 with the reason"
+                probes = "/readyz answers 503 with the reason; other routes 503 starting",
+                "chango waiting for its store"
             );
             starting = Some((tx, task, why));
         }
