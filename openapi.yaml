@@ -178,6 +178,8 @@ paths:
         "409":
           description: The store is PostgreSQL (code `backup_by_pg_dump`); the message is the pg_dump line.
           content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
         "503":
           description: The copy could not be written (code `backup_failed`, e.g. the temporary folder is full) or the store is down; retry after `Retry-After` seconds.
           headers:
@@ -779,6 +781,8 @@ paths:
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyFailures" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /v1/launches/{launch}/chi-tables/{version}/engine-out-fit:
     post:
       tags: [chi-tables]
@@ -1321,8 +1325,12 @@ paths:
           description: "Logged in; to `next`. `Referrer-Policy: no-referrer`."
           headers:
             Set-Cookie: { schema: { type: string } }
-        "401": { description: "Unknown token (HTML, no cookie)." }
-        "403": { description: "A designer token (HTML, no cookie)." }
+        "401":
+          description: "Unknown token (HTML, no cookie)."
+          content: { text/html: { schema: { type: string } } }
+        "403":
+          description: "A designer token (HTML, no cookie)."
+          content: { text/html: { schema: { type: string } } }
         "429":
           description: "Too many failed tokens from this address (code `too_many_failures`)."
           headers:

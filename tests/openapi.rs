@@ -270,6 +270,12 @@ impl Spec {
         let schema = media.get("schema").cloned().unwrap_or(json!({}));
         let value = if essence == "application/json" {
             serde_json::from_slice(&a.body).map_err(|e| format!("the body is not JSON: {e}"))?
+        } else if schema.get("format").and_then(Value::as_str) == Some("binary") {
+            // A binary body (the SQLite backup): bytes, checked as present.
+            if a.body.is_empty() {
+                return Err(format!("an empty {essence} body where bytes are documented"));
+            }
+            return Ok(());
         } else {
             let text = String::from_utf8(a.body.clone())
                 .map_err(|_| format!("a {essence} body that is not UTF-8"))?;
@@ -1068,6 +1074,10 @@ async fn every_route_answers_as_the_document_says() {
             format!("/v1/launches/A1/protections/{protection_id}"),
         ),
         (
+            "/v1/launches/{launch}/protections/{id}/plot.svg",
+            format!("/v1/launches/A1/protections/{protection_id}/plot.svg"),
+        ),
+        (
             "/v1/engine-out-fits/{id}",
             format!("/v1/engine-out-fits/{fit_id}"),
         ),
@@ -1113,7 +1123,25 @@ async fn every_route_answers_as_the_document_says() {
         .await;
     assert_eq!(s2, 202, "{job2}");
     let job2 = job2["id"].as_str().unwrap().to_string();
+    // A fit to cancel (200, then 409 once cancelled).
+    let f2 = send(
+        &app,
+        &client,
+        &call("POST", fit, format!("{v}/engine-out-fit")).json(&fit_body),
+    )
+    .await;
+    seen.record(&spec, &call("POST", fit, format!("{v}/engine-out-fit")), &f2);
+    assert_eq!(f2.status, 202, "{}", json_of(&f2));
+    let fit2 = json_of(&f2)["id"].as_str().unwrap().to_string();
+    // The online backup (SQLite): a designer's copy, a reader refused.
+    for token in [Some(DESIGNER), Some(READER), None] {
+        calls.push(call("POST", "/v1/backup", "/v1/backup").token(token));
+    }
     for (route, id) in [
+        ("/v1/engine-out-fits/{id}", fit2.as_str()),
+        ("/v1/engine-out-fits/{id}", fit2.as_str()),
+        ("/v1/engine-out-fits/{id}", NO_UUID),
+        ("/v1/engine-out-fits/{id}", "not-a-uuid"),
         ("/v1/jobs/{id}", job2.as_str()),
         ("/v1/jobs/{id}", job2.as_str()),
         ("/v1/jobs/{id}", job_id.as_str()),
@@ -1248,6 +1276,10 @@ async fn a_request_past_the_timeout_is_the_documented_json_503_on_every_write() 
     let mut posts = 0;
     for r in chango::service::http::api::routes() {
         if r.method != "POST" {
+            continue;
+        }
+        // POST /v1/backup reads no body: nothing to stall.
+        if r.path == "/v1/backup" {
             continue;
         }
         posts += 1;
