@@ -348,13 +348,30 @@ async fn profiler_winds_become_versions_on_a_balloons_atmosphere() {
     let b = scan_body("DRWP-BAD4", "1999-05-04T00:30:00Z", &high);
     let (s, e) = app.post_json(&path, &b).await;
     assert_eq!(s, 422, "{e}");
+    // The field is named as the body sent it (`altitude_m`), not as the
+    // engine calls it (`height_m`, a name the client never used).
     assert_eq!(
         field(&e),
-        format!("profile.levels[{}].height_m", winds.len()),
+        format!("profile.levels[{}].altitude_m", winds.len()),
         "{e}"
     );
     assert!(message(&e).contains("wind profiler"), "{e}");
-    for id in ["B-BAD1", "DRWP-BAD2", "DRWP-BAD3", "DRWP-BAD4"] {
+    // The same scan with its heights in feet names `altitude_ft`.
+    let mut in_feet = b.clone();
+    for level in in_feet["profile"]["levels"].as_array_mut().unwrap() {
+        let m = level["altitude_m"].as_f64().unwrap();
+        level.as_object_mut().unwrap().remove("altitude_m");
+        level["altitude_ft"] = json!(m / 0.3048);
+    }
+    in_feet["balloon"]["id"] = json!("DRWP-BAD5");
+    let (s, e) = app.post_json(&path, &in_feet).await;
+    assert_eq!(s, 422, "{e}");
+    assert_eq!(
+        field(&e),
+        format!("profile.levels[{}].altitude_ft", winds.len()),
+        "{e}"
+    );
+    for id in ["B-BAD1", "DRWP-BAD2", "DRWP-BAD3", "DRWP-BAD4", "DRWP-BAD5"] {
         assert_nothing_stored(&app.client, &app.base, launch, id).await;
     }
     assert_versions_exact(

@@ -13,6 +13,7 @@ use crate::engine::environment::{
     parse_profile_text, prepare_environment, prepare_profiler_environment, MeanSource,
     MeasuredError, MeasuredProfile, MeasuredProfileJson, PrepareError, PrepareParams,
 };
+use crate::engine::environment::measured::{GivenUnits, HeightUnit, PressureUnit, TemperatureUnit};
 use crate::engine::models::case::{EnvironmentCase, MissionCase};
 
 /// The balloon version a wind profiler's post takes its atmosphere from,
@@ -93,13 +94,37 @@ pub struct ProfileInput {
     pub measured: MeasuredProfile,
 }
 
-/// A measured-profile error as a request error under `field`.
-fn measured_error(kind: ProfileKind, e: &MeasuredError) -> AppError {
+/// The JSON body's name for the engine's field `field` of a level given in
+/// `units`: the engine's checks after parsing (the profiler's, the merge's)
+/// name its SI fields (`height_m`), which no body spells. Wind fields are
+/// left as they are: a body gives either components (the engine's names)
+/// or a speed and direction, which the units alone do not tell apart.
+fn body_field<'a>(field: &'a str, units: Option<&GivenUnits>) -> &'a str {
+    match (field, units) {
+        ("height_m", Some(u)) if u.height == HeightUnit::Ft => "altitude_ft",
+        ("height_m", _) => "altitude_m",
+        ("pressure_pa", Some(u)) if u.pressure == PressureUnit::HPa => "pressure_hpa",
+        ("temperature_k", Some(u)) if u.temperature == TemperatureUnit::C => "temperature_c",
+        _ => field,
+    }
+}
+
+/// A measured-profile error as a request error under `field`; `profile`
+/// (when parsed) tells how each level was given, so a level's field is
+/// named as the body sent it.
+fn measured_error(
+    kind: ProfileKind,
+    e: &MeasuredError,
+    profile: Option<&MeasuredProfile>,
+) -> AppError {
     let root = kind.field();
     let field = match (kind, e) {
         (_, MeasuredError::Json { path, .. }) if !path.is_empty() => format!("{root}.{path}"),
         (ProfileKind::Levels, MeasuredError::Level { level, field, .. }) => {
-            format!("{root}.levels[{level}].{field}")
+            let units = profile
+                .and_then(|p| p.origin.iter().find(|o| o.index == *level))
+                .map(|o| &o.units);
+            format!("{root}.levels[{level}].{}", body_field(field, units))
         }
         (
             ProfileKind::Levels,
@@ -145,7 +170,7 @@ impl ProfileInput {
                     "missing: give the measured profile as JSON levels (`profile`) or as sounding text (`sounding`)",
                 )),
             };
-        let measured = parsed.map_err(|e| measured_error(kind, &e))?;
+        let measured = parsed.map_err(|e| measured_error(kind, &e, None))?;
         let field = match kind {
             ProfileKind::Levels => "profile.levels",
             ProfileKind::Sounding => "sounding",
@@ -248,7 +273,7 @@ impl ProfileInput {
             PrepareError::BalloonEnvironment(_) => {
                 AppError::internal(anyhow::anyhow!("stored environment unusable: {e}"))
             }
-            PrepareError::Measured(m) => measured_error(self.kind, m),
+            PrepareError::Measured(m) => measured_error(self.kind, m, Some(&self.measured)),
             PrepareError::Param { field, rule } => {
                 let field = match *field {
                     "mission.wind_blend_fraction" => "blend_fraction",
