@@ -38,6 +38,11 @@ pub struct Settings {
     pub lease_s: f64,
     /// Design worker threads (`CHANGO_WORKERS`, default: the number of cores).
     pub workers: usize,
+    /// The worker threads' scheduling priority (`CHANGO_WORKER_PRIORITY`:
+    /// `normal`, the default, so designs keep their turnaround under read
+    /// load; or `idle`, Linux's SCHED_IDLE, for the best read tail while
+    /// designs run, at the price of designs waiting while reads fill the cores).
+    pub worker_priority: crate::service::work::jobs::WorkerPriority,
     /// Designs that may wait for a worker before new posts get 503 (`CHANGO_QUEUE_BOUND`).
     pub queue_bound: usize,
     /// A design running longer than this is failed (`CHANGO_JOB_TIMEOUT_S`).
@@ -158,6 +163,7 @@ impl Default for Settings {
             replica_id: None,
             lease_s: 30.0,
             workers: default_workers(),
+            worker_priority: crate::service::work::jobs::WorkerPriority::Normal,
             queue_bound: 64,
             job_timeout_s: 600.0,
             tokens_file: None,
@@ -229,6 +235,7 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CHANGO_REPLICA_ID", "replica_id"),
     ("CHANGO_LEASE_S", "lease_s"),
     ("CHANGO_WORKERS", "workers"),
+    ("CHANGO_WORKER_PRIORITY", "worker_priority"),
     ("CHANGO_QUEUE_BOUND", "queue_bound"),
     ("CHANGO_JOB_TIMEOUT_S", "job_timeout_s"),
     ("CHANGO_TOKENS_FILE", "tokens_file"),
@@ -345,6 +352,20 @@ impl Settings {
                 }
                 "CHANGO_BOARD_MAX_BALLOON_AGE_MIN" => {
                     self.board_max_balloon_age_min = parse_env(name, &value)?
+                }
+                "CHANGO_WORKER_PRIORITY" => {
+                    use crate::service::work::jobs::WorkerPriority;
+                    self.worker_priority = match value.trim() {
+                        "normal" => WorkerPriority::Normal,
+                        "idle" => WorkerPriority::Idle,
+                        _ => {
+                            return Err(ConfigError::Env {
+                                name: name.to_string(),
+                                value,
+                                message: "must be `normal` or `idle`".to_string(),
+                            })
+                        }
+                    }
                 }
                 "CHANGO_LOG_FORMAT" => {
                     self.log_format = match value.trim() {
@@ -613,6 +634,25 @@ mod tests {
         assert_eq!(s.workers, 2);
         assert_eq!(s.queue_bound, 7);
         assert_eq!(s.log_format, LogFormat::Json);
+    }
+
+    /// Workers run at the normal priority unless told otherwise, so reads
+    /// cannot starve designs; `idle` is read from the environment and the
+    /// file, and anything else is refused naming the variable.
+    #[test]
+    fn worker_priority_defaults_to_normal() {
+        use crate::service::work::jobs::WorkerPriority;
+        let s = Settings::load(None, env(&[])).unwrap();
+        assert_eq!(s.worker_priority, WorkerPriority::Normal);
+        let s = Settings::load(None, env(&[("CHANGO_WORKER_PRIORITY", "idle")])).unwrap();
+        assert_eq!(s.worker_priority, WorkerPriority::Idle);
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("c.toml");
+        std::fs::write(&f, "worker_priority = \"idle\"\n").unwrap();
+        let s = Settings::load(Some(&f), env(&[])).unwrap();
+        assert_eq!(s.worker_priority, WorkerPriority::Idle);
+        let e = Settings::load(None, env(&[("CHANGO_WORKER_PRIORITY", "high")])).unwrap_err();
+        assert!(e.to_string().contains("CHANGO_WORKER_PRIORITY"), "{e}");
     }
 
     #[test]

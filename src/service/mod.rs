@@ -124,6 +124,7 @@ impl Application {
                         percentile: settings.protection_percentile,
                         default_hours: settings.protection_default_hours,
                     },
+                    priority: settings.worker_priority,
                 },
                 queue.clone(),
                 store.clone(),

@@ -19,7 +19,7 @@
 //! do not depend on what ran meanwhile.
 //!
 //! A fit flies its cases on as many threads as the machine has cores (the
-//! worker's and its helpers, all at the workers' low priority).
+//! worker's and its helpers, all at the workers' priority, `CHANGO_WORKER_PRIORITY`).
 
 use std::ops::ControlFlow;
 use std::panic::{catch_unwind, AssertUnwindSafe};

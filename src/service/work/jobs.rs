@@ -149,6 +149,28 @@ pub struct PoolOptions {
     pub lease: Duration,
     /// The statistical load check's settings.
     pub protection: super::protection::ProtectionSettings,
+    /// The scheduling priority the worker threads run at.
+    pub priority: WorkerPriority,
+}
+
+/// The scheduling priority of the worker threads (`CHANGO_WORKER_PRIORITY`).
+///
+/// `normal` (the default) leaves them at the process's own policy and nice
+/// value, sharing the cores fairly with the async runtime's threads, so a
+/// design keeps its turnaround while many clients read: under SCHED_IDLE a
+/// runtime kept busy by 200 reading connections (and the load generator on
+/// the same two cores) left the worker no core at all, and POST to version
+/// went from 0.5 s to 11 s. `idle` is the old choice, SCHED_IDLE (nice 19
+/// where that is refused): the best read tail while designs run, at the
+/// price of designs waiting for as long as reads keep every core busy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WorkerPriority {
+    /// The process's own scheduling policy and nice value.
+    #[default]
+    Normal,
+    /// Linux's SCHED_IDLE, else nice 19.
+    Idle,
 }
 
 /// The worker threads.
@@ -189,6 +211,7 @@ impl WorkerPool {
             job_timeout,
             lease,
             protection,
+            priority,
         } = options;
         let protection = Arc::new(super::protection::ProtectionRuntime::new(protection));
         let live = Arc::new(LiveJobs::default());
@@ -220,7 +243,9 @@ impl WorkerPool {
                 std::thread::Builder::new()
                     .name(format!("chango-worker-{i}"))
                     .spawn(move || {
-                        lower_priority();
+                        if priority == WorkerPriority::Idle {
+                            lower_priority();
+                        }
                         worker_loop(&ctx)
                     })?,
             );
@@ -307,8 +332,10 @@ impl WorkerPool {
     }
 }
 
+/// `CHANGO_WORKER_PRIORITY=idle` (see [`WorkerPriority`]; the default
+/// leaves workers at the normal priority so reads cannot starve designs).
 /// A design or Monte Carlo chunk holds a core for up to seconds; the
-/// async runtime's threads answer reads in microseconds. Workers run under
+/// async runtime's threads answer reads in microseconds. Workers then run under
 /// Linux's SCHED_IDLE policy (the threads they start inherit it): they get
 /// a core only when no normal thread wants one, and a runtime thread that
 /// wakes takes the core from them at once, so `GET …/latest` stays fast
