@@ -10,6 +10,10 @@
 #      profiler scan (Tampa's own winds below 18.5 km as a profiler gives
 #      them: geometric heights, no p or T) on version 1's atmosphere,
 #      balloon and scan posts alternating, with the median of each;
+#   1b. POST-to-version of the same balloon design while $CONNECTIONS
+#      connections read GET .../chi-tables/latest (wrk), in the same run as
+#      part 1: the idle median, the median under read load, and their ratio
+#      (goal: within 2x; issue 25);
 #   2. GET .../chi-tables/latest at 200 concurrent connections with wrk,
 #      while designs keep running: p50, p99, requests/s;
 #   3. heavy bodies (benches/heavy.sh): the sizes of each version resource,
@@ -22,6 +26,7 @@
 # Needs: wrk, curl, python3 (apt-get install -y wrk curl).
 # Env: DURATION_S (each wrk run, default 15), CONNECTIONS (default 200), DESIGNS (default 5:
 #      balloon posts, and as many profiler scans), POST_TO_VERSION_ONLY=1 (stop after part 1),
+#      TURNAROUND_ONLY=1 (stop after part 1b), CHANGO_WORKER_PRIORITY (passed to the service),
 #      HEAVY_LEVELS (levels of the large profile, default 16000),
 #      BENCH_DATABASE_URL (default: a scratch SQLite file; give an empty PostgreSQL
 #      database, e.g. postgres://postgres@127.0.0.1:5432/chango_bench, for the PG figures).
@@ -48,8 +53,10 @@ CHANGO_LISTEN="127.0.0.1:$port" CHANGO_DATABASE_URL="${BENCH_DATABASE_URL:-sqlit
     CHANGO_QUEUE_BOUND=1000 RUST_LOG=warn "$bin" serve 2> "$work/serve.log" &
 pid=$!
 feeder=""
+reader=""
 cleanup() {
     [ -n "$feeder" ] && kill "$feeder" 2> /dev/null || true
+    [ -n "$reader" ] && kill "$reader" 2> /dev/null || true
     kill "$pid" 2> /dev/null || true
     wait "$pid" 2> /dev/null || true
     rm -rf "$work"
@@ -78,7 +85,7 @@ post() { # post BALLOON_ID -> job id
 now() { python3 -c 'import time; print(time.monotonic())'; }
 
 echo "== POST-to-version (reference design, Tampa sounding; profiler scans on version 1; 1 worker)"
-python3 - "$base" "$designs" << 'PY'
+python3 - "$base" "$designs" "$work/idle_median" << 'PY'
 import json, statistics, sys, time, urllib.request
 base, n = sys.argv[1], int(sys.argv[2])
 text = open("data/soundings/iem_raob_KTBW_1999050400Z.txt").read()
@@ -128,6 +135,7 @@ for i in range(1, n + 1):
     scan.append(s)
     scan_202.append(a)
     print(f"profiler scan {i} ({len(levels)} gates on version 1): POST to stored version {s:.3f} s (202 after {1000 * a:.1f} ms; version {v}, {it} Powell iterations)")
+open(sys.argv[3], "w").write(f"{statistics.median(balloon)}\n")
 print(f"median of {n}: POST to stored version: balloon {statistics.median(balloon):.3f} s, profiler scan {statistics.median(scan):.3f} s; "
       f"POST to 202: balloon {1000 * statistics.median(balloon_202):.1f} ms, profiler scan {1000 * statistics.median(scan_202):.1f} ms")
 m = {}
@@ -141,6 +149,51 @@ mean = m["chango_design_duration_seconds_sum"] / count
 print(f"worker design time (claim to stored, mean of {int(count)}): {mean:.3f} s")
 PY
 if [ "${POST_TO_VERSION_ONLY:-0}" = 1 ]; then
+    exit 0
+fi
+
+echo "== POST-to-version under read load (the same balloon design while $connections connections GET latest)"
+# wrk is bounded by -d and killed by pid as soon as the designs are measured;
+# each design's wait is bounded too. Only these designs are queued, so the
+# figure is the design's turnaround, not a queue's.
+wrk -t2 -c"$connections" -d300s "$base/v1/launches/bench/chi-tables/latest" > "$work/wrk-turnaround.txt" 2>&1 &
+reader=$!
+sleep 2
+python3 - "$base" "$designs" "$work/idle_median" "$connections" << 'PY'
+import json, statistics, sys, time, urllib.request
+base, n, idle, conns = sys.argv[1], int(sys.argv[2]), float(open(sys.argv[3]).read()), sys.argv[4]
+text = open("data/soundings/iem_raob_KTBW_1999050400Z.txt").read()
+def call(method, path, body=None):
+    req = urllib.request.Request(base + path, method=method, data=body,
+                                 headers={"content-type": "application/json"})
+    with urllib.request.urlopen(req, timeout=60) as r:
+        return r.read()
+loaded = []
+for i in range(1, n + 1):
+    data = json.dumps({"mission": "sls-block1-reference",
+                       "balloon": {"id": f"B-read-{i}", "release_time": "1999-05-04T00:00:00Z"},
+                       "sounding": text}).encode()
+    t0 = time.monotonic()
+    job = json.loads(call("POST", "/v1/launches/bench/designs", data))
+    while True:
+        j = json.loads(call("GET", job["url"]))
+        if j["state"] == "succeeded":
+            break
+        if j["state"] not in ("queued", "running"):
+            sys.exit(f"design failed: {j}")
+        if time.monotonic() - t0 > 120:
+            sys.exit(f"design {job['id']} not stored after 120 s under read load")
+        time.sleep(0.01)
+    loaded.append(time.monotonic() - t0)
+    print(f"balloon {i} under {conns} reading connections: POST to stored version {loaded[-1]:.3f} s")
+m = statistics.median(loaded)
+print(f"POST to stored version, median of {n}: idle {idle:.3f} s, under {conns} reading connections {m:.3f} s, "
+      f"ratio {m / idle:.2f} (goal: within 2x)")
+PY
+kill "$reader" 2> /dev/null || true
+wait "$reader" 2> /dev/null || true
+reader=""
+if [ "${TURNAROUND_ONLY:-0}" = 1 ]; then
     exit 0
 fi
 # The bare design: the same case by the CLI (`chango case` on the same
