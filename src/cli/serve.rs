@@ -85,6 +85,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(settings.runtime_threads_in_force())
         .enable_all()
         .thread_name("chango-http")
         .build()

@@ -43,6 +43,11 @@ pub struct Settings {
     /// load; or `idle`, Linux's SCHED_IDLE, for the best read tail while
     /// designs run, at the price of designs waiting while reads fill the cores).
     pub worker_priority: crate::service::work::jobs::WorkerPriority,
+    /// Threads of the async runtime that answers requests
+    /// (`CHANGO_RUNTIME_THREADS`; 0, the default, is the cores the workers
+    /// leave, at least one): capped so that many reading clients cannot
+    /// take the cores the design workers need (see [`Settings::runtime_threads_in_force`]).
+    pub runtime_threads: usize,
     /// Designs that may wait for a worker before new posts get 503 (`CHANGO_QUEUE_BOUND`).
     pub queue_bound: usize,
     /// A design running longer than this is failed (`CHANGO_JOB_TIMEOUT_S`).
@@ -142,6 +147,19 @@ pub fn default_replica_id() -> String {
 }
 
 impl Settings {
+    /// The async runtime's thread count: `runtime_threads`, or when it is 0
+    /// the machine's cores less the design workers, at least one. On 2
+    /// cores with 1 worker that is 1 thread: with 2, 200 reading connections
+    /// kept both cores and a design's POST to version took 4.2x its idle time
+    /// (benches/load.sh part 1b), with 1 about 2x.
+    pub fn runtime_threads_in_force(&self) -> usize {
+        if self.runtime_threads > 0 {
+            self.runtime_threads
+        } else {
+            default_workers().saturating_sub(self.workers).max(1)
+        }
+    }
+
     /// The replica id in force.
     pub fn replica(&self) -> String {
         self.replica_id.clone().unwrap_or_else(default_replica_id)
@@ -164,6 +182,7 @@ impl Default for Settings {
             lease_s: 30.0,
             workers: default_workers(),
             worker_priority: crate::service::work::jobs::WorkerPriority::Normal,
+            runtime_threads: 0,
             queue_bound: 64,
             job_timeout_s: 600.0,
             tokens_file: None,
@@ -236,6 +255,7 @@ pub const ENV_VARS: &[(&str, &str)] = &[
     ("CHANGO_LEASE_S", "lease_s"),
     ("CHANGO_WORKERS", "workers"),
     ("CHANGO_WORKER_PRIORITY", "worker_priority"),
+    ("CHANGO_RUNTIME_THREADS", "runtime_threads"),
     ("CHANGO_QUEUE_BOUND", "queue_bound"),
     ("CHANGO_JOB_TIMEOUT_S", "job_timeout_s"),
     ("CHANGO_TOKENS_FILE", "tokens_file"),
@@ -318,6 +338,7 @@ impl Settings {
                 }
                 "CHANGO_LEASE_S" => self.lease_s = parse_env(name, &value)?,
                 "CHANGO_WORKERS" => self.workers = parse_env(name, &value)?,
+                "CHANGO_RUNTIME_THREADS" => self.runtime_threads = parse_env(name, &value)?,
                 "CHANGO_QUEUE_BOUND" => self.queue_bound = parse_env(name, &value)?,
                 "CHANGO_JOB_TIMEOUT_S" => self.job_timeout_s = parse_env(name, &value)?,
                 "CHANGO_TOKENS_FILE" => self.tokens_file = non_empty_path(&value),
@@ -430,6 +451,15 @@ impl Settings {
                 "board_max_balloon_age_min",
                 format!("must be 0..={MAX_BALLOON_AGE_MIN} minutes, 0 for off (got {a})"),
             ));
+        }
+        if self.runtime_threads > 1024 {
+            return Err(ConfigError::Invalid {
+                key: "runtime_threads",
+                message: format!(
+                    "must be 0 (the cores the workers leave) ..=1024 (got {})",
+                    self.runtime_threads
+                ),
+            });
         }
         if !(1..=1024).contains(&self.workers) {
             return Err(invalid(
@@ -651,6 +681,11 @@ mod tests {
         std::fs::write(&f, "worker_priority = \"idle\"\n").unwrap();
         let s = Settings::load(Some(&f), env(&[])).unwrap();
         assert_eq!(s.worker_priority, WorkerPriority::Idle);
+        // The runtime gets the cores the workers leave, at least one.
+        let s = Settings::load(None, env(&[("CHANGO_WORKERS", "1000")])).unwrap();
+        assert_eq!(s.runtime_threads_in_force(), 1);
+        let s = Settings::load(None, env(&[("CHANGO_RUNTIME_THREADS", "3")])).unwrap();
+        assert_eq!(s.runtime_threads_in_force(), 3);
         let e = Settings::load(None, env(&[("CHANGO_WORKER_PRIORITY", "high")])).unwrap_err();
         assert!(e.to_string().contains("CHANGO_WORKER_PRIORITY"), "{e}");
     }

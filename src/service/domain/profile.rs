@@ -9,11 +9,11 @@
 use serde_json::{json, Value};
 
 use super::error::AppError;
+use crate::engine::environment::measured::{GivenUnits, HeightUnit, PressureUnit, TemperatureUnit};
 use crate::engine::environment::{
     parse_profile_text, prepare_environment, prepare_profiler_environment, MeanSource,
     MeasuredError, MeasuredProfile, MeasuredProfileJson, PrepareError, PrepareParams,
 };
-use crate::engine::environment::measured::{GivenUnits, HeightUnit, PressureUnit, TemperatureUnit};
 use crate::engine::models::case::{EnvironmentCase, MissionCase};
 
 /// The balloon version a wind profiler's post takes its atmosphere from,
