@@ -699,7 +699,14 @@ async fn every_route_answers_as_the_document_says() {
     );
     // The wall display's link: a reader's token opens a session (303), a
     // designer's is refused (403).
-    calls.push(call("GET", "/kiosk", format!("/kiosk?token={READER}&next=/launches/A1")).token(None));
+    calls.push(
+        call(
+            "GET",
+            "/kiosk",
+            format!("/kiosk?token={READER}&next=/launches/A1"),
+        )
+        .token(None),
+    );
     calls.push(call("GET", "/kiosk", format!("/kiosk?token={DESIGNER}")).token(None));
     // Pages.
     for (route, path) in [
