@@ -273,7 +273,9 @@ impl Spec {
         } else if schema.get("format").and_then(Value::as_str) == Some("binary") {
             // A binary body (the SQLite backup): bytes, checked as present.
             if a.body.is_empty() {
-                return Err(format!("an empty {essence} body where bytes are documented"));
+                return Err(format!(
+                    "an empty {essence} body where bytes are documented"
+                ));
             }
             return Ok(());
         } else {
@@ -1137,7 +1139,11 @@ async fn every_route_answers_as_the_document_says() {
         &call("POST", fit, format!("{v}/engine-out-fit")).json(&fit_body),
     )
     .await;
-    seen.record(&spec, &call("POST", fit, format!("{v}/engine-out-fit")), &f2);
+    seen.record(
+        &spec,
+        &call("POST", fit, format!("{v}/engine-out-fit")),
+        &f2,
+    );
     assert_eq!(f2.status, 202, "{}", json_of(&f2));
     let fit2 = json_of(&f2)["id"].as_str().unwrap().to_string();
     // The online backup (SQLite): a designer's copy, a reader refused.
