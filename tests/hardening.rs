@@ -272,7 +272,8 @@ impl Relay {
 /// `/readyz` took 6 s and store routes 10 s. Now, through an outage: every
 /// route answers within 1 s (store routes 503 + Retry-After, `/readyz`
 /// 503, `/healthz` 200, `/metrics` 200 with `chango_store_up 0`), and the
-/// service is ready again after the server is back.
+/// service is ready again after the server is back. The outage lasts
+/// 30 s, and every route of the router is asked round after round.
 #[tokio::test]
 async fn a_postgres_outage_is_answered_within_a_second_on_every_route() {
     let Some(db) = common::pg::PgDb::create("a_postgres_outage_is_answered_within_a_second").await
@@ -307,6 +308,7 @@ async fn a_postgres_outage_is_answered_within_a_second_on_every_route() {
     assert_eq!(s, 200);
 
     relay.stop().await;
+    let outage = Instant::now();
     let client = reqwest::Client::builder()
         .timeout(Duration::from_secs(5))
         .build()
@@ -362,7 +364,57 @@ async fn a_postgres_outage_is_answered_within_a_second_on_every_route() {
             }
         }
     }
-    eprintln!("slowest answer during the outage: {slowest:?}");
+    // Then every route the router has, round after round, until the
+    // server has been away 30 s: each answers within 1 s, never a 500,
+    // and a 503 says when to come back.
+    let any_id = "00000000-0000-4000-8000-000000000000";
+    let mut answers = 0;
+    while outage.elapsed() < Duration::from_secs(30) {
+        for r in chango::service::http::api::routes() {
+            let path = r
+                .path
+                .replace("{launch}", "PG1")
+                .replace("{version}", "1")
+                .replace("{id}", any_id);
+            let started = Instant::now();
+            let rb = match r.method {
+                "POST" if path.ends_with("/designs") => {
+                    client.post(app.url(&path)).json(&design_body("X9"))
+                }
+                "POST" => client.post(app.url(&path)).json(&serde_json::json!({})),
+                "DELETE" => client.delete(app.url(&path)),
+                _ => client.get(app.url(&path)),
+            };
+            let resp = rb
+                .send()
+                .await
+                .unwrap_or_else(|e| panic!("{} {path}: {e:?}", r.method));
+            let took = started.elapsed();
+            slowest = slowest.max(took);
+            let status = resp.status().as_u16();
+            let retry = header(&resp, "retry-after");
+            let text = resp.text().await.unwrap();
+            answers += 1;
+            assert!(
+                took < Duration::from_secs(1),
+                "{} {path} took {took:?} ({status} {text})",
+                r.method
+            );
+            assert!(
+                status < 500 || status == 503,
+                "{} {path}: {status} {text}",
+                r.method
+            );
+            if status == 503 {
+                assert!(retry.is_some(), "{} {path}: no Retry-After", r.method);
+            }
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    eprintln!(
+        "{answers} answers in a {:.0} s outage, slowest {slowest:?}",
+        outage.elapsed().as_secs_f64()
+    );
 
     let _relay = Relay::start(port).await;
     let back = Instant::now();
