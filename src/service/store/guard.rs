@@ -755,7 +755,7 @@ impl Store for Guarded {
     async fn store_protection(&self, p: NewProtection) -> StoreResult<ProtectionRecord> {
         self.watch(
             "store_protection",
-            self.inner.store_protection(p).await,
+            self.breaker.run(self.inner.store_protection(p)).await,
             false,
         )
     }
@@ -763,7 +763,7 @@ impl Store for Guarded {
     async fn list_protections(&self, launch: &str) -> StoreResult<Vec<ProtectionRecord>> {
         self.watch(
             "list_protections",
-            self.inner.list_protections(launch).await,
+            self.breaker.run(self.inner.list_protections(launch)).await,
             false,
         )
     }
