@@ -751,7 +751,12 @@ async fn every_route_answers_as_the_document_says() {
         );
     }
     let sel_form = "/launches/{launch}/selection";
+    // Unconfirmed: 303, or 409 (the confirmation page) while the version's
+    // statistical check on B1 is pending or NO-GO; confirmed: 303 either way.
     calls.push(call("POST", sel_form, "/launches/A1/selection").form("version=1&note=walk"));
+    calls.push(
+        call("POST", sel_form, "/launches/A1/selection").form("version=1&note=walk&confirm=no-go"),
+    );
     calls.push(call("POST", sel_form, "/launches/A1/selection").form("version=x"));
     calls.push(call("POST", sel_form, "/launches/A1/selection").form("version=99"));
     calls.push(
