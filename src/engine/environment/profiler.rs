@@ -343,6 +343,19 @@ mod tests {
 
     /// A profiler from 2 km to 18 km every 250 m (ellipsoidal heights),
     /// with the constant wind (10, -5) m/s.
+    /// Why `p` on the standard balloon (USSA-76 calm mean, a 3 km blend)
+    /// is refused; panics when it is prepared.
+    fn refused(p: &MeasuredProfile) -> PrepareError {
+        prepare_profiler_environment(
+            p,
+            &balloon(),
+            &MeanSource::Ussa76Calm,
+            &params(0.0, 3000.0),
+            70.0,
+        )
+        .unwrap_err()
+    }
+
     fn profiler() -> MeasuredProfile {
         MeasuredProfile {
             height_kind: HeightKind::Ellipsoidal,
@@ -509,14 +522,7 @@ mod tests {
             p.levels[i].pressure_pa = Some(air.pressure_pa);
             p.levels[i].temperature_k = Some(air.temperature_k);
         }
-        let e = prepare_profiler_environment(
-            &p,
-            &balloon(),
-            &MeanSource::Ussa76Calm,
-            &params(0.0, 3000.0),
-            70.0,
-        )
-        .unwrap_err();
+        let e = refused(&p);
         match &e {
             PrepareError::Measured(MeasuredError::Level { level, field, .. }) => {
                 assert_eq!((*level, field.as_str()), (0, "pressure_pa"), "{e}");
@@ -527,14 +533,7 @@ mod tests {
         // refuse it first (it is neither a balloon's nor a profiler's).
         let mut q = profiler();
         q.levels[3].pressure_pa = Some(80_000.0);
-        let e = prepare_profiler_environment(
-            &q,
-            &balloon(),
-            &MeanSource::Ussa76Calm,
-            &params(0.0, 3000.0),
-            70.0,
-        )
-        .unwrap_err();
+        let e = refused(&q);
         assert!(
             matches!(
                 e,
@@ -590,14 +589,7 @@ mod tests {
         let first_high = p.levels.len();
         p.levels
             .extend((0..10).map(|k| wind_level(60_000.0 + 2000.0 * f64::from(k), 10.0, -5.0)));
-        let e = prepare_profiler_environment(
-            &p,
-            &balloon(),
-            &MeanSource::Ussa76Calm,
-            &params(0.0, 3000.0),
-            70.0,
-        )
-        .unwrap_err();
+        let e = refused(&p);
         match &e {
             PrepareError::Measured(MeasuredError::Level {
                 level, field, rule, ..
@@ -625,14 +617,7 @@ mod tests {
     fn too_few_profiler_levels_are_refused() {
         let mut p = profiler();
         p.levels.truncate(1);
-        let e = prepare_profiler_environment(
-            &p,
-            &balloon(),
-            &MeanSource::Ussa76Calm,
-            &params(0.0, 3000.0),
-            70.0,
-        )
-        .unwrap_err();
+        let e = refused(&p);
         assert_eq!(
             e,
             PrepareError::Measured(MeasuredError::TooFewWindLevels {
